@@ -1,0 +1,1 @@
+//! The `tosc` command line.

@@ -1,0 +1,1 @@
+//! Procedural household objects with part labels, and the virtual depth scanner.
