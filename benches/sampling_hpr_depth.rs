@@ -1,0 +1,9 @@
+//! Criterion benches (filled in by the kernel work).
+#![allow(missing_docs)]
+
+use criterion::{Criterion, criterion_group, criterion_main};
+
+fn placeholder(_c: &mut Criterion) {}
+
+criterion_group!(benches, placeholder);
+criterion_main!(benches);
