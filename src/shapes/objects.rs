@@ -373,7 +373,7 @@ impl MugParams {
                 let t = i as f32 / TUBE_SAMPLES as f32;
                 let y = y_top + (y_bot - y_top) * (1.0 - (PI * t).cos()) / 2.0;
                 let x = vessel.r_out(y) - self.wall / 2.0
-                    + self.handle_reach * (PI * t).sin().powf(self.handle_squareness);
+                    + self.handle_reach * (PI * t).sin().max(0.0).powf(self.handle_squareness);
                 Vec3::new(x, y, 0.0)
             })
             .collect();
@@ -845,7 +845,7 @@ pub struct FryingpanParams {
     pub handle_length: f32,
     /// Handle rise above the horizontal, degrees (5–15).
     pub handle_angle_deg: f32,
-    /// Height of the handle's attachment, as a fraction of the depth (0.55–0.75).
+    /// Height of the handle's attachment, as a fraction of the depth (0.5–0.65).
     pub handle_attach: f32,
     /// Handle half-width (along z), m (0.01–0.013).
     pub handle_half_width: f32,
@@ -863,7 +863,7 @@ impl FryingpanParams {
             bottom: uniform(rng, 0.004, 0.007),
             handle_length: uniform(rng, 0.15, 0.2),
             handle_angle_deg: uniform(rng, 5.0, 15.0),
-            handle_attach: uniform(rng, 0.55, 0.75),
+            handle_attach: uniform(rng, 0.5, 0.65),
             handle_half_width: uniform(rng, 0.01, 0.013),
             handle_half_thickness: uniform(rng, 0.005, 0.007),
         }
@@ -899,13 +899,14 @@ impl FryingpanParams {
             fillet: 0.25 * self.height,
         };
         let body = vessel.mesh()?;
+        let y = self.height * self.handle_attach;
         require(
-            self.handle_half_thickness * 2.0 < self.height * (1.0 - self.handle_attach)
+            y + self.handle_half_thickness < self.height
+                && y - self.handle_half_thickness > vessel.fillet
                 && self.handle_half_width < self.radius * 0.2,
             "handle section",
-            "must fit below the rim",
+            "must fit on the straight wall, below the rim",
         )?;
-        let y = self.height * self.handle_attach;
         let (nx, ny) = vessel.wall_normal();
         let normal = Vec3::new(nx, ny, 0.0);
         // Start mid-wall (the cap lies in the wall), leave along the wall's normal, then
@@ -1067,11 +1068,11 @@ pub struct TriggerSprayerParams {
     pub collar_height: f32,
     /// Head reach forward from the axis, m (0.06–0.08).
     pub head_length: f32,
-    /// Head height, m (0.035–0.05).
+    /// Head height, m (0.045–0.055).
     pub head_height: f32,
     /// Head half-width (along z), m (0.013–0.017).
     pub head_half_width: f32,
-    /// Height of the head's front underside above its base, m (0.008–0.014).
+    /// Height of the head's front underside above its base, m (0.006–0.012).
     pub head_front_lift: f32,
     /// Height of the head's front face, m (0.018–0.025).
     pub head_front_height: f32,
@@ -1079,7 +1080,7 @@ pub struct TriggerSprayerParams {
     pub trigger_reach: f32,
     /// Trigger width (along x), m (0.012–0.016).
     pub trigger_width: f32,
-    /// Backward curl of the trigger's tip, m (0.005–0.012).
+    /// Forward curl of the trigger's tip, m (0.005–0.012).
     pub trigger_curl: f32,
     /// Nozzle radius, m (0.004–0.006).
     pub nozzle_radius: f32,
@@ -1098,9 +1099,9 @@ impl TriggerSprayerParams {
             collar_extra: uniform(rng, 0.002, 0.004),
             collar_height: uniform(rng, 0.03, 0.04),
             head_length: uniform(rng, 0.06, 0.08),
-            head_height: uniform(rng, 0.035, 0.05),
+            head_height: uniform(rng, 0.045, 0.055),
             head_half_width: uniform(rng, 0.013, 0.017),
-            head_front_lift: uniform(rng, 0.008, 0.014),
+            head_front_lift: uniform(rng, 0.006, 0.012),
             head_front_height: uniform(rng, 0.018, 0.025),
             trigger_reach: uniform(rng, 0.75, 1.0),
             trigger_width: uniform(rng, 0.012, 0.016),
@@ -1186,9 +1187,9 @@ impl TriggerSprayerParams {
         );
 
         // Trigger: a lever sunk 4 mm into the head's underside, hanging in front of the
-        // collar and curling back, ending above the body's top.
+        // collar with its tip curling forwards, ending above the body's top.
         let curl = self.trigger_curl;
-        let x_back = (lf * 0.45).max(rc + curl + 0.008);
+        let x_back = (lf * 0.45).max(rc + 0.008);
         let x_front = x_back + self.trigger_width;
         require(x_front < lf - 0.002, "trigger width", "the trigger must sit under the head")?;
         let y_top = base + lift + 0.004;
@@ -1199,12 +1200,12 @@ impl TriggerSprayerParams {
         let mut trig = Vec::with_capacity(2 * n + 2);
         for k in 0..=n {
             let s = k as f32 / n as f32;
-            trig.push([x_back - curl * s * s, y_top - length * s]);
+            trig.push([x_back + curl * s * s, y_top - length * s]);
         }
         for k in (0..=n).rev() {
             let s = k as f32 / n as f32;
             trig.push([
-                x_front - curl * s * s - 0.4 * self.trigger_width * s,
+                x_front + curl * s * s - 0.4 * self.trigger_width * s,
                 y_top - length * s,
             ]);
         }

@@ -3,7 +3,6 @@
 
 use glam::Vec3;
 use parry3d::query::{Ray, RayCast};
-use parry3d::shape::FeatureId;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -70,7 +69,6 @@ pub fn render_shape(shape: &parry3d::shape::TriMesh, camera: &Camera) -> DepthIm
     let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
     let origin = Vec3::from(camera.pose.position);
     let forward = camera.pose.forward();
-    let n_tri = shape.indices().len() as u32;
     let rows: Vec<(Vec<f32>, Vec<u32>)> = (0..h)
         .into_par_iter()
         .map(|y| {
@@ -81,10 +79,9 @@ pub fn render_shape(shape: &parry3d::shape::TriMesh, camera: &Camera) -> DepthIm
                 let ray = Ray::new(origin, dir);
                 if let Some(hit) = shape.cast_local_ray_and_get_normal(&ray, f32::MAX, true) {
                     depth[x as usize] = hit.time_of_impact * dir.dot(forward);
-                    if let FeatureId::Face(f) = hit.feature {
-                        // parry numbers back-face hits after the front faces.
-                        face[x as usize] = f % n_tri;
-                    }
+                    // parry 0.31 reports the triangle in `subshape`; `feature` is only
+                    // Face(0) or Face(1) (front or back side of that triangle).
+                    face[x as usize] = hit.subshape;
                 }
             }
             (depth, face)
