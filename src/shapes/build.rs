@@ -136,20 +136,32 @@ pub fn center_bounds(mesh: &mut TriMesh) -> Vec3 {
 pub fn revolve(profile: &[[f32; 2]], segments: u32) -> Result<TriMesh, ShapeError> {
     const WHAT: &str = "revolve profile";
     if segments < 3 {
-        return Err(invalid(WHAT, format!("needs at least 3 segments, got {segments}")));
+        return Err(invalid(
+            WHAT,
+            format!("needs at least 3 segments, got {segments}"),
+        ));
     }
     let (Some(first), Some(last)) = (profile.first(), profile.last()) else {
         return Err(invalid(WHAT, "is empty"));
     };
     if profile.len() < 3 {
-        return Err(invalid(WHAT, format!("needs at least 3 points, got {}", profile.len())));
+        return Err(invalid(
+            WHAT,
+            format!("needs at least 3 points, got {}", profile.len()),
+        ));
     }
     if let Some(i) = profile.iter().position(|&p| !finite2(p) || p[0] < 0.0) {
-        return Err(invalid(WHAT, format!("point {i} is not finite or has r < 0")));
+        return Err(invalid(
+            WHAT,
+            format!("point {i} is not finite or has r < 0"),
+        ));
     }
     let poles = (first[0] == 0.0, last[0] == 0.0);
     if poles.0 != poles.1 {
-        return Err(invalid(WHAT, "only one end lies on the axis (both or neither must)"));
+        return Err(invalid(
+            WHAT,
+            "only one end lies on the axis (both or neither must)",
+        ));
     }
     let closed_loop = !poles.0;
     let interior = &profile[1..profile.len() - 1];
@@ -245,40 +257,53 @@ pub struct Tube {
     pub ends: TubeEnds,
 }
 
-/// Sweeps `tube.section` along `tube.path` with rotation-minimising frames.
-///
-/// The caller keeps the path's radius of curvature above the section size (a sharper bend
-/// would make the tube cross itself; the mesh would still be closed but not embedded).
-///
-/// # Errors
-/// [`ShapeError::InvalidParameter`] for fewer than 2 path points (3 for a loop), fewer
-/// than 3 sides, non-positive or non-finite section sizes or scales, a `scales` length
-/// that differs from the path's, or a path that doubles back on itself.
-pub fn sweep_tube(tube: &Tube) -> Result<TriMesh, ShapeError> {
-    const WHAT: &str = "tube";
-    let path = &tube.path;
-    let n = path.len();
-    let closed = tube.ends == TubeEnds::Closed;
-    if n < 2 + usize::from(closed) {
-        return Err(invalid(WHAT, format!("path has too few points ({n})")));
-    }
-    if tube.sides < 3 {
-        return Err(invalid(WHAT, format!("needs at least 3 sides, got {}", tube.sides)));
-    }
-    let positive = |x: f32| x.is_finite() && x > 0.0;
-    if !positive(tube.section.half_width) || !positive(tube.section.half_height) {
-        return Err(invalid(WHAT, "section half-axes must be positive and finite"));
-    }
-    if !tube.scales.is_empty() && tube.scales.len() != n {
-        return Err(invalid(WHAT, format!("{} scales for {n} path points", tube.scales.len())));
-    }
-    if !tube.scales.iter().all(|&s| positive(s)) {
-        return Err(invalid(WHAT, "scales must be positive and finite"));
-    }
-    if !path.iter().all(|p| p.is_finite()) {
-        return Err(invalid(WHAT, "path has a non-finite point"));
-    }
+impl Tube {
+    fn validate(&self) -> Result<(), ShapeError> {
+        const WHAT: &str = "tube";
+        let path = &self.path;
+        let n = path.len();
+        let closed = self.ends == TubeEnds::Closed;
+        if n < 2 + usize::from(closed) {
+            return Err(invalid(WHAT, format!("path has too few points ({n})")));
+        }
+        if self.sides < 3 {
+            return Err(invalid(
+                WHAT,
+                format!("needs at least 3 sides, got {}", self.sides),
+            ));
+        }
+        let positive = |x: f32| x.is_finite() && x > 0.0;
+        if !positive(self.section.half_width) || !positive(self.section.half_height) {
+            return Err(invalid(
+                WHAT,
+                "section half-axes must be positive and finite",
+            ));
+        }
+        if !self.scales.is_empty() && self.scales.len() != n {
+            return Err(invalid(
+                WHAT,
+                format!("{} scales for {n} path points", self.scales.len()),
+            ));
+        }
+        if !self.scales.iter().all(|&s| positive(s)) {
+            return Err(invalid(WHAT, "scales must be positive and finite"));
+        }
+        if !path.iter().all(|p| p.is_finite()) {
+            return Err(invalid(WHAT, "path has a non-finite point"));
+        }
 
+        Ok(())
+    }
+}
+
+/// Unit tangents and rotation-minimising normals along a path (see [`sweep_tube`]).
+fn transport_frames(
+    path: &[Vec3],
+    closed: bool,
+    hint: Vec3,
+) -> Result<(Vec<Vec3>, Vec<Vec3>), ShapeError> {
+    const WHAT: &str = "tube";
+    let n = path.len();
     // Tangents: central differences inside, one-sided at open ends.
     let mut tangents = Vec::with_capacity(n);
     for i in 0..n {
@@ -289,15 +314,20 @@ pub fn sweep_tube(tube: &Tube) -> Result<TriMesh, ShapeError> {
         };
         let t = (next - prev).normalize_or_zero();
         if t == Vec3::ZERO {
-            return Err(invalid(WHAT, format!("path doubles back or repeats at point {i}")));
+            return Err(invalid(
+                WHAT,
+                format!("path doubles back or repeats at point {i}"),
+            ));
         }
         tangents.push(t);
     }
     // Parallel transport of the normal: rotate it by the rotation taking one tangent to
     // the next (rotation-minimising, so the section does not twist).
     let t0 = tangents[0];
-    let mut normal = tube.normal_hint - tube.normal_hint.dot(t0) * t0;
-    normal = normal.try_normalize().unwrap_or_else(|| t0.any_orthonormal_vector());
+    let mut normal = hint - hint.dot(t0) * t0;
+    normal = normal
+        .try_normalize()
+        .unwrap_or_else(|| t0.any_orthonormal_vector());
     let mut normals = Vec::with_capacity(n);
     normals.push(normal);
     for i in 1..n {
@@ -317,6 +347,25 @@ pub fn sweep_tube(tube: &Tube) -> Result<TriMesh, ShapeError> {
             *nrm = twist * *nrm;
         }
     }
+
+    Ok((tangents, normals))
+}
+
+/// Sweeps `tube.section` along `tube.path` with rotation-minimising frames.
+///
+/// The caller keeps the path's radius of curvature above the section size (a sharper bend
+/// would make the tube cross itself; the mesh would still be closed but not embedded).
+///
+/// # Errors
+/// [`ShapeError::InvalidParameter`] for fewer than 2 path points (3 for a loop), fewer
+/// than 3 sides, non-positive or non-finite section sizes or scales, a `scales` length
+/// that differs from the path's, or a path that doubles back on itself.
+pub fn sweep_tube(tube: &Tube) -> Result<TriMesh, ShapeError> {
+    tube.validate()?;
+    let path = &tube.path;
+    let n = path.len();
+    let closed = tube.ends == TubeEnds::Closed;
+    let (tangents, normals) = transport_frames(path, closed, tube.normal_hint)?;
 
     let s = tube.sides;
     let (a, b) = (tube.section.half_width, tube.section.half_height);
@@ -393,7 +442,10 @@ pub enum Edges {
 pub fn rounded_box(half: Vec3, edges: Edges) -> Result<TriMesh, ShapeError> {
     const WHAT: &str = "box";
     if !(half.is_finite() && half.min_element() > 0.0) {
-        return Err(invalid(WHAT, format!("half-extents must be positive, got {half}")));
+        return Err(invalid(
+            WHAT,
+            format!("half-extents must be positive, got {half}"),
+        ));
     }
     let (radius, segments, round) = match edges {
         Edges::Sharp => (0.0, 0, false),
@@ -404,7 +456,10 @@ pub fn rounded_box(half: Vec3, edges: Edges) -> Result<TriMesh, ShapeError> {
         if !(radius.is_finite() && radius > 0.0 && radius < half.min_element()) {
             return Err(invalid(
                 WHAT,
-                format!("edge radius {radius} must lie in (0, {})", half.min_element()),
+                format!(
+                    "edge radius {radius} must lie in (0, {})",
+                    half.min_element()
+                ),
             ));
         }
         if segments == 0 {
@@ -426,7 +481,11 @@ pub fn rounded_box(half: Vec3, edges: Edges) -> Result<TriMesh, ShapeError> {
         v.extend((1..=segments).map(|k| inner + radius * k as f32 / segments as f32));
         v
     };
-    let values = [axis_values(half.x), axis_values(half.y), axis_values(half.z)];
+    let values = [
+        axis_values(half.x),
+        axis_values(half.y),
+        axis_values(half.z),
+    ];
     let inner = half - Vec3::splat(radius);
     let place = |q: Vec3| -> Vec3 {
         if radius == 0.0 {
@@ -442,6 +501,15 @@ pub fn rounded_box(half: Vec3, edges: Edges) -> Result<TriMesh, ShapeError> {
         // On the cube's surface one coordinate is at ±h, so |d| ≥ r > 0.
         c + d * (radius / norm)
     };
+    let mut mesh = cube_lattice(&values, place);
+    orient_outward(&mut mesh);
+    Ok(mesh)
+}
+
+/// The surface of the lattice `values[0] × values[1] × values[2]` (each axis with the same
+/// number of values), each lattice point moved by `place`; points on shared cube edges are
+/// one vertex. Quads on each face wind counter-clockwise seen from outside the cube.
+fn cube_lattice(values: &[Vec<f32>; 3], place: impl Fn(Vec3) -> Vec3) -> TriMesh {
     let n = values[0].len();
     let mut index = vec![u32::MAX; n * n * n];
     let mut vertices = Vec::new();
@@ -483,13 +551,11 @@ pub fn rounded_box(half: Vec3, edges: Edges) -> Result<TriMesh, ShapeError> {
             }
         }
     }
-    let mut mesh = TriMesh {
+    TriMesh {
         vertices,
         faces,
         ..TriMesh::default()
-    };
-    orient_outward(&mut mesh);
-    Ok(mesh)
+    }
 }
 
 /// Extrudes a simple polygon in the x-y plane (either winding, metres) along z from `z0`
@@ -514,10 +580,16 @@ pub fn extrude(polygon: &[[f32; 2]], z0: f32, z1: f32) -> Result<TriMesh, ShapeE
     let mut pts: Vec<Vec2> = polygon.iter().map(|&p| Vec2::from(p)).collect();
     for i in 0..n {
         if pts[i].distance(pts[(i + 1) % n]) <= COINCIDENT {
-            return Err(invalid(WHAT, format!("points {i} and {} coincide", (i + 1) % n)));
+            return Err(invalid(
+                WHAT,
+                format!("points {i} and {} coincide", (i + 1) % n),
+            ));
         }
     }
-    let area: f32 = (0..n).map(|i| pts[i].perp_dot(pts[(i + 1) % n])).sum::<f32>() / 2.0;
+    let area: f32 = (0..n)
+        .map(|i| pts[i].perp_dot(pts[(i + 1) % n]))
+        .sum::<f32>()
+        / 2.0;
     if area.abs() <= f32::EPSILON * 1e-3 {
         return Err(invalid(WHAT, "has zero area"));
     }
@@ -566,7 +638,11 @@ fn ear_clip(pts: &[Vec2]) -> Option<Vec<[u32; 3]>> {
         let m = remaining.len();
         let mut best: Option<(usize, f32)> = None;
         for k in 0..m {
-            let (ia, ib, ic) = (remaining[(k + m - 1) % m], remaining[k], remaining[(k + 1) % m]);
+            let (ia, ib, ic) = (
+                remaining[(k + m - 1) % m],
+                remaining[k],
+                remaining[(k + 1) % m],
+            );
             let (a, b, c) = (pts[ia], pts[ib], pts[ic]);
             let convex = (b - a).perp_dot(c - b) > 0.0;
             if !convex {
@@ -723,7 +799,14 @@ mod tests {
     #[test]
     fn extrusion_of_a_concave_outline() {
         // An L shape, clockwise: area 3 (unit squares), extruded 0.5.
-        let l = [[0.0, 0.0], [0.0, 2.0], [1.0, 2.0], [1.0, 1.0], [2.0, 1.0], [2.0, 0.0]];
+        let l = [
+            [0.0, 0.0],
+            [0.0, 2.0],
+            [1.0, 2.0],
+            [1.0, 1.0],
+            [2.0, 1.0],
+            [2.0, 0.0],
+        ];
         let mesh = extrude(&l, 0.0, 0.5).unwrap();
         assert!(closed(&mesh));
         assert!((signed_volume(&mesh) - 1.5).abs() < 1e-6);
