@@ -51,6 +51,18 @@ fn part(mesh: &TriMesh, label: u32) -> TriMesh {
     }
 }
 
+/// Bounds of part `label`'s vertices.
+fn bounds_of(mesh: &TriMesh, label: u32) -> tosc::cloud::Bounds {
+    let p = part(mesh, label);
+    let v: Vec<[f32; 3]> = p
+        .faces
+        .iter()
+        .flatten()
+        .map(|&i| mesh.vertices[i as usize])
+        .collect();
+    tosc::cloud::Bounds::of(&v).unwrap()
+}
+
 /// Closed and consistently oriented: every directed edge once, its reverse once.
 fn edge_defects(mesh: &TriMesh) -> usize {
     let mut edges: BTreeMap<(u32, u32), u32> = BTreeMap::new();
@@ -155,6 +167,25 @@ fn every_category_is_watertight_labelled_outward_and_sized() {
 }
 
 #[test]
+fn sampled_parameters_always_build_closed_parts() {
+    // `generate` relies on every sampled parameter set being valid: try many seeds.
+    for c in Category::ALL {
+        for seed in 100..150 {
+            let mesh = ShapeParams::sample(c, seed)
+                .build()
+                .unwrap_or_else(|e| panic!("{c} {seed}: {e}"));
+            for label in 0..c.parts().len() as u32 {
+                let p = part(&mesh, label);
+                assert!(
+                    edge_defects(&p) == 0 && volume(&p) > 0.0,
+                    "{c} {seed}: part {label}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn upright_objects_stand_along_y() {
     for c in [
         Category::Mug,
@@ -237,6 +268,90 @@ fn invalid_parameters_are_errors_not_panics() {
     };
     k.blade_thickness = k.handle_thickness;
     assert!(ShapeParams::Knife(k).build().is_err());
+}
+
+#[test]
+fn mug_handle_ends_stay_in_the_wall() {
+    // Known answer: every handle vertex lies outside the cavity (inner radius at its
+    // height), so the handle's capped ends are buried in the wall, not in the drink.
+    for seed in 0..8 {
+        let obj = generate(Category::Mug, seed);
+        let ShapeParams::Mug(p) = &obj.params else {
+            unreachable!()
+        };
+        let body = bounds_of(&obj.mesh, 0);
+        let (ax, az, y0) = (body.center()[0], body.center()[2], body.min[1]);
+        let r_out =
+            |y: f32| p.radius_bottom + (p.radius_top - p.radius_bottom) * (y - y0) / p.height;
+        let handle = part(&obj.mesh, 1);
+        for &i in handle.faces.iter().flatten() {
+            let v = obj.mesh.vertices[i as usize];
+            let r = (v[0] - ax).hypot(v[2] - az);
+            assert!(
+                r > r_out(v[1]) - p.wall + 1e-4,
+                "seed {seed}: {v:?} in the cavity"
+            );
+        }
+    }
+}
+
+#[test]
+fn complete_clouds_have_no_buried_points() {
+    use tosc::shapes::surface::sample_outer_surface;
+    // Pen: the barrel's front runs inside the cap; no barrel sample may lie there.
+    let pen = generate(Category::Pen, 2).mesh;
+    let cap_start = bounds_of(&pen, 1).min[0];
+    let barrel_under_cap = |c: &PointCloud| {
+        let (values, _) = c.labels("part").unwrap();
+        c.positions
+            .iter()
+            .zip(values)
+            .filter(|(p, v)| **v == 0 && p[0] > cap_start + 1e-3)
+            .count()
+    };
+    let cloud = sample_outer_surface(&pen, 4000, 1).unwrap();
+    assert_eq!(cloud.len(), 4000);
+    assert_eq!(barrel_under_cap(&cloud), 0);
+    // Plain sampling does put them there (so the test can fail).
+    assert!(barrel_under_cap(&tosc::geom::sampling::sample_mesh(&pen, 4000, 1).unwrap()) > 100);
+    // Knife: no blade sample inside the handle (its tang).
+    let knife = generate(Category::Knife, 3).mesh;
+    let h = bounds_of(&knife, 1);
+    let cloud = sample_outer_surface(&knife, 4000, 1).unwrap();
+    let (values, _) = cloud.labels("part").unwrap();
+    let inside = |p: &[f32; 3]| (0..3).all(|k| p[k] > h.min[k] + 5e-4 && p[k] < h.max[k] - 5e-4);
+    assert_eq!(
+        cloud
+            .positions
+            .iter()
+            .zip(values)
+            .filter(|(p, v)| **v == 0 && inside(p))
+            .count(),
+        0
+    );
+    // A mug's cavity is surface, not buried: inner-wall and inner-bottom samples remain
+    // (points nearer the axis than mid-wall, above the base).
+    let obj = generate(Category::Mug, 0);
+    let ShapeParams::Mug(p) = &obj.params else {
+        unreachable!()
+    };
+    let cloud = sample_outer_surface(&obj.mesh, 4000, 1).unwrap();
+    let body = bounds_of(&obj.mesh, 0);
+    let (ax, az, y0) = (body.center()[0], body.center()[2], body.min[1]);
+    let r_out = |y: f32| p.radius_bottom + (p.radius_top - p.radius_bottom) * (y - y0) / p.height;
+    let inner = cloud
+        .positions
+        .iter()
+        .filter(|v| (v[0] - ax).hypot(v[2] - az) < r_out(v[1]) - p.wall / 2.0 && v[1] > y0 + 1e-3)
+        .count();
+    // The cavity is about 40 % of the mug's area.
+    assert!(inner > 1200, "{inner}");
+    // Without parts: plain area sampling.
+    let can = tosc::cloud::io::read_mesh(&object("robosuite_can.stl")).unwrap();
+    assert_eq!(
+        sample_outer_surface(&can, 500, 4).unwrap(),
+        tosc::geom::sampling::sample_mesh(&can, 500, 4).unwrap()
+    );
 }
 
 // ---------------------------------------------------------------------------------------
@@ -645,14 +760,7 @@ fn part_labels_are_carried_over() {
     assert!(part_fraction(&back.partial, "handle") < 0.005);
     // Points labelled handle lie where the handle is (outside the body's radius).
     let (values, _) = side.partial.labels("part").unwrap();
-    let body = part(&mug, 0);
-    let body_vertices: Vec<[f32; 3]> = body
-        .faces
-        .iter()
-        .flatten()
-        .map(|&i| mug.vertices[i as usize])
-        .collect();
-    let body_bounds = tosc::cloud::Bounds::of(&body_vertices).unwrap();
+    let body_bounds = bounds_of(&mug, 0);
     let (axis_x, radius) = (body_bounds.center()[0], body_bounds.extent()[0] / 2.0);
     for (p, &v) in side.partial.positions.iter().zip(values) {
         if v == 1 {

@@ -7,7 +7,8 @@
 //!   from a seed, built as a union of labelled closed parts;
 //! - [`lexicon`]: which parts serve a task sentence (OakInk intents and verbs);
 //! - [`scanner`]: the paper's dataset recipe (§Experimental Dataset): viewpoints around the
-//!   object, depth with noise and foreground occlusion, back-projection, resampling.
+//!   object, depth with noise and foreground occlusion, back-projection, resampling;
+//! - [`surface`]: the outer surface of a union of overlapping parts, for complete clouds.
 //!
 //! Frame: metres, y up for upright objects (the reference applies gravity along −y), the
 //! bounding box centred at the origin (the reference's object frame).
@@ -16,6 +17,7 @@ pub mod build;
 pub mod lexicon;
 pub mod objects;
 pub mod scanner;
+pub mod surface;
 
 use std::fmt;
 use std::str::FromStr;

@@ -27,7 +27,9 @@
 //!    keeps the image's raster order.
 //!
 //! The complete cloud is the mesh surface sampled by area (`complete_points`, default
-//! 16384 as PCN's complete clouds), the same for every view.
+//! 16384 as PCN's complete clouds), the same for every view; for a mesh of overlapping
+//! parts only the union's outer surface ([`sample_outer_surface`]: no point buried in
+//! another part, such as a knife's tang inside its handle).
 //!
 //! Randomness: every view and every step has its own ChaCha8 stream (seed, stream =
 //! 8·view + step), and noise and dropout are drawn for every visible pixel in raster
@@ -42,12 +44,12 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use super::surface::sample_outer_surface;
 use crate::cloud::io::{IoError, atomic_write, write_cloud};
 use crate::cloud::{Attribute, PointCloud, TriMesh};
 use crate::geom::GeomError;
 use crate::geom::camera::{Camera, Intrinsics};
 use crate::geom::depth::{DepthImage, mesh_shape, render_shape};
-use crate::geom::sampling::sample_mesh;
 
 /// How viewpoints are chosen.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -292,7 +294,7 @@ fn view_direction(params: &ScanParams, view: usize) -> Vec3 {
 pub fn scan(mesh: &TriMesh, params: &ScanParams) -> Result<Vec<Scan>, ScanError> {
     params.validate()?;
     let shape = mesh_shape(mesh)?;
-    let complete = sample_mesh(mesh, params.complete_points, params.seed)?;
+    let complete = sample_outer_surface(mesh, params.complete_points, params.seed)?;
     let bounds = mesh.bounds().ok_or(GeomError::ZeroArea)?;
     let center = Vec3::from(bounds.center());
     if params.distance < bounds.diagonal() / 2.0 {
