@@ -1,1 +1,18 @@
-fn main() {}
+//! `tosc`: the TOSC Inspector command line (and, later, the app).
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let cli = tosc::cli::Cli::parse();
+    tosc::cli::init_logging(&cli.global);
+    match tosc::cli::run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            // `{:#}` prints the whole context chain on one line: "cannot read X: malformed ...".
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,1 +1,68 @@
-//! The `tosc` command line.
+//! The `tosc` command line: one subcommand per file, each a thin shell over the library.
+//!
+//! Conventions shared by every command: `--json` prints exactly one JSON object on stdout
+//! (logs and progress go to stderr and progress bars are hidden); `--scale K` multiplies
+//! every input coordinate by K (0.01 for centimetres, 0.001 for millimetres); errors name
+//! the file and the problem.
+
+mod common;
+mod convert;
+mod info;
+mod sample;
+
+use clap::{Args, Parser, Subcommand};
+
+pub use common::init_logging;
+
+/// TOSC Inspector: look inside a task-oriented shape completion and grasping pipeline.
+#[derive(Debug, Parser)]
+#[command(name = "tosc", version, about, long_about = None)]
+pub struct Cli {
+    /// Options every command takes.
+    #[command(flatten)]
+    pub global: GlobalArgs,
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options every command takes.
+#[derive(Debug, Clone, Args)]
+pub struct GlobalArgs {
+    /// Print one JSON object on stdout (and nothing else there).
+    #[arg(long, global = true)]
+    pub json: bool,
+    /// Multiply input coordinates by K (e.g. 0.001 for a mesh in millimetres).
+    #[arg(long, global = true, default_value_t = 1.0, value_name = "K")]
+    pub scale: f32,
+    /// More log output (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// Only errors on stderr, no progress bars.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Points, faces, extent and attributes of a cloud or mesh file.
+    Info(info::InfoArgs),
+    /// Sample points from a mesh surface (uniform by area, or farthest point).
+    Sample(sample::SampleArgs),
+    /// Convert between formats (PLY, PCD, XYZ, NPY, NPZ, OBJ, STL, glTF/GLB).
+    Convert(convert::ConvertArgs),
+}
+
+/// Runs a parsed command line.
+///
+/// # Errors
+/// Whatever the command met, with context naming the file or step.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let g = &cli.global;
+    match cli.command {
+        Command::Info(a) => info::run(g, &a),
+        Command::Sample(a) => sample::run(g, &a),
+        Command::Convert(a) => convert::run(g, &a),
+    }
+}
