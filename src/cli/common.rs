@@ -115,3 +115,121 @@ pub fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
         Err(format!("coordinates must be finite, got {s:?}"))
     }
 }
+
+/// A per-point mask for `cloud` (read from `path`) from a command-line spec:
+/// `@NAME` (a mask attribute), `@NAME=CLASS` (a label attribute's class, by name or
+/// number), or a file: NPY (N bools or 0/1 numbers), JSON (a list of point indices) or text
+/// (N lines of 0/1).
+pub fn load_mask(spec: &str, cloud: &PointCloud, path: &Path) -> anyhow::Result<Vec<bool>> {
+    use crate::cloud::Attribute;
+    let n = cloud.len();
+    if let Some(attr) = spec.strip_prefix('@') {
+        let (name, class) = match attr.split_once('=') {
+            Some((n, c)) => (n, Some(c)),
+            None => (attr, None),
+        };
+        return match (cloud.attributes.get(name), class) {
+            (Some(Attribute::Mask(m)), None) => Ok(m.clone()),
+            (Some(Attribute::Label { values, names }), Some(class)) => {
+                let id = match names.iter().position(|n| n == class) {
+                    Some(i) => i as u32,
+                    None => class.parse::<u32>().map_err(|_| {
+                        anyhow::anyhow!(
+                            "label attribute {name:?} has no class {class:?} (classes: {}): {}",
+                            names.join(", "),
+                            path.display()
+                        )
+                    })?,
+                };
+                Ok(values.iter().map(|&v| v == id).collect())
+            }
+            (Some(_), _) => anyhow::bail!(
+                "attribute {name:?} is not a mask (or, with =CLASS, not a label): {}",
+                path.display()
+            ),
+            (None, _) => anyhow::bail!(
+                "no attribute {name:?} (attributes: {}): {}",
+                cloud.attributes.keys().cloned().collect::<Vec<_>>().join(", "),
+                path.display()
+            ),
+        };
+    }
+    let file = Path::new(spec);
+    let ext = file.extension().and_then(|e| e.to_str()).unwrap_or_default().to_ascii_lowercase();
+    let mask = match ext.as_str() {
+        "npy" => {
+            read_npy_flags(file)?
+        }
+        "json" => {
+            let text = std::fs::read_to_string(file)
+                .with_context(|| format!("cannot read the mask {}", file.display()))?;
+            let indices: Vec<usize> = serde_json::from_str(&text)
+                .with_context(|| format!("expected a JSON list of point indices: {}", file.display()))?;
+            let mut m = vec![false; n];
+            for i in indices {
+                *m.get_mut(i).ok_or_else(|| {
+                    anyhow::anyhow!("index {i} is past the {n} points: {}", file.display())
+                })? = true;
+            }
+            m
+        }
+        _ => {
+            let text = std::fs::read_to_string(file)
+                .with_context(|| format!("cannot read the mask {}", file.display()))?;
+            text.lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with('#'))
+                .enumerate()
+                .map(|(i, l)| match l {
+                    "0" | "false" => Ok(false),
+                    "1" | "true" => Ok(true),
+                    _ => anyhow::bail!("line {}: expected 0 or 1, got {l:?}: {}", i + 1, file.display()),
+                })
+                .collect::<anyhow::Result<Vec<bool>>>()?
+        }
+    };
+    anyhow::ensure!(
+        mask.len() == n,
+        "the mask has {} entries but the cloud has {n} points: {}",
+        mask.len(),
+        file.display()
+    );
+    Ok(mask)
+}
+
+/// The values of a 1-D NPY array (bool, integer or float) as flags (non-zero = set).
+fn read_npy_flags(file: &Path) -> anyhow::Result<Vec<bool>> {
+    let bytes = std::fs::read(file).with_context(|| format!("cannot read the mask {}", file.display()))?;
+    let bad = |e: &dyn std::fmt::Display| anyhow::anyhow!("malformed NPY mask ({e}): {}", file.display());
+    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(&e))?;
+    let shape = npy.shape().to_vec();
+    anyhow::ensure!(shape.len() == 1, "the mask must be a 1-D array, got shape {shape:?}: {}", file.display());
+    let npyz::DType::Plain(ty) = npy.dtype() else {
+        anyhow::bail!("the mask must be a plain numeric array: {}", file.display());
+    };
+    // npyz reads only the exact stored element type, so dispatch on kind and size.
+    macro_rules! flags {
+        ($t:ty) => {
+            npy.into_vec::<$t>().map_err(|e| bad(&e))?.into_iter().map(|v| v != <$t>::default()).collect()
+        };
+    }
+    use npyz::TypeChar::{Bool, Float, Int, Uint};
+    Ok(match (ty.type_char(), ty.size_field()) {
+        (Bool, _) => npy.into_vec::<bool>().map_err(|e| bad(&e))?,
+        (Float, 4) => flags!(f32),
+        (Float, 8) => flags!(f64),
+        (Int, 1) => flags!(i8),
+        (Int, 2) => flags!(i16),
+        (Int, 4) => flags!(i32),
+        (Int, 8) => flags!(i64),
+        (Uint, 1) => flags!(u8),
+        (Uint, 2) => flags!(u16),
+        (Uint, 4) => flags!(u32),
+        (Uint, 8) => flags!(u64),
+        (kind, size) => anyhow::bail!(
+            "the mask has an unsupported element type {kind:?}{size}: {}",
+            file.display()
+        ),
+    })
+}
+
