@@ -1,14 +1,42 @@
 //! Reading and writing clouds and meshes. Every error names the file and the problem.
 //!
-//! Formats are chosen by extension. Clouds: PLY, PCD, XYZ/TXT, NPY, NPZ. Meshes: OBJ, STL,
-//! glTF/GLB, PLY (with faces). A mesh file read as a cloud yields its vertices.
+//! Formats are chosen by extension. What each keeps:
 //!
-//! Sanitising (applied by [`read_geometry`]): rows with NaN or infinite coordinates are
-//! dropped with a warning (a mesh with such a vertex is an error, since faces would dangle);
-//! an empty result is an error; an object over 2 m across gets a units warning.
+//! | format | reads | writes |
+//! |---|---|---|
+//! | PLY (`.ply`) | ASCII, binary LE/BE; positions, normals, colours, every other vertex property (float → scalar, integer → label, `mask`/`*_mask`/`selected` → mask), faces (polygons fanned) with a `part`/`label` face property | binary LE (or ASCII, [`WriteOptions`]); all of the cloud, label/mask kinds and names in `comment tosc-…` lines; meshes with normals and parts |
+//! | PCD (`.pcd`) | ASCII, binary, `binary_compressed`; `x y z`, `normal_*`, packed `rgb`/`rgba`, other single-value fields (float → scalar, integer → label/mask) | binary (or ASCII); all of the cloud, names in `# tosc-…` header comments |
+//! | XYZ (`.xyz .txt .pts`) | numbers per line (whitespace or commas); 3 columns xyz, 6 xyz+normals, others xyz + `col3…` scalars | xyz (+ normals) |
+//! | NPY (`.npy`) | f32/f64 N×D (D ≥ 3): xyz + `col3…` scalars | f32 N×3 positions |
+//! | NPZ (`.npz`) | see [`npy`](self) docs below: positions, normals, colours, 1-D attributes, faces | all of the cloud, or a mesh (points, normals, faces, parts) |
+//! | OBJ (`.obj`) | `v`/`vn`/`f`, polygons fanned, groups/objects → parts; materials ignored | vertices, normals, faces, parts as groups |
+//! | STL (`.stl`) | ASCII and binary (even with a `solid` header) | binary |
+//! | glTF (`.gltf .glb`) | triangle primitives of the default scene, node transforms applied; nodes/meshes (or the materials of a multi-primitive mesh) → parts | GLB: one mesh, one primitive per part |
+//!
+//! NPZ arrays: positions from the first key of `points`, `positions`, `xyz`, `pc` present,
+//! else the first 2-D array with at least 3 columns in archive order; `normals` (float N×3),
+//! `colors` (uint8 N×3 or float 0..1), `faces` (integer M×3, makes a mesh) and `face_parts`
+//! (integer M); every other 1-D array of length N becomes an attribute (bool → mask, integer →
+//! label, float → scalar), with label names from a string array `<name>__names`.
+//!
+//! Sanitising (applied by [`parse_geometry`] and so [`read_geometry`]): rows with NaN or
+//! infinite coordinates are dropped with a warning (a mesh with such a vertex is an error,
+//! since faces would dangle); an empty result is an error; an object over 2 m across gets a
+//! units warning.
+//!
+//! Robustness: every size a header declares is checked against the bytes that follow before
+//! anything is allocated for it, so a hostile or truncated file is a clean
+//! [`IoErrorKind::Malformed`], never a panic or a huge allocation (the parsers are fuzzed:
+//! `fuzz/`).
 
+mod attrs;
+mod gltf_io;
+mod npy;
 mod obj;
+mod pcd;
+mod ply;
 mod stl;
+mod xyz;
 
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -44,8 +72,8 @@ pub enum IoErrorKind {
         /// What is wrong, as precisely as the parser knows.
         detail: String,
     },
-    /// The file parsed but holds nothing usable.
-    #[error("the file holds no point")]
+    /// The file parsed but holds nothing usable (or there is nothing to write).
+    #[error("no point: the file or cloud is empty")]
     Empty,
     /// The content is well-formed but unusable (non-finite mesh vertices, bad indices,
     /// absurd sizes).
@@ -70,6 +98,7 @@ impl IoError {
         }
     }
 
+    #[allow(clippy::needless_pass_by_value)] // callers pass errors and `format!` results
     pub(crate) fn malformed(path: &Path, format: &'static str, detail: impl ToString) -> Self {
         Self::new(
             path,
@@ -90,9 +119,9 @@ pub enum Format {
     Pcd,
     /// Whitespace-separated text, one point per line.
     Xyz,
-    /// NumPy array, N×3 or N×D.
+    /// `NumPy` array, N×3 or N×D.
     Npy,
-    /// Zipped NumPy arrays.
+    /// Zipped `NumPy` arrays.
     Npz,
     /// Wavefront OBJ.
     Obj,
@@ -129,7 +158,25 @@ impl Format {
     /// Whether files of this format can hold triangles.
     #[must_use]
     pub fn holds_meshes(self) -> bool {
-        matches!(self, Self::Ply | Self::Obj | Self::Stl | Self::Gltf)
+        matches!(
+            self,
+            Self::Ply | Self::Obj | Self::Stl | Self::Gltf | Self::Npz
+        )
+    }
+
+    /// The format's usual name, for messages.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ply => "PLY",
+            Self::Pcd => "PCD",
+            Self::Xyz => "XYZ",
+            Self::Npy => "NPY",
+            Self::Npz => "NPZ",
+            Self::Obj => "OBJ",
+            Self::Stl => "STL",
+            Self::Gltf => "glTF",
+        }
     }
 }
 
@@ -177,6 +224,24 @@ impl Geometry {
 /// Largest extent above which a loader warns that units are probably not metres.
 pub const UNITS_WARNING_EXTENT_M: f32 = 2.0;
 
+/// How [`write_cloud_with`] and [`write_mesh_with`] encode formats that have both a text
+/// and a binary form.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WriteOptions {
+    /// Text instead of binary for PLY and PCD. Binary (little endian) is the default: it is
+    /// smaller, faster and holds NaN exactly; ASCII PLY cannot hold NaN or infinities (the
+    /// write is refused). Other formats have a single encoding and ignore this.
+    pub ascii: bool,
+}
+
+impl WriteOptions {
+    /// Options asking for text PLY and PCD.
+    #[must_use]
+    pub fn ascii() -> Self {
+        Self { ascii: true }
+    }
+}
+
 /// Reads any supported file, sanitised (see the module docs).
 ///
 /// # Errors
@@ -185,18 +250,33 @@ pub const UNITS_WARNING_EXTENT_M: f32 = 2.0;
 pub fn read_geometry(path: &Path) -> Result<Geometry, IoError> {
     let format = Format::of(path)?;
     let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
+    parse_geometry(path, format, &bytes)
+}
+
+/// Parses the bytes of a file in `format`, sanitised (see the module docs), without touching
+/// the disk, except for a `.gltf` file's external buffers, which are read relative to
+/// `path_for_messages`'s folder. `path_for_messages` names the file in errors.
+///
+/// # Errors
+/// As [`read_geometry`].
+pub fn parse_geometry(
+    path_for_messages: &Path,
+    format: Format,
+    bytes: &[u8],
+) -> Result<Geometry, IoError> {
+    let path = path_for_messages;
+    if bytes.is_empty() {
+        return Err(IoError::new(path, IoErrorKind::Empty));
+    }
     let geometry = match format {
-        Format::Stl => Geometry::Mesh(stl::read(path, &bytes)?),
-        Format::Obj => Geometry::Mesh(obj::read(path, &bytes)?),
-        _ => {
-            return Err(IoError::new(
-                path,
-                IoErrorKind::Unsupported {
-                    format: "this build",
-                    what: "this format yet",
-                },
-            ));
-        }
+        Format::Ply => ply::read(path, bytes)?,
+        Format::Pcd => Geometry::Cloud(pcd::read(path, bytes)?),
+        Format::Xyz => Geometry::Cloud(xyz::read(path, bytes)?),
+        Format::Npy => Geometry::Cloud(npy::read_npy(path, bytes)?),
+        Format::Npz => npy::read_npz(path, bytes)?,
+        Format::Obj => Geometry::Mesh(obj::read(path, bytes)?),
+        Format::Stl => Geometry::Mesh(stl::read(path, bytes)?),
+        Format::Gltf => Geometry::Mesh(gltf_io::read(path, bytes)?),
     };
     sanitize(path, geometry)
 }
@@ -223,38 +303,87 @@ pub fn read_mesh(path: &Path) -> Result<TriMesh, IoError> {
     }
 }
 
-/// Writes a cloud in the format its extension names, atomically.
+/// Writes a cloud in the format its extension names, atomically, binary where the format
+/// has a choice (see [`write_cloud_with`]).
 ///
 /// # Errors
 /// An [`IoError`] naming the file.
-pub fn write_cloud(path: &Path, _cloud: &PointCloud) -> Result<(), IoError> {
-    let _ = Format::of(path)?;
-    Err(IoError::new(
-        path,
-        IoErrorKind::Unsupported {
-            format: "this build",
-            what: "clouds yet",
-        },
-    ))
+pub fn write_cloud(path: &Path, cloud: &PointCloud) -> Result<(), IoError> {
+    write_cloud_with(path, cloud, &WriteOptions::default())
 }
 
-/// Writes a mesh in the format its extension names, atomically.
+/// Writes a cloud in the format its extension names, atomically. PLY, PCD and NPZ keep
+/// everything; XYZ keeps positions and normals; NPY positions only. Mesh-only formats
+/// (OBJ, STL, glTF) refuse.
+///
+/// # Errors
+/// An [`IoError`] naming the file: an empty cloud, attribute lengths that differ from the
+/// point count, attribute names the format cannot hold, or a refused write.
+pub fn write_cloud_with(
+    path: &Path,
+    cloud: &PointCloud,
+    options: &WriteOptions,
+) -> Result<(), IoError> {
+    let format = Format::of(path)?;
+    check_cloud(path, cloud)?;
+    match format {
+        Format::Ply => {
+            ply::check_cloud(path, cloud, options.ascii)?;
+            atomic_write(path, |w| ply::write_cloud(w, cloud, options.ascii))
+        }
+        Format::Pcd => {
+            pcd::check(path, cloud)?;
+            atomic_write(path, |w| pcd::write(w, cloud, options.ascii))
+        }
+        Format::Xyz => atomic_write(path, |w| xyz::write(w, cloud)),
+        Format::Npy => atomic_write(path, |w| npy::write_npy(w, cloud)),
+        Format::Npz => {
+            npy::check_cloud(path, cloud)?;
+            atomic_write(path, |w| npy::write_npz_cloud(w, cloud))
+        }
+        Format::Obj | Format::Stl | Format::Gltf => Err(IoError::new(
+            path,
+            IoErrorKind::Unsupported {
+                format: format.name(),
+                what: "a point cloud (it stores triangles; write PLY, PCD, NPZ or XYZ)",
+            },
+        )),
+    }
+}
+
+/// Writes a mesh in the format its extension names, atomically, binary where the format
+/// has a choice.
 ///
 /// # Errors
 /// An [`IoError`] naming the file; formats that cannot hold triangles refuse.
 pub fn write_mesh(path: &Path, mesh: &TriMesh) -> Result<(), IoError> {
-    match Format::of(path)? {
+    write_mesh_with(path, mesh, &WriteOptions::default())
+}
+
+/// Writes a mesh in the format its extension names, atomically. PLY, OBJ, NPZ and GLB keep
+/// vertices, normals, faces and parts; STL keeps the triangles only. Point formats (PCD,
+/// XYZ, NPY) refuse.
+///
+/// # Errors
+/// An [`IoError`] naming the file: an empty mesh, faces that index missing vertices,
+/// normal or part lists of the wrong length, or a refused write.
+pub fn write_mesh_with(path: &Path, mesh: &TriMesh, options: &WriteOptions) -> Result<(), IoError> {
+    let format = Format::of(path)?;
+    check_mesh(path, mesh)?;
+    match format {
+        Format::Ply => {
+            ply::check_mesh(path, mesh, options.ascii)?;
+            atomic_write(path, |w| ply::write_mesh(w, mesh, options.ascii))
+        }
         Format::Stl => atomic_write(path, |w| stl::write(w, mesh)),
         Format::Obj => atomic_write(path, |w| obj::write(w, mesh)),
-        other => Err(IoError::new(
+        Format::Gltf => atomic_write(path, |w| gltf_io::write(w, mesh)),
+        Format::Npz => atomic_write(path, |w| npy::write_npz_mesh(w, mesh)),
+        Format::Pcd | Format::Xyz | Format::Npy => Err(IoError::new(
             path,
             IoErrorKind::Unsupported {
-                format: if other.holds_meshes() {
-                    "this build"
-                } else {
-                    "a point format"
-                },
-                what: "triangles",
+                format: format.name(),
+                what: "triangles (it is a point format; write PLY, OBJ, STL, GLB or NPZ)",
             },
         )),
     }
@@ -287,6 +416,92 @@ fn finite(p: &[f32; 3]) -> bool {
     p.iter().all(|c| c.is_finite())
 }
 
+/// Refuses to write what could not be read back: an empty cloud, or per-point data whose
+/// length differs from the point count.
+fn check_cloud(path: &Path, cloud: &PointCloud) -> Result<(), IoError> {
+    let n = cloud.len();
+    if n == 0 {
+        return Err(IoError::new(path, IoErrorKind::Empty));
+    }
+    let invalid = |what: String| Err(IoError::new(path, IoErrorKind::Invalid(what)));
+    if let Some(normals) = &cloud.normals
+        && normals.len() != n
+    {
+        return invalid(format!("{} normals for {n} points", normals.len()));
+    }
+    if let Some(colors) = &cloud.colors
+        && colors.len() != n
+    {
+        return invalid(format!("{} colours for {n} points", colors.len()));
+    }
+    for (name, a) in &cloud.attributes {
+        if a.len() != n {
+            return invalid(format!(
+                "attribute {name:?} has {} values for {n} points",
+                a.len()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Refuses to write a mesh that is empty or inconsistent.
+fn check_mesh(path: &Path, mesh: &TriMesh) -> Result<(), IoError> {
+    let n = mesh.vertices.len();
+    if n == 0 {
+        return Err(IoError::new(path, IoErrorKind::Empty));
+    }
+    let invalid = |what: String| Err(IoError::new(path, IoErrorKind::Invalid(what)));
+    if mesh.faces.is_empty() {
+        return invalid("the mesh has no triangle".into());
+    }
+    if let Some(f) = mesh
+        .faces
+        .iter()
+        .position(|f| f.iter().any(|&i| i as usize >= n))
+    {
+        return invalid(format!("face {f} indexes past the {n} vertices"));
+    }
+    if let Some(normals) = &mesh.normals
+        && normals.len() != n
+    {
+        return invalid(format!("{} normals for {n} vertices", normals.len()));
+    }
+    if let Some(parts) = &mesh.face_parts
+        && parts.len() != mesh.faces.len()
+    {
+        return invalid(format!(
+            "{} face parts for {} faces",
+            parts.len(),
+            mesh.faces.len()
+        ));
+    }
+    Ok(())
+}
+
+/// Checks that a header's claim of `count` items of at least `each` bytes fits in the
+/// `available` bytes that follow, before anything is allocated for them.
+fn ensure_fits(
+    path: &Path,
+    format: &'static str,
+    what: &str,
+    count: u64,
+    each: u64,
+    available: usize,
+) -> Result<(), IoError> {
+    match count.checked_mul(each) {
+        Some(need) if need <= available as u64 => Ok(()),
+        need => Err(IoError::malformed(
+            path,
+            format,
+            format!(
+                "the header declares {count} {what} needing at least {} bytes, but only {available} bytes follow",
+                need.map_or_else(|| "2^64".to_owned(), |n| n.to_string())
+            ),
+        )),
+    }
+}
+
 fn sanitize(path: &Path, geometry: Geometry) -> Result<Geometry, IoError> {
     let geometry = match geometry {
         Geometry::Cloud(cloud) => {
@@ -304,20 +519,25 @@ fn sanitize(path: &Path, geometry: Geometry) -> Result<Geometry, IoError> {
                 Geometry::Cloud(cloud)
             }
         }
-        Geometry::Mesh(mesh) => {
+        Geometry::Mesh(mut mesh) => {
             if let Some(i) = mesh.vertices.iter().position(|p| !finite(p)) {
                 return Err(IoError::new(
                     path,
                     IoErrorKind::Invalid(format!("vertex {i} has a NaN or infinite coordinate")),
                 ));
             }
-            let n = mesh.vertices.len() as u32;
-            if let Some(f) = mesh.faces.iter().position(|f| f.iter().any(|&i| i >= n)) {
+            let n = mesh.vertices.len() as u64;
+            if let Some(f) = mesh
+                .faces
+                .iter()
+                .position(|f| f.iter().any(|&i| u64::from(i) >= n))
+            {
                 return Err(IoError::new(
                     path,
                     IoErrorKind::Invalid(format!("face {f} indexes past the {n} vertices")),
                 ));
             }
+            attrs::complete_part_names(&mut mesh);
             Geometry::Mesh(mesh)
         }
     };
