@@ -81,8 +81,12 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<TriMesh, IoError> {
 
     let mut out = Builder::default();
     let mut visited = vec![false; document.nodes().len()];
-    let mut stack: Vec<(gltf::Node, Mat4)> =
-        roots.into_iter().map(|n| (n, Mat4::IDENTITY)).collect();
+    // Depth first, in document order (the stack holds siblings reversed).
+    let mut stack: Vec<(gltf::Node, Mat4)> = roots
+        .into_iter()
+        .rev()
+        .map(|n| (n, Mat4::IDENTITY))
+        .collect();
     while let Some((node, parent)) = stack.pop() {
         // glTF requires a tree; a node seen twice (a cycle or shared child) is taken once.
         match visited.get_mut(node.index()) {
@@ -93,9 +97,8 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<TriMesh, IoError> {
         if let Some(mesh) = node.mesh() {
             out.add_mesh(path, &buffers, &node, &mesh, transform)?;
         }
-        for child in node.children() {
-            stack.push((child, transform));
-        }
+        let children: Vec<_> = node.children().collect();
+        stack.extend(children.into_iter().rev().map(|c| (c, transform)));
     }
     if out.skipped > 0 {
         tracing::warn!(
@@ -134,7 +137,6 @@ impl Builder {
             .name()
             .or_else(|| mesh.name())
             .map_or_else(|| format!("mesh{}", mesh.index()), str::to_owned);
-        let normal_matrix = Mat3::from_mat4(transform).inverse().transpose();
         let mirrored = transform.determinant() < 0.0;
         for primitive in mesh.primitives() {
             if primitive.mode() != Mode::Triangles {
@@ -151,45 +153,14 @@ impl Builder {
                 pos.index(),
                 nrm.as_ref().map(gltf::Accessor::index),
             );
-            let count;
             let offset = if let Some(&o) = self.copied.get(&key) {
-                count = pos.count();
                 o
             } else {
-                let positions = read_vec3(path, buffers, &pos, "POSITION")?;
-                count = positions.len();
-                let offset = self.mesh.vertices.len() as u32;
-                self.mesh.vertices.extend(
-                    positions
-                        .iter()
-                        .map(|&p| transform.transform_point3(Vec3::from(p)).to_array()),
-                );
-                match &nrm {
-                    Some(a) => {
-                        let normals = read_vec3(path, buffers, a, "NORMAL")?;
-                        if normals.len() != count {
-                            return Err(malformed(
-                                path,
-                                format!(
-                                    "mesh {} has {} normals for {count} positions",
-                                    mesh.index(),
-                                    normals.len()
-                                ),
-                            ));
-                        }
-                        self.normals
-                            .get_or_insert_with(Vec::new)
-                            .extend(normals.iter().map(|&n| {
-                                (normal_matrix * Vec3::from(n))
-                                    .normalize_or_zero()
-                                    .to_array()
-                            }));
-                    }
-                    None => self.missing_normals = true,
-                }
-                self.copied.insert(key, offset);
-                offset
+                let o = self.copy_vertices(path, buffers, &pos, nrm.as_ref(), transform)?;
+                self.copied.insert(key, o);
+                o
             };
+            let count = pos.count();
             let indices = match primitive.indices() {
                 Some(a) => read_indices(path, buffers, &a)?,
                 None => (0..count as u32).collect(),
@@ -225,6 +196,57 @@ impl Builder {
             self.primitives += 1;
         }
         Ok(())
+    }
+
+    /// Appends a primitive's vertices (and normals), transformed; returns their offset.
+    fn copy_vertices(
+        &mut self,
+        path: &Path,
+        buffers: &[Cow<[u8]>],
+        pos: &gltf::Accessor,
+        nrm: Option<&gltf::Accessor>,
+        transform: Mat4,
+    ) -> Result<u32, IoError> {
+        let positions = read_vec3(path, buffers, pos, "POSITION")?;
+        let offset = self.mesh.vertices.len() as u32;
+        // The identity is skipped so untransformed data comes back bit-exact.
+        let identity = transform == Mat4::IDENTITY;
+        self.mesh.vertices.extend(positions.iter().map(|&p| {
+            if identity {
+                p
+            } else {
+                transform.transform_point3(Vec3::from(p)).to_array()
+            }
+        }));
+        let Some(a) = nrm else {
+            self.missing_normals = true;
+            return Ok(offset);
+        };
+        let normals = read_vec3(path, buffers, a, "NORMAL")?;
+        if normals.len() != positions.len() {
+            return Err(malformed(
+                path,
+                format!(
+                    "accessor {} holds {} normals for {} positions",
+                    a.index(),
+                    normals.len(),
+                    positions.len()
+                ),
+            ));
+        }
+        let normal_matrix = Mat3::from_mat4(transform).inverse().transpose();
+        self.normals
+            .get_or_insert_with(Vec::new)
+            .extend(normals.iter().map(|&n| {
+                if identity {
+                    n
+                } else {
+                    (normal_matrix * Vec3::from(n))
+                        .normalize_or_zero()
+                        .to_array()
+                }
+            }));
+        Ok(offset)
     }
 
     fn finish(mut self) -> TriMesh {
