@@ -3,8 +3,11 @@
 
 pub mod camera;
 pub mod depth;
+pub mod hpr;
 pub mod kdtree;
+pub mod normals;
 pub mod sampling;
+pub mod viewpoint;
 
 /// Preconditions shared by the kernels.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

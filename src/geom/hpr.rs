@@ -1,0 +1,242 @@
+//! Hidden Point Removal (Katz, Tal, Basri 2007, "Direct visibility of point sets"): which
+//! points of a cloud a camera at `C` sees, without a surface. The paper's stage 1 counts
+//! them to choose the rendering viewpoint.
+//!
+//! In camera-centred coordinates `q = p − C`, each point is spherically flipped about a
+//! sphere of radius `R`: `q' = q + 2(R − ‖q‖) q/‖q‖` (Katz's Eq. 1). A point is visible
+//! iff its flip is a vertex of the convex hull of the flipped points and the camera
+//! (Katz's Theorem / Eq. 2). `R` must exceed every `‖q‖`; larger `R` counts more points
+//! visible (in concave regions too), smaller `R` hides more near grazing angles.
+//!
+//! The convex hull is computed by the exact-predicate quickhull in `hull` (see there for
+//! why not parry's).
+
+mod hull;
+
+use std::collections::HashMap;
+
+use serde::{Deserialize, Serialize};
+
+use hull::{HullError, hull_vertices};
+
+/// Default `γ` for [`HprRadius::Gamma`]: `R = max‖p − C‖ · 10^γ`.
+///
+/// Chosen on ray-cast ground truth (`hpr_gamma_study` in `tests/hpr_depth.rs`: sampled
+/// real meshes, several views and cloud sizes): the F1 of "visible" against the mesh's
+/// own ray-cast visibility rises until γ ≈ 2 and then plateaus, while larger γ only
+/// starts counting points in concave pockets (a mug's inside seen through its wall's
+/// rim). γ = 2 also matches what Open3D's documentation does (`radius = diameter · 100`
+/// with the camera about a diameter away gives γ ≈ 2). Katz et al. likewise recommend a
+/// large radius.
+pub const DEFAULT_GAMMA: f32 = 2.0;
+
+/// The flipping sphere's radius.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum HprRadius {
+    /// `R = max‖p − C‖ · 10^γ`, γ > 0 (Katz et al.'s parameterisation; scale-free).
+    Gamma(f32),
+    /// `R` in metres, directly (Open3D's `radius`); must exceed every `‖p − C‖`.
+    Radius(f32),
+}
+
+impl Default for HprRadius {
+    fn default() -> Self {
+        Self::Gamma(DEFAULT_GAMMA)
+    }
+}
+
+/// Why Hidden Point Removal could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HprError {
+    /// The hull needs at least four points.
+    #[error("hidden point removal needs at least 4 points, got {got}")]
+    TooFewPoints {
+        /// How many were given.
+        got: usize,
+    },
+    /// The points do not span 3D.
+    #[error("hidden point removal: the points are degenerate ({detail})")]
+    Degenerate {
+        /// Which degeneracy (coincident, collinear, coplanar).
+        detail: String,
+    },
+    /// A point has a NaN or infinite coordinate, or the camera does.
+    #[error("hidden point removal: non-finite coordinate in {what}")]
+    NonFinite {
+        /// `"point {i}"` or `"the camera position"`.
+        what: String,
+    },
+    /// A point sits exactly at the camera: its direction, hence its flip, is undefined.
+    #[error("hidden point removal: point {index} coincides with the camera")]
+    PointAtCamera {
+        /// The point.
+        index: usize,
+    },
+    /// The radius parameter is out of its domain.
+    #[error("hidden point removal: invalid radius ({detail})")]
+    InvalidRadius {
+        /// What is wrong with it.
+        detail: String,
+    },
+    /// Another parameter (of a caller such as the viewpoint search) is out of its domain.
+    #[error("invalid parameter {name}: {detail}")]
+    InvalidParameter {
+        /// Parameter name.
+        name: &'static str,
+        /// Why it is invalid.
+        detail: String,
+    },
+}
+
+impl From<HullError> for HprError {
+    fn from(e: HullError) -> Self {
+        match e {
+            HullError::TooFew => Self::TooFewPoints { got: 0 },
+            other => Self::Degenerate {
+                detail: other.to_string(),
+            },
+        }
+    }
+}
+
+/// Indices (ascending) of the points of `points` visible from `camera` by Hidden Point
+/// Removal with flipping radius `radius`. Coincident points are all visible or all hidden.
+///
+/// # Errors
+/// Fewer than 4 points, points that are all coplanar (or collinear, coincident), a
+/// non-finite coordinate, a point at the camera, or a radius that does not exceed the
+/// farthest point's distance.
+///
+/// # Performance
+/// One exact-predicate convex hull of N + 1 points, O(N log N) in practice: ≈ 0.5 ms for
+/// 2048 points, ≈ 50 ms for 100k (see `benches/sampling_hpr_depth.rs`).
+pub fn hpr(
+    points: &[[f32; 3]],
+    camera: [f32; 3],
+    radius: HprRadius,
+) -> Result<Vec<usize>, HprError> {
+    if points.len() < 4 {
+        return Err(HprError::TooFewPoints { got: points.len() });
+    }
+    if !camera.iter().all(|c| c.is_finite()) {
+        return Err(HprError::NonFinite {
+            what: "the camera position".into(),
+        });
+    }
+    let c = camera.map(f64::from);
+    // Coincident copies would make all but one fall inside the hull: flip each distinct
+    // position once and share the verdict (resampled clouds repeat points on purpose).
+    let mut first: HashMap<[u32; 3], u32> = HashMap::with_capacity(points.len());
+    let mut rep = Vec::with_capacity(points.len());
+    let mut q: Vec<[f64; 3]> = Vec::with_capacity(points.len() + 1);
+    let mut max_len = 0.0f64;
+    for (i, p) in points.iter().enumerate() {
+        if !p.iter().all(|x| x.is_finite()) {
+            return Err(HprError::NonFinite {
+                what: format!("point {i}"),
+            });
+        }
+        let id = *first.entry(p.map(f32::to_bits)).or_insert_with(|| {
+            q.push([
+                f64::from(p[0]) - c[0],
+                f64::from(p[1]) - c[1],
+                f64::from(p[2]) - c[2],
+            ]);
+            (q.len() - 1) as u32
+        });
+        rep.push(id);
+    }
+    let mut first_of = vec![usize::MAX; q.len()];
+    for (i, &r) in rep.iter().enumerate().rev() {
+        first_of[r as usize] = i;
+    }
+    let lens: Vec<f64> = q.iter().map(|v| dot(*v, *v).sqrt()).collect();
+    for (u, &l) in lens.iter().enumerate() {
+        if l == 0.0 {
+            return Err(HprError::PointAtCamera { index: first_of[u] });
+        }
+        max_len = max_len.max(l);
+    }
+    let r = flip_radius(radius, max_len)?;
+    if q.len() < 4 {
+        return Err(HprError::Degenerate {
+            detail: format!("only {} distinct points", q.len()),
+        });
+    }
+    // Katz et al. require the points to span 3D; the flipped set plus the camera could
+    // span 3D even for a planar cloud, so check the cloud itself.
+    hull::check_spans_3d(&q)?;
+    for (v, &l) in q.iter_mut().zip(&lens) {
+        let s = 2.0 * r / l - 1.0;
+        *v = v.map(|x| x * s);
+    }
+    q.push([0.0; 3]);
+    let camera_index = q.len() - 1;
+    let hull = match hull_vertices(&q) {
+        Err(HullError::Inconsistent(at)) => joggled_hull(&q, r, at)?,
+        other => other?,
+    };
+    let mut seen = vec![false; camera_index];
+    for v in hull {
+        if v != camera_index {
+            seen[v] = true;
+        }
+    }
+    Ok((0..points.len())
+        .filter(|&i| seen[rep[i] as usize])
+        .collect())
+}
+
+/// `R` for `radius`, given the farthest point's distance from the camera.
+///
+/// # Errors
+/// [`HprError::InvalidRadius`] for γ ≤ 0 or non-finite, or `R` not above `max_len`.
+pub fn flip_radius(radius: HprRadius, max_len: f64) -> Result<f64, HprError> {
+    let r = match radius {
+        HprRadius::Gamma(g) => {
+            if !(g.is_finite() && g > 0.0) {
+                return Err(HprError::InvalidRadius {
+                    detail: format!("gamma must be finite and > 0, got {g}"),
+                });
+            }
+            max_len * 10f64.powf(f64::from(g))
+        }
+        HprRadius::Radius(r) => f64::from(r),
+    };
+    if !(r.is_finite() && r > max_len) {
+        return Err(HprError::InvalidRadius {
+            detail: format!(
+                "R = {r} m must be finite and exceed the farthest point's distance {max_len} m"
+            ),
+        });
+    }
+    Ok(r)
+}
+
+/// Guard path of [`hull_vertices`]'s consistency check (never seen in practice): retry on
+/// coordinates perturbed by a few ulps of `2R`, as qhull's `QJ` option does.
+fn joggled_hull(q: &[[f64; 3]], r: f64, at: usize) -> Result<Vec<usize>, HprError> {
+    use rand::{RngExt, SeedableRng};
+    let mut last = HullError::Inconsistent(at);
+    for attempt in 0..3u64 {
+        tracing::warn!(point = at, attempt, "hull inconsistent, retrying on joggled input");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(attempt);
+        let eps = 2.0 * r * 1e-14 * 100f64.powi(attempt as i32);
+        let mut j = q.to_vec();
+        let last_index = j.len() - 1;
+        for v in &mut j[..last_index] {
+            for x in v.iter_mut() {
+                *x += eps * (rng.random::<f64>() - 0.5);
+            }
+        }
+        match hull_vertices(&j) {
+            Ok(v) => return Ok(v),
+            Err(e) => last = e,
+        }
+    }
+    Err(last.into())
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
