@@ -219,7 +219,11 @@ fn joggled_hull(q: &[[f64; 3]], r: f64, at: usize) -> Result<Vec<usize>, HprErro
     use rand::{RngExt, SeedableRng};
     let mut last = HullError::Inconsistent(at);
     for attempt in 0..3u64 {
-        tracing::warn!(point = at, attempt, "hull inconsistent, retrying on joggled input");
+        tracing::warn!(
+            point = at,
+            attempt,
+            "hull inconsistent, retrying on joggled input"
+        );
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(attempt);
         let eps = 2.0 * r * 1e-14 * 100f64.powi(attempt as i32);
         let mut j = q.to_vec();

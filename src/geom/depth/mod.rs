@@ -1,6 +1,14 @@
 //! Depth images: rendering a mesh by ray casting on a BVH (here), and of a cloud by
 //! z-buffered splats, 16-bit PNG I/O and back-projection (submodules).
 
+pub mod backproject;
+pub mod io;
+pub mod splat;
+
+pub use backproject::{backproject, backproject_with_pixels};
+pub use io::{read_depth, write_depth};
+pub use splat::{SplatParams, SplatRadius, render_cloud, render_cloud_indexed};
+
 use glam::Vec3;
 use parry3d::query::{Ray, RayCast};
 use parry3d::shape::FeatureId;

@@ -121,7 +121,8 @@ impl Hull<'_> {
         let q = self.pts[p as usize];
         let w = sub(q, face.a);
         let h = dot(face.n, w);
-        let bound = BOUND * (w[0].abs() * face.perm[0] + w[1].abs() * face.perm[1] + w[2].abs() * face.perm[2]);
+        let bound = BOUND
+            * (w[0].abs() * face.perm[0] + w[1].abs() * face.perm[1] + w[2].abs() * face.perm[2]);
         if h > bound {
             Some(h)
         } else if h < -bound {
@@ -175,11 +176,7 @@ impl Hull<'_> {
     /// horizon to it and hands the orphaned outside points to the new faces. Returns the
     /// new faces that have outside points.
     #[allow(clippy::too_many_lines)]
-    fn insert(
-        &mut self,
-        f: u32,
-        scratch: &mut Scratch,
-    ) -> Result<(), HullError> {
+    fn insert(&mut self, f: u32, scratch: &mut Scratch) -> Result<(), HullError> {
         let p = self.faces[f as usize].far;
         self.stamp = self.stamp.wrapping_add(1);
         let stamp = self.stamp;
@@ -398,7 +395,9 @@ pub(crate) fn hull_vertices(pts: &[[f64; 3]]) -> Result<Vec<usize>, HullError> {
             hull.assign(f, i, d);
         }
     }
-    let mut pending: Vec<u32> = (0..4).filter(|&f| !hull.faces[f as usize].outside.is_empty()).collect();
+    let mut pending: Vec<u32> = (0..4)
+        .filter(|&f| !hull.faces[f as usize].outside.is_empty())
+        .collect();
     let mut scratch = Scratch::default();
     while let Some(f) = pending.pop() {
         let face = &hull.faces[f as usize];
@@ -431,7 +430,11 @@ mod tests {
     fn cube_corners_and_interior() {
         let mut pts = Vec::new();
         for i in 0..8 {
-            pts.push([f64::from(i & 1), f64::from((i >> 1) & 1), f64::from((i >> 2) & 1)]);
+            pts.push([
+                f64::from(i & 1),
+                f64::from((i >> 1) & 1),
+                f64::from((i >> 2) & 1),
+            ]);
         }
         // Interior, face-centre and edge-midpoint points are not vertices.
         pts.push([0.5, 0.5, 0.5]);
@@ -464,7 +467,9 @@ mod tests {
     fn degenerate_inputs() {
         assert_eq!(hull_vertices(&[[0.0; 3]; 3]), Err(HullError::TooFew));
         assert_eq!(hull_vertices(&[[1.0; 3]; 5]), Err(HullError::Coincident));
-        let line: Vec<[f64; 3]> = (0..6).map(|i| [f64::from(i), 2.0 * f64::from(i), 0.0]).collect();
+        let line: Vec<[f64; 3]> = (0..6)
+            .map(|i| [f64::from(i), 2.0 * f64::from(i), 0.0])
+            .collect();
         assert_eq!(hull_vertices(&line), Err(HullError::Collinear));
         let plane: Vec<[f64; 3]> = (0..30)
             .map(|i| [f64::from(i % 5), f64::from(i / 5), 0.25])
