@@ -3,8 +3,12 @@
 
 pub mod camera;
 pub mod depth;
+pub mod icp;
 pub mod kdtree;
+pub mod metrics;
+pub mod pca;
 pub mod sampling;
+pub mod umeyama;
 
 /// Preconditions shared by the kernels.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
