@@ -19,21 +19,41 @@ fn previews() {
     for c in Category::ALL {
         for seed in [0, 1] {
             let mesh = generate(c, seed).mesh;
-            let img = preview(&mesh, &[[0.35, 0.4, 1.0], [1.0, 0.25, 0.15], [0.15, 1.0, 0.35], [-1.0, 0.3, -0.4]]);
+            let img = preview(
+                &mesh,
+                &[
+                    [0.35, 0.4, 1.0],
+                    [1.0, 0.25, 0.15],
+                    [0.15, 1.0, 0.35],
+                    [-1.0, 0.3, -0.4],
+                ],
+            );
             save_rgb(&dir.join(format!("{c}_{seed}.png")), 4 * 300, 300, &img);
         }
     }
     let can = tosc::cloud::io::read_mesh(&object("robosuite_can.stl")).unwrap();
-    let img = preview(&can, &[[0.35, 0.4, 1.0], [1.0, 0.25, 0.15], [0.15, 1.0, 0.35], [-1.0, 0.3, -0.4]]);
+    let img = preview(
+        &can,
+        &[
+            [0.35, 0.4, 1.0],
+            [1.0, 0.25, 0.15],
+            [0.15, 1.0, 0.35],
+            [-1.0, 0.3, -0.4],
+        ],
+    );
     save_rgb(&dir.join("robosuite_can.png"), 4 * 300, 300, &img);
 }
 
 fn object(name: &str) -> PathBuf {
-    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/objects").join(name);
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/objects")
+        .join(name);
     if shared.exists() {
         shared
     } else {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/objects").join(name)
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/objects")
+            .join(name)
     }
 }
 
@@ -72,8 +92,15 @@ fn preview(mesh: &TriMesh, dirs: &[[f32; 3]]) -> Vec<u8> {
                 // Front faces light, back faces (inside views) darker and bluish.
                 let front = n.dot(r) < 0.0;
                 let shade = 0.25 + 0.75 * n.dot(r).abs();
-                let part = mesh.face_parts.as_ref().map_or(0, |p| p[faces[i] as usize] as usize);
-                let col = if front { PALETTE[part % PALETTE.len()] } else { [0.2, 0.2, 0.5] };
+                let part = mesh
+                    .face_parts
+                    .as_ref()
+                    .map_or(0, |p| p[faces[i] as usize] as usize);
+                let col = if front {
+                    PALETTE[part % PALETTE.len()]
+                } else {
+                    [0.2, 0.2, 0.5]
+                };
                 let o = ((y as usize) * width + k * 300 + x as usize) * 3;
                 for ch in 0..3 {
                     img[o + ch] = (255.0 * shade * col[ch]).clamp(0.0, 255.0) as u8;

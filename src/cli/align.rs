@@ -25,9 +25,9 @@ pub enum PairingArg {
 /// Arguments of `tosc align`.
 #[derive(Debug, Args)]
 pub struct AlignArgs {
-    /// Cloud (or mesh, surface-sampled) to move: the generated shape P_gen.
+    /// Cloud (or mesh, surface-sampled) to move: the generated shape `P_gen`.
     pub source: PathBuf,
-    /// Cloud (or mesh) to align onto: the input P_in.
+    /// Cloud (or mesh) to align onto: the input `P_in`.
     pub target: PathBuf,
     /// Task region on the source: `@NAME` (a mask attribute of SOURCE), `@NAME=PART` (the
     /// points of a label attribute with that class name or number), or a file (NPY of N
@@ -81,10 +81,21 @@ struct Aligned {
 pub(super) fn run(g: &GlobalArgs, a: &AlignArgs) -> anyhow::Result<()> {
     let source = load_points(g, &a.source, a.mesh_samples)?;
     let target = load_points(g, &a.target, a.mesh_samples)?;
-    let source_mask = a.source_mask.as_deref().map(|m| load_mask(m, &source, &a.source)).transpose()?;
-    let target_mask = a.target_mask.as_deref().map(|m| load_mask(m, &target, &a.target)).transpose()?;
+    let source_mask = a
+        .source_mask
+        .as_deref()
+        .map(|m| load_mask(m, &source, &a.source))
+        .transpose()?;
+    let target_mask = a
+        .target_mask
+        .as_deref()
+        .map(|m| load_mask(m, &target, &a.target))
+        .transpose()?;
     let task = match (&source_mask, &target_mask) {
-        (Some(s), Some(t)) => Some(TaskMasks { source: s, target: t }),
+        (Some(s), Some(t)) => Some(TaskMasks {
+            source: s,
+            target: t,
+        }),
         (None, None) => None,
         _ => anyhow::bail!("Eq. 1's task term needs both --source-mask and --target-mask"),
     };
@@ -131,9 +142,15 @@ pub(super) fn run(g: &GlobalArgs, a: &AlignArgs) -> anyhow::Result<()> {
             t.translation[1],
             t.translation[2],
             result.rmse,
-            result.task_rmse.map_or(String::new(), |r| format!(", task rmse {r:.5} m")),
+            result
+                .task_rmse
+                .map_or(String::new(), |r| format!(", task rmse {r:.5} m")),
             result.iterations,
-            if result.converged { "converged" } else { "iteration limit" },
+            if result.converged {
+                "converged"
+            } else {
+                "iteration limit"
+            },
             result.start_index,
             result.starts,
         )

@@ -60,7 +60,10 @@ pub fn load_mesh(g: &GlobalArgs, path: &Path) -> anyhow::Result<TriMesh> {
     match load(g, path)? {
         Geometry::Mesh(m) => Ok(m),
         Geometry::Cloud(_) => {
-            anyhow::bail!("expected a mesh, but the file holds only points: {}", path.display())
+            anyhow::bail!(
+                "expected a mesh, but the file holds only points: {}",
+                path.display()
+            )
         }
     }
 }
@@ -72,7 +75,10 @@ pub fn load_points(g: &GlobalArgs, path: &Path, samples: usize) -> anyhow::Resul
     match load(g, path)? {
         Geometry::Cloud(c) => Ok(c),
         Geometry::Mesh(m) => {
-            tracing::info!("{}: mesh, sampling {samples} surface points", path.display());
+            tracing::info!(
+                "{}: mesh, sampling {samples} surface points",
+                path.display()
+            );
             sample_mesh(&m, samples, 0)
                 .with_context(|| format!("cannot sample the mesh {}", path.display()))
         }
@@ -80,7 +86,11 @@ pub fn load_points(g: &GlobalArgs, path: &Path, samples: usize) -> anyhow::Resul
 }
 
 /// Prints `value` as one JSON object with `--json`, else the human text.
-pub fn emit<T: Serialize>(g: &GlobalArgs, value: &T, text: impl FnOnce() -> String) -> anyhow::Result<()> {
+pub fn emit<T: Serialize>(
+    g: &GlobalArgs,
+    value: &T,
+    text: impl FnOnce() -> String,
+) -> anyhow::Result<()> {
     if g.json {
         println!("{}", serde_json::to_string(value)?);
     } else {
@@ -105,9 +115,14 @@ pub fn progress(g: &GlobalArgs, len: u64, message: &'static str) -> ProgressBar 
 pub fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     let [x, y, z] = parts.as_slice() else {
-        return Err(format!("expected X,Y,Z (three comma-separated numbers), got {s:?}"));
+        return Err(format!(
+            "expected X,Y,Z (three comma-separated numbers), got {s:?}"
+        ));
     };
-    let num = |t: &str| t.parse::<f32>().map_err(|e| format!("{t:?} is not a number: {e}"));
+    let num = |t: &str| {
+        t.parse::<f32>()
+            .map_err(|e| format!("{t:?} is not a number: {e}"))
+    };
     let v = [num(x)?, num(y)?, num(z)?];
     if v.iter().all(|c| c.is_finite()) {
         Ok(v)
@@ -149,22 +164,30 @@ pub fn load_mask(spec: &str, cloud: &PointCloud, path: &Path) -> anyhow::Result<
             ),
             (None, _) => anyhow::bail!(
                 "no attribute {name:?} (attributes: {}): {}",
-                cloud.attributes.keys().cloned().collect::<Vec<_>>().join(", "),
+                cloud
+                    .attributes
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 path.display()
             ),
         };
     }
     let file = Path::new(spec);
-    let ext = file.extension().and_then(|e| e.to_str()).unwrap_or_default().to_ascii_lowercase();
+    let ext = file
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or_default()
+        .to_ascii_lowercase();
     let mask = match ext.as_str() {
-        "npy" => {
-            read_npy_flags(file)?
-        }
+        "npy" => read_npy_flags(file)?,
         "json" => {
             let text = std::fs::read_to_string(file)
                 .with_context(|| format!("cannot read the mask {}", file.display()))?;
-            let indices: Vec<usize> = serde_json::from_str(&text)
-                .with_context(|| format!("expected a JSON list of point indices: {}", file.display()))?;
+            let indices: Vec<usize> = serde_json::from_str(&text).with_context(|| {
+                format!("expected a JSON list of point indices: {}", file.display())
+            })?;
             let mut m = vec![false; n];
             for i in indices {
                 *m.get_mut(i).ok_or_else(|| {
@@ -183,7 +206,11 @@ pub fn load_mask(spec: &str, cloud: &PointCloud, path: &Path) -> anyhow::Result<
                 .map(|(i, l)| match l {
                     "0" | "false" => Ok(false),
                     "1" | "true" => Ok(true),
-                    _ => anyhow::bail!("line {}: expected 0 or 1, got {l:?}: {}", i + 1, file.display()),
+                    _ => anyhow::bail!(
+                        "line {}: expected 0 or 1, got {l:?}: {}",
+                        i + 1,
+                        file.display()
+                    ),
                 })
                 .collect::<anyhow::Result<Vec<bool>>>()?
         }
@@ -199,21 +226,31 @@ pub fn load_mask(spec: &str, cloud: &PointCloud, path: &Path) -> anyhow::Result<
 
 /// The values of a 1-D NPY array (bool, integer or float) as flags (non-zero = set).
 fn read_npy_flags(file: &Path) -> anyhow::Result<Vec<bool>> {
-    let bytes = std::fs::read(file).with_context(|| format!("cannot read the mask {}", file.display()))?;
-    let bad = |e: &dyn std::fmt::Display| anyhow::anyhow!("malformed NPY mask ({e}): {}", file.display());
+    use npyz::TypeChar::{Bool, Float, Int, Uint};
+    let bytes =
+        std::fs::read(file).with_context(|| format!("cannot read the mask {}", file.display()))?;
+    let bad =
+        |e: &dyn std::fmt::Display| anyhow::anyhow!("malformed NPY mask ({e}): {}", file.display());
     let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(&e))?;
     let shape = npy.shape().to_vec();
-    anyhow::ensure!(shape.len() == 1, "the mask must be a 1-D array, got shape {shape:?}: {}", file.display());
+    anyhow::ensure!(
+        shape.len() == 1,
+        "the mask must be a 1-D array, got shape {shape:?}: {}",
+        file.display()
+    );
     let npyz::DType::Plain(ty) = npy.dtype() else {
         anyhow::bail!("the mask must be a plain numeric array: {}", file.display());
     };
     // npyz reads only the exact stored element type, so dispatch on kind and size.
     macro_rules! flags {
         ($t:ty) => {
-            npy.into_vec::<$t>().map_err(|e| bad(&e))?.into_iter().map(|v| v != <$t>::default()).collect()
+            npy.into_vec::<$t>()
+                .map_err(|e| bad(&e))?
+                .into_iter()
+                .map(|v| v != <$t>::default())
+                .collect()
         };
     }
-    use npyz::TypeChar::{Bool, Float, Int, Uint};
     Ok(match (ty.type_char(), ty.size_field()) {
         (Bool, _) => npy.into_vec::<bool>().map_err(|e| bad(&e))?,
         (Float, 4) => flags!(f32),
@@ -232,4 +269,3 @@ fn read_npy_flags(file: &Path) -> anyhow::Result<Vec<bool>> {
         ),
     })
 }
-

@@ -37,15 +37,27 @@ pub(super) fn run(g: &GlobalArgs, a: &ConvertArgs) -> anyhow::Result<()> {
         }
         other => {
             if matches!(other, Geometry::Mesh(_)) {
-                tracing::warn!("{} holds points only: writing the mesh's vertices", a.output.display());
+                tracing::warn!(
+                    "{} holds points only: writing the mesh's vertices",
+                    a.output.display()
+                );
             }
             let cloud = other.into_cloud();
             io::write_cloud(&a.output, &cloud)?;
             ("cloud", cloud.len(), 0)
         }
     };
-    let out = Converted { input: &a.input, output: &a.output, kind, points, faces };
+    let out = Converted {
+        input: &a.input,
+        output: &a.output,
+        kind,
+        points,
+        faces,
+    };
     emit(g, &out, || {
-        format!("wrote {} ({kind}, {points} points, {faces} faces)", a.output.display())
+        format!(
+            "wrote {} ({kind}, {points} points, {faces} faces)",
+            a.output.display()
+        )
     })
 }

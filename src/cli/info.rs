@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use std::fmt::Write as _;
+
 use clap::Args;
 use serde::Serialize;
 
@@ -62,14 +64,24 @@ pub(super) fn run(g: &GlobalArgs, a: &InfoArgs) -> anyhow::Result<()> {
                     Attribute::Scalar(v) => {
                         let (lo, hi) = v
                             .iter()
-                            .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
-                        AttributeInfo { name: name.clone(), kind: "scalar", detail: serde_json::json!({"min": lo, "max": hi}) }
+                            .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &x| {
+                                (l.min(x), h.max(x))
+                            });
+                        AttributeInfo {
+                            name: name.clone(),
+                            kind: "scalar",
+                            detail: serde_json::json!({"min": lo, "max": hi}),
+                        }
                     }
                     Attribute::Label { values, names } => {
                         let mut classes: Vec<u32> = values.clone();
                         classes.sort_unstable();
                         classes.dedup();
-                        AttributeInfo { name: name.clone(), kind: "label", detail: serde_json::json!({"classes": classes, "names": names}) }
+                        AttributeInfo {
+                            name: name.clone(),
+                            kind: "label",
+                            detail: serde_json::json!({"classes": classes, "names": names}),
+                        }
                     }
                     Attribute::Mask(m) => AttributeInfo {
                         name: name.clone(),
@@ -102,20 +114,28 @@ pub(super) fn run(g: &GlobalArgs, a: &InfoArgs) -> anyhow::Result<()> {
             info.file.display(),
             info.kind,
             info.points,
-            if info.faces > 0 { format!(", {} faces", info.faces) } else { String::new() },
+            if info.faces > 0 {
+                format!(", {} faces", info.faces)
+            } else {
+                String::new()
+            },
             e[0],
             e[1],
             e[2],
             info.bounds.diagonal(),
         );
         if let Some(area) = info.surface_area_m2 {
-            s += &format!("\nsurface area {:.2} cm²", area * 1e4);
+            let _ = write!(s, "\nsurface area {:.2} cm²", area * 1e4);
         }
         if !info.parts.is_empty() {
-            s += &format!("\nparts: {}", info.parts.join(", "));
+            let _ = write!(s, "\nparts: {}", info.parts.join(", "));
         }
         for attr in &info.attributes {
-            s += &format!("\nattribute {} ({}): {}", attr.name, attr.kind, attr.detail);
+            let _ = write!(
+                s,
+                "\nattribute {} ({}): {}",
+                attr.name, attr.kind, attr.detail
+            );
         }
         s
     })

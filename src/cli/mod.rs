@@ -5,10 +5,16 @@
 //! every input coordinate by K (0.01 for centimetres, 0.001 for millimetres); errors name
 //! the file and the problem.
 
+mod align;
 mod common;
 mod convert;
+mod demo;
+mod depth;
+mod hpr;
 mod info;
+mod metrics;
 mod sample;
+mod synth;
 
 use clap::{Args, Parser, Subcommand};
 
@@ -35,7 +41,7 @@ pub struct GlobalArgs {
     /// Multiply input coordinates by K (e.g. 0.001 for a mesh in millimetres).
     #[arg(long, global = true, default_value_t = 1.0, value_name = "K")]
     pub scale: f32,
-    /// More log output (-v info, -vv debug); RUST_LOG overrides.
+    /// More log output (-v info, -vv debug); `RUST_LOG` overrides.
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]
     pub verbose: u8,
     /// Only errors on stderr, no progress bars.
@@ -52,6 +58,22 @@ pub enum Command {
     Sample(sample::SampleArgs),
     /// Convert between formats (PLY, PCD, XYZ, NPY, NPZ, OBJ, STL, glTF/GLB).
     Convert(convert::ConvertArgs),
+    /// Hidden Point Removal: the points visible from a camera position.
+    Hpr(hpr::HprArgs),
+    /// The viewpoint that sees most points under HPR (the paper's stage 1).
+    Viewpoint(hpr::ViewpointArgs),
+    /// Render a 16-bit depth PNG (millimetres) of a cloud or mesh, with a JSON camera.
+    Depth(depth::DepthArgs),
+    /// Align SOURCE onto TARGET: scale-aware, task-weighted ICP (the paper's Eq. 1).
+    Align(align::AlignArgs),
+    /// Completion metrics of a prediction against a ground truth.
+    Metrics(metrics::MetricsArgs),
+    /// Generate a procedural object with part labels.
+    Synth(synth::SynthArgs),
+    /// Virtual partial scans of a mesh (the OakInk-PartialPC recipe).
+    Scan(synth::ScanArgs),
+    /// The main job on bundled data: scan, viewpoint, depth, align, metrics.
+    Demo(demo::DemoArgs),
 }
 
 /// Runs a parsed command line.
@@ -64,5 +86,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Info(a) => info::run(g, &a),
         Command::Sample(a) => sample::run(g, &a),
         Command::Convert(a) => convert::run(g, &a),
+        Command::Hpr(a) => hpr::run_hpr(g, &a),
+        Command::Viewpoint(a) => hpr::run_viewpoint(g, &a),
+        Command::Depth(a) => depth::run(g, &a),
+        Command::Align(a) => align::run(g, &a),
+        Command::Metrics(a) => metrics::run(g, &a),
+        Command::Synth(a) => synth::run_synth(g, &a),
+        Command::Scan(a) => synth::run_scan(g, &a),
+        Command::Demo(a) => demo::run(g, &a),
     }
 }

@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::GlobalArgs;
 use super::common::{emit, load_mesh};
 use crate::cloud::io;
-use crate::geom::sampling::sample_mesh;
+use crate::geom::sampling::{fps, sample_mesh};
 
 /// How points are chosen.
 #[derive(Debug, Clone, Copy, ValueEnum, Serialize)]
@@ -53,12 +53,19 @@ pub(super) fn run(g: &GlobalArgs, a: &SampleArgs) -> anyhow::Result<()> {
     let mesh = load_mesh(g, &a.mesh)?;
     let cloud = match a.method {
         Method::Uniform => sample_mesh(&mesh, a.n, a.seed),
-        Method::Fps => {
-            anyhow::bail!("--method fps is not available in this build")
-        }
+        // FPS over a dense uniform sample: evenly spaced points that still follow the area.
+        Method::Fps => sample_mesh(&mesh, (a.n * 16).max(20_000), a.seed)
+            .and_then(|dense| fps(&dense.positions, a.n, 0).map(|picked| dense.select(&picked))),
     }
     .with_context(|| format!("cannot sample {}", a.mesh.display()))?;
     io::write_cloud(&a.output, &cloud)?;
-    let out = Sampled { output: &a.output, points: cloud.len(), method: a.method, seed: a.seed };
-    emit(g, &out, || format!("wrote {} points to {}", out.points, a.output.display()))
+    let out = Sampled {
+        output: &a.output,
+        points: cloud.len(),
+        method: a.method,
+        seed: a.seed,
+    };
+    emit(g, &out, || {
+        format!("wrote {} points to {}", out.points, a.output.display())
+    })
 }

@@ -73,9 +73,9 @@ impl Bounds {
             max: first,
         };
         for p in points {
-            for k in 0..3 {
-                b.min[k] = b.min[k].min(p[k]);
-                b.max[k] = b.max[k].max(p[k]);
+            for (k, &c) in p.iter().enumerate() {
+                b.min[k] = b.min[k].min(c);
+                b.max[k] = b.max[k].max(c);
             }
         }
         Some(b)
@@ -249,12 +249,11 @@ impl TriMesh {
     /// Appends `other`, offsetting its indices; its faces get part label `part`
     /// (registered under `name` if new).
     pub fn append_part(&mut self, other: &TriMesh, name: &str) {
-        let part = match self.part_names.iter().position(|n| n == name) {
-            Some(i) => i as u32,
-            None => {
-                self.part_names.push(name.to_owned());
-                (self.part_names.len() - 1) as u32
-            }
+        let part = if let Some(i) = self.part_names.iter().position(|n| n == name) {
+            i as u32
+        } else {
+            self.part_names.push(name.to_owned());
+            (self.part_names.len() - 1) as u32
         };
         let offset = self.vertices.len() as u32;
         let mut parts = self

@@ -1,7 +1,7 @@
 //! The one camera type of the crate, shared by depth rendering, the scanner, the renderer
 //! and the Rerun logger.
 //!
-//! Convention (OpenCV, as PCN and most depth datasets): the camera looks along its +z, x
+//! Convention (`OpenCV`, as PCN and most depth datasets): the camera looks along its +z, x
 //! points right and y down in the image; pixel (u, v) has its centre at (u + ½, v + ½);
 //! depth is the z coordinate in the camera frame (not the distance along the ray).
 

@@ -136,20 +136,32 @@ pub fn center_bounds(mesh: &mut TriMesh) -> Vec3 {
 pub fn revolve(profile: &[[f32; 2]], segments: u32) -> Result<TriMesh, ShapeError> {
     const WHAT: &str = "revolve profile";
     if segments < 3 {
-        return Err(invalid(WHAT, format!("needs at least 3 segments, got {segments}")));
+        return Err(invalid(
+            WHAT,
+            format!("needs at least 3 segments, got {segments}"),
+        ));
     }
     let (Some(first), Some(last)) = (profile.first(), profile.last()) else {
         return Err(invalid(WHAT, "is empty"));
     };
     if profile.len() < 3 {
-        return Err(invalid(WHAT, format!("needs at least 3 points, got {}", profile.len())));
+        return Err(invalid(
+            WHAT,
+            format!("needs at least 3 points, got {}", profile.len()),
+        ));
     }
     if let Some(i) = profile.iter().position(|&p| !finite2(p) || p[0] < 0.0) {
-        return Err(invalid(WHAT, format!("point {i} is not finite or has r < 0")));
+        return Err(invalid(
+            WHAT,
+            format!("point {i} is not finite or has r < 0"),
+        ));
     }
     let poles = (first[0] == 0.0, last[0] == 0.0);
     if poles.0 != poles.1 {
-        return Err(invalid(WHAT, "only one end lies on the axis (both or neither must)"));
+        return Err(invalid(
+            WHAT,
+            "only one end lies on the axis (both or neither must)",
+        ));
     }
     let closed_loop = !poles.0;
     let interior = &profile[1..profile.len() - 1];
@@ -263,14 +275,23 @@ pub fn sweep_tube(tube: &Tube) -> Result<TriMesh, ShapeError> {
         return Err(invalid(WHAT, format!("path has too few points ({n})")));
     }
     if tube.sides < 3 {
-        return Err(invalid(WHAT, format!("needs at least 3 sides, got {}", tube.sides)));
+        return Err(invalid(
+            WHAT,
+            format!("needs at least 3 sides, got {}", tube.sides),
+        ));
     }
     let positive = |x: f32| x.is_finite() && x > 0.0;
     if !positive(tube.section.half_width) || !positive(tube.section.half_height) {
-        return Err(invalid(WHAT, "section half-axes must be positive and finite"));
+        return Err(invalid(
+            WHAT,
+            "section half-axes must be positive and finite",
+        ));
     }
     if !tube.scales.is_empty() && tube.scales.len() != n {
-        return Err(invalid(WHAT, format!("{} scales for {n} path points", tube.scales.len())));
+        return Err(invalid(
+            WHAT,
+            format!("{} scales for {n} path points", tube.scales.len()),
+        ));
     }
     if !tube.scales.iter().all(|&s| positive(s)) {
         return Err(invalid(WHAT, "scales must be positive and finite"));
@@ -289,7 +310,10 @@ pub fn sweep_tube(tube: &Tube) -> Result<TriMesh, ShapeError> {
         };
         let t = (next - prev).normalize_or_zero();
         if t == Vec3::ZERO {
-            return Err(invalid(WHAT, format!("path doubles back or repeats at point {i}")));
+            return Err(invalid(
+                WHAT,
+                format!("path doubles back or repeats at point {i}"),
+            ));
         }
         tangents.push(t);
     }
@@ -297,7 +321,9 @@ pub fn sweep_tube(tube: &Tube) -> Result<TriMesh, ShapeError> {
     // the next (rotation-minimising, so the section does not twist).
     let t0 = tangents[0];
     let mut normal = tube.normal_hint - tube.normal_hint.dot(t0) * t0;
-    normal = normal.try_normalize().unwrap_or_else(|| t0.any_orthonormal_vector());
+    normal = normal
+        .try_normalize()
+        .unwrap_or_else(|| t0.any_orthonormal_vector());
     let mut normals = Vec::with_capacity(n);
     normals.push(normal);
     for i in 1..n {
@@ -393,7 +419,10 @@ pub enum Edges {
 pub fn rounded_box(half: Vec3, edges: Edges) -> Result<TriMesh, ShapeError> {
     const WHAT: &str = "box";
     if !(half.is_finite() && half.min_element() > 0.0) {
-        return Err(invalid(WHAT, format!("half-extents must be positive, got {half}")));
+        return Err(invalid(
+            WHAT,
+            format!("half-extents must be positive, got {half}"),
+        ));
     }
     let (radius, segments, round) = match edges {
         Edges::Sharp => (0.0, 0, false),
@@ -404,7 +433,10 @@ pub fn rounded_box(half: Vec3, edges: Edges) -> Result<TriMesh, ShapeError> {
         if !(radius.is_finite() && radius > 0.0 && radius < half.min_element()) {
             return Err(invalid(
                 WHAT,
-                format!("edge radius {radius} must lie in (0, {})", half.min_element()),
+                format!(
+                    "edge radius {radius} must lie in (0, {})",
+                    half.min_element()
+                ),
             ));
         }
         if segments == 0 {
@@ -426,7 +458,11 @@ pub fn rounded_box(half: Vec3, edges: Edges) -> Result<TriMesh, ShapeError> {
         v.extend((1..=segments).map(|k| inner + radius * k as f32 / segments as f32));
         v
     };
-    let values = [axis_values(half.x), axis_values(half.y), axis_values(half.z)];
+    let values = [
+        axis_values(half.x),
+        axis_values(half.y),
+        axis_values(half.z),
+    ];
     let inner = half - Vec3::splat(radius);
     let place = |q: Vec3| -> Vec3 {
         if radius == 0.0 {
@@ -514,10 +550,16 @@ pub fn extrude(polygon: &[[f32; 2]], z0: f32, z1: f32) -> Result<TriMesh, ShapeE
     let mut pts: Vec<Vec2> = polygon.iter().map(|&p| Vec2::from(p)).collect();
     for i in 0..n {
         if pts[i].distance(pts[(i + 1) % n]) <= COINCIDENT {
-            return Err(invalid(WHAT, format!("points {i} and {} coincide", (i + 1) % n)));
+            return Err(invalid(
+                WHAT,
+                format!("points {i} and {} coincide", (i + 1) % n),
+            ));
         }
     }
-    let area: f32 = (0..n).map(|i| pts[i].perp_dot(pts[(i + 1) % n])).sum::<f32>() / 2.0;
+    let area: f32 = (0..n)
+        .map(|i| pts[i].perp_dot(pts[(i + 1) % n]))
+        .sum::<f32>()
+        / 2.0;
     if area.abs() <= f32::EPSILON * 1e-3 {
         return Err(invalid(WHAT, "has zero area"));
     }
@@ -566,7 +608,11 @@ fn ear_clip(pts: &[Vec2]) -> Option<Vec<[u32; 3]>> {
         let m = remaining.len();
         let mut best: Option<(usize, f32)> = None;
         for k in 0..m {
-            let (ia, ib, ic) = (remaining[(k + m - 1) % m], remaining[k], remaining[(k + 1) % m]);
+            let (ia, ib, ic) = (
+                remaining[(k + m - 1) % m],
+                remaining[k],
+                remaining[(k + 1) % m],
+            );
             let (a, b, c) = (pts[ia], pts[ib], pts[ic]);
             let convex = (b - a).perp_dot(c - b) > 0.0;
             if !convex {
@@ -723,7 +769,14 @@ mod tests {
     #[test]
     fn extrusion_of_a_concave_outline() {
         // An L shape, clockwise: area 3 (unit squares), extruded 0.5.
-        let l = [[0.0, 0.0], [0.0, 2.0], [1.0, 2.0], [1.0, 1.0], [2.0, 1.0], [2.0, 0.0]];
+        let l = [
+            [0.0, 0.0],
+            [0.0, 2.0],
+            [1.0, 2.0],
+            [1.0, 1.0],
+            [2.0, 1.0],
+            [2.0, 0.0],
+        ];
         let mesh = extrude(&l, 0.0, 0.5).unwrap();
         assert!(closed(&mesh));
         assert!((signed_volume(&mesh) - 1.5).abs() < 1e-6);

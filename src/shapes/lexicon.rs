@@ -116,7 +116,12 @@ impl FromStr for Intent {
 
     /// Accepts OakInk's names and ids, and `lift_up`, `lift`, `hand_over`.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.trim().to_ascii_lowercase().replace(['-', ' '], "_").as_str() {
+        match s
+            .trim()
+            .to_ascii_lowercase()
+            .replace(['-', ' '], "_")
+            .as_str()
+        {
             "use" | "0001" => Ok(Self::Use),
             "hold" | "0002" => Ok(Self::Hold),
             "liftup" | "lift_up" | "lift" | "0003" => Ok(Self::LiftUp),
@@ -164,7 +169,9 @@ const GENERIC: &[Verb] = &[
         parts: None,
     },
     Verb {
-        phrases: &["hold", "held", "grasp", "grab", "grip", "clutch", "take", "took", "keep"],
+        phrases: &[
+            "hold", "held", "grasp", "grab", "grip", "clutch", "take", "took", "keep",
+        ],
         intent: Intent::Hold,
         parts: None,
     },
@@ -216,7 +223,9 @@ const BOTTLE_SYNONYMS: &[(&str, &str)] = &[
     ("lid", "cap"),
     ("top", "cap"),
 ];
-const OPEN: &[&str] = &["open", "unscrew", "uncap", "close", "twist", "screw", "unseal"];
+const OPEN: &[&str] = &[
+    "open", "unscrew", "uncap", "close", "twist", "screw", "unseal",
+];
 const TOOL_SYNONYMS: &[(&str, &str)] = &[
     ("handle", "handle"),
     ("grip", "handle"),
@@ -231,7 +240,12 @@ const TOOL_SYNONYMS: &[(&str, &str)] = &[
 ];
 
 const MUG: Lexicon = Lexicon {
-    defaults: [&["handle"], &["body", "handle"], &["body", "handle"], &["body"]],
+    defaults: [
+        &["handle"],
+        &["body", "handle"],
+        &["body", "handle"],
+        &["body"],
+    ],
     verbs: &[Verb {
         phrases: DRINK,
         intent: Intent::Use,
@@ -253,7 +267,9 @@ const CUP: Lexicon = Lexicon {
 const BOWL: Lexicon = Lexicon {
     defaults: [&["body"], &["body"], &["body"], &["body"]],
     verbs: &[Verb {
-        phrases: &["eat", "ate", "pour", "scoop", "serve", "stir", "mix", "fill", "empty"],
+        phrases: &[
+            "eat", "ate", "pour", "scoop", "serve", "stir", "mix", "fill", "empty",
+        ],
         intent: Intent::Use,
         parts: Some(&["body"]),
     }],
@@ -299,8 +315,8 @@ const HAMMER: Lexicon = Lexicon {
     defaults: [&["handle"], &["handle"], &["handle"], &["head"]],
     verbs: &[Verb {
         phrases: &[
-            "hammer", "hit", "strike", "struck", "pound", "nail", "knock", "smash", "bang",
-            "tap", "swing", "swung",
+            "hammer", "hit", "strike", "struck", "pound", "nail", "knock", "smash", "bang", "tap",
+            "swing", "swung",
         ],
         intent: Intent::Use,
         parts: Some(&["handle"]),
@@ -336,7 +352,9 @@ const TRIGGER_SPRAYER: Lexicon = Lexicon {
     defaults: [&["head", "trigger"], &["body"], &["body"], &["body"]],
     verbs: &[
         Verb {
-            phrases: &["spray", "squirt", "mist", "spritz", "clean", "water", "pull"],
+            phrases: &[
+                "spray", "squirt", "mist", "spritz", "clean", "water", "pull",
+            ],
             intent: Intent::Use,
             parts: Some(&["head", "trigger"]),
         },
@@ -365,8 +383,8 @@ const PEN: Lexicon = Lexicon {
     verbs: &[
         Verb {
             phrases: &[
-                "write", "wrote", "written", "draw", "drew", "sign", "sketch", "scribble",
-                "mark", "doodle", "click",
+                "write", "wrote", "written", "draw", "drew", "sign", "sketch", "scribble", "mark",
+                "doodle", "click",
             ],
             intent: Intent::Use,
             parts: Some(&["barrel"]),
@@ -418,8 +436,7 @@ pub fn intent_parts(category: Category, intent: Intent) -> &'static [&'static st
 const NEVER_MATCH: &[&str] = &["us", "is", "as", "was", "has", "its", "his", "this", "not"];
 /// Words skipped between a locative or holding verb and a named part.
 const DETERMINERS: &[&str] = &[
-    "the", "its", "it's", "his", "her", "their", "a", "an", "this", "that", "my", "your",
-    "our",
+    "the", "its", "it's", "his", "her", "their", "a", "an", "this", "that", "my", "your", "our",
 ];
 /// Words before a part that make it the named grasp location.
 const LOCATIVES: &[&str] = &["by", "at", "around", "on", "near", "onto", "via"];
@@ -448,7 +465,9 @@ fn stem(word: &str) -> String {
         return undouble(s);
     }
     if len >= 4
-        && let Some(s) = word.strip_suffix("ied").or_else(|| word.strip_suffix("ies"))
+        && let Some(s) = word
+            .strip_suffix("ied")
+            .or_else(|| word.strip_suffix("ies"))
     {
         return format!("{s}y");
     }
@@ -531,20 +550,26 @@ pub fn task_parts(category: Category, sentence: &str) -> TaskParts {
         for phrase in verb.phrases {
             for at in find_phrase(&stems, phrase) {
                 // "the hammer" is the object, "to hammer" the task.
-                let is_noun = stems[at] == noun
-                    && at > 0
-                    && DETERMINERS.contains(&raw[at - 1].as_str());
+                let is_noun =
+                    stems[at] == noun && at > 0 && DETERMINERS.contains(&raw[at - 1].as_str());
                 if is_noun {
                     continue;
                 }
-                let parts = verb.parts.unwrap_or_else(|| intent_parts(category, verb.intent));
+                let parts = verb
+                    .parts
+                    .unwrap_or_else(|| intent_parts(category, verb.intent));
                 hits.push((at, (*phrase).to_owned(), verb.intent, parts));
             }
         }
     }
     // One entry per word and intent: the longest phrase ("hand … over" over "hand the").
     hits.sort_by(|a, b| {
-        (a.0, a.2, std::cmp::Reverse(a.1.len()), &a.1).cmp(&(b.0, b.2, std::cmp::Reverse(b.1.len()), &b.1))
+        (a.0, a.2, std::cmp::Reverse(a.1.len()), &a.1).cmp(&(
+            b.0,
+            b.2,
+            std::cmp::Reverse(b.1.len()),
+            &b.1,
+        ))
     });
     hits.dedup_by(|a, b| a.0 == b.0 && a.2 == b.2);
 
@@ -576,10 +601,7 @@ pub fn task_parts(category: Category, sentence: &str) -> TaskParts {
         }
     }
 
-    let best = hits
-        .iter()
-        .map(|h| h.2)
-        .max_by_key(|i| i.precedence());
+    let best = hits.iter().map(|h| h.2).max_by_key(|i| i.precedence());
     let fallback = best.is_none() && named.is_empty();
     let intent = best.unwrap_or(if fallback { Intent::Use } else { Intent::Hold });
     let wanted: Vec<&str> = if !named.is_empty() {
@@ -652,7 +674,12 @@ mod tests {
         for c in Category::ALL {
             let lex = lexicon(c);
             let known = |p: &&str| c.parts().contains(p);
-            assert!(lex.defaults.iter().all(|d| !d.is_empty() && d.iter().all(known)), "{c}");
+            assert!(
+                lex.defaults
+                    .iter()
+                    .all(|d| !d.is_empty() && d.iter().all(known)),
+                "{c}"
+            );
             for v in lex.verbs {
                 assert!(v.parts.is_none_or(|ps| ps.iter().all(known)), "{c}");
             }

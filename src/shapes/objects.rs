@@ -20,8 +20,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::build::{
-    Edges, Section, Tube, TubeEnds, bezier, center_bounds, extrude, merge, revolve,
-    rounded_box, sweep_tube, transformed, translated,
+    Edges, Section, Tube, TubeEnds, bezier, center_bounds, extrude, merge, revolve, rounded_box,
+    sweep_tube, transformed, translated,
 };
 use super::{Category, ShapeError};
 use crate::cloud::TriMesh;
@@ -48,7 +48,11 @@ fn require(ok: bool, name: &'static str, detail: impl Into<String>) -> Result<()
 
 fn positive(values: &[(&'static str, f32)]) -> Result<(), ShapeError> {
     for &(name, v) in values {
-        require(v.is_finite() && v > 0.0, name, format!("must be positive, got {v}"))?;
+        require(
+            v.is_finite() && v > 0.0,
+            name,
+            format!("must be positive, got {v}"),
+        )?;
     }
     Ok(())
 }
@@ -182,7 +186,11 @@ impl Vessel {
             "wall",
             "must be under a third of the radius",
         )?;
-        require(self.bottom * 3.0 < self.height, "bottom thickness", "must be under a third of the height")?;
+        require(
+            self.bottom * 3.0 < self.height,
+            "bottom thickness",
+            "must be under a third of the height",
+        )?;
         require(
             self.fillet < (self.r_bottom - self.wall) * 0.5 && self.fillet < self.height * 0.3,
             "fillet",
@@ -467,8 +475,13 @@ impl BowlParams {
     }
 
     fn parts(&self) -> Result<Vec<TriMesh>, ShapeError> {
-        let (r, h, w, rf, hf) =
-            (self.radius, self.height, self.wall, self.foot_radius, self.foot_height);
+        let (r, h, w, rf, hf) = (
+            self.radius,
+            self.height,
+            self.wall,
+            self.foot_radius,
+            self.foot_height,
+        );
         positive(&[
             ("radius", r),
             ("height", h),
@@ -476,8 +489,16 @@ impl BowlParams {
             ("foot radius", rf),
             ("foot height", hf),
         ])?;
-        require(rf < r * 0.8, "foot radius", "must be under 0.8 × the rim radius")?;
-        require(hf + 2.0 * w < h * 0.5, "foot height", "foot and wall must be under half the height")?;
+        require(
+            rf < r * 0.8,
+            "foot radius",
+            "must be under 0.8 × the rim radius",
+        )?;
+        require(
+            hf + 2.0 * w < h * 0.5,
+            "foot height",
+            "foot and wall must be under half the height",
+        )?;
         require(w < r * 0.2, "wall", "must be under a fifth of the radius")?;
         let bevel = (0.3 * hf).min(0.0015);
         // Outer ellipse centred (0, h) with radii (r, h - hf), from the foot to the rim.
@@ -555,7 +576,11 @@ impl BottleParams {
             ("cap extra", self.cap_extra),
             ("cap height", self.cap_height),
         ])?;
-        require(rn + 0.003 < r, "neck radius", "must be under the body radius")?;
+        require(
+            rn + 0.003 < r,
+            "neck radius",
+            "must be under the body radius",
+        )?;
         require(hb > 0.02, "body height", "must exceed 2 cm")?;
         require(
             self.cap_height < ln && self.cap_height > 0.004,
@@ -570,7 +595,10 @@ impl BottleParams {
         p.extend(quad2([r - fillet, 0.0], [r, 0.0], [r, fillet], 4));
         for k in 0..=12 {
             let s = k as f32 / 12.0;
-            p.push([r_end + (r - r_end) * (1.0 + (PI * s).cos()) / 2.0, hb + hs * s]);
+            p.push([
+                r_end + (r - r_end) * (1.0 + (PI * s).cos()) / 2.0,
+                hb + hs * s,
+            ]);
         }
         p.push([0.0, top]);
         let body = revolve(&p, SEGMENTS)?;
@@ -621,7 +649,11 @@ impl CylinderBottleParams {
             ("cap radius", self.cap_radius),
             ("cap height", self.cap_height),
         ])?;
-        require(self.cap_radius > self.radius, "cap radius", "must exceed the body radius")?;
+        require(
+            self.cap_radius > self.radius,
+            "cap radius",
+            "must exceed the body radius",
+        )?;
         require(self.cap_height > 0.008, "cap height", "must exceed 8 mm")?;
         let (r, h, f) = (self.radius, self.height, 0.004);
         require(h > 4.0 * f, "height", "must exceed 16 mm")?;
@@ -679,7 +711,11 @@ impl KnifeParams {
 
     fn parts(&self) -> Result<Vec<TriMesh>, ShapeError> {
         let (lb, hb, tb) = (self.blade_length, self.blade_height, self.blade_thickness);
-        let (lh, hh, th) = (self.handle_length, self.handle_height, self.handle_thickness);
+        let (lh, hh, th) = (
+            self.handle_length,
+            self.handle_height,
+            self.handle_thickness,
+        );
         positive(&[
             ("blade length", lb),
             ("blade height", hb),
@@ -694,12 +730,20 @@ impl KnifeParams {
             "tip drop",
             "must lie in [0, 0.9)",
         )?;
-        require(tb * 3.0 < th, "blade thickness", "must be under a third of the handle's")?;
+        require(
+            tb * 3.0 < th,
+            "blade thickness",
+            "must be under a third of the handle's",
+        )?;
         require(hh > 0.008, "handle height", "must exceed 8 mm")?;
         // Spine 2 mm under the handle's top; tang of 0.6 × the handle's height.
         let spine = hh / 2.0 - 0.002;
         let tang_half = 0.3 * hh;
-        require(hb > spine + tang_half, "blade height", "must exceed the handle's")?;
+        require(
+            hb > spine + tang_half,
+            "blade height",
+            "must exceed the handle's",
+        )?;
         let tang = 0.7 * lh;
         let drop = self.tip_drop * hb;
         let edge = |x: f32| spine - hb + (hb - drop) * (x / lb).powf(self.edge_curve);
@@ -770,7 +814,12 @@ impl HammerParams {
     }
 
     fn parts(&self) -> Result<Vec<TriMesh>, ShapeError> {
-        let (lh, wx, wz, s) = (self.handle_length, self.handle_width, self.handle_depth, self.head_size);
+        let (lh, wx, wz, s) = (
+            self.handle_length,
+            self.handle_width,
+            self.handle_depth,
+            self.head_size,
+        );
         positive(&[
             ("handle length", lh),
             ("handle width", wx),
@@ -781,7 +830,11 @@ impl HammerParams {
             ("face length", self.face_length),
             ("claw length", self.claw_length),
         ])?;
-        require(lh > 2.0 * s, "handle length", "must exceed twice the head size")?;
+        require(
+            lh > 2.0 * s,
+            "handle length",
+            "must exceed twice the head size",
+        )?;
         require(self.face_length > 0.005, "face length", "must exceed 5 mm")?;
         let handle = translated(
             &rounded_box(
@@ -798,7 +851,10 @@ impl HammerParams {
         let hz = wz / 2.0 + self.head_extra_depth;
         let (a, b) = (wx / 2.0 + 0.006, wx / 2.0 + self.face_reach);
         let body = translated(
-            &rounded_box(Vec3::new(f32::midpoint(a, b), s / 2.0, hz), Edges::Bevel { size: 0.002 })?,
+            &rounded_box(
+                Vec3::new(f32::midpoint(a, b), s / 2.0, hz),
+                Edges::Bevel { size: 0.002 },
+            )?,
             Vec3::new((b - a) / 2.0, 0.0, 0.0),
         );
         let rf = 0.55 * s;
@@ -819,7 +875,10 @@ impl HammerParams {
             outline.push([x0 - self.claw_length * t, s * (-0.45 - 0.55 * t.powf(1.5))]);
         }
         let claw = extrude(&outline, -0.8 * hz, 0.8 * hz)?;
-        let head = translated(&merge(&[body, face, claw]), Vec3::new(0.0, lh - 0.4 * s, 0.0));
+        let head = translated(
+            &merge(&[body, face, claw]),
+            Vec3::new(0.0, lh - 0.4 * s, 0.0),
+        );
         Ok(vec![head, handle])
     }
 }
@@ -992,7 +1051,11 @@ impl SpatulaParams {
             self.blade_thickness,
         );
         let (ln, wn) = (self.neck_length, self.neck_half_width);
-        let (lh, hw, ht) = (self.handle_length, self.handle_width / 2.0, self.handle_thickness / 2.0);
+        let (lh, hw, ht) = (
+            self.handle_length,
+            self.handle_width / 2.0,
+            self.handle_thickness / 2.0,
+        );
         positive(&[
             ("blade length", lb),
             ("blade width back", w0),
@@ -1005,8 +1068,16 @@ impl SpatulaParams {
             ("handle thickness", ht),
         ])?;
         let corner = 0.01f32.min(w1 / 4.0);
-        require(lb * 0.2 + corner < lb - corner, "blade length", "too short for its corners")?;
-        require(w0 / 2.0 > wn, "blade width back", "must exceed the neck's width")?;
+        require(
+            lb * 0.2 + corner < lb - corner,
+            "blade length",
+            "too short for its corners",
+        )?;
+        require(
+            w0 / 2.0 > wn,
+            "blade width back",
+            "must exceed the neck's width",
+        )?;
         let round = 0.3 * hw.min(ht);
         require(
             wn < hw - round && t / 2.0 < ht - round,
@@ -1135,18 +1206,30 @@ impl TriggerSprayerParams {
             "depth ratio",
             "must lie in [0.3, 1]",
         )?;
-        let (r, hb, hs, rn) = (self.radius, self.body_height, self.shoulder_height, self.neck_radius);
+        let (r, hb, hs, rn) = (
+            self.radius,
+            self.body_height,
+            self.shoulder_height,
+            self.neck_radius,
+        );
         let zs = self.depth_ratio;
         // The shoulder ends wide enough (in x) that after squashing z the top still holds
         // the round neck.
         let r_end = rn / zs + 0.001;
-        require(r_end + 0.003 < r, "neck radius", "must be under the body's depth")?;
+        require(
+            r_end + 0.003 < r,
+            "neck radius",
+            "must be under the body's depth",
+        )?;
         let top = hb + hs;
         let mut p = vec![[0.0, 0.0]];
         p.extend(quad2([r - 0.005, 0.0], [r, 0.0], [r, 0.005], 4));
         for k in 0..=12 {
             let s = k as f32 / 12.0;
-            p.push([r_end + (r - r_end) * (1.0 + (PI * s).cos()) / 2.0, hb + hs * s]);
+            p.push([
+                r_end + (r - r_end) * (1.0 + (PI * s).cos()) / 2.0,
+                hb + hs * s,
+            ]);
         }
         p.push([0.0, top]);
         let body = transformed(
@@ -1164,8 +1247,16 @@ impl TriggerSprayerParams {
         let (lf, hh) = (self.head_length, self.head_height);
         let (lift, front) = (self.head_front_lift, self.head_front_height);
         let rear = -(rc + 0.004);
-        require(rc + 0.004 < lf * 0.45, "head length", "must reach well past the collar")?;
-        require(lift + front + 0.005 < hh, "head front height", "front must be under the head height")?;
+        require(
+            rc + 0.004 < lf * 0.45,
+            "head length",
+            "must reach well past the collar",
+        )?;
+        require(
+            lift + front + 0.005 < hh,
+            "head front height",
+            "front must be under the head height",
+        )?;
         let outline = [
             [rear, 0.0],
             [rc + 0.004, 0.0],
@@ -1182,7 +1273,13 @@ impl TriggerSprayerParams {
         // Nozzle: a short cylinder out of the head's front face.
         let rnz = self.nozzle_radius.min(front * 0.4);
         let nozzle = translated(
-            &along_x(&cylinder_y(rnz, 0.0, self.nozzle_length + 0.003, 0.001, THIN_SEGMENTS)?),
+            &along_x(&cylinder_y(
+                rnz,
+                0.0,
+                self.nozzle_length + 0.003,
+                0.001,
+                THIN_SEGMENTS,
+            )?),
             Vec3::new(lf - 0.003, base + lift + front / 2.0, 0.0),
         );
 
@@ -1191,10 +1288,18 @@ impl TriggerSprayerParams {
         let curl = self.trigger_curl;
         let x_back = (lf * 0.45).max(rc + 0.008);
         let x_front = x_back + self.trigger_width;
-        require(x_front < lf - 0.002, "trigger width", "the trigger must sit under the head")?;
+        require(
+            x_front < lf - 0.002,
+            "trigger width",
+            "the trigger must sit under the head",
+        )?;
         let y_top = base + lift + 0.004;
         let room = y_top - (top + 0.004);
-        require(room > 0.01, "collar height", "leaves no room for the trigger")?;
+        require(
+            room > 0.01,
+            "collar height",
+            "leaves no room for the trigger",
+        )?;
         let length = room * self.trigger_reach.min(1.0);
         let n = 8;
         let mut trig = Vec::with_capacity(2 * n + 2);
@@ -1291,7 +1396,10 @@ impl PenParams {
         // the cap so they overlap.
         let clip_len = 0.7 * self.cap_length;
         let clip = translated(
-            &rounded_box(Vec3::new(0.001, clip_len / 2.0, 0.0015), Edges::Bevel { size: 0.0004 })?,
+            &rounded_box(
+                Vec3::new(0.001, clip_len / 2.0, 0.0015),
+                Edges::Bevel { size: 0.0004 },
+            )?,
             Vec3::new(-(rc + 0.0002), c1 - 0.004 - clip_len / 2.0, 0.0),
         );
         let cap = merge(&[cap_body, clip]);

@@ -181,23 +181,38 @@ fn bad(name: &'static str, detail: impl Into<String>) -> ScanError {
 impl ScanParams {
     fn validate(&self) -> Result<(), ScanError> {
         if !(self.distance.is_finite() && self.distance > 0.0) {
-            return Err(bad("distance", format!("must be positive, got {}", self.distance)));
+            return Err(bad(
+                "distance",
+                format!("must be positive, got {}", self.distance),
+            ));
         }
         if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
-            return Err(bad("noise_std", format!("must be ≥ 0, got {}", self.noise_std)));
+            return Err(bad(
+                "noise_std",
+                format!("must be ≥ 0, got {}", self.noise_std),
+            ));
         }
         if !(0.0..1.0).contains(&self.dropout) {
-            return Err(bad("dropout", format!("must lie in [0, 1), got {}", self.dropout)));
+            return Err(bad(
+                "dropout",
+                format!("must lie in [0, 1), got {}", self.dropout),
+            ));
         }
         if !(0.0..1.0).contains(&self.occlusion) {
-            return Err(bad("occlusion", format!("must lie in [0, 1), got {}", self.occlusion)));
+            return Err(bad(
+                "occlusion",
+                format!("must lie in [0, 1), got {}", self.occlusion),
+            ));
         }
         if self.complete_points == 0 {
             return Err(bad("complete_points", "must be at least 1"));
         }
         let k = &self.intrinsics;
         if k.width == 0 || k.height == 0 || !(k.fx > 0.0 && k.fy > 0.0) {
-            return Err(bad("intrinsics", "need a non-empty image and positive focal lengths"));
+            return Err(bad(
+                "intrinsics",
+                "need a non-empty image and positive focal lengths",
+            ));
         }
         match &self.viewpoints {
             Viewpoints::Sphere | Viewpoints::Elevation { .. } if self.views == 0 => {
@@ -211,12 +226,17 @@ impl ScanParams {
                     format!("elevations need -90 <= min <= max <= 90, got {min_deg}..{max_deg}"),
                 ))
             }
-            Viewpoints::Directions(d) if d.is_empty() => Err(bad("viewpoints", "no direction given")),
+            Viewpoints::Directions(d) if d.is_empty() => {
+                Err(bad("viewpoints", "no direction given"))
+            }
             Viewpoints::Directions(d) => match d.iter().position(|v| {
                 let v = Vec3::from(*v);
                 !(v.is_finite() && v.length_squared() > 0.0)
             }) {
-                Some(i) => Err(bad("viewpoints", format!("direction {i} is zero or not finite"))),
+                Some(i) => Err(bad(
+                    "viewpoints",
+                    format!("direction {i} is zero or not finite"),
+                )),
                 None => Ok(()),
             },
             _ => Ok(()),
@@ -309,7 +329,12 @@ fn scan_view(
         keep[i] = true;
     }
 
-    let occluded = occlude(&visible, w, params.occlusion, &mut stream(params.seed, view, Step::Occlusion));
+    let occluded = occlude(
+        &visible,
+        w,
+        params.occlusion,
+        &mut stream(params.seed, view, Step::Occlusion),
+    );
     for &i in &occluded {
         keep[i] = false;
     }
@@ -429,7 +454,10 @@ fn backproject(depth: &DepthImage, camera: &Camera, mesh: &TriMesh) -> PointClou
             };
             labels.push(l);
         }
-        let (x, y) = ((i % depth.width as usize) as f32, (i / depth.width as usize) as f32);
+        let (x, y) = (
+            (i % depth.width as usize) as f32,
+            (i / depth.width as usize) as f32,
+        );
         positions.push(camera.unproject(x + 0.5, y + 0.5, z).to_array());
     }
     if unlabelled > 0 {

@@ -1,0 +1,154 @@
+//! `tosc hpr CLOUD --camera X,Y,Z [--gamma G | --radius R]` and `tosc viewpoint CLOUD`:
+//! Hidden Point Removal and the paper's viewpoint search (stage 1).
+
+use std::path::PathBuf;
+
+use clap::Args;
+use serde::Serialize;
+
+use super::GlobalArgs;
+use super::common::{emit, load_points, parse_vec3};
+use crate::cloud::io;
+use crate::geom::camera::Intrinsics;
+use crate::geom::hpr::{DEFAULT_GAMMA, HprRadius, hpr};
+use crate::geom::viewpoint::{DEFAULT_DIRECTIONS, ViewpointParams, best_viewpoint};
+
+/// The flipping radius, as on the command line.
+#[derive(Debug, Args)]
+#[group(multiple = false)]
+pub struct RadiusArgs {
+    /// Katz's γ: R = max‖p − C‖ · 10^γ.
+    #[arg(long)]
+    pub gamma: Option<f32>,
+    /// The flipping radius R in metres, directly (`Open3D`'s `radius`).
+    #[arg(long)]
+    pub radius: Option<f32>,
+}
+
+impl RadiusArgs {
+    fn get(&self) -> HprRadius {
+        match (self.gamma, self.radius) {
+            (_, Some(r)) => HprRadius::Radius(r),
+            (Some(g), None) => HprRadius::Gamma(g),
+            (None, None) => HprRadius::Gamma(DEFAULT_GAMMA),
+        }
+    }
+}
+
+/// Arguments of `tosc hpr`.
+#[derive(Debug, Args)]
+pub struct HprArgs {
+    /// Cloud (or mesh, surface-sampled).
+    pub cloud: PathBuf,
+    /// Camera centre X,Y,Z (metres, the cloud's frame).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub camera: [f32; 3],
+    /// Flipping radius.
+    #[command(flatten)]
+    pub radius: RadiusArgs,
+    /// Write the visible points (with their attributes) here.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Points sampled from a mesh given as CLOUD.
+    #[arg(long, default_value_t = 16384)]
+    pub mesh_samples: usize,
+}
+
+#[derive(Serialize)]
+struct HprOut {
+    visible: Vec<usize>,
+    count: usize,
+    total: usize,
+}
+
+pub(super) fn run_hpr(g: &GlobalArgs, a: &HprArgs) -> anyhow::Result<()> {
+    let cloud = load_points(g, &a.cloud, a.mesh_samples)?;
+    let visible = hpr(&cloud.positions, a.camera, a.radius.get())?;
+    if let Some(out) = &a.output {
+        io::write_cloud(out, &cloud.select(&visible))?;
+    }
+    let out = HprOut {
+        count: visible.len(),
+        total: cloud.len(),
+        visible,
+    };
+    emit(g, &out, || {
+        format!(
+            "{} of {} points visible from {:?} ({:.1} %)",
+            out.count,
+            out.total,
+            a.camera,
+            100.0 * out.count as f64 / out.total.max(1) as f64
+        )
+    })
+}
+
+/// Arguments of `tosc viewpoint`.
+#[derive(Debug, Args)]
+pub struct ViewpointArgs {
+    /// Cloud (or mesh, surface-sampled).
+    pub cloud: PathBuf,
+    /// Candidate directions M on the Fibonacci sphere.
+    #[arg(long, default_value_t = DEFAULT_DIRECTIONS)]
+    pub directions: usize,
+    /// Camera distance from the centroid, metres (default: fit the 400×300, f = 250 camera).
+    #[arg(long)]
+    pub distance: Option<f32>,
+    /// Flipping radius.
+    #[command(flatten)]
+    pub radius: RadiusArgs,
+    /// Include the visibility of every direction in the output.
+    #[arg(long)]
+    pub scores: bool,
+    /// Points sampled from a mesh given as CLOUD.
+    #[arg(long, default_value_t = 16384)]
+    pub mesh_samples: usize,
+}
+
+#[derive(Serialize)]
+struct ViewpointOut {
+    camera: [f32; 3],
+    target: [f32; 3],
+    direction: [f32; 3],
+    distance: f32,
+    visible: usize,
+    total: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    scores: Option<Vec<([f32; 3], usize)>>,
+}
+
+pub(super) fn run_viewpoint(g: &GlobalArgs, a: &ViewpointArgs) -> anyhow::Result<()> {
+    let cloud = load_points(g, &a.cloud, a.mesh_samples)?;
+    let params = ViewpointParams {
+        directions: a.directions,
+        distance: a.distance,
+        intrinsics: Intrinsics::default(),
+        hpr: a.radius.get(),
+    };
+    let vp = best_viewpoint(&cloud.positions, &params)?;
+    let out = ViewpointOut {
+        camera: vp.camera_pos,
+        target: vp.target,
+        direction: vp.direction,
+        distance: vp.distance,
+        visible: vp.visible.len(),
+        total: cloud.len(),
+        scores: a.scores.then(|| vp.scores.clone()),
+    };
+    emit(g, &out, || {
+        format!(
+            "camera [{:.4}, {:.4}, {:.4}] (direction [{:.3}, {:.3}, {:.3}], {:.3} m from the centroid): \
+             {} of {} points visible, best of {} directions",
+            out.camera[0],
+            out.camera[1],
+            out.camera[2],
+            out.direction[0],
+            out.direction[1],
+            out.direction[2],
+            out.distance,
+            out.visible,
+            out.total,
+            a.directions
+        )
+    })
+}
