@@ -3,8 +3,15 @@
 
 pub mod camera;
 pub mod depth;
+pub mod hpr;
+pub mod icp;
 pub mod kdtree;
+pub mod metrics;
+pub mod normals;
+pub mod pca;
 pub mod sampling;
+pub mod umeyama;
+pub mod viewpoint;
 
 /// Preconditions shared by the kernels.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
