@@ -814,7 +814,7 @@ fn small_views_are_padded_and_bad_input_refused() {
 }
 
 #[test]
-fn write_scan_writes_its_metadata() {
+fn write_scan_writes_the_reference_files() {
     let mug = generate(Category::Mug, 0).mesh;
     let s = &scan(
         &mug,
@@ -825,13 +825,20 @@ fn write_scan_writes_its_metadata() {
     )
     .unwrap()[0];
     let dir = tempfile::tempdir().unwrap();
-    // The cloud formats may still be missing in this build; the metadata is always there.
-    let _ = write_scan(dir.path(), s);
+    write_scan(dir.path(), s).unwrap();
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("scan.json")).unwrap())
             .unwrap();
     assert_eq!(meta["view_index"], 0);
     assert_eq!(meta["stats"]["valid"], s.stats.valid);
+    let partial = tosc::cloud::io::read_cloud(&dir.path().join("partial_point_cloud.ply")).unwrap();
+    assert_eq!(partial.positions, s.partial.positions);
+    assert_eq!(
+        partial.labels("part").map(|l| l.0),
+        s.partial.labels("part").map(|l| l.0)
+    );
+    let complete = tosc::cloud::io::read_cloud(&dir.path().join("complete.npy")).unwrap();
+    assert_eq!(complete.positions, s.complete.positions);
 }
 
 // ---------------------------------------------------------------------------------------

@@ -19,8 +19,9 @@
 //! 4. **Dropout**: each visible pixel is lost independently with probability `dropout`.
 //! 5. **Noise**: Gaussian on depth, σ = `noise_std` metres: each point moves along its
 //!    pixel ray (in the camera's z by exactly the drawn amount).
-//! 6. **Back-projection** of the remaining pixels at their centres, into the object frame,
-//!    with a `part` label per point when the mesh has parts.
+//! 6. **Back-projection** of the remaining pixels at their centres, into the object frame
+//!    (`geom::depth::backproject_with_pixels`), with a `part` label per point from the
+//!    face seen at its pixel when the mesh has parts.
 //! 7. **Resampling** to `n_points` (2048, the pipeline's `N_in`): a random subset without
 //!    replacement, or all points plus random duplicates when fewer are visible
 //!    (farthest-point sampling could replace this later); indices sorted so the cloud
@@ -49,7 +50,7 @@ use crate::cloud::io::{IoError, atomic_write, write_cloud};
 use crate::cloud::{Attribute, PointCloud, TriMesh};
 use crate::geom::GeomError;
 use crate::geom::camera::{Camera, Intrinsics};
-use crate::geom::depth::{DepthImage, mesh_shape, render_shape};
+use crate::geom::depth::{DepthImage, backproject_with_pixels, mesh_shape, render_shape};
 
 /// How viewpoints are chosen.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -374,7 +375,7 @@ fn scan_view(
         }
     }
 
-    let mut partial = backproject(&depth, &camera, mesh);
+    let mut partial = labelled_points(&depth, &camera, mesh)?;
     let valid = partial.len();
     if valid == 0 {
         return Err(ScanError::NothingVisible { view });
@@ -432,50 +433,46 @@ fn occlude(visible: &[usize], width: usize, fraction: f32, rng: &mut ChaCha8Rng)
     ranked.into_iter().map(|(_, i)| i).collect()
 }
 
-/// Back-projects every pixel with depth at its centre into the world (object) frame, with
-/// the part label of the face it saw. Pixels whose face is unknown are skipped when labels
-/// are needed.
-// The kernels' shared `geom::depth::backproject` will replace this once it is merged.
-fn backproject(depth: &DepthImage, camera: &Camera, mesh: &TriMesh) -> PointCloud {
-    let parts = mesh.face_parts.as_deref();
+/// Back-projects every pixel with depth ([`backproject_with_pixels`]: pixel centres, object
+/// frame) and labels each point with the part of the face it saw. Pixels whose face is
+/// unknown are skipped when labels are needed.
+fn labelled_points(
+    depth: &DepthImage,
+    camera: &Camera,
+    mesh: &TriMesh,
+) -> Result<PointCloud, GeomError> {
+    let (cloud, pixels) = backproject_with_pixels(depth, camera)?;
+    let Some(parts) = mesh.face_parts.as_deref() else {
+        return Ok(cloud);
+    };
     let faces = depth.face.as_deref();
-    let mut positions = Vec::new();
-    let mut labels = Vec::new();
-    let mut unlabelled = 0usize;
-    for (i, &z) in depth.depth.iter().enumerate() {
-        if z <= 0.0 {
-            continue;
-        }
-        if let Some(parts) = parts {
-            let label = faces
-                .and_then(|f| f.get(i))
-                .and_then(|&f| parts.get(f as usize));
-            let Some(&l) = label else {
-                unlabelled += 1;
-                continue;
-            };
-            labels.push(l);
-        }
-        let (x, y) = (
-            (i % depth.width as usize) as f32,
-            (i / depth.width as usize) as f32,
-        );
-        positions.push(camera.unproject(x + 0.5, y + 0.5, z).to_array());
-    }
-    if unlabelled > 0 {
-        tracing::debug!(unlabelled, "skipped pixels without a face id");
-    }
-    let mut cloud = PointCloud::from_positions(positions);
-    if parts.is_some() {
-        cloud.attributes.insert(
-            "part".into(),
-            Attribute::Label {
-                values: labels,
-                names: mesh.part_names.clone(),
-            },
+    let label_of = |pixel: u32| {
+        faces
+            .and_then(|f| f.get(pixel as usize))
+            .and_then(|&f| parts.get(f as usize))
+            .copied()
+    };
+    let labels: Vec<Option<u32>> = pixels.iter().map(|&px| label_of(px)).collect();
+    let known: Vec<usize> = (0..labels.len()).filter(|&i| labels[i].is_some()).collect();
+    if known.len() < labels.len() {
+        tracing::debug!(
+            unlabelled = labels.len() - known.len(),
+            "skipped pixels without a face id"
         );
     }
-    cloud
+    let mut cloud = if known.len() < labels.len() {
+        cloud.select(&known)
+    } else {
+        cloud
+    };
+    cloud.attributes.insert(
+        "part".into(),
+        Attribute::Label {
+            values: labels.into_iter().flatten().collect(),
+            names: mesh.part_names.clone(),
+        },
+    );
+    Ok(cloud)
 }
 
 /// Writes a scan into `dir` with the reference's file names: `partial_point_cloud.ply`,
