@@ -2,9 +2,10 @@
 //! (the TOSC paper), built so that every stage can be inspected.
 //!
 //! Modules follow the data flow; imports only point down this list:
-//! `cli` → `shapes` → `geom` → `cloud`.
+//! `cli` → `render` → `shapes` → `geom` → `cloud`.
 
 pub mod cli;
 pub mod cloud;
 pub mod geom;
+pub mod render;
 pub mod shapes;

@@ -13,6 +13,7 @@ mod depth;
 mod hpr;
 mod info;
 mod metrics;
+mod render;
 mod sample;
 mod synth;
 
@@ -74,6 +75,8 @@ pub enum Command {
     Scan(synth::ScanArgs),
     /// The main job on bundled data: scan, viewpoint, depth, align, metrics.
     Demo(demo::DemoArgs),
+    /// Render clouds and meshes into one PNG, offscreen (no window or display needed).
+    Render(render::RenderArgs),
 }
 
 /// Runs a parsed command line.
@@ -94,5 +97,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth(a) => synth::run_synth(g, &a),
         Command::Scan(a) => synth::run_scan(g, &a),
         Command::Demo(a) => demo::run(g, &a),
+        Command::Render(a) => render::run(g, &a),
     }
 }

@@ -1,0 +1,143 @@
+//! A headless GPU device for offscreen rendering (the CLI, tests, benches).
+//!
+//! The app does not use this: it gets its device from `egui_wgpu` and hands it to
+//! [`super::Renderer::new`] directly.
+
+use super::RenderError;
+
+/// A device and queue with the adapter they came from.
+pub struct Gpu {
+    /// Kept alive for the adapter's sake (GL adapters hold their EGL display through it).
+    _instance: wgpu::Instance,
+    /// The chosen adapter.
+    pub adapter: wgpu::Adapter,
+    /// The logical device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+}
+
+impl std::fmt::Debug for Gpu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Gpu")
+            .field("adapter", &self.describe())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Preference among adapters of one backend: real GPUs first, software last; then by
+/// name so the choice is the same on every run.
+fn rank(info: &wgpu::AdapterInfo) -> u8 {
+    match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+impl Gpu {
+    /// Opens a device with no window and no display.
+    ///
+    /// Order: the backends `WGPU_BACKEND` names (`vulkan`, `gl`, ...) when it is set,
+    /// else Vulkan, then GL. Within a backend real GPUs beat software ones (lavapipe on
+    /// Vulkan, llvmpipe on GL), which are accepted. As a last resort wgpu's own choice is
+    /// asked for, first without and then with `force_fallback_adapter`.
+    ///
+    /// # Errors
+    /// [`RenderError::NoAdapter`] (saying which packages provide a software adapter) when
+    /// no adapter exists; [`RenderError::Device`] when the adapter refuses a device.
+    pub fn headless() -> Result<Self, RenderError> {
+        let from_env = wgpu::Backends::from_env();
+        let order: Vec<wgpu::Backends> = match from_env {
+            Some(b) => vec![b],
+            None => vec![wgpu::Backends::VULKAN, wgpu::Backends::GL],
+        };
+        let all = order
+            .iter()
+            .fold(wgpu::Backends::empty(), |acc, &b| acc | b);
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = all;
+        // No validation layers by default (they are slow and absent on CI); WGPU_VALIDATION=1 and
+        // WGPU_DEBUG=1 turn them on.
+        desc.flags = wgpu::InstanceFlags::empty().with_env();
+        let instance = wgpu::Instance::new(desc);
+
+        let mut chosen = None;
+        for &backends in &order {
+            let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+            adapters.sort_by_cached_key(|a| {
+                let info = a.get_info();
+                (rank(&info), info.name)
+            });
+            if let Some(a) = adapters.into_iter().next() {
+                chosen = Some(a);
+                break;
+            }
+        }
+        if chosen.is_none() {
+            for force_fallback_adapter in [false, true] {
+                let options = wgpu::RequestAdapterOptions {
+                    power_preference: wgpu::PowerPreference::HighPerformance,
+                    force_fallback_adapter,
+                    compatible_surface: None,
+                    apply_limit_buckets: false,
+                };
+                if let Ok(a) = pollster::block_on(instance.request_adapter(&options)) {
+                    chosen = Some(a);
+                    break;
+                }
+            }
+        }
+        let Some(adapter) = chosen else {
+            return Err(RenderError::NoAdapter {
+                tried: format!("{all:?}"),
+            });
+        };
+        let info = adapter.get_info();
+        tracing::debug!(
+            "render adapter: {} ({:?}, {:?}, {})",
+            info.name,
+            info.backend,
+            info.device_type,
+            info.driver_info
+        );
+        // Everything the adapter offers: headless renders of millions of points want the
+        // large buffers software adapters allow.
+        let descriptor = wgpu::DeviceDescriptor {
+            label: Some("tosc headless"),
+            required_features: wgpu::Features::empty(),
+            required_limits: adapter.limits(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        };
+        let (device, queue) =
+            pollster::block_on(adapter.request_device(&descriptor)).map_err(|source| {
+                RenderError::Device {
+                    adapter: info.name.clone(),
+                    source,
+                }
+            })?;
+        Ok(Self {
+            _instance: instance,
+            adapter,
+            device,
+            queue,
+        })
+    }
+
+    /// "name (backend, device type)", for logs and reports.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        let info = self.adapter.get_info();
+        format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
+    }
+
+    /// Whether the adapter is a software rasteriser (lavapipe, llvmpipe, WARP...).
+    #[must_use]
+    pub fn is_software(&self) -> bool {
+        self.adapter.get_info().device_type == wgpu::DeviceType::Cpu
+    }
+}
