@@ -1,1 +1,55 @@
-fn main() {}
+//! Offscreen frame time of point clouds at 100k, 1M and 5M points (800x600, 2 px splats,
+//! eye-dome lighting on), on whatever adapter `Gpu::headless` picks (a software one on
+//! machines without a GPU: `WGPU_BACKEND=vulkan` for lavapipe, `gl` for llvmpipe).
+//!
+//! A frame is everything a screenshot costs once the cloud is on the GPU: uniforms,
+//! the scene pass, the composite, the copy back and the map. Upload is timed apart.
+#![allow(missing_docs)]
+
+use std::time::Duration;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use tosc::geom::sampling::sample_mesh;
+use tosc::render::scene::{PointSize, Style, points_item};
+use tosc::render::{CameraSpec, ColorBy, ColorMap, Edl, Offscreen, Preset, View};
+use tosc::shapes::{Category, generate};
+
+fn frames(c: &mut Criterion) {
+    let mesh = generate(Category::TriggerSprayer, 0).mesh;
+    let mut group = c.benchmark_group("render_points_800x600");
+    group.sample_size(10);
+    group.warm_up_time(Duration::from_secs(1));
+    group.measurement_time(Duration::from_secs(8));
+    for n in [100_000usize, 1_000_000, 5_000_000] {
+        let cloud = sample_mesh(&mesh, n, 0).expect("sampling a procedural mesh");
+        let style = Style {
+            color_by: ColorBy::Axis(1),
+            map: ColorMap::Viridis,
+            point_size: PointSize::Pixels(2.0),
+            ..Style::default()
+        };
+        let item = points_item(&cloud, &style).expect("colour by height").item;
+        let bounds = cloud.bounds().expect("non-empty cloud");
+        let mut view = View::new(CameraSpec::Preset(Preset::Iso).resolve(&bounds, 800, 600));
+        view.edl = Some(Edl::default());
+        let mut off = Offscreen::new().expect("a GPU adapter (software is fine)");
+        eprintln!("adapter: {}", off.gpu.describe());
+        group.throughput(Throughput::Elements(n as u64));
+        group.bench_with_input(BenchmarkId::new("upload", n), &n, |b, _| {
+            b.iter(|| {
+                let id = off.add(&item);
+                off.renderer.remove(id);
+            });
+        });
+        off.add(&item);
+        // The first frame builds targets and compiles shaders lazily on some drivers.
+        off.render(&view).expect("first frame");
+        group.bench_with_input(BenchmarkId::new("frame", n), &n, |b, _| {
+            b.iter(|| off.render(&view).expect("frame"));
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, frames);
+criterion_main!(benches);

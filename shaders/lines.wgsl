@@ -18,7 +18,7 @@ struct LineOut {
 fn vs_line(in: LineIn) -> LineOut {
     var out: LineOut;
     out.color = in.color;
-    let mv = frame.view * item.model;
+    let mv = item.model_view;
     var ca = mv * vec4<f32>(in.a, 1.0);
     var cb = mv * vec4<f32>(in.b, 1.0);
     let near = frame.params.x;

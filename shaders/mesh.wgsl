@@ -16,7 +16,7 @@ struct MeshOut {
 
 @vertex
 fn vs_mesh(in: MeshIn) -> MeshOut {
-    let model_view = frame.view * item.model;
+    let model_view = item.model_view;
     let cam = model_view * vec4<f32>(in.position, 1.0);
     var out: MeshOut;
     out.clip = frame.proj * cam;

@@ -1,12 +1,15 @@
-// Point splats: one instanced 4-vertex triangle strip per point, a disc cut out in the
-// fragment shader. Size in pixels (offset in clip space) or metres (offset in the camera
-// frame before projection, so splats shrink with distance).
+// Point splats: one triangle per point around a disc cut out in the fragment shader. Size in
+// pixels (offset in clip space) or metres (offset in the camera frame before projection,
+// so splats shrink with distance).
 
-struct PointIn {
-    @builtin(vertex_index) corner: u32,
-    @location(0) position: vec3<f32>,
-    @location(1) color: vec4<f32>,
-};
+// Point data, pulled by index: llvmpipe (and lavapipe) run one pipeline pass per
+// instance of an instanced draw, so small instances cost microseconds each; a plain draw
+// of 3 vertices per point keeps the vertex shader on full SIMD batches, and one triangle
+// (rather than a quad's two) halves the triangle setup that dominates tiny splats.
+// Positions are packed x, y, z floats (array<vec3<f32>> would pad to 16 bytes).
+@group(2) @binding(0) var<storage, read> point_xyz: array<f32>;
+// sRGBA bytes, r in the low byte.
+@group(2) @binding(1) var<storage, read> point_rgba: array<u32>;
 
 struct PointOut {
     @builtin(position) clip: vec4<f32>,
@@ -16,9 +19,17 @@ struct PointOut {
 };
 
 @vertex
-fn vs_point(in: PointIn) -> PointOut {
-    let disc = vec2<f32>(f32(in.corner & 1u) * 2.0 - 1.0, f32(in.corner >> 1u) * 2.0 - 1.0);
-    let cam = frame.view * (item.model * vec4<f32>(in.position, 1.0));
+fn vs_point(@builtin(vertex_index) vi: u32) -> PointOut {
+    let i = vi / 3u;
+    let k = vi % 3u;
+    // The equilateral triangle whose inscribed circle is the unit disc: corners at
+    // distance 2 from the centre, (-√3, -1), (√3, -1), (0, 2).
+    let disc = vec2<f32>(
+        select(select(0.0, 1.7320508, k == 1u), -1.7320508, k == 0u),
+        select(-1.0, 2.0, k == 2u),
+    );
+    let position = vec3<f32>(point_xyz[3u * i], point_xyz[3u * i + 1u], point_xyz[3u * i + 2u]);
+    let cam = item.model_view * vec4<f32>(position, 1.0);
     var clip: vec4<f32>;
     if item.params.y > 0.5 {
         // Camera frame: +y is image down, like `disc`.
@@ -34,7 +45,7 @@ fn vs_point(in: PointIn) -> PointOut {
     var out: PointOut;
     out.clip = clip;
     out.disc = disc;
-    out.color = in.color.rgb;
+    out.color = unpack4x8unorm(point_rgba[i]).rgb;
     return out;
 }
 

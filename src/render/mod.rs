@@ -14,6 +14,27 @@
 //!
 //! WGSL lives in `shaders/` at the crate root. Rendering is deterministic: no
 //! multisampling, no time-dependent state, items drawn in insertion order.
+//!
+//! # Headless
+//! ```no_run
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use tosc::render::{CameraSpec, Offscreen, Preset, View, scene};
+//! let mesh = tosc::shapes::generate(tosc::shapes::Category::Mug, 0).mesh;
+//! let item = scene::mesh_item(&mesh, &scene::Style::default())?.item;
+//! let mut off = Offscreen::new()?;
+//! off.add(&item);
+//! let camera = CameraSpec::Preset(Preset::Iso).resolve(&mesh.bounds().unwrap(), 320, 240);
+//! off.render(&View::new(camera))?.write_png("mug.png".as_ref())?;
+//! # Ok(()) }
+//! ```
+//!
+//! # In an egui viewport
+//! Build one [`Renderer`] from egui's render state (`Renderer::new(&rs.device,
+//! Target::color(rs.target_format))`), put it in `callback_resources`, and paint through
+//! an `egui_wgpu::CallbackTrait` whose `prepare` calls [`Renderer::prepare`] with egui's
+//! encoder and a [`View`] whose camera is `OrbitCamera::to_camera(w, h)` at the widget's
+//! pixel size, and whose `paint` calls [`Renderer::paint`]. One renderer holds one set of
+//! scene targets, so it serves one viewport per frame.
 
 pub mod camera;
 pub mod color;

@@ -25,8 +25,8 @@ pub const SCENE_COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Un
 /// Depth format of the scene target (reverse Z).
 pub const SCENE_DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
-/// Points per GPU buffer: 4 Mi points are 48 MiB of positions, under every adapter's
-/// 256 MiB default buffer limit; bigger clouds use several buffers.
+/// Points per GPU buffer: 4 Mi points are 48 MiB of positions, under wgpu's default
+/// 128 MiB storage binding limit; bigger clouds use several buffers.
 const POINTS_PER_CHUNK: usize = 1 << 22;
 
 /// The render pass `paint` will record into.
@@ -112,7 +112,7 @@ struct FrameUniform {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 struct ItemUniform {
-    model: [[f32; 4]; 4],
+    model_view: [[f32; 4]; 4],
     params: [f32; 4],
 }
 
@@ -143,8 +143,9 @@ struct LineInstance {
 /// GPU side of one item.
 enum GpuKind {
     Points {
-        /// (positions, colours, count) per chunk.
-        chunks: Vec<(wgpu::Buffer, wgpu::Buffer, u32)>,
+        /// Colours (for recolouring), the bind group of positions + colours, and the
+        /// count, per chunk.
+        chunks: Vec<(wgpu::Buffer, wgpu::BindGroup, u32)>,
         size: PointSize,
         shading: PointShading,
     },
@@ -184,6 +185,7 @@ pub struct Renderer {
     frame_buffer: wgpu::Buffer,
     frame_group: wgpu::BindGroup,
     item_layout: wgpu::BindGroupLayout,
+    points_layout: wgpu::BindGroupLayout,
     points: wgpu::RenderPipeline,
     mesh_opaque: wgpu::RenderPipeline,
     mesh_blend: wgpu::RenderPipeline,
@@ -327,6 +329,29 @@ impl Renderer {
             bind_group_layouts: &[Some(&frame_layout), Some(&item_layout)],
             immediate_size: 0,
         });
+        let storage = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let points_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("tosc point data"),
+            entries: &[storage(0), storage(1)],
+        });
+        let points_pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("tosc points"),
+            bind_group_layouts: &[
+                Some(&frame_layout),
+                Some(&item_layout),
+                Some(&points_layout),
+            ],
+            immediate_size: 0,
+        });
         let points_src = format!(
             "{COMMON_WGSL}\n{}",
             include_str!("../../shaders/points.wgsl")
@@ -345,18 +370,6 @@ impl Renderer {
             include_str!("../../shaders/composite.wgsl"),
         );
 
-        let point_buffers = [
-            Some(wgpu::VertexBufferLayout {
-                array_stride: 12,
-                step_mode: wgpu::VertexStepMode::Instance,
-                attributes: &wgpu::vertex_attr_array![0 => Float32x3],
-            }),
-            Some(wgpu::VertexBufferLayout {
-                array_stride: 4,
-                step_mode: wgpu::VertexStepMode::Instance,
-                attributes: &wgpu::vertex_attr_array![1 => Unorm8x4],
-            }),
-        ];
         let mesh_buffers = [Some(wgpu::VertexBufferLayout {
             array_stride: size_of::<MeshVertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
@@ -380,14 +393,14 @@ impl Renderer {
         let list = wgpu::PrimitiveTopology::TriangleList;
         let points = scene_pipeline(
             device,
-            &scene_layout,
+            &points_pl,
             &spec(
                 "tosc points",
                 &points_sh,
                 "vs_point",
                 "fs_point",
-                &point_buffers,
-                strip,
+                &[],
+                list,
                 Blend::Opaque,
             ),
         );
@@ -513,6 +526,7 @@ impl Renderer {
             frame_buffer,
             frame_group,
             item_layout,
+            points_layout,
             points,
             mesh_opaque,
             mesh_blend,
@@ -536,7 +550,7 @@ impl Renderer {
     /// (translucent meshes after everything opaque).
     pub fn add(&mut self, device: &wgpu::Device, item: &Item) -> ItemId {
         let kind = match item {
-            Item::Points(p) => upload_points(device, p),
+            Item::Points(p) => upload_points(device, &self.points_layout, p),
             Item::Mesh(m) => upload_mesh(device, m),
             Item::Lines(l) => upload_lines(device, l),
         };
@@ -623,7 +637,7 @@ impl Renderer {
         if total != colors.len() {
             return false;
         }
-        for ((_, buf, _), part) in chunks.iter().zip(colors.chunks(POINTS_PER_CHUNK)) {
+        for ((buf, _, _), part) in chunks.iter().zip(colors.chunks(POINTS_PER_CHUNK)) {
             queue.write_buffer(buf, 0, bytemuck::cast_slice(part));
         }
         true
@@ -738,6 +752,7 @@ impl Renderer {
             params: [near, 0.12, 0.0, 0.0],
         };
         queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame));
+        let view_from_world = view_matrix(&view.camera.pose);
         for item in self.items.values() {
             let params = match &item.kind {
                 GpuKind::Points { size, shading, .. } => {
@@ -759,7 +774,7 @@ impl Renderer {
                 GpuKind::Lines { width_px, .. } => [*width_px, 0.0, 0.0, 0.0],
             };
             let u = ItemUniform {
-                model: item.transform.to_cols_array_2d(),
+                model_view: (view_from_world * item.transform).to_cols_array_2d(),
                 params,
             };
             queue.write_buffer(&item.uniform, 0, bytemuck::bytes_of(&u));
@@ -828,10 +843,9 @@ impl Renderer {
             match &item.kind {
                 GpuKind::Points { chunks, .. } => {
                     pass.set_pipeline(&self.points);
-                    for (pos, col, n) in chunks {
-                        pass.set_vertex_buffer(0, pos.slice(..));
-                        pass.set_vertex_buffer(1, col.slice(..));
-                        pass.draw(0..4, 0..*n);
+                    for (_, data, n) in chunks {
+                        pass.set_bind_group(2, data, &[]);
+                        pass.draw(0..3 * *n, 0..1);
                     }
                 }
                 GpuKind::Mesh {
@@ -903,7 +917,16 @@ fn vertex_buffer(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buff
     })
 }
 
-fn upload_points(device: &wgpu::Device, p: &Points) -> GpuKind {
+fn storage_buffer(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
+    let zero = [0u8; 16];
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents: if bytes.is_empty() { &zero } else { bytes },
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+    })
+}
+
+fn upload_points(device: &wgpu::Device, layout: &wgpu::BindGroupLayout, p: &Points) -> GpuKind {
     let n = p.positions.len().min(p.colors.len());
     if n != p.positions.len() || n != p.colors.len() {
         tracing::warn!(
@@ -916,11 +939,23 @@ fn upload_points(device: &wgpu::Device, p: &Points) -> GpuKind {
         .chunks(POINTS_PER_CHUNK)
         .zip(p.colors[..n].chunks(POINTS_PER_CHUNK))
         .map(|(pos, col)| {
-            (
-                vertex_buffer(device, "tosc point positions", bytemuck::cast_slice(pos)),
-                vertex_buffer(device, "tosc point colours", bytemuck::cast_slice(col)),
-                pos.len() as u32,
-            )
+            let xyz = storage_buffer(device, "tosc point positions", bytemuck::cast_slice(pos));
+            let rgba = storage_buffer(device, "tosc point colours", bytemuck::cast_slice(col));
+            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("tosc point data"),
+                layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: xyz.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: rgba.as_entire_binding(),
+                    },
+                ],
+            });
+            (rgba, group, pos.len() as u32)
         })
         .collect();
     GpuKind::Points {
