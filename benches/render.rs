@@ -4,7 +4,7 @@
 //!
 //! A frame is everything a screenshot costs once the cloud is on the GPU: uniforms,
 //! the scene pass, the composite, the copy back and the map. Upload is timed apart.
-#![allow(missing_docs)]
+#![allow(missing_docs, clippy::expect_used)]
 
 use std::time::Duration;
 

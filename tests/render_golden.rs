@@ -10,6 +10,9 @@
 //! render_golden` rewrites them. A mismatch writes the new image and a diff beside the
 //! test binary's temp folder and names them in the failure.
 
+// Test helpers outside #[test] functions panic on failure by design.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;

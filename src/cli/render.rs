@@ -17,6 +17,7 @@ use crate::render::{Edl, Offscreen, PointShading, PointSize, Preset, SceneOption
 
 /// Arguments of `tosc render`.
 #[derive(Debug, Args)]
+#[allow(clippy::struct_excessive_bools)] // command-line switches
 pub struct RenderArgs {
     /// Clouds and meshes to draw together (PLY, PCD, XYZ, NPY, NPZ, OBJ, STL, glTF/GLB).
     #[arg(required = true, value_name = "FILE")]
@@ -33,7 +34,7 @@ pub struct RenderArgs {
     /// inline JSON ({"orbit": ...}, {"pinhole": ...}, a depth PNG's sidecar).
     #[arg(long, default_value = "iso", value_name = "PRESET|JSON")]
     pub camera: String,
-    /// Image size, WxH (default 800x600, or a pinhole camera's own size).
+    /// Image size, `WxH` (default 800x600, or a pinhole camera's own size).
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
     /// Colour map for scalars: viridis or turbo.

@@ -300,6 +300,90 @@ fn scene_pipeline(
     })
 }
 
+/// The pipeline that copies the scene target into the caller's pass, and its layout.
+fn composite_pipeline(
+    device: &wgpu::Device,
+    shader: &wgpu::ShaderModule,
+    target: Target,
+) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
+    let composite_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("tosc composite"),
+        entries: &[
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 1,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 2,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    // Depth read as unfilterable float (see composite.wgsl).
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            },
+        ],
+    });
+    let composite_pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("tosc composite"),
+        bind_group_layouts: &[Some(&composite_layout)],
+        immediate_size: 0,
+    });
+    let composite = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("tosc composite"),
+        layout: Some(&composite_pl),
+        vertex: wgpu::VertexState {
+            module: shader,
+            entry_point: Some("vs_full"),
+            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            buffers: &[],
+        },
+        primitive: wgpu::PrimitiveState::default(),
+        depth_stencil: target.depth_format.map(|format| wgpu::DepthStencilState {
+            format,
+            depth_write_enabled: Some(false),
+            depth_compare: Some(wgpu::CompareFunction::Always),
+            stencil: wgpu::StencilState::default(),
+            bias: wgpu::DepthBiasState::default(),
+        }),
+        multisample: wgpu::MultisampleState {
+            count: target.sample_count.max(1),
+            ..wgpu::MultisampleState::default()
+        },
+        fragment: Some(wgpu::FragmentState {
+            module: shader,
+            entry_point: Some("fs_composite"),
+            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: target.format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    (composite, composite_layout)
+}
+
 fn shader(device: &wgpu::Device, label: &str, source: &str) -> wgpu::ShaderModule {
     device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(label),
@@ -312,6 +396,7 @@ const COMMON_WGSL: &str = include_str!("../../shaders/common.wgsl");
 impl Renderer {
     /// Builds every pipeline for passes described by `target`.
     #[must_use]
+    #[allow(clippy::too_many_lines)] // one pipeline after another, each spelled out
     pub fn new(device: &wgpu::Device, target: Target) -> Self {
         let frame_layout = uniform_layout(device, "tosc frame");
         let item_layout = uniform_layout(device, "tosc item");
@@ -444,81 +529,7 @@ impl Renderer {
             ),
         );
 
-        let composite_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("tosc composite"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        // Depth read as unfilterable float (see composite.wgsl).
-                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-            ],
-        });
-        let composite_pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("tosc composite"),
-            bind_group_layouts: &[Some(&composite_layout)],
-            immediate_size: 0,
-        });
-        let composite = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("tosc composite"),
-            layout: Some(&composite_pl),
-            vertex: wgpu::VertexState {
-                module: &composite_sh,
-                entry_point: Some("vs_full"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: target.depth_format.map(|format| wgpu::DepthStencilState {
-                format,
-                depth_write_enabled: Some(false),
-                depth_compare: Some(wgpu::CompareFunction::Always),
-                stencil: wgpu::StencilState::default(),
-                bias: wgpu::DepthBiasState::default(),
-            }),
-            multisample: wgpu::MultisampleState {
-                count: target.sample_count.max(1),
-                ..wgpu::MultisampleState::default()
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &composite_sh,
-                entry_point: Some("fs_composite"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: target.format,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let (composite, composite_layout) = composite_pipeline(device, &composite_sh, target);
         let composite_buffer =
             uniform_buffer(device, "tosc composite", size_of::<CompositeUniform>());
         Self {
@@ -804,8 +815,13 @@ impl Renderer {
         };
         queue.write_buffer(&self.composite_buffer, 0, bytemuck::bytes_of(&comp));
 
+        self.record_scene(encoder, view.background);
+    }
+
+    /// The scene pass: opaque items in insertion order, then translucent meshes.
+    fn record_scene(&self, encoder: &mut wgpu::CommandEncoder, background: [u8; 4]) {
         let Some(targets) = &self.scene else { return };
-        let bg = view.background.map(|c| f64::from(c) / 255.0);
+        let bg = background.map(|c| f64::from(c) / 255.0);
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("tosc scene"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {

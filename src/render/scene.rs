@@ -367,7 +367,7 @@ pub fn ground_grid(bounds: &Bounds) -> Lines {
 }
 
 /// How several files become one scene.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct SceneOptions {
     /// Colouring; `None` gives each file its own palette colour (meshes a neutral grey
     /// when alone).
@@ -378,17 +378,6 @@ pub struct SceneOptions {
     pub grid: bool,
     /// Draw the world axes at the origin.
     pub axes: bool,
-}
-
-impl Default for SceneOptions {
-    fn default() -> Self {
-        Self {
-            color_by: None,
-            style: Style::default(),
-            grid: false,
-            axes: false,
-        }
-    }
 }
 
 /// A scene built from files.
