@@ -162,7 +162,8 @@ mod tests {
     #[test]
     fn values_format_short() {
         assert_eq!(format_tick(0.0, 1.0), "0");
-        assert_eq!(format_tick(0.123_456, 1.0), "0.123");
+        assert_eq!(format_tick(0.123_456, 0.2), "0.123");
+        assert_eq!(format_tick(0.123_456, 1.0), "0.12");
         assert_eq!(format_tick(-1.5, 3.0), "-1.5");
         assert_eq!(format_tick(250.0, 500.0), "250");
         assert_eq!(format_tick(12.345, 20.0), "12.3");

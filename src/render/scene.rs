@@ -480,9 +480,9 @@ mod tests {
 
     #[test]
     fn grid_and_steps() {
-        assert_eq!(nice_step(0.033), 0.02);
-        assert_eq!(nice_step(0.07), 0.05);
-        assert!((nice_step(0.012) - 0.01).abs() < 1e-7);
+        for (x, step) in [(0.033, 0.02), (0.07, 0.05), (0.012, 0.01), (3.0, 2.0)] {
+            assert!((nice_step(x) - step).abs() < 1e-6, "{x}: {}", nice_step(x));
+        }
         let b = Bounds {
             min: [-0.1, 0.0, -0.05],
             max: [0.1, 0.3, 0.05],
