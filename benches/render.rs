@@ -39,6 +39,14 @@ fn frames(c: &mut Criterion) {
             b.iter(|| {
                 let id = off.add(&item);
                 off.renderer.remove(id);
+                // Uploads are queued as pending writes that hold their buffers until the
+                // next submit; submit and wait, so the upload is complete and memory does
+                // not pile up across iterations.
+                off.gpu.queue.submit([]);
+                off.gpu
+                    .device
+                    .poll(wgpu::PollType::wait_indefinitely())
+                    .expect("device poll");
             });
         });
         off.add(&item);

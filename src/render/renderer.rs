@@ -558,7 +558,8 @@ impl Renderer {
     }
 
     /// Uploads `item`; it is drawn from the next frame on, in the order items were added
-    /// (translucent meshes after everything opaque).
+    /// (translucent meshes after everything opaque). The copy happens with the queue's next
+    /// submit (which every frame makes); until then wgpu holds a staging copy.
     pub fn add(&mut self, device: &wgpu::Device, item: &Item) -> ItemId {
         let kind = match item {
             Item::Points(p) => upload_points(device, &self.points_layout, p),
