@@ -8,7 +8,9 @@
 
 use std::time::Duration;
 
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{
+    BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
+};
 use tosc::geom::sampling::sample_mesh;
 use tosc::render::scene::{PointSize, Style, points_item};
 use tosc::render::{CameraSpec, ColorBy, ColorMap, Edl, Offscreen, Preset, View};
@@ -17,7 +19,10 @@ use tosc::shapes::{Category, generate};
 fn frames(c: &mut Criterion) {
     let mesh = generate(Category::TriggerSprayer, 0).mesh;
     let mut group = c.benchmark_group("render_points_800x600");
+    // Frames of millions of points take seconds on a software rasteriser: ten samples of
+    // one iteration each.
     group.sample_size(10);
+    group.sampling_mode(SamplingMode::Flat);
     group.warm_up_time(Duration::from_secs(1));
     group.measurement_time(Duration::from_secs(8));
     for n in [100_000usize, 1_000_000, 5_000_000] {

@@ -95,3 +95,18 @@ pub enum RenderError {
     #[error("GPU error: {0}")]
     Gpu(String),
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_adapter_says_what_to_install() {
+        let e = RenderError::NoAdapter {
+            tried: "VULKAN | GL".to_owned(),
+        };
+        let msg = e.to_string();
+        assert!(msg.contains("mesa-vulkan-drivers") && msg.contains("libgl1-mesa-dri"));
+        assert!(msg.contains("WGPU_BACKEND"));
+    }
+}

@@ -395,6 +395,11 @@ const COMMON_WGSL: &str = include_str!("../../shaders/common.wgsl");
 
 impl Renderer {
     /// Builds every pipeline for passes described by `target`.
+    ///
+    /// Points are pulled from storage buffers in the vertex shader, so the device needs
+    /// vertex-stage storage buffers (`DownlevelFlags::VERTEX_STORAGE`): every Vulkan,
+    /// Metal, DX12 and desktop GL 4.3+ adapter has them, lavapipe and llvmpipe included;
+    /// WebGL 2 does not.
     #[must_use]
     #[allow(clippy::too_many_lines)] // one pipeline after another, each spelled out
     pub fn new(device: &wgpu::Device, target: Target) -> Self {
