@@ -59,7 +59,8 @@ pub enum Pairing {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct IcpParams {
-    /// Iterations per start at most (default 60).
+    /// Full-resolution iterations at most (default 100; point-to-point ICP crawls along
+    /// near-symmetries such as a cup turning about its axis).
     pub max_iterations: usize,
     /// Stop when the objective's relative change `|f_{k−1} − f_k| / f_{k−1}` falls below this
     /// (default 1e-6). 0 runs exactly `max_iterations`.
@@ -84,14 +85,18 @@ pub struct IcpParams {
     pub axis_permutations: bool,
     /// With `multi_start`, iterations every start runs before the best are chosen (default 8).
     pub probe_iterations: usize,
-    /// With `multi_start`, how many of the probed starts continue (default 3).
+    /// With `multi_start`, starts are probed on evenly strided subsets of at most this many
+    /// points per cloud (default 1024): ranking starts needs no full resolution.
+    pub probe_points: usize,
+    /// With `multi_start`, how many of the probed starts get a second, full-resolution probe
+    /// before the best of them runs to convergence (default 3).
     pub keep_starts: usize,
 }
 
 impl Default for IcpParams {
     fn default() -> Self {
         Self {
-            max_iterations: 60,
+            max_iterations: 100,
             tolerance: 1e-6,
             with_scale: true,
             w_task: 1.0,
@@ -100,6 +105,7 @@ impl Default for IcpParams {
             multi_start: true,
             axis_permutations: true,
             probe_iterations: 8,
+            probe_points: 1024,
             keep_starts: 3,
         }
     }
@@ -124,15 +130,18 @@ pub struct IcpResult {
     pub rmse: f64,
     /// RMS distance of the kept task-region pairs at `transform`, when masks were given.
     pub task_rmse: Option<f64>,
-    /// Objective of the winning start, one value per transform: `residuals[0]` at its start,
-    /// `residuals[i]` after iteration `i` (so `iterations + 1` values), non-increasing up to
-    /// rounding.
+    /// Objective of the winning start at full resolution, one value per transform:
+    /// `residuals[0]` where the full-resolution iterations began (the start itself, or the end
+    /// of its probe with `multi_start`), `residuals[i]` after iteration `i` (so
+    /// `iterations + 1` values); non-increasing up to rounding.
     pub residuals: Vec<f64>,
     /// The winning start's transform at each entry of `residuals` (for the `icp_iter`
     /// timeline).
     pub history: Vec<Similarity>,
-    /// Iterations the winning start ran.
+    /// Full-resolution iterations the winning start ran.
     pub iterations: usize,
+    /// Iterations of its probe before that (0 without `multi_start`).
+    pub probe_iterations: usize,
     /// Which start won: 0 the identity rotation (or the given transform), then the
     /// principal-frame starts (1–4 the sign flips, 5–24 the other axis permutations).
     pub start_index: usize,
@@ -169,9 +178,9 @@ pub fn icp(
     task: Option<TaskMasks<'_>>,
     params: &IcpParams,
 ) -> Result<IcpResult, GeomError> {
-    let problem = Problem::new(source, target, task, params)?;
-    let starts = problem.starts(params);
-    problem.run(&starts, params)
+    let alignment = Alignment::new(source, target, task, params)?;
+    let starts = alignment.starts(params);
+    alignment.run(&starts, params)
 }
 
 /// Aligns `source` onto `target` starting from `initial` (one start; `multi_start` is
@@ -188,12 +197,16 @@ pub fn icp_from(
     initial: &Similarity,
     params: &IcpParams,
 ) -> Result<IcpResult, GeomError> {
-    let problem = Problem::new(source, target, task, params)?;
+    let params = IcpParams {
+        multi_start: false,
+        ..*params
+    };
+    let alignment = Alignment::new(source, target, task, &params)?;
     // Into the centred frames: T' = Tr(−c_t) ∘ T ∘ Tr(c_s).
-    let local = Similarity::translation(problem.target_centroid.map(|x| -x))
+    let local = Similarity::translation(alignment.target_centroid.map(|x| -x))
         .compose(initial)
-        .compose(&Similarity::translation(problem.source_centroid));
-    problem.run(&[local], params)
+        .compose(&Similarity::translation(alignment.source_centroid));
+    alignment.run(&[local], &params)
 }
 
 /// Fixed pairs per parallel chunk: the moments are summed chunk by chunk in order, so the
@@ -234,12 +247,20 @@ struct Evaluation {
     task_pairs: usize,
 }
 
-/// Centred clouds, their trees, and what every start shares.
-struct Problem {
+/// Everything the starts share: centroids, principal frames, the full-resolution problem
+/// and its subsampled copy for probing starts.
+struct Alignment {
     source_centroid: [f64; 3],
     target_centroid: [f64; 3],
     source_frame: PrincipalFrame,
     target_frame: PrincipalFrame,
+    fine: Problem,
+    /// `None` when the clouds are no larger than `probe_points` (probe on `fine`).
+    coarse: Option<Problem>,
+}
+
+/// Centred clouds and their trees: one objective.
+struct Problem {
     main: PairSet,
     task: Option<PairSet>,
     pairing: Pairing,
@@ -247,7 +268,7 @@ struct Problem {
     with_scale: bool,
 }
 
-impl Problem {
+impl Alignment {
     fn new(
         source: &[[f32; 3]],
         target: &[[f32; 3]],
@@ -259,61 +280,49 @@ impl Problem {
         let target_frame = check_cloud("ICP target", target)?;
         let cs: [f64; 3] = source_frame.centroid.into();
         let ct: [f64; 3] = target_frame.centroid.into();
+        // Both clouds centred on their own centroids: the moments stay well conditioned.
         let centre = |pts: &[[f32; 3]], c: &[f64; 3]| -> Vec<[f32; 3]> {
             pts.iter()
                 .map(|p| std::array::from_fn(|k| (f64::from(p[k]) - c[k]) as f32))
                 .collect()
         };
+        let (src, tgt) = (centre(source, &cs), centre(target, &ct));
         let task = match task {
-            Some(m) if params.w_task > 0.0 => {
-                let subset = |pts: &[[f32; 3]], mask: &[bool], name: &'static str| {
-                    if mask.len() != pts.len() {
-                        return Err(GeomError::InvalidParameter {
-                            name,
-                            detail: format!("{} flags for {} points", mask.len(), pts.len()),
-                        });
-                    }
-                    let sel: Vec<[f32; 3]> = pts
-                        .iter()
-                        .zip(mask)
-                        .filter_map(|(p, &m)| m.then_some(*p))
-                        .collect();
-                    if sel.is_empty() {
-                        return Err(GeomError::InvalidParameter {
-                            name,
-                            detail: "the task region is empty but w_task > 0".into(),
-                        });
-                    }
-                    Ok(sel)
-                };
-                let s = subset(source, m.source, "task.source")?;
-                let t = subset(target, m.target, "task.target")?;
-                Some(PairSet {
-                    source: Indexed::new(centre(&s, &cs)),
-                    target: Indexed::new(centre(&t, &ct)),
-                    weight: params.w_task,
-                })
-            }
+            Some(m) if params.w_task > 0.0 => Some((
+                task_subset(&src, m.source, "task.source")?,
+                task_subset(&tgt, m.target, "task.target")?,
+            )),
             _ => None,
         };
-        let (src, tgt) = rayon::join(
-            || Indexed::new(centre(source, &cs)),
-            || Indexed::new(centre(target, &ct)),
-        );
+        let build = |limit: usize| -> Problem {
+            let pair_set = |s: &[[f32; 3]], t: &[[f32; 3]], weight: f64| {
+                let (source, target) = rayon::join(
+                    || Indexed::new(subsample(s, limit)),
+                    || Indexed::new(subsample(t, limit)),
+                );
+                PairSet {
+                    source,
+                    target,
+                    weight,
+                }
+            };
+            Problem {
+                main: pair_set(&src, &tgt, 1.0),
+                task: task.as_ref().map(|(s, t)| pair_set(s, t, params.w_task)),
+                pairing: params.pairing,
+                trim: params.trim_fraction,
+                with_scale: params.with_scale,
+            }
+        };
+        let coarse = (params.multi_start && src.len().max(tgt.len()) > params.probe_points)
+            .then(|| build(params.probe_points));
         Ok(Self {
             source_centroid: cs,
             target_centroid: ct,
             source_frame,
             target_frame,
-            main: PairSet {
-                source: src,
-                target: tgt,
-                weight: 1.0,
-            },
-            task,
-            pairing: params.pairing,
-            trim: params.trim_fraction,
-            with_scale: params.with_scale,
+            fine: build(usize::MAX),
+            coarse,
         })
     }
 
@@ -337,71 +346,51 @@ impl Problem {
         starts
     }
 
-    /// Runs every start (in parallel), probes, continues the best, returns the winner in
-    /// the original frames.
+    /// With several starts: probes each (in parallel, on the subsampled clouds), runs the
+    /// best `keep_starts` for `probe_iterations` more at full resolution from where their
+    /// probes ended, and continues the best of those to the end. Returns the winner in the
+    /// original frames.
     fn run(&self, starts: &[Similarity], params: &IcpParams) -> Result<IcpResult, GeomError> {
-        let probe = if starts.len() > 1 {
-            params.probe_iterations.min(params.max_iterations)
+        let (tol, max_it) = (params.tolerance, params.max_iterations);
+        let finals = if starts.len() > 1 {
+            self.finalists(starts, params)?
         } else {
-            params.max_iterations
-        };
-        let mut runs: Vec<Result<Run, GeomError>> = starts
-            .par_iter()
-            .map(|s| Run::start(self, *s, probe, params.tolerance))
-            .collect();
-        // The finalists: every start when there is one, else the best probed ones, run on.
-        let mut finalists: Vec<usize> = (0..runs.len()).filter(|&i| runs[i].is_ok()).collect();
-        if starts.len() > 1 {
-            finalists.sort_by(|&a, &b| {
-                objective(&runs[a])
-                    .total_cmp(&objective(&runs[b]))
-                    .then(a.cmp(&b))
-            });
-            finalists.truncate(params.keep_starts);
-            let continued: Vec<(usize, Result<Run, GeomError>)> = finalists
-                .par_iter()
-                .filter_map(|&i| {
-                    let run = runs[i].as_ref().ok()?.clone();
-                    Some((i, run.resume(self, params.max_iterations, params.tolerance)))
+            starts
+                .iter()
+                .map(|s| Finalist {
+                    start: 0,
+                    probe_iterations: 0,
+                    run: Run::start(&self.fine, *s, max_it, tol),
                 })
-                .collect();
-            for (i, r) in continued {
-                runs[i] = r;
-            }
-        }
-        for (i, r) in runs.iter().enumerate() {
-            match r {
-                Ok(run) => debug!(
-                    start = i,
-                    finalist = finalists.contains(&i),
-                    objective = run.eval.objective,
-                    iterations = run.iterations,
-                    scale = run.transform.scale,
-                    "ICP start"
-                ),
-                Err(e) => debug!(start = i, error = %e, "ICP start dropped"),
-            }
-        }
-        let best = finalists
-            .iter()
-            .copied()
-            .filter(|&i| runs[i].is_ok())
-            .min_by(|&a, &b| {
-                objective(&runs[a])
-                    .total_cmp(&objective(&runs[b]))
-                    .then(a.cmp(&b))
-            });
-        let Some(best) = best else {
-            // Every start failed: report the first start's reason.
-            return Err(runs
-                .into_iter()
-                .find_map(Result::err)
-                .unwrap_or(GeomError::Degenerate {
-                    what: "ICP",
-                    detail: "no start".into(),
-                }));
+                .collect()
         };
-        let run = runs.swap_remove(best)?;
+        let best = finals
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.run.is_ok())
+            .min_by(|(_, a), (_, b)| {
+                objective(&a.run)
+                    .total_cmp(&objective(&b.run))
+                    .then(a.start.cmp(&b.start))
+            })
+            .map(|(k, _)| k);
+        let mut finals = finals;
+        let Some(best) = best else {
+            return Err(first_error(finals.into_iter().map(|f| f.run)));
+        };
+        let Finalist {
+            start: start_index,
+            probe_iterations,
+            run,
+        } = finals.swap_remove(best);
+        let run = run?.resume(&self.fine, max_it, tol)?;
+        debug!(
+            start = start_index,
+            objective = run.eval.objective,
+            iterations = run.iterations,
+            converged = run.converged,
+            "ICP result"
+        );
         let to_world = |t: &Similarity| {
             Similarity::translation(self.target_centroid)
                 .compose(t)
@@ -412,18 +401,90 @@ impl Problem {
             transform: to_world(&run.transform),
             rmse: (e.main_sq / e.main_pairs.max(1) as f64).sqrt(),
             task_rmse: self
+                .fine
                 .task
                 .as_ref()
                 .map(|_| (e.task_sq / e.task_pairs.max(1) as f64).sqrt()),
             residuals: run.residuals,
             history: run.history.iter().map(to_world).collect(),
             iterations: run.iterations,
-            start_index: best,
+            probe_iterations,
+            start_index,
             starts: starts.len(),
             converged: run.converged,
         })
     }
 
+    /// Probes every start and gives the best `keep_starts` a short full-resolution run.
+    fn finalists(
+        &self,
+        starts: &[Similarity],
+        params: &IcpParams,
+    ) -> Result<Vec<Finalist>, GeomError> {
+        let tol = params.tolerance;
+        let probe = self.coarse.as_ref().unwrap_or(&self.fine);
+        let probed: Vec<Result<Run, GeomError>> = starts
+            .par_iter()
+            .map(|s| Run::start(probe, *s, params.probe_iterations, tol))
+            .collect();
+        for (i, r) in probed.iter().enumerate() {
+            match r {
+                Ok(run) => debug!(
+                    start = i,
+                    objective = run.eval.objective,
+                    scale = run.transform.scale,
+                    "ICP probe"
+                ),
+                Err(e) => debug!(start = i, error = %e, "ICP probe failed"),
+            }
+        }
+        let mut order: Vec<usize> = (0..probed.len()).filter(|&i| probed[i].is_ok()).collect();
+        if order.is_empty() {
+            return Err(first_error(probed));
+        }
+        order.sort_by(|&a, &b| {
+            objective(&probed[a])
+                .total_cmp(&objective(&probed[b]))
+                .then(a.cmp(&b))
+        });
+        order.truncate(params.keep_starts);
+        // A short run each; only the best goes on to convergence.
+        let short = params.probe_iterations.min(params.max_iterations);
+        Ok(order
+            .par_iter()
+            .filter_map(|&i| {
+                let run = probed[i].as_ref().ok()?;
+                Some(Finalist {
+                    start: i,
+                    probe_iterations: run.iterations,
+                    run: Run::start(&self.fine, run.transform, short, tol),
+                })
+            })
+            .collect())
+    }
+}
+
+/// A start that reached full resolution.
+struct Finalist {
+    /// Index into the starts.
+    start: usize,
+    /// Iterations of its probe.
+    probe_iterations: usize,
+    /// Its full-resolution run so far.
+    run: Result<Run, GeomError>,
+}
+
+/// The first error of failed runs (every run failed), for the caller.
+fn first_error(runs: impl IntoIterator<Item = Result<Run, GeomError>>) -> GeomError {
+    runs.into_iter()
+        .find_map(Result::err)
+        .unwrap_or(GeomError::Degenerate {
+            what: "ICP",
+            detail: "no start".into(),
+        })
+}
+
+impl Problem {
     /// The objective at `t` (centred frames) and the moments of its correspondences.
     fn evaluate(&self, t: &Similarity) -> Evaluation {
         let mut ev = Evaluation {
@@ -645,6 +706,42 @@ fn axis_maps(permutations: bool) -> Vec<Matrix3<f64>> {
     out
 }
 
+/// The masked points (`points` already centred).
+fn task_subset(
+    points: &[[f32; 3]],
+    mask: &[bool],
+    name: &'static str,
+) -> Result<Vec<[f32; 3]>, GeomError> {
+    if mask.len() != points.len() {
+        return Err(GeomError::InvalidParameter {
+            name,
+            detail: format!("{} flags for {} points", mask.len(), points.len()),
+        });
+    }
+    let sel: Vec<[f32; 3]> = points
+        .iter()
+        .zip(mask)
+        .filter_map(|(p, &m)| m.then_some(*p))
+        .collect();
+    if sel.is_empty() {
+        return Err(GeomError::InvalidParameter {
+            name,
+            detail: "the task region is empty but w_task > 0".into(),
+        });
+    }
+    Ok(sel)
+}
+
+/// At most `limit` points, evenly strided (all of them when there are no more).
+fn subsample(points: &[[f32; 3]], limit: usize) -> Vec<[f32; 3]> {
+    if points.len() <= limit {
+        return points.to_vec();
+    }
+    (0..limit)
+        .map(|i| points[i * points.len() / limit])
+        .collect()
+}
+
 fn check_cloud(what: &'static str, points: &[[f32; 3]]) -> Result<PrincipalFrame, GeomError> {
     if points.len() < 4 {
         return Err(GeomError::TooFewPoints {
@@ -694,6 +791,12 @@ fn check_params(p: &IcpParams) -> Result<(), GeomError> {
     }
     if p.multi_start && p.keep_starts == 0 {
         return bad("keep_starts", "must be ≥ 1 with multi_start".into());
+    }
+    if p.multi_start && p.probe_points < 4 {
+        return bad(
+            "probe_points",
+            format!("must be ≥ 4, got {}", p.probe_points),
+        );
     }
     Ok(())
 }

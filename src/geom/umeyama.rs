@@ -77,16 +77,16 @@ impl Similarity {
 
     /// `s R p + t` in f64.
     #[must_use]
+    #[inline]
     pub fn apply_f64(&self, p: [f64; 3]) -> [f64; 3] {
-        let r = &self.rotation;
-        let s = self.scale;
-        std::array::from_fn(|i| {
-            s * (r[i][0] * p[0] + r[i][1] * p[1] + r[i][2] * p[2]) + self.translation[i]
-        })
+        let (r, s, t) = (&self.rotation, self.scale, &self.translation);
+        let row = |i: usize| s * (r[i][0] * p[0] + r[i][1] * p[1] + r[i][2] * p[2]) + t[i];
+        [row(0), row(1), row(2)]
     }
 
     /// `s R p + t` for an f32 point (computed in f64, rounded once).
     #[must_use]
+    #[inline]
     pub fn apply(&self, p: [f32; 3]) -> [f32; 3] {
         self.apply_f64(p.map(f64::from)).map(|x| x as f32)
     }
@@ -143,6 +143,9 @@ impl Similarity {
 /// closed form. Accumulated in one pass (and merged across threads), so ICP never copies
 /// its correspondences; callers keep coordinates near the origin (ICP centres both clouds)
 /// so that the one-pass covariance does not cancel digits.
+///
+/// Plain arrays rather than nalgebra types: this is the inner loop of every ICP iteration,
+/// and generic nalgebra code is compiled at the crate's own (low, in dev) optimisation level.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct PairMoments {
     /// Σ w.
@@ -150,38 +153,46 @@ pub(crate) struct PairMoments {
     /// Number of pairs with w > 0.
     count: usize,
     /// Σ w src.
-    sum_src: Vector3<f64>,
+    sum_src: [f64; 3],
     /// Σ w dst.
-    sum_dst: Vector3<f64>,
-    /// Σ w dst srcᵀ.
-    cross: Matrix3<f64>,
+    sum_dst: [f64; 3],
+    /// Σ w dst srcᵀ, row-major (`cross[i][j] = Σ w dst_i src_j`).
+    cross: [[f64; 3]; 3],
     /// Σ w ‖src‖².
     sq_src: f64,
 }
 
 impl PairMoments {
     /// Adds one pair with weight `w`.
+    #[inline]
     pub(crate) fn add(&mut self, src: [f64; 3], dst: [f64; 3], w: f64) {
         if w <= 0.0 {
             return;
         }
-        let s = Vector3::from(src);
-        let d = Vector3::from(dst);
         self.weight += w;
         self.count += 1;
-        self.sum_src += w * s;
-        self.sum_dst += w * d;
-        self.cross += w * d * s.transpose();
-        self.sq_src += w * s.norm_squared();
+        let ws = [w * src[0], w * src[1], w * src[2]];
+        for i in 0..3 {
+            self.sum_src[i] += ws[i];
+            self.sum_dst[i] += w * dst[i];
+            for (c, wsj) in self.cross[i].iter_mut().zip(ws) {
+                *c += dst[i] * wsj;
+            }
+        }
+        self.sq_src += ws[0] * src[0] + ws[1] * src[1] + ws[2] * src[2];
     }
 
     /// Sum of two accumulations (for rayon's `reduce`).
     pub(crate) fn merge(mut self, other: &Self) -> Self {
         self.weight += other.weight;
         self.count += other.count;
-        self.sum_src += other.sum_src;
-        self.sum_dst += other.sum_dst;
-        self.cross += other.cross;
+        for i in 0..3 {
+            self.sum_src[i] += other.sum_src[i];
+            self.sum_dst[i] += other.sum_dst[i];
+            for j in 0..3 {
+                self.cross[i][j] += other.cross[i][j];
+            }
+        }
         self.sq_src += other.sq_src;
         self
     }
@@ -201,10 +212,14 @@ impl PairMoments {
             });
         }
         let w = self.weight;
-        let mu_s = self.sum_src / w;
-        let mu_d = self.sum_dst / w;
+        let mu_s = Vector3::from(self.sum_src) / w;
+        let mu_d = Vector3::from(self.sum_dst) / w;
         let var_s = (self.sq_src / w - mu_s.norm_squared()).max(0.0);
-        let cov = self.cross / w - mu_d * mu_s.transpose();
+        let c = &self.cross;
+        let cross = Matrix3::new(
+            c[0][0], c[0][1], c[0][2], c[1][0], c[1][1], c[1][2], c[2][0], c[2][1], c[2][2],
+        );
+        let cov = cross / w - mu_d * mu_s.transpose();
         // Relative to the spread of the source: a cloud 1 µm across is still fine.
         if !var_s.is_finite() || var_s <= 0.0 {
             return Err(GeomError::Degenerate {
