@@ -5,9 +5,11 @@
 //! All clouds are `tosc::geom::sampling::sample_mesh(mesh, n, seed)` of
 //! `../shared/data/objects/pybullet_mug.obj` (read with `tosc::cloud::io::read_mesh`), with
 //! `n` ∈ {2048, 100 000}:
-//! - ICP: source = seed 1; target = seed 2 moved by [`bench_transform`]: scale 1.2, rotation
-//!   15° about the unit vector along (1, 2, 3), translation (0.02, −0.01, 0.03) m, i.e.
-//!   `target = 1.2 · R · p + t`. Initial transform: identity.
+//! - ICP: source = seed 1; target = seed 2 moved by [`bench_transform`]: scale 1.05,
+//!   rotation 5° about the unit vector along (1, 2, 3), translation (0.005, −0.003, 0.004) m,
+//!   i.e. `target = 1.05 · R · p + t` (a refinement-sized offset for a 10 cm mug: larger
+//!   ones leave plain ICP crawling for all 30 iterations, and the timing then measures
+//!   off-surface kd-tree queries). Initial transform: identity.
 //!   - `icp/fixed30`: `icp_from` with [`Pairing::SourceToTarget`], `with_scale`, no trimming,
 //!     `tolerance = 0`, exactly 30 iterations: comparable to `Open3D`
 //!     `registration_icp(source, target, max_correspondence_distance = 1.0, init = eye(4),
@@ -65,8 +67,8 @@ fn sample(n: usize, seed: u64) -> Vec<[f32; 3]> {
 /// The transform from source to target in the ICP benches.
 fn bench_transform() -> Similarity {
     let axis = Unit::new_normalize(Vector3::new(1.0, 2.0, 3.0));
-    let r = Rotation3::from_axis_angle(&axis, 15f64.to_radians());
-    Similarity::from_parts(1.2, r.matrix(), &Vector3::new(0.02, -0.01, 0.03))
+    let r = Rotation3::from_axis_angle(&axis, 5f64.to_radians());
+    Similarity::from_parts(1.05, r.matrix(), &Vector3::new(0.005, -0.003, 0.004))
 }
 
 fn configure<'a>(c: &'a mut Criterion, name: &str) -> BenchmarkGroup<'a, WallTime> {

@@ -28,8 +28,17 @@
 //! **Starts.** ICP is local; with `multi_start` it starts from the identity rotation and from
 //! every proper rotation mapping the source's principal axes onto the target's (4 sign
 //! choices, or all 24 axis permutations), centroids aligned and scale set to the ratio of
-//! RMS radii, probes each for a few iterations in parallel, continues the best and keeps the
-//! lowest final objective.
+//! the clouds' RMS radii (of the whole clouds, not the task regions, which are rarely
+//! equally complete in both). Every start is probed for a few iterations on subsampled
+//! clouds (in parallel), the best few get a short run at full resolution, and the best of
+//! those runs to convergence.
+//!
+//! **Accuracy.** Between two independent samplings of one surface the chamfer minimiser is
+//! itself slightly off: nearest neighbours add the sampling spacing to the spread of the
+//! matched points, which biases the scale low by roughly (spacing / radius)². Measured on
+//! the test meshes with 8192 points per cloud: scale within 0.3 % and rotation within 0.35°
+//! for complete clouds and a two-thirds view, scale −0.4…−0.6 % for half an object. The
+//! paper's shapes differ by far more than that; point-to-plane pairs would remove the bias.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -63,7 +72,7 @@ pub struct IcpParams {
     /// near-symmetries such as a cup turning about its axis).
     pub max_iterations: usize,
     /// Stop when the objective's relative change `|f_{k−1} − f_k| / f_{k−1}` falls below this
-    /// (default 1e-6). 0 runs exactly `max_iterations`.
+    /// (default 1e-6). 0 runs exactly `max_iterations` (unless the fit becomes exact).
     pub tolerance: f64,
     /// Estimate the scale `k` (default true; the paper's generated shapes have arbitrary
     /// scale).
@@ -81,9 +90,11 @@ pub struct IcpParams {
     pub multi_start: bool,
     /// With `multi_start`, try all 24 axis permutations of the principal frames instead of
     /// the 4 sign flips (default true: near-equal variances make the principal axes of
-    /// cylinders and cups arbitrary, and 24 starts leave at most 45° about any axis).
+    /// cylinders and cups arbitrary, and 24 starts leave at most 45° to turn about each
+    /// principal axis).
     pub axis_permutations: bool,
-    /// With `multi_start`, iterations every start runs before the best are chosen (default 8).
+    /// With `multi_start`, iterations of each probe, and of each finalist's short run at full
+    /// resolution (default 8).
     pub probe_iterations: usize,
     /// With `multi_start`, starts are probed on evenly strided subsets of at most this many
     /// points per cloud (default 1024): ranking starts needs no full resolution.
@@ -640,7 +651,7 @@ fn correspondences(
 }
 
 /// The closest `⌈ρ n⌉` pairs (at least 3), in their original order.
-fn trim(mut pairs: Vec<Pair>, rho: f64) -> Vec<Pair> {
+fn trim(pairs: Vec<Pair>, rho: f64) -> Vec<Pair> {
     if rho >= 1.0 || pairs.len() <= 3 {
         return pairs;
     }
@@ -652,9 +663,7 @@ fn trim(mut pairs: Vec<Pair>, rho: f64) -> Vec<Pair> {
     });
     let mut chosen = order[..keep].to_vec();
     chosen.sort_unstable();
-    let out = chosen.iter().map(|&i| pairs[i]).collect();
-    pairs.clear();
-    out
+    chosen.iter().map(|&i| pairs[i]).collect()
 }
 
 /// Moments of the pairs with weight `w` each, and the plain sum of their squared distances.
