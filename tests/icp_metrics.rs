@@ -587,6 +587,18 @@ fn icp_rejects_degenerate_input() {
 }
 
 #[test]
+fn icp_is_deterministic() {
+    // Parallel starts, searches and sums, yet bit-identical results run to run.
+    let truth = random_similarity(3);
+    let source = sample("pybullet_mug.obj", 2048, 1);
+    let target = truth.apply_all(&sample("pybullet_mug.obj", 2048, 2));
+    let a = icp(&source, &target, None, &IcpParams::default()).unwrap();
+    let b = icp(&source, &target, None, &IcpParams::default()).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.starts, 25);
+}
+
+#[test]
 fn icp_params_serde_defaults() {
     let p: IcpParams = serde_json::from_str(r#"{"w_task": 2.5, "pairing": "symmetric"}"#).unwrap();
     assert_eq!(p.w_task, 2.5);
