@@ -21,14 +21,17 @@ use hull::{HullError, hull_vertices};
 
 /// Default `γ` for [`HprRadius::Gamma`]: `R = max‖p − C‖ · 10^γ`.
 ///
-/// Chosen on ray-cast ground truth (`hpr_gamma_study` in `tests/hpr_depth.rs`: sampled
-/// real meshes, several views and cloud sizes): the F1 of "visible" against the mesh's
-/// own ray-cast visibility rises until γ ≈ 2 and then plateaus, while larger γ only
-/// starts counting points in concave pockets (a mug's inside seen through its wall's
-/// rim). γ = 2 also matches what Open3D's documentation does (`radius = diameter · 100`
-/// with the camera about a diameter away gives γ ≈ 2). Katz et al. likewise recommend a
-/// large radius.
-pub const DEFAULT_GAMMA: f32 = 2.0;
+/// Chosen on ray-cast ground truth (`hpr_gamma_study` in `tests/hpr_depth.rs`: surface
+/// samples of 5 real meshes, 8 views each, camera at the fitted distance or 0.5 m). F1 of
+/// HPR's visible set against the mesh's own visibility, at the paper's 2048 points:
+/// γ = 1: 0.91 / 0.87, γ = 1.5: 0.92 / 0.90, γ = 2: 0.87 / 0.93, γ = 3: 0.59 / 0.84.
+/// Denser clouds move the optimum up (20k points: best at γ = 2–3); too large an `R`
+/// flattens the flipped set onto a sphere and everything becomes "visible" (γ = 4: found
+/// 2.5× the truly visible points). γ = 1.5 is the best or within 0.03 of it for
+/// 2048-point clouds; it is also what Open3D's documented `radius = diameter · 100` gives
+/// for a camera about 3 diameters away. The viewpoint search uses a smaller one, see
+/// [`crate::geom::viewpoint::DEFAULT_VIEWPOINT_GAMMA`].
+pub const DEFAULT_GAMMA: f32 = 1.5;
 
 /// The flipping sphere's radius.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

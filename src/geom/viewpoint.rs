@@ -15,6 +15,21 @@ use super::hpr::{HprError, HprRadius, hpr};
 /// and ≈ 60 ms on 2 cores.
 pub const DEFAULT_DIRECTIONS: usize = 128;
 
+/// Default `γ` of the search's Hidden Point Removal (`R = max‖p − C‖ · 10^γ`): smaller than
+/// [`crate::geom::hpr::DEFAULT_GAMMA`] on purpose.
+///
+/// A single-view partial cloud is an open shell, and an open shell is genuinely visible
+/// from behind too (one sees its inside). With a large `R`, HPR counts nearly every point
+/// from both sides and the maximum lands on the back as often as on the front
+/// (`viewpoint_gamma_study` in `tests/hpr_depth.rs`: ray-cast scans of 5 real meshes from
+/// 6 directions, resampled to 2048 points, 128 directions: median error 113° at γ = 2).
+/// A small `R` makes HPR conservative — points seen at grazing angles or on the concave
+/// side drop out — so the count peaks where the surface faces the camera squarely, which
+/// is the scanner's side and the view whose depth image looks like a real one: median
+/// 16°, worst 48° at γ = 0.5 (γ ≤ 0.5 all behave alike; outliers past 150° start at
+/// γ = 0.75).
+pub const DEFAULT_VIEWPOINT_GAMMA: f32 = 0.5;
+
 /// Fraction of the image's half-extent (the narrower one) that the cloud's bounding sphere
 /// fills when the distance is fitted.
 pub const FIT_MARGIN: f32 = 0.9;
@@ -29,7 +44,7 @@ pub struct ViewpointParams {
     pub distance: Option<f32>,
     /// The camera the depth image will be rendered with (for the fitted distance).
     pub intrinsics: Intrinsics,
-    /// HPR flipping radius.
+    /// HPR flipping radius (default γ = [`DEFAULT_VIEWPOINT_GAMMA`]).
     pub hpr: HprRadius,
 }
 
@@ -39,7 +54,7 @@ impl Default for ViewpointParams {
             directions: DEFAULT_DIRECTIONS,
             distance: None,
             intrinsics: Intrinsics::default(),
-            hpr: HprRadius::default(),
+            hpr: HprRadius::Gamma(DEFAULT_VIEWPOINT_GAMMA),
         }
     }
 }
