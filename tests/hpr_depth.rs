@@ -1,5 +1,7 @@
 //! Hidden Point Removal, viewpoint search, sampling, normals and depth images on real
 //! meshes (../shared/data/objects) and shapes with known answers.
+// The helpers outside #[test] functions are test code too.
+#![allow(clippy::unwrap_used, clippy::float_cmp)]
 
 use std::path::Path;
 

@@ -28,7 +28,7 @@ use hull::{HullError, hull_vertices};
 /// Denser clouds move the optimum up (20k points: best at γ = 2–3); too large an `R`
 /// flattens the flipped set onto a sphere and everything becomes "visible" (γ = 4: found
 /// 2.5× the truly visible points). γ = 1.5 is the best or within 0.03 of it for
-/// 2048-point clouds; it is also what Open3D's documented `radius = diameter · 100` gives
+/// 2048-point clouds; it is also what `Open3D`'s documented `radius = diameter · 100` gives
 /// for a camera about 3 diameters away. The viewpoint search uses a smaller one, see
 /// [`crate::geom::viewpoint::DEFAULT_VIEWPOINT_GAMMA`].
 pub const DEFAULT_GAMMA: f32 = 1.5;
@@ -38,7 +38,7 @@ pub const DEFAULT_GAMMA: f32 = 1.5;
 pub enum HprRadius {
     /// `R = max‖p − C‖ · 10^γ`, γ > 0 (Katz et al.'s parameterisation; scale-free).
     Gamma(f32),
-    /// `R` in metres, directly (Open3D's `radius`); must exceed every `‖p − C‖`.
+    /// `R` in metres, directly (`Open3D`'s `radius`); must exceed every `‖p − C‖`.
     Radius(f32),
 }
 

@@ -188,6 +188,7 @@ fn smallest_eigenvector(a: [f64; 6]) -> [f64; 3] {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)]
 mod tests {
     use super::*;
 
@@ -236,8 +237,8 @@ mod tests {
         let mut s = 12345u64;
         let mut next = || {
             s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
             (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         for _ in 0..200 {

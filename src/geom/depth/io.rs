@@ -1,5 +1,5 @@
 //! Depth images on disk: a 16-bit grayscale PNG in millimetres (the convention of most
-//! depth datasets and of ControlNet's depth pipelines) plus a JSON sidecar with the camera.
+//! depth datasets and of `ControlNet`'s depth pipelines) plus a JSON sidecar with the camera.
 //!
 //! Encoding: `mm = round(depth · 1000)` (half away from zero); 0 means "no depth"; a
 //! positive depth that would round to 0 is stored as 1 mm so it stays valid; depths
@@ -45,7 +45,7 @@ pub fn sidecar_path(png_path: &Path) -> PathBuf {
 /// Millimetres for a depth in metres (see the module docs for rounding and clamping).
 #[must_use]
 pub fn encode_mm(depth_m: f32) -> u16 {
-    if !(depth_m > 0.0) {
+    if depth_m.is_nan() || depth_m <= 0.0 {
         return 0;
     }
     (depth_m / DEPTH_UNIT_M)

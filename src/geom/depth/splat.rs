@@ -1,6 +1,6 @@
 //! Depth of a point cloud by z-buffered splats: each point is drawn as a small disc at its
 //! own depth and the nearest wins, so a 2048-point cloud gives a solid-looking depth image
-//! (the paper's stage 2 feeds such an image to ControlNet).
+//! (the paper's stage 2 feeds such an image to `ControlNet`).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 

@@ -306,6 +306,7 @@ fn simplex(pts: &[[f64; 3]]) -> Result<[u32; 4], HullError> {
         })
         .unwrap_or(0);
     let (a, b) = (lo[axis], hi[axis]);
+    #[allow(clippy::float_cmp, reason = "exact coincidence is the degeneracy")]
     if pts[a] == pts[b] {
         return Err(HullError::Coincident);
     }

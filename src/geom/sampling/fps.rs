@@ -2,7 +2,7 @@
 //! (ties → lowest index), O(nN).
 //!
 //! Hand-written because the kernel is a tight loop whose speed is all in the layout: the
-//! coordinates and the running minimum distances are kept as separate arrays (SoA), padded
+//! coordinates and the running minimum distances are kept as separate arrays (`SoA`), padded
 //! to a multiple of [`LANES`], and each iteration fuses the min-distance update with a
 //! per-lane arg-max, which the compiler turns into SIMD; above [`PAR_MIN_POINTS`] points
 //! each iteration is split across rayon threads in fixed blocks, and the per-block winners
@@ -95,6 +95,10 @@ struct Soa {
 }
 
 /// The larger distance; on equal distances the lower index.
+#[allow(
+    clippy::float_cmp,
+    reason = "exact ties decide by index, for determinism"
+)]
 fn better(a: (f32, usize), b: (f32, usize)) -> (f32, usize) {
     if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
         b

@@ -28,7 +28,7 @@ pub fn sample_mesh(mesh: &TriMesh, n: usize, seed: u64) -> Result<PointCloud, Ge
         total += f64::from(mesh.face_area(f));
         cdf.push(total);
     }
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return Err(GeomError::ZeroArea);
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -65,7 +65,7 @@ pub fn sample_mesh(mesh: &TriMesh, n: usize, seed: u64) -> Result<PointCloud, Ge
 }
 
 /// `n` indices into a cloud of `len` points, for a fixed-size copy (the paper resamples
-/// partial clouds to N_in = 2048): without replacement, ascending, when `len ≥ n`;
+/// partial clouds to `N_in` = 2048): without replacement, ascending, when `len ≥ n`;
 /// otherwise every index once followed by `n − len` uniformly drawn duplicates.
 /// Deterministic for a seed.
 ///
@@ -101,6 +101,7 @@ pub fn resample(cloud: &PointCloud, n: usize, seed: u64) -> Result<PointCloud, G
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)]
 mod tests {
     use super::*;
 
