@@ -15,6 +15,7 @@ mod hull;
 
 use std::collections::HashMap;
 
+use foldhash::fast::FixedState;
 use serde::{Deserialize, Serialize};
 
 use hull::{HullError, hull_vertices};
@@ -129,7 +130,8 @@ pub fn hpr(
     let c = camera.map(f64::from);
     // Coincident copies would make all but one fall inside the hull: flip each distinct
     // position once and share the verdict (resampled clouds repeat points on purpose).
-    let mut first: HashMap<[u32; 3], u32> = HashMap::with_capacity(points.len());
+    let mut first: HashMap<[u32; 3], u32, FixedState> =
+        HashMap::with_capacity_and_hasher(points.len(), FixedState::default());
     let mut rep = Vec::with_capacity(points.len());
     let mut q: Vec<[f64; 3]> = Vec::with_capacity(points.len() + 1);
     let mut max_len = 0.0f64;

@@ -66,14 +66,19 @@ impl KdTree {
         let Some(k) = NonZero::new(k.min(self.len)) else {
             return Vec::new();
         };
-        self.tree
-            .nearest_n::<SquaredEuclidean>(q, k)
+        // Unsorted (a binary heap inside kiddo), then sorted here: for small k kiddo's
+        // sorted path keeps a sorted vector with an insertion per candidate, ≈ 2× slower.
+        let mut out: Vec<Neighbour> = self
+            .tree
+            .nearest_n_within::<SquaredEuclidean>(q, f32::INFINITY, k, false)
             .into_iter()
             .map(|n| Neighbour {
                 index: n.item as usize,
                 dist2: n.distance,
             })
-            .collect()
+            .collect();
+        out.sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
+        out
     }
 
     /// All indexed points within `radius` (not squared) of `q`, nearest first.
