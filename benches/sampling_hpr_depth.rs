@@ -3,7 +3,7 @@
 //!
 //! The inputs are written first, deterministically, to `out/bench-inputs/` (`*.npy`, f32
 //! N×3, plus `manifest.json` with every parameter: cameras, radii, sizes), so a Python
-//! peer script can time Open3D on exactly the same inputs and operations.
+//! peer script can time `Open3D` on exactly the same inputs and operations.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
 use std::hint::black_box;

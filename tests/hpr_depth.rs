@@ -243,6 +243,33 @@ fn hpr_on_a_sphere_matches_the_visible_cap() {
 }
 
 #[test]
+fn hpr_from_inside_a_sphere_sees_everything() {
+    // From the centre every point of a sphere is visible; the flipped points all lie on
+    // one sphere around the camera, so all are hull vertices.
+    let pts = sphere(3000, 0.1);
+    let v = hpr(&pts, [0.0; 3], HprRadius::default()).unwrap();
+    assert_eq!(v.len(), 3000);
+}
+
+#[test]
+fn hpr_matches_qhull_on_the_bench_input() {
+    // The bench's 2048-point bottle sample (seed 1), camera 0.5 m along +x of the
+    // centroid, R from the default γ: Open3D 0.20's hidden_point_removal (qhull) finds
+    // 906 visible points on exactly this input (and 43151 on the 100k one).
+    let pts = sample_mesh(&mesh("robosuite_bottle.stl"), 2048, 1)
+        .unwrap()
+        .positions;
+    let cam = centroid(&pts) + Vec3::X * 0.5;
+    let max_len = pts
+        .iter()
+        .map(|p| f64::from(Vec3::from(*p).distance(cam)))
+        .fold(0.0, f64::max);
+    let r = tosc::geom::hpr::flip_radius(HprRadius::Gamma(1.5), max_len).unwrap() as f32;
+    let v = hpr(&pts, cam.to_array(), HprRadius::Radius(r)).unwrap();
+    assert_eq!(v.len(), 906);
+}
+
+#[test]
 fn hpr_agrees_with_ray_casting_on_a_real_mesh() {
     // Surface samples of the robosuite bottle, seen from 6 directions at 0.4 m: HPR's
     // visible set against the mesh's own ray-cast visibility (hpr_gamma_study has the

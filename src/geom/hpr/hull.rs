@@ -446,6 +446,23 @@ mod tests {
     }
 
     #[test]
+    fn grid_with_coplanar_faces() {
+        // Every face of a 6×6×6 grid is a plane full of points: only the 8 corners are
+        // vertices, whatever the insertion order makes of the coplanar ties.
+        let pts: Vec<[f64; 3]> = (0..216)
+            .map(|i| [f64::from(i % 6), f64::from((i / 6) % 6), f64::from(i / 36)])
+            .collect();
+        let corners: Vec<usize> = (0..216)
+            .filter(|&i| {
+                [i % 6, (i / 6) % 6, i / 36]
+                    .iter()
+                    .all(|&c| c == 0 || c == 5)
+            })
+            .collect();
+        assert_eq!(hull_vertices(&pts).unwrap(), corners);
+    }
+
+    #[test]
     fn random_points_on_sphere_are_all_vertices() {
         // Points on a sphere are all extreme; a few interior points are not.
         let mut pts: Vec<[f64; 3]> = (0..2000)

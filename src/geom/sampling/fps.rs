@@ -132,7 +132,7 @@ pub fn fps(points: &[[f32; 3]], n: usize, start_index: usize) -> Result<Vec<usiz
     }
 }
 
-/// The points in kd-tree buckets, each bucket `cap` slots (padded), SoA.
+/// The points in kd-tree buckets, each bucket `cap` slots (padded), `SoA`.
 struct Buckets {
     cap: usize,
     x: Vec<f32>,
