@@ -306,6 +306,7 @@ fn simplex(pts: &[[f64; 3]]) -> Result<[u32; 4], HullError> {
         })
         .unwrap_or(0);
     let (a, b) = (lo[axis], hi[axis]);
+    #[allow(clippy::float_cmp, reason = "exact coincidence is the degeneracy")]
     if pts[a] == pts[b] {
         return Err(HullError::Coincident);
     }
@@ -442,6 +443,23 @@ mod tests {
         pts.push([0.5, 0.0, 0.0]);
         pts.push([0.2, 0.3, 0.4]);
         assert_eq!(hull_vertices(&pts).unwrap(), (0..8).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn grid_with_coplanar_faces() {
+        // Every face of a 6×6×6 grid is a plane full of points: only the 8 corners are
+        // vertices, whatever the insertion order makes of the coplanar ties.
+        let pts: Vec<[f64; 3]> = (0..216)
+            .map(|i| [f64::from(i % 6), f64::from((i / 6) % 6), f64::from(i / 36)])
+            .collect();
+        let corners: Vec<usize> = (0..216)
+            .filter(|&i| {
+                [i % 6, (i / 6) % 6, i / 36]
+                    .iter()
+                    .all(|&c| c == 0 || c == 5)
+            })
+            .collect();
+        assert_eq!(hull_vertices(&pts).unwrap(), corners);
     }
 
     #[test]
