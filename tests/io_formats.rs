@@ -1196,3 +1196,109 @@ fn writes_are_atomic() {
     let leftovers = std::fs::read_dir(dir.path()).expect("dir").count();
     assert_eq!(leftovers, 1, "temporary file left behind");
 }
+
+// ---------------------------------------------------------------------------------------
+// Fuzzing seeds
+
+/// Writes small files of every format into `$TOSC_FUZZ_SEEDS/<target>/`, the seed corpora of
+/// `fuzz/run.sh`. Ignored: run by that script only.
+#[test]
+#[ignore = "writes fuzzing seeds; run by fuzz/run.sh"]
+fn write_fuzz_seeds() {
+    let Some(root) = std::env::var_os("TOSC_FUZZ_SEEDS").map(PathBuf::from) else {
+        panic!("set TOSC_FUZZ_SEEDS to the corpus folder");
+    };
+    let mut small = sample_cloud();
+    let keep: Vec<usize> = (0..6).collect();
+    small = small.select(&keep);
+    let mesh = sample_mesh();
+    let put = |target: &str, name: &str, bytes: &[u8]| {
+        let dir = root.join(target);
+        std::fs::create_dir_all(&dir).expect("corpus dir");
+        write_bytes(&dir.join(name), bytes);
+    };
+    let dir = tmp();
+    let written = |name: &str, f: &dyn Fn(&Path)| {
+        let p = dir.path().join(name);
+        f(&p);
+        std::fs::read(&p).expect("seed")
+    };
+    // Text and binary where the format has both.
+    let both = [WriteOptions::default(), WriteOptions::ascii()];
+    let one = [WriteOptions::default()];
+    for (target, ext, variants) in [
+        ("ply", "ply", &both[..]),
+        ("pcd", "pcd", &both[..]),
+        ("xyz", "xyz", &one[..]),
+        ("npy", "npy", &one[..]),
+        ("npz", "npz", &one[..]),
+    ] {
+        for &options in variants {
+            let name = format!("cloud-{}.{ext}", options.ascii);
+            let bytes = written(&name, &|p| {
+                write_cloud_with(p, &small, &options).expect("write seed");
+            });
+            put(target, &name, &bytes);
+        }
+    }
+    for (target, ext, variants) in [
+        ("ply", "ply", &both[..]),
+        ("obj", "obj", &one[..]),
+        ("stl", "stl", &one[..]),
+        ("gltf", "glb", &one[..]),
+        ("npz", "npz", &one[..]),
+    ] {
+        for &options in variants {
+            let name = format!("mesh-{}.{ext}", options.ascii);
+            let bytes = written(&name, &|p| {
+                write_mesh_with(p, &mesh, &options).expect("write seed");
+            });
+            put(target, &name, &bytes);
+        }
+    }
+    put(
+        "ply",
+        "hand.ply",
+        b"ply\nformat ascii 1.0\ncomment tosc-parts lid,cup\nelement vertex 3\nproperty float x\n\
+          property float y\nproperty float z\nproperty uchar red\nproperty uchar green\n\
+          property uchar blue\nelement face 1\nproperty list uchar uint vertex_index\n\
+          property int label\nend_header\n0 0 0 1 2 3\n1 0 0 4 5 6\n0 1 0 7 8 9\n3 0 1 2 1\n",
+    );
+    put(
+        "pcd",
+        "pcl.pcd",
+        b"VERSION 0.7\nFIELDS x y z _ rgb\nSIZE 4 4 4 1 4\nTYPE F F F U U\nCOUNT 1 1 1 1 1\n\
+          WIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n\
+          0.1 0.2 0.3 0 16711680\n0.4 0.5 0.6 0 255\n",
+    );
+    put(
+        "xyz",
+        "scan.txt",
+        b"x,y,z,i\n// c\n0.1, 0.2, 0.3, 7\n0.4,0.5,0.6,8\n",
+    );
+    put(
+        "xyz",
+        "scan.pts",
+        b"2\n1 2 3 10 255 0 0\n4 5 6 11 0 255 0\n",
+    );
+    let buffer = triangle_buffer();
+    let uri = format!("data:application/octet-stream;base64,{}", base64(&buffer));
+    put(
+        "gltf",
+        "scene.gltf",
+        gltf_json(&uri, buffer.len(), true).as_bytes(),
+    );
+    put(
+        "stl",
+        "hand.stl",
+        b"solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\n\
+          endloop\nendfacet\nendsolid t\n",
+    );
+    // The smallest real meshes, as the formats occur in the wild.
+    for name in ["metaworld_hammerhandle.stl", "robosuite_bottle.stl"] {
+        put("stl", name, &std::fs::read(object(name)).expect("mesh"));
+    }
+    let mug = std::fs::read_to_string(object("pybullet_mug.obj")).expect("mug");
+    let head: String = mug.lines().take(120).collect::<Vec<_>>().join("\n");
+    put("obj", "mug-head.obj", head.as_bytes());
+}

@@ -79,7 +79,11 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<TriMesh, IoError> {
             .collect()
     };
 
-    let mut out = Builder::default();
+    let input: usize = bytes.len() + buffers.iter().map(|b| b.len()).sum::<usize>();
+    let mut out = Builder {
+        budget: input.saturating_mul(8).saturating_add(1 << 20),
+        ..Builder::default()
+    };
     let mut visited = vec![false; document.nodes().len()];
     // Depth first, in document order (the stack holds siblings reversed).
     let mut stack: Vec<(gltf::Node, Mat4)> = roots
@@ -121,9 +125,25 @@ struct Builder {
     copied: HashMap<(usize, usize, Option<usize>), u32>,
     skipped: usize,
     primitives: usize,
+    /// Vertices and indices still allowed: node instancing could otherwise multiply a small
+    /// file into gigabytes.
+    budget: usize,
 }
 
 impl Builder {
+    fn spend(&mut self, path: &Path, n: usize) -> Result<(), IoError> {
+        self.budget = self.budget.checked_sub(n).ok_or_else(|| {
+            IoError::new(
+                path,
+                super::IoErrorKind::Invalid(
+                    "node instancing expands the meshes to more than 8 elements per input byte"
+                        .into(),
+                ),
+            )
+        })?;
+        Ok(())
+    }
+
     fn add_mesh(
         &mut self,
         path: &Path,
@@ -165,6 +185,7 @@ impl Builder {
                 Some(a) => read_indices(path, buffers, &a)?,
                 None => (0..count as u32).collect(),
             };
+            self.spend(path, indices.len())?;
             if indices.len() % 3 != 0 {
                 return Err(malformed(
                     path,
@@ -208,6 +229,7 @@ impl Builder {
         transform: Mat4,
     ) -> Result<u32, IoError> {
         let positions = read_vec3(path, buffers, pos, "POSITION")?;
+        self.spend(path, positions.len())?;
         let offset = self.mesh.vertices.len() as u32;
         // The identity is skipped so untransformed data comes back bit-exact.
         let identity = transform == Mat4::IDENTITY;

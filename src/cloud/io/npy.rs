@@ -50,6 +50,15 @@ enum Values {
 }
 
 impl Values {
+    fn len(&self) -> usize {
+        match self {
+            Self::Float(v) => v.len(),
+            Self::Int(v) => v.len(),
+            Self::Bool(v) => v.len(),
+            Self::Str(v) => v.len(),
+        }
+    }
+
     fn kind(&self) -> &'static str {
         match self {
             Self::Float(_) => "float",
@@ -401,6 +410,14 @@ fn parse_array(path: &Path, bytes: &[u8], what: &str) -> Result<Array, IoError> 
         Elem::Str => Values::Str(npy.into_vec::<String>().map_err(bad)?),
     };
     let shape: Vec<usize> = header.shape.iter().map(|&d| d as usize).collect();
+    let expected: usize = shape.iter().product();
+    if values.len() != expected {
+        return Err(IoError::malformed(
+            path,
+            "NPY",
+            format!("{what}{} values read for shape {shape:?}", values.len()),
+        ));
+    }
     if header.fortran
         && let [n, d] = shape[..]
     {
