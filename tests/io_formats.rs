@@ -1198,6 +1198,28 @@ fn writes_are_atomic() {
 }
 
 // ---------------------------------------------------------------------------------------
+// Regressions found by fuzzing (fuzz/README.md)
+
+/// Parses `bytes` as `format` and returns the result; panics only if the parser does.
+fn parse(name: &str, format: Format, bytes: &[u8]) -> Result<tosc::cloud::io::Geometry, IoError> {
+    parse_geometry(Path::new(name), format, bytes)
+}
+
+#[test]
+fn fuzz_ply_far_part_label_is_renumbered_not_padded() {
+    // A face part of 2^32 - 1 once made the reader name four billion parts.
+    let text = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+                property float z\nelement face 2\nproperty list uchar int vertex_indices\n\
+                property uint part\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 4294967295\n3 0 2 1 3\n";
+    let mesh = match parse("far-part.ply", Format::Ply, text.as_bytes()).expect("valid PLY") {
+        tosc::cloud::io::Geometry::Mesh(m) => m,
+        tosc::cloud::io::Geometry::Cloud(_) => panic!("expected a mesh"),
+    };
+    assert_eq!(mesh.face_parts, Some(vec![1, 0]));
+    assert_eq!(mesh.part_names, vec!["part3", "part4294967295"]);
+}
+
+// ---------------------------------------------------------------------------------------
 // Fuzzing seeds
 
 /// Writes small files of every format into `$TOSC_FUZZ_SEEDS/<target>/`, the seed corpora of

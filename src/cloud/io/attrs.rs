@@ -172,14 +172,36 @@ pub(super) fn part_index(names: &mut Vec<String>, name: &str) -> u32 {
 }
 
 /// Gives every part label used by a face a name (`part<k>` where the file named none), so
-/// that `part_names[label]` never misses.
+/// that `part_names[label]` never misses. Labels far beyond the names and faces (a file may
+/// label faces 0 and 4 000 000 000) are renumbered densely in increasing order, keeping their
+/// names, rather than padding the names with billions of entries.
 pub(super) fn complete_part_names(mesh: &mut TriMesh) {
-    if let Some(parts) = &mesh.face_parts {
-        let needed = parts.iter().map(|&p| p as usize + 1).max().unwrap_or(0);
-        while mesh.part_names.len() < needed {
-            let k = mesh.part_names.len();
-            mesh.part_names.push(format!("part{k}"));
+    let Some(parts) = &mut mesh.face_parts else {
+        return;
+    };
+    let needed = parts.iter().map(|&p| p as usize + 1).max().unwrap_or(0);
+    if needed > mesh.part_names.len() + parts.len() {
+        let mut used: Vec<u32> = parts.clone();
+        used.sort_unstable();
+        used.dedup();
+        for p in parts.iter_mut() {
+            // `used` holds every label of `parts`, so the search finds it.
+            *p = used.binary_search(p).unwrap_or(0) as u32;
         }
+        mesh.part_names = used
+            .iter()
+            .map(|&old| {
+                mesh.part_names
+                    .get(old as usize)
+                    .cloned()
+                    .unwrap_or_else(|| format!("part{old}"))
+            })
+            .collect();
+        return;
+    }
+    while mesh.part_names.len() < needed {
+        let k = mesh.part_names.len();
+        mesh.part_names.push(format!("part{k}"));
     }
 }
 
@@ -256,6 +278,26 @@ mod tests {
             "new\nline",
             "ünï",
         ]);
+    }
+
+    #[test]
+    fn far_part_labels_are_renumbered_not_padded() {
+        let mut mesh = TriMesh {
+            face_parts: Some(vec![4_000_000_000, 1, 1, 7]),
+            part_names: vec!["a".into(), "b".into()],
+            ..TriMesh::default()
+        };
+        complete_part_names(&mut mesh);
+        assert_eq!(mesh.face_parts, Some(vec![2, 0, 0, 1]));
+        assert_eq!(mesh.part_names, vec!["b", "part7", "part4000000000"]);
+        let mut mesh = TriMesh {
+            face_parts: Some(vec![0, 2]),
+            part_names: vec!["a".into()],
+            ..TriMesh::default()
+        };
+        complete_part_names(&mut mesh);
+        assert_eq!(mesh.face_parts, Some(vec![0, 2]));
+        assert_eq!(mesh.part_names, vec!["a", "part1", "part2"]);
     }
 
     #[test]

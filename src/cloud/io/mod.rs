@@ -8,7 +8,7 @@
 //! | PCD (`.pcd`) | ASCII, binary, `binary_compressed`; `x y z`, `normal_*`, packed `rgb`/`rgba`, other single-value fields (float → scalar, integer → label/mask) | binary (or ASCII); all of the cloud, names in `# tosc-…` header comments |
 //! | XYZ (`.xyz .txt .pts`) | numbers per line (whitespace or commas); 3 columns xyz, 6 xyz+normals, others xyz + `col3…` scalars | xyz (+ normals) |
 //! | NPY (`.npy`) | f32/f64 N×D (D ≥ 3): xyz + `col3…` scalars | f32 N×3 positions |
-//! | NPZ (`.npz`) | see [`npy`](self) docs below: positions, normals, colours, 1-D attributes, faces | all of the cloud, or a mesh (points, normals, faces, parts) |
+//! | NPZ (`.npz`) | positions, normals, colours, 1-D attributes, faces (keys below) | all of the cloud, or a mesh (points, normals, faces, parts) |
 //! | OBJ (`.obj`) | `v`/`vn`/`f`, polygons fanned, groups/objects → parts; materials ignored | vertices, normals, faces, parts as groups |
 //! | STL (`.stl`) | ASCII and binary (even with a `solid` header) | binary |
 //! | glTF (`.gltf .glb`) | triangle primitives of the default scene, node transforms applied; nodes/meshes (or the materials of a multi-primitive mesh) → parts | GLB: one mesh, one primitive per part |
