@@ -359,7 +359,9 @@ fn demo_runs_the_main_job() {
     let out = p(d.path(), "demo");
     let v = json(&["demo", "--mesh", &asset("pybullet_mug.obj"), "-o", &out]);
     assert_eq!(v["partial_points"], 2048);
-    assert!(v["viewpoint_visible"].as_u64().unwrap() > 500);
+    assert!(v["viewpoint_visible"].as_u64().unwrap() > 200);
+    // The search looks at the side the scanner saw, not at the back of the open shell.
+    assert!(v["viewpoint_angle_to_scan_deg"].as_f64().unwrap() < 90.0);
     assert!(v["depth_valid_pixels"].as_u64().unwrap() > 1000);
     for f in v["outputs"].as_array().unwrap() {
         assert!(Path::new(f.as_str().unwrap()).exists(), "{f}");

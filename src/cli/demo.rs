@@ -43,6 +43,9 @@ struct DemoReport {
     scan_camera: [f32; 3],
     viewpoint: [f32; 3],
     viewpoint_visible: usize,
+    /// Angle between the chosen viewpoint and the scanner's camera, seen from the centroid:
+    /// small when the search finds the side that was observed.
+    viewpoint_angle_to_scan_deg: f32,
     depth_valid_pixels: usize,
     perturbation: Similarity,
     recovered: Similarity,
@@ -79,6 +82,13 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
     // 2. Stage 1: the viewpoint that sees most of the partial cloud under HPR.
     let vp = best_viewpoint(&s.partial.positions, &ViewpointParams::default())?;
     let camera: Camera = vp.camera(Intrinsics::default());
+    let to_scan = (glam::Vec3::from(s.camera.pose.position) - glam::Vec3::from(vp.target))
+        .normalize_or_zero();
+    let viewpoint_angle_to_scan_deg = to_scan
+        .dot(glam::Vec3::from(vp.direction))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees();
 
     // 3. Stage 2: its depth image (only the visible points are splatted).
     let visible: Vec<[f32; 3]> = vp.visible.iter().map(|&i| s.partial.positions[i]).collect();
@@ -134,6 +144,7 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
         scan_camera: s.camera.pose.position,
         viewpoint: vp.camera_pos,
         viewpoint_visible: vp.visible.len(),
+        viewpoint_angle_to_scan_deg,
         depth_valid_pixels: depth.valid_count(),
         perturbation,
         recovered,
@@ -165,7 +176,7 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
         let p = &report.partial_vs_truth;
         format!(
             "scanned {} from [{:.3}, {:.3}, {:.3}]: {} partial points\n\
-             HPR viewpoint [{:.3}, {:.3}, {:.3}] sees {} of them; depth image {} valid pixels -> {}\n\
+             HPR viewpoint [{:.3}, {:.3}, {:.3}] sees {} of them ({:.0}° from the scanner's side); depth image {} valid pixels -> {}\n\
              perturbed copy (scale {:.3}, rotation {:.1}°) aligned back in {} ICP iterations:\n\
              \x20 scale error {:.3} %, rotation error {:.3}°, rmse {:.2} mm\n\
              metrics against the ground truth (unit-sphere normalisation, F@1%):\n\
@@ -181,6 +192,7 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
             report.viewpoint[1],
             report.viewpoint[2],
             report.viewpoint_visible,
+            report.viewpoint_angle_to_scan_deg,
             report.depth_valid_pixels,
             out("depth.png").display(),
             perturbation.scale,

@@ -11,13 +11,16 @@ use super::common::{emit, load_points, parse_vec3};
 use crate::cloud::io;
 use crate::geom::camera::Intrinsics;
 use crate::geom::hpr::{DEFAULT_GAMMA, HprRadius, hpr};
-use crate::geom::viewpoint::{DEFAULT_DIRECTIONS, ViewpointParams, best_viewpoint};
+use crate::geom::viewpoint::{
+    DEFAULT_DIRECTIONS, DEFAULT_VIEWPOINT_GAMMA, ViewpointParams, best_viewpoint,
+};
 
 /// The flipping radius, as on the command line.
 #[derive(Debug, Args)]
 #[group(multiple = false)]
 pub struct RadiusArgs {
-    /// Katz's γ: R = max‖p − C‖ · 10^γ.
+    /// Katz's γ: R = max‖p − C‖ · 10^γ (default 1.5 for `hpr`, 0.5 for `viewpoint`: see
+    /// the library docs of `DEFAULT_GAMMA` and `DEFAULT_VIEWPOINT_GAMMA` for why).
     #[arg(long)]
     pub gamma: Option<f32>,
     /// The flipping radius R in metres, directly (`Open3D`'s `radius`).
@@ -26,11 +29,12 @@ pub struct RadiusArgs {
 }
 
 impl RadiusArgs {
-    fn get(&self) -> HprRadius {
+    /// The radius asked for, or γ = `default_gamma`.
+    fn get(&self, default_gamma: f32) -> HprRadius {
         match (self.gamma, self.radius) {
             (_, Some(r)) => HprRadius::Radius(r),
             (Some(g), None) => HprRadius::Gamma(g),
-            (None, None) => HprRadius::Gamma(DEFAULT_GAMMA),
+            (None, None) => HprRadius::Gamma(default_gamma),
         }
     }
 }
@@ -63,7 +67,7 @@ struct HprOut {
 
 pub(super) fn run_hpr(g: &GlobalArgs, a: &HprArgs) -> anyhow::Result<()> {
     let cloud = load_points(g, &a.cloud, a.mesh_samples)?;
-    let visible = hpr(&cloud.positions, a.camera, a.radius.get())?;
+    let visible = hpr(&cloud.positions, a.camera, a.radius.get(DEFAULT_GAMMA))?;
     if let Some(out) = &a.output {
         io::write_cloud(out, &cloud.select(&visible))?;
     }
@@ -123,7 +127,7 @@ pub(super) fn run_viewpoint(g: &GlobalArgs, a: &ViewpointArgs) -> anyhow::Result
         directions: a.directions,
         distance: a.distance,
         intrinsics: Intrinsics::default(),
-        hpr: a.radius.get(),
+        hpr: a.radius.get(DEFAULT_VIEWPOINT_GAMMA),
     };
     let vp = best_viewpoint(&cloud.positions, &params)?;
     let out = ViewpointOut {
