@@ -238,9 +238,10 @@ fn align_recovers_a_known_similarity() {
     let mask = |cloud: &tosc::cloud::PointCloud, name: &str| {
         let path = d.path().join(name);
         let zs: Vec<f32> = cloud.positions.iter().map(|q| q[2]).collect();
-        let mid = (zs.iter().copied().fold(f32::MAX, f32::min)
-            + zs.iter().copied().fold(f32::MIN, f32::max))
-            / 2.0;
+        let mid = f32::midpoint(
+            zs.iter().copied().fold(f32::MAX, f32::min),
+            zs.iter().copied().fold(f32::MIN, f32::max),
+        );
         let lines: Vec<&str> = zs
             .iter()
             .map(|&z| if z > mid { "1" } else { "0" })
