@@ -1219,6 +1219,29 @@ fn fuzz_ply_far_part_label_is_renumbered_not_padded() {
     assert_eq!(mesh.part_names, vec!["part3", "part4294967295"]);
 }
 
+#[test]
+fn fuzz_obj_face_indices_past_the_elements_are_errors() {
+    // tobj once overflowed on a relative normal index reaching before the first normal.
+    for (face, what) in [
+        ("f 1//-15 2//2 3//3", "normal"),
+        ("f 1//9223372036854775807 2//2 3//3", "normal"),
+        ("f 1/-4 2 3", "texture coordinate"),
+        ("f 0 1 2", "vertex"),
+        ("f 1 2 4", "vertex"),
+    ] {
+        let text =
+            format!("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nvn 0 0 1\nvn 0 0 1\n{face}\n");
+        let e = parse("bad-index.obj", Format::Obj, text.as_bytes()).expect_err(face);
+        let msg = e.to_string();
+        assert!(
+            msg.contains("bad-index.obj") && msg.contains("line 8") && msg.contains(what),
+            "{msg}"
+        );
+    }
+    let ok = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf -3//-1 -2//-1 -1//-1\n";
+    assert!(parse("relative.obj", Format::Obj, ok.as_bytes()).is_ok());
+}
+
 // ---------------------------------------------------------------------------------------
 // Fuzzing seeds
 

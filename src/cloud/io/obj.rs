@@ -10,6 +10,7 @@ use super::IoError;
 use crate::cloud::TriMesh;
 
 pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<TriMesh, IoError> {
+    check_face_indices(path, bytes)?;
     let options = tobj::LoadOptions {
         triangulate: true,
         // One index per vertex: a position used with two normals becomes two vertices.
@@ -75,6 +76,50 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<TriMesh, IoError> {
     }
     tracing::debug!(groups = named, "OBJ read: {}", path.display());
     Ok(mesh)
+}
+
+/// Refuses face indices that refer to no vertex, texture coordinate or normal defined so far.
+/// `tobj` resolves them with unchecked arithmetic (`count + index` for a relative index, then
+/// `index * 3`), which overflows on, say, `f 1//-15` after nine normals. Elements are counted
+/// as `tobj` counts them: `v`, `vt` and `vn` lines before the face, in its line splitting.
+fn check_face_indices(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
+    // Not UTF-8: tobj refuses the file itself.
+    let Ok(text) = std::str::from_utf8(bytes) else {
+        return Ok(());
+    };
+    let mut counts = [0usize; 3];
+    for (i, line) in text.split('\n').enumerate() {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v") => counts[0] += 1,
+            Some("vt") => counts[1] += 1,
+            Some("vn") => counts[2] += 1,
+            Some("f" | "l") => {
+                for word in words {
+                    for (k, index) in word.split('/').enumerate() {
+                        let (Some(&n), Ok(x)) = (counts.get(k), index.parse::<isize>()) else {
+                            // Empty (`v//vn`), too many parts or not a number: tobj decides.
+                            continue;
+                        };
+                        let fits = usize::try_from(x.unsigned_abs()).is_ok_and(|a| a <= n);
+                        if x == 0 || !fits {
+                            let kind = ["vertex", "texture coordinate", "normal"][k];
+                            return Err(IoError::malformed(
+                                path,
+                                "OBJ",
+                                format!(
+                                    "line {}: face index {x} refers to no {kind} ({n} defined so far)",
+                                    i + 1
+                                ),
+                            ));
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 pub(super) fn write(w: &mut dyn Write, mesh: &TriMesh) -> std::io::Result<()> {
