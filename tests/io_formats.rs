@@ -1238,8 +1238,27 @@ fn fuzz_obj_face_indices_past_the_elements_are_errors() {
             "{msg}"
         );
     }
+    // ... also when a later line is not UTF-8: tobj uses the lines before it.
+    let text = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\ng a\nf 1//1 2//-12 3//1\ng b\nf \x9d\n";
+    let e = parse("not-utf8.obj", Format::Obj, text).expect_err("bad index");
+    assert!(e.to_string().contains("line 6"), "{e}");
     let ok = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf -3//-1 -2//-1 -1//-1\n";
     assert!(parse("relative.obj", Format::Obj, ok.as_bytes()).is_ok());
+}
+
+#[test]
+fn fuzz_glb_length_shorter_than_its_header_is_an_error() {
+    // The gltf crate once subtracted the header size from a declared length of 1536.
+    let mut glb = b"glTF\x02\x00\x00\x00".to_vec();
+    for declared in [0u32, 11] {
+        let mut bytes = glb.clone();
+        bytes.extend_from_slice(&declared.to_le_bytes());
+        bytes.extend_from_slice(b"\x06\x00\x00\x00JSON{}    ");
+        let e = parse("short.glb", Format::Gltf, &bytes).expect_err("short GLB");
+        assert!(e.to_string().contains("short.glb"), "{e}");
+    }
+    glb.truncate(6);
+    assert!(parse("short.glb", Format::Gltf, &glb).is_err());
 }
 
 // ---------------------------------------------------------------------------------------

@@ -35,6 +35,18 @@ fn malformed(path: &Path, detail: impl ToString) -> IoError {
 }
 
 pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<TriMesh, IoError> {
+    // The crate subtracts the 12-byte header from the declared length unchecked.
+    if bytes.starts_with(b"glTF") {
+        let declared = bytes
+            .get(8..12)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        if !declared.is_some_and(|n| n >= 12) {
+            return Err(malformed(
+                path,
+                format!("GLB header declares a length of {declared:?} bytes, less than itself"),
+            ));
+        }
+    }
     // gltf-json's validation indexes the POSITION accessor before checking it exists.
     let unchecked = Gltf::from_slice_without_validation(bytes).map_err(|e| malformed(path, e))?;
     let root = unchecked.document.as_json();

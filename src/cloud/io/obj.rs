@@ -83,12 +83,13 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<TriMesh, IoError> {
 /// `index * 3`), which overflows on, say, `f 1//-15` after nine normals. Elements are counted
 /// as `tobj` counts them: `v`, `vt` and `vn` lines before the face, in its line splitting.
 fn check_face_indices(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
-    // Not UTF-8: tobj refuses the file itself.
-    let Ok(text) = std::str::from_utf8(bytes) else {
-        return Ok(());
-    };
     let mut counts = [0usize; 3];
-    for (i, line) in text.split('\n').enumerate() {
+    for (i, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        // tobj stops with an error at the first line that is not UTF-8, after using the
+        // lines before it.
+        let Ok(line) = std::str::from_utf8(line) else {
+            break;
+        };
         let mut words = line.split_whitespace();
         match words.next() {
             Some("v") => counts[0] += 1,
