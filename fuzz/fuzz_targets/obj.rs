@@ -8,5 +8,9 @@ use libfuzzer_sys::fuzz_target;
 use tosc::cloud::io::{Format, parse_geometry};
 
 fuzz_target!(|data: &[u8]| {
-    let _ = parse_geometry(Path::new("/nonexistent-tosc-fuzz/fuzz.obj"), Format::Obj, data);
+    let _ = parse_geometry(
+        Path::new("/nonexistent-tosc-fuzz/fuzz.obj"),
+        Format::Obj,
+        data,
+    );
 });

@@ -40,11 +40,15 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<TriMesh, IoError> {
         let declared = bytes
             .get(8..12)
             .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-        if !declared.is_some_and(|n| n >= 12) {
-            return Err(malformed(
-                path,
-                format!("GLB header declares a length of {declared:?} bytes, less than itself"),
-            ));
+        match declared {
+            Some(n) if n >= 12 => {}
+            Some(n) => {
+                return Err(malformed(
+                    path,
+                    format!("GLB header declares {n} bytes, less than the header itself"),
+                ));
+            }
+            None => return Err(malformed(path, "the file ends inside the GLB header")),
         }
     }
     // gltf-json's validation indexes the POSITION accessor before checking it exists.

@@ -102,7 +102,7 @@ fn check_face_indices(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
                             // Empty (`v//vn`), too many parts or not a number: tobj decides.
                             continue;
                         };
-                        let fits = usize::try_from(x.unsigned_abs()).is_ok_and(|a| a <= n);
+                        let fits = x.unsigned_abs() <= n;
                         if x == 0 || !fits {
                             let kind = ["vertex", "texture coordinate", "normal"][k];
                             return Err(IoError::malformed(
