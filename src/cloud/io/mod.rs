@@ -221,6 +221,11 @@ impl Geometry {
     }
 }
 
+/// Most columns a text row or an N×D array may have. Each extra column becomes an attribute
+/// (a name, a vector and a map entry, ~100 bytes), so a one-row file of a million numbers
+/// would otherwise take 50× its size.
+const MAX_COLUMNS: usize = 4096;
+
 /// Largest extent above which a loader warns that units are probably not metres.
 pub const UNITS_WARNING_EXTENT_M: f32 = 2.0;
 

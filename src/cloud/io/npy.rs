@@ -470,6 +470,12 @@ fn positions(
             a.shape
         )));
     };
+    if d > super::MAX_COLUMNS {
+        return Err(invalid(format!(
+            "{format} positions {name:?} have {d} columns, at most {} are supported",
+            super::MAX_COLUMNS
+        )));
+    }
     let Values::Float(v) = &a.values else {
         return Err(invalid(format!(
             "{format} positions {name:?} are {}, need float32 or float64",

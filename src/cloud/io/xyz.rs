@@ -10,7 +10,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use super::IoError;
+use super::{IoError, MAX_COLUMNS};
 use crate::cloud::{Attribute, PointCloud};
 
 const FORMAT: &str = "XYZ";
@@ -74,6 +74,13 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<PointCloud, IoError> {
                     "line {line_no}: {} numbers, but the first row has {d}",
                     row.len()
                 ),
+            ));
+        }
+        if d > MAX_COLUMNS {
+            return Err(IoError::malformed(
+                path,
+                FORMAT,
+                format!("line {line_no}: {d} numbers, at most {MAX_COLUMNS} columns are supported"),
             ));
         }
         if d < 3 {
