@@ -14,7 +14,7 @@
 //! | glTF (`.gltf .glb`) | triangle primitives of the default scene, node transforms applied; nodes/meshes (or the materials of a multi-primitive mesh) → parts | GLB: one mesh, one primitive per part |
 //!
 //! NPZ arrays: positions from the first key of `points`, `positions`, `xyz`, `pc` present,
-//! else the first 2-D array with at least 3 columns in archive order; `normals` (float N×3),
+//! else the first 2-D float array with at least 3 columns, in archive order; `normals` (float N×3),
 //! `colors` (uint8 N×3 or float 0..1), `faces` (integer M×3, makes a mesh) and `face_parts`
 //! (integer M); every other 1-D array of length N becomes an attribute (bool → mask, integer →
 //! label, float → scalar), with label names from a string array `<name>__names`.
@@ -27,7 +27,8 @@
 //! Robustness: every size a header declares is checked against the bytes that follow before
 //! anything is allocated for it, so a hostile or truncated file is a clean
 //! [`IoErrorKind::Malformed`], never a panic or a huge allocation (the parsers are fuzzed:
-//! `fuzz/`).
+//! `fuzz/`). Compressed data is bounded by its format's best ratio (LZF 88×; NPZ entries
+//! 1100×, deflate's), node instancing in glTF by 8 vertices or indices per input byte.
 
 mod attrs;
 mod gltf_io;
@@ -117,7 +118,7 @@ pub enum Format {
     Ply,
     /// Point Cloud Library PCD.
     Pcd,
-    /// Whitespace-separated text, one point per line.
+    /// Text, one point per line (numbers separated by whitespace or commas).
     Xyz,
     /// `NumPy` array, N×3 or N×D.
     Npy,
