@@ -3,13 +3,15 @@
 //!
 //! Hand-written rather than parry's `transformation::convex_hull` because on HPR's flipped
 //! point sets (a thin cap on a sphere of radius ≈ 2R plus the camera, many near-coplanar
-//! facets) parry, which works in f32 with tolerances, took as long as Open3D/qhull
-//! (≈ 350–400 ms for 100k points) and dropped ≈ 17 % of the hull vertices (35.9k of the
-//! 43k qhull reports; measured on a 100k-point sample of `robosuite_bottle.stl`, camera
-//! 0.5 m away). Exact predicates make every "is this point above that facet" decision
-//! consistent, so the hull stays convex and closed whatever the input's conditioning;
-//! only the choice of the next point (the farthest) uses rounded plane distances, which
-//! affects speed, not the result.
+//! facets) parry, which works in f32 with tolerances, is both slow and wrong: on the
+//! bench input (100k-point sample of `robosuite_bottle.stl`, camera 0.5 m away, γ = 1.5)
+//! it finds 36,323 hull vertices where qhull (Open3D's `hidden_point_removal`) and this
+//! module agree on 43,152 (43,151 points and the camera), and it takes ≈ 250 ms against
+//! ≈ 50 ms here (`benches/sampling_hpr_depth.rs`, `hpr/parry3d_hull_100000`). Exact
+//! predicates make every "is this point above that facet" decision consistent, so the
+//! hull stays convex and closed whatever the input's conditioning; only the choice of the
+//! next point (the farthest) uses rounded plane distances, which affects speed, not the
+//! result.
 //!
 //! Points exactly coplanar with a facet are treated as not above it, so a point lying
 //! exactly on the hull's surface (not at a corner) is not reported, and of coincident
@@ -173,9 +175,8 @@ impl Hull<'_> {
     }
 
     /// Inserts the farthest outside point of `f`: removes the faces it sees, cones the
-    /// horizon to it and hands the orphaned outside points to the new faces. Returns the
-    /// new faces that have outside points.
-    #[allow(clippy::too_many_lines)]
+    /// horizon to it and hands the orphaned outside points to the new faces (listed in
+    /// `scratch.new_faces`).
     fn insert(&mut self, f: u32, scratch: &mut Scratch) -> Result<(), HullError> {
         let p = self.faces[f as usize].far;
         self.stamp = self.stamp.wrapping_add(1);

@@ -61,14 +61,7 @@ pub fn fps(points: &[[f32; 3]], n: usize, start_index: usize) -> Result<Vec<usiz
     let cap = b.cap;
     let mut picks = Vec::with_capacity(n);
     let mut last = start_index;
-    let mut todo: Vec<bool> = vec![
-        false;
-        if points.len() < PAR_MIN_POINTS {
-            0
-        } else {
-            b.len()
-        }
-    ];
+    let mut todo = vec![false; b.len()];
     loop {
         picks.push(last);
         let slot = b.slot_of[last] as usize;
@@ -81,21 +74,16 @@ pub fn fps(points: &[[f32; 3]], n: usize, start_index: usize) -> Result<Vec<usiz
         // the pick's distance to its box (a 1e-5 margin keeps rounding of the two distance
         // formulas from skipping one that the plain loop would update). The bucket holding
         // the pick always updates: its maximum may have been the pick.
-        let needs = |b: &Buckets, k: usize| {
-            k == slot / cap || b.state[k].0 > b.box_dist2(k, p) * (1.0 - 1e-5)
-        };
-        if points.len() < PAR_MIN_POINTS {
-            for k in 0..b.len() {
-                if needs(&b, k) {
-                    b.update(k, p);
-                }
+        let mut count = 0;
+        for (k, t) in todo.iter_mut().enumerate() {
+            *t = k == slot / cap || b.state[k].0 > b.box_dist2(k, p) * (1.0 - 1e-5);
+            count += usize::from(*t);
+        }
+        if count * cap < PAR_MIN_POINTS {
+            for k in (0..b.len()).filter(|&k| todo[k]) {
+                b.update(k, p);
             }
         } else {
-            let mut count = 0;
-            for (k, t) in todo.iter_mut().enumerate() {
-                *t = needs(&b, k);
-                count += usize::from(*t);
-            }
             let Buckets {
                 x,
                 y,
@@ -105,23 +93,14 @@ pub fn fps(points: &[[f32; 3]], n: usize, start_index: usize) -> Result<Vec<usiz
                 state,
                 ..
             } = &mut b;
-            let work = |(k, (d, st)): (usize, (&mut [f32], &mut (f32, u32)))| {
-                if todo[k] {
+            dist.par_chunks_mut(cap)
+                .zip(state.par_iter_mut())
+                .enumerate()
+                .filter(|(k, _)| todo[*k])
+                .for_each(|(k, (d, st))| {
                     let r = k * cap..(k + 1) * cap;
                     *st = update(&x[r.clone()], &y[r.clone()], &z[r.clone()], d, &orig[r], p);
-                }
-            };
-            if count * cap >= PAR_MIN_POINTS {
-                dist.par_chunks_mut(cap)
-                    .zip(state.par_iter_mut())
-                    .enumerate()
-                    .for_each(work);
-            } else {
-                dist.chunks_mut(cap)
-                    .zip(state.iter_mut())
-                    .enumerate()
-                    .for_each(work);
-            }
+                });
         }
         let best = b
             .state
