@@ -105,6 +105,7 @@ impl From<HullError> for HprError {
 
 /// Indices (ascending) of the points of `points` visible from `camera` by Hidden Point
 /// Removal with flipping radius `radius`. Coincident points are all visible or all hidden.
+/// For many cameras on one cloud, prepare it once with [`HprCloud`].
 ///
 /// # Errors
 /// Fewer than 4 points, points that are all coplanar (or collinear, coincident), a
@@ -112,84 +113,139 @@ impl From<HullError> for HprError {
 /// farthest point's distance.
 ///
 /// # Performance
-/// One exact-predicate convex hull of N + 1 points, O(N log N) in practice: ≈ 0.5 ms for
-/// 2048 points, ≈ 50 ms for 100k (see `benches/sampling_hpr_depth.rs`).
+/// One exact-predicate convex hull of N + 1 points, O(N log N) in practice: ≈ 0.7 ms for
+/// 2048 points, ≈ 50 ms for 100k on 2 cores (`benches/sampling_hpr_depth.rs`; Open3D's
+/// qhull-based `hidden_point_removal`: ≈ 2.5 ms and ≈ 300 ms on the same inputs).
 pub fn hpr(
     points: &[[f32; 3]],
     camera: [f32; 3],
     radius: HprRadius,
 ) -> Result<Vec<usize>, HprError> {
-    if points.len() < 4 {
-        return Err(HprError::TooFewPoints { got: points.len() });
-    }
-    if !camera.iter().all(|c| c.is_finite()) {
-        return Err(HprError::NonFinite {
-            what: "the camera position".into(),
-        });
-    }
-    let c = camera.map(f64::from);
-    // Coincident copies would make all but one fall inside the hull: flip each distinct
-    // position once and share the verdict (resampled clouds repeat points on purpose).
-    let mut first: HashMap<[u32; 3], u32, FixedState> =
-        HashMap::with_capacity_and_hasher(points.len(), FixedState::default());
-    let mut rep = Vec::with_capacity(points.len());
-    let mut q: Vec<[f64; 3]> = Vec::with_capacity(points.len() + 1);
-    let mut max_len = 0.0f64;
-    for (i, p) in points.iter().enumerate() {
-        if !p.iter().all(|x| x.is_finite()) {
-            return Err(HprError::NonFinite {
-                what: format!("point {i}"),
+    HprCloud::new(points)?.visible_from(camera, radius)
+}
+
+/// A cloud checked and prepared once for Hidden Point Removal from many cameras (the
+/// viewpoint search): finite, at least 4 distinct points spanning 3D, coincident points
+/// merged.
+#[derive(Debug, Clone)]
+pub struct HprCloud {
+    /// Distinct positions, f64.
+    unique: Vec<[f64; 3]>,
+    /// For each input point, its distinct position.
+    rep: Vec<u32>,
+    /// For each distinct position, its first input point.
+    first_of: Vec<usize>,
+}
+
+impl HprCloud {
+    /// Checks and prepares `points`.
+    ///
+    /// # Errors
+    /// Fewer than 4 points, a non-finite coordinate, or points that do not span 3D.
+    pub fn new(points: &[[f32; 3]]) -> Result<Self, HprError> {
+        if points.len() < 4 {
+            return Err(HprError::TooFewPoints { got: points.len() });
+        }
+        // Coincident copies would make all but one fall inside the hull: flip each distinct
+        // position once and share the verdict (resampled clouds repeat points on purpose).
+        let mut index: HashMap<[u32; 3], u32, FixedState> =
+            HashMap::with_capacity_and_hasher(points.len(), FixedState::default());
+        let mut unique: Vec<[f64; 3]> = Vec::with_capacity(points.len() + 1);
+        let mut first_of = Vec::new();
+        let mut rep = Vec::with_capacity(points.len());
+        for (i, p) in points.iter().enumerate() {
+            if !p.iter().all(|x| x.is_finite()) {
+                return Err(HprError::NonFinite {
+                    what: format!("point {i}"),
+                });
+            }
+            let id = *index.entry(p.map(f32::to_bits)).or_insert_with(|| {
+                unique.push(p.map(f64::from));
+                first_of.push(i);
+                (unique.len() - 1) as u32
+            });
+            rep.push(id);
+        }
+        if unique.len() < 4 {
+            return Err(HprError::Degenerate {
+                detail: format!("only {} distinct points", unique.len()),
             });
         }
-        let id = *first.entry(p.map(f32::to_bits)).or_insert_with(|| {
-            q.push([
-                f64::from(p[0]) - c[0],
-                f64::from(p[1]) - c[1],
-                f64::from(p[2]) - c[2],
-            ]);
-            (q.len() - 1) as u32
-        });
-        rep.push(id);
+        // Katz et al. require the points to span 3D; the flipped set plus the camera could
+        // span 3D even for a planar cloud, so check the cloud itself.
+        hull::check_spans_3d(&unique)?;
+        Ok(Self {
+            unique,
+            rep,
+            first_of,
+        })
     }
-    let mut first_of = vec![usize::MAX; q.len()];
-    for (i, &r) in rep.iter().enumerate().rev() {
-        first_of[r as usize] = i;
+
+    /// Number of input points.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.rep.len()
     }
-    let lens: Vec<f64> = q.iter().map(|v| dot(*v, *v).sqrt()).collect();
-    for (u, &l) in lens.iter().enumerate() {
-        if l == 0.0 {
-            return Err(HprError::PointAtCamera { index: first_of[u] });
+
+    /// Always false: a prepared cloud has at least 4 points.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.rep.is_empty()
+    }
+
+    /// Indices (ascending) of the input points visible from `camera` (see [`hpr`]).
+    ///
+    /// # Errors
+    /// A non-finite camera, a point at the camera, or a radius that does not exceed the
+    /// farthest point's distance.
+    pub fn visible_from(
+        &self,
+        camera: [f32; 3],
+        radius: HprRadius,
+    ) -> Result<Vec<usize>, HprError> {
+        if !camera.iter().all(|c| c.is_finite()) {
+            return Err(HprError::NonFinite {
+                what: "the camera position".into(),
+            });
         }
-        max_len = max_len.max(l);
-    }
-    let r = flip_radius(radius, max_len)?;
-    if q.len() < 4 {
-        return Err(HprError::Degenerate {
-            detail: format!("only {} distinct points", q.len()),
-        });
-    }
-    // Katz et al. require the points to span 3D; the flipped set plus the camera could
-    // span 3D even for a planar cloud, so check the cloud itself.
-    hull::check_spans_3d(&q)?;
-    for (v, &l) in q.iter_mut().zip(&lens) {
-        let s = 2.0 * r / l - 1.0;
-        *v = v.map(|x| x * s);
-    }
-    q.push([0.0; 3]);
-    let camera_index = q.len() - 1;
-    let hull = match hull_vertices(&q) {
-        Err(HullError::Inconsistent(at)) => joggled_hull(&q, r, at)?,
-        other => other?,
-    };
-    let mut seen = vec![false; camera_index];
-    for v in hull {
-        if v != camera_index {
-            seen[v] = true;
+        let c = camera.map(f64::from);
+        let mut q: Vec<[f64; 3]> = Vec::with_capacity(self.unique.len() + 1);
+        let mut lens = Vec::with_capacity(self.unique.len());
+        let mut max_len = 0.0f64;
+        for (u, p) in self.unique.iter().enumerate() {
+            let v = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+            let l = dot(v, v).sqrt();
+            if l == 0.0 {
+                return Err(HprError::PointAtCamera {
+                    index: self.first_of[u],
+                });
+            }
+            max_len = max_len.max(l);
+            q.push(v);
+            lens.push(l);
         }
+        let r = flip_radius(radius, max_len)?;
+        // Katz's Eq. 1: q' = q + 2(R − ‖q‖) q/‖q‖ = q (2R/‖q‖ − 1).
+        for (v, &l) in q.iter_mut().zip(&lens) {
+            let s = 2.0 * r / l - 1.0;
+            *v = v.map(|x| x * s);
+        }
+        q.push([0.0; 3]);
+        let camera_index = q.len() - 1;
+        let hull = match hull_vertices(&q) {
+            Err(HullError::Inconsistent(at)) => joggled_hull(&q, r, at)?,
+            other => other?,
+        };
+        let mut seen = vec![false; camera_index];
+        for v in hull {
+            if v != camera_index {
+                seen[v] = true;
+            }
+        }
+        Ok((0..self.rep.len())
+            .filter(|&i| seen[self.rep[i] as usize])
+            .collect())
     }
-    Ok((0..points.len())
-        .filter(|&i| seen[rep[i] as usize])
-        .collect())
 }
 
 /// `R` for `radius`, given the farthest point's distance from the camera.

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::camera::{Camera, Intrinsics};
-use super::hpr::{HprError, HprRadius, hpr};
+use super::hpr::{HprCloud, HprError, HprRadius};
 
 /// Default number of candidate directions: ≈ 18° between neighbours, fine enough that the
 /// count changes little between neighbouring directions on the paper's 2048-point clouds,
@@ -138,14 +138,7 @@ pub fn best_viewpoint(
             detail: "at least one direction is needed".into(),
         });
     }
-    if points.len() < 4 {
-        return Err(HprError::TooFewPoints { got: points.len() });
-    }
-    if let Some(i) = points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
-        return Err(HprError::NonFinite {
-            what: format!("point {i}"),
-        });
-    }
+    let cloud = HprCloud::new(points)?;
     let centroid = {
         let mut s = [0.0f64; 3];
         for p in points {
@@ -174,8 +167,7 @@ pub fn best_viewpoint(
     let runs: Vec<Vec<usize>> = dirs
         .par_iter()
         .map(|d| {
-            hpr(
-                points,
+            cloud.visible_from(
                 (centroid + Vec3::from(*d) * distance).to_array(),
                 params.hpr,
             )

@@ -25,6 +25,9 @@ pub(crate) enum HullError {
     /// Fewer than four points.
     #[error("fewer than 4 points")]
     TooFew,
+    /// 2³² points or more (faces index them with u32).
+    #[error("2^32 points or more")]
+    TooMany,
     /// All points are the same point.
     #[error("all points coincide")]
     Coincident,
@@ -362,7 +365,7 @@ pub(crate) fn hull_vertices(pts: &[[f64; 3]]) -> Result<Vec<usize>, HullError> {
     }
     if pts.len() >= u32::MAX as usize {
         // u32 indices keep faces small; no HPR input comes near this.
-        return Err(HullError::TooFew);
+        return Err(HullError::TooMany);
     }
     let [a, b, c, d] = simplex(pts)?;
     let mut hull = Hull {
