@@ -114,7 +114,7 @@ impl From<HullError> for HprError {
 ///
 /// # Performance
 /// One exact-predicate convex hull of N + 1 points, O(N log N) in practice: ≈ 0.7 ms for
-/// 2048 points, ≈ 50 ms for 100k on 2 cores (`benches/sampling_hpr_depth.rs`; Open3D's
+/// 2048 points, ≈ 50 ms for 100k on 2 cores (`benches/sampling_hpr_depth.rs`; `Open3D`'s
 /// qhull-based `hidden_point_removal`: ≈ 2.5 ms and ≈ 300 ms on the same inputs).
 pub fn hpr(
     points: &[[f32; 3]],

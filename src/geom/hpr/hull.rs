@@ -5,7 +5,7 @@
 //! point sets (a thin cap on a sphere of radius ≈ 2R plus the camera, many near-coplanar
 //! facets) parry, which works in f32 with tolerances, is both slow and wrong: on the
 //! bench input (100k-point sample of `robosuite_bottle.stl`, camera 0.5 m away, γ = 1.5)
-//! it finds 36,323 hull vertices where qhull (Open3D's `hidden_point_removal`) and this
+//! it finds 36,323 hull vertices where qhull (`Open3D`'s `hidden_point_removal`) and this
 //! module agree on 43,152 (43,151 points and the camera), and it takes ≈ 250 ms against
 //! ≈ 50 ms here (`benches/sampling_hpr_depth.rs`, `hpr/parry3d_hull_100000`). Exact
 //! predicates make every "is this point above that facet" decision consistent, so the
