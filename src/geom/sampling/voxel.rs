@@ -27,7 +27,7 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_size: f32) -> Result<PointClou
     let (of, count) = voxel_of(&cloud.positions, voxel_size)?;
     let nv = count.len();
     // Per-voxel sums, accumulated in f64 in input order (deterministic).
-    let sum3 = |values: &mut dyn Iterator<Item = [f32; 3]>| {
+    let sum3 = |values: &[[f32; 3]]| {
         let mut s = vec![[0.0f64; 3]; nv];
         for (&v, p) in of.iter().zip(values) {
             for k in 0..3 {
@@ -36,13 +36,13 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_size: f32) -> Result<PointClou
         }
         s
     };
-    let positions = sum3(&mut cloud.positions.iter().copied())
+    let positions = sum3(&cloud.positions)
         .iter()
         .zip(&count)
         .map(|(s, &c)| s.map(|x| (x / f64::from(c)) as f32))
         .collect();
     let normals = cloud.normals.as_ref().map(|n| {
-        sum3(&mut n.iter().copied())
+        sum3(n)
             .iter()
             .map(|s| {
                 let len = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
@@ -55,7 +55,7 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_size: f32) -> Result<PointClou
             .collect()
     });
     let colors = cloud.colors.as_ref().map(|c| {
-        sum3(&mut c.iter().map(|c| c.map(f32::from)))
+        sum3(&c.iter().map(|c| c.map(f32::from)).collect::<Vec<_>>())
             .iter()
             .zip(&count)
             .map(|(s, &n)| s.map(|x| (x / f64::from(n)).round().clamp(0.0, 255.0) as u8))
@@ -104,6 +104,16 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_size: f32) -> Result<PointClou
 /// The voxel of each point (voxels numbered in order of their first point) and the number
 /// of points per voxel.
 fn voxel_of(points: &[[f32; 3]], voxel_size: f32) -> Result<(Vec<u32>, Vec<u32>), GeomError> {
+    voxel_of_with(points, voxel_size, (4 * points.len() as u64).max(1 << 16))
+}
+
+/// [`voxel_of`] with a dense grid when the bounds span at most `dense_cells` cells, a hash
+/// map otherwise.
+fn voxel_of_with(
+    points: &[[f32; 3]],
+    voxel_size: f32,
+    dense_cells: u64,
+) -> Result<(Vec<u32>, Vec<u32>), GeomError> {
     if !(voxel_size.is_finite() && voxel_size > 0.0) {
         return Err(GeomError::InvalidParameter {
             name: "voxel_size",
@@ -130,27 +140,52 @@ fn voxel_of(points: &[[f32; 3]], voxel_size: f32) -> Result<(Vec<u32>, Vec<u32>)
         });
     }
     let min = bounds.min.map(f64::from);
-    let mut index: HashMap<u64, u32, FixedState> =
-        HashMap::with_capacity_and_hasher(points.len() / 4, FixedState::default());
+    // Cell coordinates are ≥ 0, so truncation is the floor (and needs no libm call); a
+    // point on a voxel face belongs to the upper voxel (half-open cells).
+    let cell = |p: &[f32; 3]| {
+        let mut c = [0u64; 3];
+        for k in 0..3 {
+            c[k] = ((f64::from(p[k]) - min[k]) * inv) as u64;
+        }
+        c
+    };
+    let dims = cells.map(|c| c as u64 + 1);
+    let n_cells = dims[0] * dims[1] * dims[2];
     let mut count: Vec<u32> = Vec::new();
-    let of = points
-        .iter()
-        .map(|p| {
-            let mut key = 0u64;
-            for k in 0..3 {
-                // In [0, 2^21) by the extent check; a point on a voxel face belongs to the
-                // upper voxel (half-open cells).
-                let c = ((f64::from(p[k]) - min[k]) * inv).floor() as u64;
-                key = (key << AXIS_BITS) | c;
-            }
-            let v = *index.entry(key).or_insert_with(|| {
-                count.push(0);
-                (count.len() - 1) as u32
-            });
-            count[v as usize] += 1;
-            v
-        })
-        .collect();
+    let mut new_voxel = |count: &mut Vec<u32>| {
+        count.push(0);
+        (count.len() - 1) as u32
+    };
+    let of: Vec<u32> = if n_cells <= dense_cells {
+        // Few cells (the usual case: an object at a few mm): a dense grid of voxel ids.
+        let mut grid = vec![u32::MAX; n_cells as usize];
+        points
+            .iter()
+            .map(|p| {
+                let [x, y, z] = cell(p);
+                let g = &mut grid[((x * dims[1] + y) * dims[2] + z) as usize];
+                if *g == u32::MAX {
+                    *g = new_voxel(&mut count);
+                }
+                count[*g as usize] += 1;
+                *g
+            })
+            .collect()
+    } else {
+        let mut index: HashMap<u64, u32, FixedState> =
+            HashMap::with_capacity_and_hasher(points.len() / 4, FixedState::default());
+        points
+            .iter()
+            .map(|p| {
+                let [x, y, z] = cell(p);
+                // In [0, 2^21) per axis by the extent check.
+                let key = (x << (2 * AXIS_BITS)) | (y << AXIS_BITS) | z;
+                let v = *index.entry(key).or_insert_with(|| new_voxel(&mut count));
+                count[v as usize] += 1;
+                v
+            })
+            .collect()
+    };
     Ok((of, count))
 }
 
@@ -238,6 +273,19 @@ mod tests {
         assert_eq!(out.mask("task").unwrap(), &[true, false]);
         assert_eq!(out.attributes["s"], Attribute::Scalar(vec![2.0, 3.0]));
         assert!(voxel_downsample(&cloud, 0.0).is_err());
+        // Dense grid and hash map agree.
+        let pts: Vec<[f32; 3]> = (0..5000)
+            .map(|i| {
+                let t = i as f32 * 0.37;
+                [t.sin(), (t * 1.3).cos(), (t * 0.7).sin() * 0.5]
+            })
+            .collect();
+        for size in [0.05, 0.2] {
+            assert_eq!(
+                voxel_of_with(&pts, size, 0).unwrap(),
+                voxel_of_with(&pts, size, u64::MAX).unwrap()
+            );
+        }
         assert!(voxel_downsample(&cloud, 1e-9).is_err());
         assert!(
             voxel_downsample(&PointCloud::default(), 0.1)
