@@ -152,7 +152,7 @@ fn voxel_of_with(
     let dims = cells.map(|c| c as u64 + 1);
     let n_cells = dims[0] * dims[1] * dims[2];
     let mut count: Vec<u32> = Vec::new();
-    let mut new_voxel = |count: &mut Vec<u32>| {
+    let new_voxel = |count: &mut Vec<u32>| {
         count.push(0);
         (count.len() - 1) as u32
     };
