@@ -113,9 +113,10 @@ impl From<HullError> for HprError {
 /// farthest point's distance.
 ///
 /// # Performance
-/// One exact-predicate convex hull of N + 1 points, O(N log N) in practice: ≈ 0.7 ms for
-/// 2048 points, ≈ 50 ms for 100k on 2 cores (`benches/sampling_hpr_depth.rs`; `Open3D`'s
-/// qhull-based `hidden_point_removal`: ≈ 2.5 ms and ≈ 300 ms on the same inputs).
+/// One exact-predicate convex hull of N + 1 points, O(N log N) in practice, single
+/// threaded: ≈ 0.7 ms for 2048 points, ≈ 50 ms for 100k (`benches/sampling_hpr_depth.rs`;
+/// `Open3D`'s qhull-based `hidden_point_removal`: ≈ 2.5 ms and ≈ 300 ms on the same
+/// inputs, with the same visible sets).
 pub fn hpr(
     points: &[[f32; 3]],
     camera: [f32; 3],
