@@ -34,7 +34,7 @@ const PAR_MIN_POINTS: usize = 32 * 1024;
 /// # Performance
 /// A kd-tree split (O(N log N)), then per pick only the buckets the pick can affect:
 /// ≈ 30 ms for 2048 from 100k, ≈ 0.2 ms for 512 from 2048 on 2 cores
-/// (`benches/sampling_hpr_depth.rs`; Open3D's single-threaded O(nN)
+/// (`benches/sampling_hpr_depth.rs`; `Open3D`'s single-threaded O(nN)
 /// `farthest_point_down_sample` on the same inputs: ≈ 260 ms and ≈ 1.1 ms).
 pub fn fps(points: &[[f32; 3]], n: usize, start_index: usize) -> Result<Vec<usize>, GeomError> {
     if n == 0 {
