@@ -3,9 +3,9 @@
 //! them to choose the rendering viewpoint.
 //!
 //! In camera-centred coordinates `q = p − C`, each point is spherically flipped about a
-//! sphere of radius `R`: `q' = q + 2(R − ‖q‖) q/‖q‖` (Katz's Eq. 1). A point is visible
-//! iff its flip is a vertex of the convex hull of the flipped points and the camera
-//! (Katz's Theorem / Eq. 2). `R` must exceed every `‖q‖`; larger `R` counts more points
+//! sphere of radius `R`: `q' = q + 2(R − ‖q‖) q/‖q‖`. A point is visible iff its flip is
+//! a vertex of the convex hull of the flipped points and the camera (Katz et al.'s
+//! visibility theorem). `R` must exceed every `‖q‖`; larger `R` counts more points
 //! visible (in concave regions too), smaller `R` hides more near grazing angles.
 //!
 //! The convex hull is computed by the exact-predicate quickhull in `hull` (see there for
@@ -226,7 +226,7 @@ impl HprCloud {
             lens.push(l);
         }
         let r = flip_radius(radius, max_len)?;
-        // Katz's Eq. 1: q' = q + 2(R − ‖q‖) q/‖q‖ = q (2R/‖q‖ − 1).
+        // Spherical flipping: q' = q + 2(R − ‖q‖) q/‖q‖ = q (2R/‖q‖ − 1).
         for (v, &l) in q.iter_mut().zip(&lens) {
             let s = 2.0 * r / l - 1.0;
             *v = v.map(|x| x * s);
