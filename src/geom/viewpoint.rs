@@ -164,7 +164,7 @@ pub fn best_viewpoint(
         });
     }
     let dirs = fibonacci_sphere(params.directions);
-    let runs: Vec<Vec<usize>> = dirs
+    let mut runs: Vec<Vec<usize>> = dirs
         .par_iter()
         .map(|d| {
             cloud.visible_from(
@@ -176,7 +176,6 @@ pub fn best_viewpoint(
     let best = (0..runs.len()).fold(0, |b, i| if runs[i].len() > runs[b].len() { i } else { b });
     let scores = dirs.iter().zip(&runs).map(|(d, v)| (*d, v.len())).collect();
     let direction = dirs[best];
-    let mut runs = runs;
     Ok(Viewpoint {
         camera_pos: (centroid + Vec3::from(direction) * distance).to_array(),
         direction,
