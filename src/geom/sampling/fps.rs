@@ -3,13 +3,13 @@
 //!
 //! Hand-written for speed, with spatial pruning in the manner of bucket-based FPS
 //! (`QuickFPS`, Han et al. 2023): the points are split by a kd-tree into buckets of at most
-//! [`BUCKET`] points, each with its bounding box and the largest of its points' current
+//! `BUCKET` (128) points, each with its bounding box and the largest of its points' current
 //! distances to the picks. A new pick can only lower the distance of a point closer to it
 //! than that point's current distance, so a bucket whose box is farther from the pick than
 //! its largest distance is skipped whole. After the first picks most buckets are skipped,
 //! and the cost falls from n·N distance updates to about N·log n. Inside a bucket the
 //! coordinates and distances are separate arrays (`SoA`) padded to a multiple of
-//! [`LANES`], so the update loop is SIMD; when many buckets need updating (the first
+//! `LANES` (8), so the update loop is SIMD; when many buckets need updating (the first
 //! picks of a large cloud) they are updated in parallel.
 
 use rayon::prelude::*;
