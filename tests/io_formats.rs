@@ -1196,3 +1196,173 @@ fn writes_are_atomic() {
     let leftovers = std::fs::read_dir(dir.path()).expect("dir").count();
     assert_eq!(leftovers, 1, "temporary file left behind");
 }
+
+// ---------------------------------------------------------------------------------------
+// Regressions found by fuzzing (fuzz/README.md)
+
+/// Parses `bytes` as `format` and returns the result; panics only if the parser does.
+fn parse(name: &str, format: Format, bytes: &[u8]) -> Result<tosc::cloud::io::Geometry, IoError> {
+    parse_geometry(Path::new(name), format, bytes)
+}
+
+#[test]
+fn fuzz_ply_far_part_label_is_renumbered_not_padded() {
+    // A face part of 2^32 - 1 once made the reader name four billion parts.
+    let text = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+                property float z\nelement face 2\nproperty list uchar int vertex_indices\n\
+                property uint part\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 4294967295\n3 0 2 1 3\n";
+    let mesh = match parse("far-part.ply", Format::Ply, text.as_bytes()).expect("valid PLY") {
+        tosc::cloud::io::Geometry::Mesh(m) => m,
+        tosc::cloud::io::Geometry::Cloud(_) => panic!("expected a mesh"),
+    };
+    assert_eq!(mesh.face_parts, Some(vec![1, 0]));
+    assert_eq!(mesh.part_names, vec!["part3", "part4294967295"]);
+}
+
+#[test]
+fn fuzz_obj_face_indices_past_the_elements_are_errors() {
+    // tobj once overflowed on a relative normal index reaching before the first normal.
+    for (face, what) in [
+        ("f 1//-15 2//2 3//3", "normal"),
+        ("f 1//9223372036854775807 2//2 3//3", "normal"),
+        ("f 1/-4 2 3", "texture coordinate"),
+        ("f 0 1 2", "vertex"),
+        ("f 1 2 4", "vertex"),
+    ] {
+        let text =
+            format!("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nvn 0 0 1\nvn 0 0 1\n{face}\n");
+        let e = parse("bad-index.obj", Format::Obj, text.as_bytes()).expect_err(face);
+        let msg = e.to_string();
+        assert!(
+            msg.contains("bad-index.obj") && msg.contains("line 8") && msg.contains(what),
+            "{msg}"
+        );
+    }
+    // ... also when a later line is not UTF-8: tobj uses the lines before it.
+    let text = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\ng a\nf 1//1 2//-12 3//1\ng b\nf \x9d\n";
+    let e = parse("not-utf8.obj", Format::Obj, text).expect_err("bad index");
+    assert!(e.to_string().contains("line 6"), "{e}");
+    let ok = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf -3//-1 -2//-1 -1//-1\n";
+    assert!(parse("relative.obj", Format::Obj, ok.as_bytes()).is_ok());
+}
+
+#[test]
+fn fuzz_glb_length_shorter_than_its_header_is_an_error() {
+    // The gltf crate once subtracted the header size from a declared length of 1536.
+    let mut glb = b"glTF\x02\x00\x00\x00".to_vec();
+    for declared in [0u32, 11] {
+        let mut bytes = glb.clone();
+        bytes.extend_from_slice(&declared.to_le_bytes());
+        bytes.extend_from_slice(b"\x06\x00\x00\x00JSON{}    ");
+        let e = parse("short.glb", Format::Gltf, &bytes).expect_err("short GLB");
+        assert!(e.to_string().contains("short.glb"), "{e}");
+    }
+    glb.truncate(6);
+    assert!(parse("short.glb", Format::Gltf, &glb).is_err());
+}
+
+// ---------------------------------------------------------------------------------------
+// Fuzzing seeds
+
+/// Writes small files of every format into `$TOSC_FUZZ_SEEDS/<target>/`, the seed corpora of
+/// `fuzz/run.sh`. Ignored: run by that script only.
+#[test]
+#[ignore = "writes fuzzing seeds; run by fuzz/run.sh"]
+fn write_fuzz_seeds() {
+    let Some(root) = std::env::var_os("TOSC_FUZZ_SEEDS").map(PathBuf::from) else {
+        panic!("set TOSC_FUZZ_SEEDS to the corpus folder");
+    };
+    let mut small = sample_cloud();
+    let keep: Vec<usize> = (0..6).collect();
+    small = small.select(&keep);
+    let mesh = sample_mesh();
+    let put = |target: &str, name: &str, bytes: &[u8]| {
+        let dir = root.join(target);
+        std::fs::create_dir_all(&dir).expect("corpus dir");
+        write_bytes(&dir.join(name), bytes);
+    };
+    let dir = tmp();
+    let written = |name: &str, f: &dyn Fn(&Path)| {
+        let p = dir.path().join(name);
+        f(&p);
+        std::fs::read(&p).expect("seed")
+    };
+    // Text and binary where the format has both.
+    let both = [WriteOptions::default(), WriteOptions::ascii()];
+    let one = [WriteOptions::default()];
+    for (target, ext, variants) in [
+        ("ply", "ply", &both[..]),
+        ("pcd", "pcd", &both[..]),
+        ("xyz", "xyz", &one[..]),
+        ("npy", "npy", &one[..]),
+        ("npz", "npz", &one[..]),
+    ] {
+        for &options in variants {
+            let name = format!("cloud-{}.{ext}", options.ascii);
+            let bytes = written(&name, &|p| {
+                write_cloud_with(p, &small, &options).expect("write seed");
+            });
+            put(target, &name, &bytes);
+        }
+    }
+    for (target, ext, variants) in [
+        ("ply", "ply", &both[..]),
+        ("obj", "obj", &one[..]),
+        ("stl", "stl", &one[..]),
+        ("gltf", "glb", &one[..]),
+        ("npz", "npz", &one[..]),
+    ] {
+        for &options in variants {
+            let name = format!("mesh-{}.{ext}", options.ascii);
+            let bytes = written(&name, &|p| {
+                write_mesh_with(p, &mesh, &options).expect("write seed");
+            });
+            put(target, &name, &bytes);
+        }
+    }
+    put(
+        "ply",
+        "hand.ply",
+        b"ply\nformat ascii 1.0\ncomment tosc-parts lid,cup\nelement vertex 3\nproperty float x\n\
+          property float y\nproperty float z\nproperty uchar red\nproperty uchar green\n\
+          property uchar blue\nelement face 1\nproperty list uchar uint vertex_index\n\
+          property int label\nend_header\n0 0 0 1 2 3\n1 0 0 4 5 6\n0 1 0 7 8 9\n3 0 1 2 1\n",
+    );
+    put(
+        "pcd",
+        "pcl.pcd",
+        b"VERSION 0.7\nFIELDS x y z _ rgb\nSIZE 4 4 4 1 4\nTYPE F F F U U\nCOUNT 1 1 1 1 1\n\
+          WIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n\
+          0.1 0.2 0.3 0 16711680\n0.4 0.5 0.6 0 255\n",
+    );
+    put(
+        "xyz",
+        "scan.txt",
+        b"x,y,z,i\n// c\n0.1, 0.2, 0.3, 7\n0.4,0.5,0.6,8\n",
+    );
+    put(
+        "xyz",
+        "scan.pts",
+        b"2\n1 2 3 10 255 0 0\n4 5 6 11 0 255 0\n",
+    );
+    let buffer = triangle_buffer();
+    let uri = format!("data:application/octet-stream;base64,{}", base64(&buffer));
+    put(
+        "gltf",
+        "scene.gltf",
+        gltf_json(&uri, buffer.len(), true).as_bytes(),
+    );
+    put(
+        "stl",
+        "hand.stl",
+        b"solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\n\
+          endloop\nendfacet\nendsolid t\n",
+    );
+    // The smallest real meshes, as the formats occur in the wild.
+    for name in ["metaworld_hammerhandle.stl", "robosuite_bottle.stl"] {
+        put("stl", name, &std::fs::read(object(name)).expect("mesh"));
+    }
+    let mug = std::fs::read_to_string(object("pybullet_mug.obj")).expect("mug");
+    let head: String = mug.lines().take(120).collect::<Vec<_>>().join("\n");
+    put("obj", "mug-head.obj", head.as_bytes());
+}

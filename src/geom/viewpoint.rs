@@ -8,12 +8,27 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::camera::{Camera, Intrinsics};
-use super::hpr::{HprError, HprRadius, hpr};
+use super::hpr::{HprCloud, HprError, HprRadius};
 
 /// Default number of candidate directions: ≈ 18° between neighbours, fine enough that the
 /// count changes little between neighbouring directions on the paper's 2048-point clouds,
 /// and ≈ 60 ms on 2 cores.
 pub const DEFAULT_DIRECTIONS: usize = 128;
+
+/// Default `γ` of the search's Hidden Point Removal (`R = max‖p − C‖ · 10^γ`): smaller than
+/// [`crate::geom::hpr::DEFAULT_GAMMA`] on purpose.
+///
+/// A single-view partial cloud is an open shell, and an open shell is genuinely visible
+/// from behind too (one sees its inside). With a large `R`, HPR counts nearly every point
+/// from both sides and the maximum lands on the back as often as on the front
+/// (`viewpoint_gamma_study` in `tests/hpr_depth.rs`: ray-cast scans of 5 real meshes from
+/// 6 directions, resampled to 2048 points, 128 directions: median error 113° at γ = 2).
+/// A small `R` makes HPR conservative — points seen at grazing angles or on the concave
+/// side drop out — so the count peaks where the surface faces the camera squarely, which
+/// is the scanner's side and the view whose depth image looks like a real one: median
+/// 16°, worst 48° at γ = 0.5 (γ ≤ 0.5 all behave alike; outliers past 150° start at
+/// γ = 0.75).
+pub const DEFAULT_VIEWPOINT_GAMMA: f32 = 0.5;
 
 /// Fraction of the image's half-extent (the narrower one) that the cloud's bounding sphere
 /// fills when the distance is fitted.
@@ -29,7 +44,7 @@ pub struct ViewpointParams {
     pub distance: Option<f32>,
     /// The camera the depth image will be rendered with (for the fitted distance).
     pub intrinsics: Intrinsics,
-    /// HPR flipping radius.
+    /// HPR flipping radius (default γ = [`DEFAULT_VIEWPOINT_GAMMA`]).
     pub hpr: HprRadius,
 }
 
@@ -39,7 +54,7 @@ impl Default for ViewpointParams {
             directions: DEFAULT_DIRECTIONS,
             distance: None,
             intrinsics: Intrinsics::default(),
-            hpr: HprRadius::default(),
+            hpr: HprRadius::Gamma(DEFAULT_VIEWPOINT_GAMMA),
         }
     }
 }
@@ -123,14 +138,7 @@ pub fn best_viewpoint(
             detail: "at least one direction is needed".into(),
         });
     }
-    if points.len() < 4 {
-        return Err(HprError::TooFewPoints { got: points.len() });
-    }
-    if let Some(i) = points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
-        return Err(HprError::NonFinite {
-            what: format!("point {i}"),
-        });
-    }
+    let cloud = HprCloud::new(points)?;
     let centroid = {
         let mut s = [0.0f64; 3];
         for p in points {
@@ -156,11 +164,10 @@ pub fn best_viewpoint(
         });
     }
     let dirs = fibonacci_sphere(params.directions);
-    let runs: Vec<Vec<usize>> = dirs
+    let mut runs: Vec<Vec<usize>> = dirs
         .par_iter()
         .map(|d| {
-            hpr(
-                points,
+            cloud.visible_from(
                 (centroid + Vec3::from(*d) * distance).to_array(),
                 params.hpr,
             )
@@ -169,7 +176,6 @@ pub fn best_viewpoint(
     let best = (0..runs.len()).fold(0, |b, i| if runs[i].len() > runs[b].len() { i } else { b });
     let scores = dirs.iter().zip(&runs).map(|(d, v)| (*d, v.len())).collect();
     let direction = dirs[best];
-    let mut runs = runs;
     Ok(Viewpoint {
         camera_pos: (centroid + Vec3::from(direction) * distance).to_array(),
         direction,

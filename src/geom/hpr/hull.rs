@@ -3,13 +3,15 @@
 //!
 //! Hand-written rather than parry's `transformation::convex_hull` because on HPR's flipped
 //! point sets (a thin cap on a sphere of radius ≈ 2R plus the camera, many near-coplanar
-//! facets) parry, which works in f32 with tolerances, took as long as Open3D/qhull
-//! (≈ 350–400 ms for 100k points) and dropped ≈ 17 % of the hull vertices (35.9k of the
-//! 43k qhull reports; measured on a 100k-point sample of `robosuite_bottle.stl`, camera
-//! 0.5 m away). Exact predicates make every "is this point above that facet" decision
-//! consistent, so the hull stays convex and closed whatever the input's conditioning;
-//! only the choice of the next point (the farthest) uses rounded plane distances, which
-//! affects speed, not the result.
+//! facets) parry, which works in f32 with tolerances, is both slow and wrong: on the
+//! bench input (100k-point sample of `robosuite_bottle.stl`, camera 0.5 m away, γ = 1.5)
+//! it finds 36,323 hull vertices where qhull (`Open3D`'s `hidden_point_removal`) and this
+//! module agree on 43,152 (43,151 points and the camera), and it takes ≈ 250 ms against
+//! ≈ 50 ms here (`benches/sampling_hpr_depth.rs`, `hpr/parry3d_hull_100000`). Exact
+//! predicates make every "is this point above that facet" decision consistent, so the
+//! hull stays convex and closed whatever the input's conditioning; only the choice of the
+//! next point (the farthest) uses rounded plane distances, which affects speed, not the
+//! result.
 //!
 //! Points exactly coplanar with a facet are treated as not above it, so a point lying
 //! exactly on the hull's surface (not at a corner) is not reported, and of coincident
@@ -23,6 +25,9 @@ pub(crate) enum HullError {
     /// Fewer than four points.
     #[error("fewer than 4 points")]
     TooFew,
+    /// 2³² points or more (faces index them with u32).
+    #[error("2^32 points or more")]
+    TooMany,
     /// All points are the same point.
     #[error("all points coincide")]
     Coincident,
@@ -173,9 +178,8 @@ impl Hull<'_> {
     }
 
     /// Inserts the farthest outside point of `f`: removes the faces it sees, cones the
-    /// horizon to it and hands the orphaned outside points to the new faces. Returns the
-    /// new faces that have outside points.
-    #[allow(clippy::too_many_lines)]
+    /// horizon to it and hands the orphaned outside points to the new faces (listed in
+    /// `scratch.new_faces`).
     fn insert(&mut self, f: u32, scratch: &mut Scratch) -> Result<(), HullError> {
         let p = self.faces[f as usize].far;
         self.stamp = self.stamp.wrapping_add(1);
@@ -306,6 +310,7 @@ fn simplex(pts: &[[f64; 3]]) -> Result<[u32; 4], HullError> {
         })
         .unwrap_or(0);
     let (a, b) = (lo[axis], hi[axis]);
+    #[allow(clippy::float_cmp, reason = "exact coincidence is the degeneracy")]
     if pts[a] == pts[b] {
         return Err(HullError::Coincident);
     }
@@ -360,7 +365,7 @@ pub(crate) fn hull_vertices(pts: &[[f64; 3]]) -> Result<Vec<usize>, HullError> {
     }
     if pts.len() >= u32::MAX as usize {
         // u32 indices keep faces small; no HPR input comes near this.
-        return Err(HullError::TooFew);
+        return Err(HullError::TooMany);
     }
     let [a, b, c, d] = simplex(pts)?;
     let mut hull = Hull {
@@ -442,6 +447,23 @@ mod tests {
         pts.push([0.5, 0.0, 0.0]);
         pts.push([0.2, 0.3, 0.4]);
         assert_eq!(hull_vertices(&pts).unwrap(), (0..8).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn grid_with_coplanar_faces() {
+        // Every face of a 6×6×6 grid is a plane full of points: only the 8 corners are
+        // vertices, whatever the insertion order makes of the coplanar ties.
+        let pts: Vec<[f64; 3]> = (0..216)
+            .map(|i| [f64::from(i % 6), f64::from((i / 6) % 6), f64::from(i / 36)])
+            .collect();
+        let corners: Vec<usize> = (0..216)
+            .filter(|&i| {
+                [i % 6, (i / 6) % 6, i / 36]
+                    .iter()
+                    .all(|&c| c == 0 || c == 5)
+            })
+            .collect();
+        assert_eq!(hull_vertices(&pts).unwrap(), corners);
     }
 
     #[test]
