@@ -408,7 +408,18 @@ pub fn atomic_write(
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    let tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| IoError::new(path, e))?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".tosc-").suffix(".tmp");
+    // Temporary files are private (0600) by default; the result is an ordinary file that
+    // other users and tools may read, like one written by `File::create` under umask 022.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        builder.permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    let tmp = builder
+        .tempfile_in(dir)
+        .map_err(|e| IoError::new(path, e))?;
     {
         let mut w = BufWriter::new(tmp.as_file());
         write(&mut w).map_err(|e| IoError::new(path, e))?;

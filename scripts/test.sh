@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The README's test command: installs what the tests need on a fresh machine of this kind
+# (Mesa's software Vulkan and GL drivers for the headless renderer), then runs every test.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== system packages for headless rendering (lavapipe; llvmpipe through EGL as fallback)"
+if ! dpkg -s mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null 2>&1; then
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+    mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null
+fi
+# lavapipe wants a private runtime folder, else it warns on every test.
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp/tosc-xdg-$(id -u)}"
+mkdir -p "$XDG_RUNTIME_DIR" && chmod 0700 "$XDG_RUNTIME_DIR"
+
+
+exec cargo test --locked "$@"
