@@ -15,7 +15,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::{IoError, IoErrorKind};
-use crate::cloud::{Attribute, TriMesh};
+use crate::cloud::{Attribute, PointCloud, TriMesh};
 
 /// Whether an integer column called `name` reads as a mask rather than a label.
 pub(super) fn is_mask_name(name: &str) -> bool {
@@ -325,5 +325,73 @@ mod tests {
             hints.int_attribute("chosen", &[0, 2]),
             Attribute::Mask(_)
         ));
+    }
+}
+
+/// The per-point columns a PLY or PCD reader fills, in file order: the geometry and one
+/// column per extra scalar property, floats and integers apart (integers become labels or
+/// masks by the header's hints).
+#[derive(Debug, Default)]
+pub(super) struct Columns {
+    pub positions: Vec<[f32; 3]>,
+    pub normals: Option<Vec<[f32; 3]>>,
+    pub colors: Option<Vec<[u8; 3]>>,
+    pub floats: Vec<(String, Vec<f32>)>,
+    pub ints: Vec<(String, Vec<i64>)>,
+}
+
+impl Columns {
+    /// Room for `count` points, with normal and colour columns when the file has them.
+    pub fn with_capacity(count: usize, normals: bool, colors: bool) -> Self {
+        Self {
+            positions: Vec::with_capacity(count),
+            normals: normals.then(|| Vec::with_capacity(count)),
+            colors: colors.then(|| Vec::with_capacity(count)),
+            floats: Vec::new(),
+            ints: Vec::new(),
+        }
+    }
+
+    /// Adds a float column; returns its index for [`Columns::floats`].
+    pub fn add_float(&mut self, name: &str) -> usize {
+        let cap = self.positions.capacity();
+        self.floats.push((name.to_owned(), Vec::with_capacity(cap)));
+        self.floats.len() - 1
+    }
+
+    /// Adds an integer column; returns its index for [`Columns::ints`].
+    pub fn add_int(&mut self, name: &str) -> usize {
+        let cap = self.positions.capacity();
+        self.ints.push((name.to_owned(), Vec::with_capacity(cap)));
+        self.ints.len() - 1
+    }
+
+    /// Ends a record: its position, and normal and colour where those columns exist.
+    pub fn push_point(&mut self, position: [f32; 3], normal: [f32; 3], color: [u8; 3]) {
+        self.positions.push(position);
+        if let Some(v) = &mut self.normals {
+            v.push(normal);
+        }
+        if let Some(v) = &mut self.colors {
+            v.push(color);
+        }
+    }
+
+    /// The cloud, with floats as scalars and integers as labels or masks.
+    pub fn into_cloud(self, hints: &Hints) -> PointCloud {
+        let mut cloud = PointCloud {
+            positions: self.positions,
+            normals: self.normals,
+            colors: self.colors,
+            ..PointCloud::default()
+        };
+        for (name, values) in self.floats {
+            cloud.attributes.insert(name, Attribute::Scalar(values));
+        }
+        for (name, values) in self.ints {
+            let a = hints.int_attribute(&name, &values);
+            cloud.attributes.insert(name, a);
+        }
+        cloud
     }
 }

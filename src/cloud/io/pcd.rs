@@ -16,7 +16,7 @@ use pcd_rs::{
     DataKind, DynReader, DynRecord, DynWriter, Field, PcdMeta, Schema, ValueKind, WriterInit,
 };
 
-use super::attrs::{self, Hints};
+use super::attrs::{self, Columns, Hints};
 use super::{IoError, ensure_fits};
 use crate::cloud::{Attribute, PointCloud};
 
@@ -97,7 +97,7 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<PointCloud, IoError> {
     }
 
     let count = usize::try_from(meta.num_points).unwrap_or(usize::MAX);
-    let mut columns = Columns::new(path, &meta, count)?;
+    let mut columns = Records::new(path, &meta, count)?;
     let reader = DynReader::from_bytes(bytes)
         .map_err(|e| IoError::malformed(path, FORMAT, format!("bad header: {e}")))?;
     for (i, record) in reader.enumerate() {
@@ -111,17 +111,17 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<PointCloud, IoError> {
         })?;
         columns.push(&values);
     }
-    if columns.positions.len() != count {
+    if columns.cols.positions.len() != count {
         return Err(IoError::malformed(
             path,
             FORMAT,
             format!(
                 "the header declares {count} points but {} were read",
-                columns.positions.len()
+                columns.cols.positions.len()
             ),
         ));
     }
-    Ok(columns.into_cloud(&hints))
+    Ok(columns.cols.into_cloud(&hints))
 }
 
 /// Refuses a header whose points cannot fit in the data that follows, before any is read.
@@ -160,16 +160,12 @@ fn check_sizes(
 }
 
 /// The columns being filled, and where each field of a record goes.
-struct Columns {
+struct Records {
     sinks: Vec<Sink>,
-    positions: Vec<[f32; 3]>,
-    normals: Option<Vec<[f32; 3]>>,
-    colors: Option<Vec<[u8; 3]>>,
-    floats: Vec<(String, Vec<f32>)>,
-    ints: Vec<(String, Vec<i64>)>,
+    cols: Columns,
 }
 
-impl Columns {
+impl Records {
     fn new(path: &Path, meta: &PcdMeta, count: usize) -> Result<Self, IoError> {
         // `DynRecord` leaves padding fields (`_`) out, so sinks follow the other fields.
         let fields: Vec<_> = meta.field_defs.iter().filter(|f| !f.is_padding()).collect();
@@ -202,8 +198,7 @@ impl Columns {
         if let Some(i) = rgb {
             sinks[i] = Sink::Color;
         }
-        let mut floats = Vec::new();
-        let mut ints = Vec::new();
+        let mut cols = Columns::with_capacity(count, normals.is_some(), rgb.is_some());
         for (i, f) in fields.iter().enumerate() {
             if !matches!(sinks[i], Sink::Skip) {
                 continue;
@@ -216,21 +211,12 @@ impl Columns {
                     path.display()
                 );
             } else if matches!(f.kind, ValueKind::F32 | ValueKind::F64) {
-                sinks[i] = Sink::Float(floats.len());
-                floats.push((f.name.clone(), Vec::with_capacity(count)));
+                sinks[i] = Sink::Float(cols.add_float(&f.name));
             } else {
-                sinks[i] = Sink::Int(ints.len());
-                ints.push((f.name.clone(), Vec::with_capacity(count)));
+                sinks[i] = Sink::Int(cols.add_int(&f.name));
             }
         }
-        Ok(Self {
-            sinks,
-            positions: Vec::with_capacity(count),
-            normals: normals.map(|_| Vec::with_capacity(count)),
-            colors: rgb.map(|_| Vec::with_capacity(count)),
-            floats,
-            ints,
-        })
+        Ok(Self { sinks, cols })
     }
 
     fn push(&mut self, values: &[Field]) {
@@ -245,37 +231,14 @@ impl Columns {
                     let bits = packed_rgb(field).unwrap_or(0);
                     c = [(bits >> 16) as u8, (bits >> 8) as u8, bits as u8];
                 }
-                Sink::Float(k) => self.floats[k]
+                Sink::Float(k) => self.cols.floats[k]
                     .1
                     .push(first_f64(field).unwrap_or(f64::NAN) as f32),
-                Sink::Int(k) => self.ints[k].1.push(first_i64(field).unwrap_or(0)),
+                Sink::Int(k) => self.cols.ints[k].1.push(first_i64(field).unwrap_or(0)),
                 Sink::Skip => {}
             }
         }
-        self.positions.push(p);
-        if let Some(v) = &mut self.normals {
-            v.push(nrm);
-        }
-        if let Some(v) = &mut self.colors {
-            v.push(c);
-        }
-    }
-
-    fn into_cloud(self, hints: &Hints) -> PointCloud {
-        let mut cloud = PointCloud {
-            positions: self.positions,
-            normals: self.normals,
-            colors: self.colors,
-            ..PointCloud::default()
-        };
-        for (name, values) in self.floats {
-            cloud.attributes.insert(name, Attribute::Scalar(values));
-        }
-        for (name, values) in self.ints {
-            let a = hints.int_attribute(&name, &values);
-            cloud.attributes.insert(name, a);
-        }
-        cloud
+        self.cols.push_point(p, nrm, c);
     }
 }
 

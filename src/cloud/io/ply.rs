@@ -17,7 +17,7 @@ use ply_rs_bw::ply::{
 };
 use ply_rs_bw::writer::Writer;
 
-use super::attrs::{self, Hints};
+use super::attrs::{self, Columns, Hints};
 use super::{Geometry, IoError, IoErrorKind};
 use crate::cloud::{Attribute, PointCloud, TriMesh};
 
@@ -108,11 +108,7 @@ fn min_element_bytes(def: &ElementDef, encoding: Encoding) -> u64 {
 /// The vertex columns being filled.
 struct Vertices {
     sinks: Vec<Sink>,
-    positions: Vec<[f32; 3]>,
-    normals: Option<Vec<[f32; 3]>>,
-    colors: Option<Vec<[u8; 3]>>,
-    floats: Vec<(String, Vec<f32>)>,
-    ints: Vec<(String, Vec<i64>)>,
+    cols: Columns,
 }
 
 impl Vertices {
@@ -150,35 +146,22 @@ impl Vertices {
         for (k, (i, t)) in colors.iter().flatten().enumerate() {
             sinks[*i] = Sink::Color(k, is_float(t));
         }
-        let count = def.count;
-        let mut floats = Vec::new();
-        let mut ints = Vec::new();
+        let mut cols = Columns::with_capacity(def.count, normals.is_some(), colors.is_some());
         for (i, (name, p)) in def.properties.iter().enumerate() {
             if !matches!(sinks[i], Sink::Skip) {
                 continue;
             }
             match &p.data_type {
                 PropertyType::Scalar(t) if is_float(t) => {
-                    sinks[i] = Sink::Float(floats.len());
-                    floats.push((name.clone(), Vec::with_capacity(count)));
+                    sinks[i] = Sink::Float(cols.add_float(name));
                 }
-                PropertyType::Scalar(_) => {
-                    sinks[i] = Sink::Int(ints.len());
-                    ints.push((name.clone(), Vec::with_capacity(count)));
-                }
+                PropertyType::Scalar(_) => sinks[i] = Sink::Int(cols.add_int(name)),
                 PropertyType::List(..) => {
                     tracing::debug!("vertex list property {name:?} ignored: {}", path.display());
                 }
             }
         }
-        Ok(Self {
-            sinks,
-            positions: Vec::with_capacity(count),
-            normals: normals.map(|_| Vec::with_capacity(count)),
-            colors: colors.map(|_| Vec::with_capacity(count)),
-            floats,
-            ints,
-        })
+        Ok(Self { sinks, cols })
     }
 
     fn push(&mut self, row: &Row) {
@@ -192,35 +175,12 @@ impl Vertices {
                 Sink::Normal(k) => n[k] = v as f32,
                 Sink::Color(k, true) => c[k] = (v * 255.0).round().clamp(0.0, 255.0) as u8,
                 Sink::Color(k, false) => c[k] = v.clamp(0.0, 255.0) as u8,
-                Sink::Float(k) => self.floats[k].1.push(v as f32),
-                Sink::Int(k) => self.ints[k].1.push(scalar_i64(value).unwrap_or(0)),
+                Sink::Float(k) => self.cols.floats[k].1.push(v as f32),
+                Sink::Int(k) => self.cols.ints[k].1.push(scalar_i64(value).unwrap_or(0)),
                 Sink::Skip => {}
             }
         }
-        self.positions.push(p);
-        if let Some(normals) = &mut self.normals {
-            normals.push(n);
-        }
-        if let Some(colors) = &mut self.colors {
-            colors.push(c);
-        }
-    }
-
-    fn into_cloud(self, hints: &Hints) -> PointCloud {
-        let mut cloud = PointCloud {
-            positions: self.positions,
-            normals: self.normals,
-            colors: self.colors,
-            ..PointCloud::default()
-        };
-        for (name, values) in self.floats {
-            cloud.attributes.insert(name, Attribute::Scalar(values));
-        }
-        for (name, values) in self.ints {
-            let a = hints.int_attribute(&name, &values);
-            cloud.attributes.insert(name, a);
-        }
-        cloud
+        self.cols.push_point(p, n, c);
     }
 }
 
@@ -430,6 +390,7 @@ impl Body<'_> {
 
 /// A mesh when there are triangles, else the cloud of vertices.
 fn finish(path: &Path, vertices: Vertices, faces: Option<Faces>, hints: &Hints) -> Geometry {
+    let vertices = vertices.cols;
     if let Some(f) = faces {
         if f.skipped > 0 {
             tracing::warn!(
