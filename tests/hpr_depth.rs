@@ -157,6 +157,8 @@ fn viewpoint_gamma_study() {
                 let params = ViewpointParams {
                     directions: 128,
                     hpr: HprRadius::Gamma(*g),
+                    side_hpr: None,
+                    smoothing_passes: 0,
                     ..Default::default()
                 };
                 let v = best_viewpoint(&partial.positions, &params).unwrap();
@@ -397,12 +399,23 @@ fn viewpoint_search_faces_the_kept_side() {
     let v = best_viewpoint(&cap, &params).unwrap();
     assert!(v.direction[2] > 0.9, "chose {:?}", v.direction);
 
-    // The whole search is kept and consistent with the choice.
+    // The whole search is kept and consistent with the choice: the first direction seeing
+    // the most within the chosen side's hemisphere.
     assert_eq!(v.scores.len(), params.directions);
-    let best = v.scores.iter().map(|s| s.1).max().unwrap();
+    let side = Vec3::from(v.side);
+    let best = v
+        .scores
+        .iter()
+        .filter(|s| Vec3::from(s.0).dot(side) > 0.0)
+        .map(|s| s.1)
+        .max()
+        .unwrap();
     assert_eq!(v.visible.len(), best);
     assert_eq!(
-        v.scores.iter().find(|s| s.1 == best).map(|s| s.0),
+        v.scores
+            .iter()
+            .find(|s| s.1 == best && Vec3::from(s.0).dot(side) > 0.0)
+            .map(|s| s.0),
         Some(v.direction)
     );
     // The camera sits on the chosen direction and sees the target at the image centre.
@@ -412,7 +425,7 @@ fn viewpoint_search_faces_the_kept_side() {
     assert_eq!(best_viewpoint(&cap, &params).unwrap(), v);
 
     // Single-view scans: the search lands near the scan direction (viewpoint_gamma_study:
-    // median 16°, worst 48° over 30 scans).
+    // median 16°, worst 48° over 30 clean scans with the plain rule).
     for (name, dir) in [
         ("pybullet_mug.obj", unit([0.2, 0.5, 0.8])),
         ("metaworld_hammerhead.stl", unit([1.0, 0.1, 0.0])),
@@ -426,6 +439,30 @@ fn viewpoint_search_faces_the_kept_side() {
             v.direction
         );
     }
+    // The virtual scanner's noisy, occluded views (viewpoint_two_radius_study: median 11°,
+    // worst 54° over 80 scans): the median of these 16 stays under 20°, none goes behind.
+    let mut errors = Vec::new();
+    for name in ["pybullet_mug.obj", "robosuite_bottle.stl"] {
+        let m = mesh(name);
+        let c = Vec3::from(m.bounds().unwrap().center());
+        let scans = tosc::shapes::scan(
+            &m,
+            &tosc::shapes::ScanParams {
+                views: 8,
+                seed: 3,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        for s in scans {
+            let dir = (Vec3::from(s.camera.pose.position) - c).normalize();
+            let v = best_viewpoint(&s.partial.positions, &params).unwrap();
+            errors.push(Vec3::from(v.direction).angle_between(dir).to_degrees());
+        }
+    }
+    errors.sort_by(f32::total_cmp);
+    assert!(errors[errors.len() / 2] < 20.0, "{errors:?}");
+    assert!(errors[errors.len() - 1] < 90.0, "{errors:?}");
 }
 
 #[test]
@@ -660,4 +697,188 @@ fn depth_png_round_trips_with_its_camera() {
         ..cam
     };
     assert!(write_depth(&path, &image, &small).is_err());
+}
+
+/// Prints how far the viewpoint search lands from the scan direction on the virtual
+/// scanner's noisy, occluded single views (5 real meshes × 8 views), for the plain arg-max
+/// and for the centre of the near-best plateau at several tolerances. Run like
+/// `hpr_gamma_study`.
+#[test]
+#[ignore = "study, prints a table"]
+fn viewpoint_rule_study() {
+    use tosc::geom::viewpoint::{ViewpointParams, best_viewpoint};
+    use tosc::shapes::scanner::{ScanParams, scan};
+    let names = [
+        "robosuite_bottle.stl",
+        "robosuite_can.stl",
+        "pybullet_mug.obj",
+        "metaworld_cup.stl",
+        "metaworld_hammerhead.stl",
+    ];
+    let eps = [0.0f32, 0.005, 0.01, 0.02, 0.03, 0.05, 0.1];
+    let gammas = [0.25f32, 0.5, 1.0];
+    for (g, denoise) in gammas.iter().flat_map(|g| [(*g, false), (*g, true)]) {
+        let mut err = vec![Vec::new(); eps.len()];
+        for name in names {
+            let m = mesh(name);
+            let c = m.bounds().unwrap().center();
+            let scans = scan(
+                &m,
+                &ScanParams {
+                    views: 8,
+                    seed: 3,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            for s in scans {
+                let dir = (Vec3::from(s.camera.pose.position) - Vec3::from(c)).normalize();
+                let params = ViewpointParams {
+                    hpr: HprRadius::Gamma(g),
+                    side_hpr: None,
+                    smoothing_passes: 0,
+                    ..Default::default()
+                };
+                let pts = if denoise {
+                    smooth(&s.partial.positions)
+                } else {
+                    s.partial.positions.clone()
+                };
+                let v = best_viewpoint(&pts, &params).unwrap();
+                let best = v.scores.iter().map(|s| s.1).max().unwrap() as f32;
+                for (k, e) in eps.iter().enumerate() {
+                    let arg = Vec3::from(v.direction);
+                    let mut sum = Vec3::ZERO;
+                    for (d, n) in &v.scores {
+                        let d = Vec3::from(*d);
+                        if *n as f32 >= (1.0 - e) * best && d.dot(arg) > 0.0 {
+                            sum += d;
+                        }
+                    }
+                    err[k].push(sum.normalize().angle_between(dir).to_degrees());
+                }
+            }
+        }
+        println!("gamma {g} denoise {denoise}: eps  median  mean  p90  max");
+        for (k, e) in eps.iter().enumerate() {
+            let x = &mut err[k];
+            x.sort_by(f32::total_cmp);
+            let mean = x.iter().sum::<f32>() / x.len() as f32;
+            println!(
+                "  {e:5.3}  {:6.1} {:6.1} {:6.1} {:6.1}",
+                x[x.len() / 2],
+                mean,
+                x[x.len() * 9 / 10],
+                x[x.len() - 1]
+            );
+        }
+    }
+}
+
+/// Each point projected onto the PCA plane of its 16 nearest neighbours (one pass).
+fn smooth(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    let tree = tosc::geom::kdtree::KdTree::new(points);
+    tree.knn_all(points, 16)
+        .iter()
+        .zip(points)
+        .map(|(nb, p)| {
+            let c = nb
+                .iter()
+                .fold(Vec3::ZERO, |s, n| s + Vec3::from(points[n.index]))
+                / nb.len() as f32;
+            let n = Vec3::from(tosc::geom::normals::plane_normal(
+                nb.iter().map(|n| points[n.index]),
+            ));
+            let q = Vec3::from(*p);
+            (q - n * (q - c).dot(n)).to_array()
+        })
+        .collect()
+}
+
+/// The two-radius rule: the conservative radius picks the side, the larger one the
+/// direction within that hemisphere (on smoothed points). Run like `hpr_gamma_study`.
+#[test]
+#[ignore = "study, prints a table"]
+fn viewpoint_two_radius_study() {
+    use tosc::geom::viewpoint::{ViewpointParams, best_viewpoint};
+    use tosc::shapes::scanner::{ScanParams, scan};
+    let names = [
+        "robosuite_bottle.stl",
+        "robosuite_can.stl",
+        "pybullet_mug.obj",
+        "metaworld_cup.stl",
+        "metaworld_hammerhead.stl",
+    ];
+    for (passes, g_side, g_dir) in [
+        (1, 0.5f32, 1.0f32),
+        (1, 0.5, 1.5),
+        (2, 0.5, 1.0),
+        (1, 0.25, 1.0),
+        (0, 0.5, 1.0),
+        (2, 0.5, 1.5),
+    ] {
+        let mut err = Vec::new();
+        for seed in [3u64, 4] {
+            for name in names {
+                let m = mesh(name);
+                let c = m.bounds().unwrap().center();
+                let scans = scan(
+                    &m,
+                    &ScanParams {
+                        views: 8,
+                        seed,
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                for s in scans {
+                    let dir = (Vec3::from(s.camera.pose.position) - Vec3::from(c)).normalize();
+                    let mut pts = s.partial.positions.clone();
+                    for _ in 0..passes {
+                        pts = smooth(&pts);
+                    }
+                    let side = best_viewpoint(
+                        &pts,
+                        &ViewpointParams {
+                            hpr: HprRadius::Gamma(g_side),
+                            side_hpr: None,
+                            smoothing_passes: 0,
+                            ..Default::default()
+                        },
+                    )
+                    .unwrap();
+                    let d0 = Vec3::from(side.direction);
+                    let v = best_viewpoint(
+                        &pts,
+                        &ViewpointParams {
+                            hpr: HprRadius::Gamma(g_dir),
+                            side_hpr: None,
+                            smoothing_passes: 0,
+                            ..Default::default()
+                        },
+                    )
+                    .unwrap();
+                    let pick = v
+                        .scores
+                        .iter()
+                        .filter(|(d, _)| Vec3::from(*d).dot(d0) > 0.0)
+                        .fold(None::<([f32; 3], usize)>, |b, s| match b {
+                            Some(b) if b.1 >= s.1 => Some(b),
+                            _ => Some(*s),
+                        })
+                        .unwrap();
+                    err.push(Vec3::from(pick.0).angle_between(dir).to_degrees());
+                }
+            }
+        }
+        err.sort_by(f32::total_cmp);
+        let mean = err.iter().sum::<f32>() / err.len() as f32;
+        println!(
+            "passes {passes} side γ {g_side} dir γ {g_dir}: median {:5.1} mean {:5.1} p90 {:5.1} max {:5.1}",
+            err[err.len() / 2],
+            mean,
+            err[err.len() * 9 / 10],
+            err[err.len() - 1]
+        );
+    }
 }

@@ -12,14 +12,15 @@ use crate::cloud::io;
 use crate::geom::camera::Intrinsics;
 use crate::geom::hpr::{DEFAULT_GAMMA, HprRadius, hpr};
 use crate::geom::viewpoint::{
-    DEFAULT_DIRECTIONS, DEFAULT_VIEWPOINT_GAMMA, ViewpointParams, best_viewpoint,
+    DEFAULT_DIRECTIONS, DEFAULT_SMOOTHING_PASSES, DEFAULT_VIEWPOINT_GAMMA, ViewpointParams,
+    best_viewpoint,
 };
 
 /// The flipping radius, as on the command line.
 #[derive(Debug, Args)]
 #[group(multiple = false)]
 pub struct RadiusArgs {
-    /// Katz's γ: R = max‖p − C‖ · 10^γ (default 1.5 for `hpr`, 0.5 for `viewpoint`: see
+    /// Katz's γ: R = max‖p − C‖ · 10^γ (default 1.5 for `hpr`, 1.0 for `viewpoint`: see
     /// the library docs of `DEFAULT_GAMMA` and `DEFAULT_VIEWPOINT_GAMMA` for why).
     #[arg(long)]
     pub gamma: Option<f32>,
@@ -101,6 +102,13 @@ pub struct ViewpointArgs {
     /// Flipping radius.
     #[command(flatten)]
     pub radius: RadiusArgs,
+    /// γ of the radius that first picks the side the surface faces (`none`: search the
+    /// whole sphere with the direction radius alone, the paper's plain rule).
+    #[arg(long, default_value = "0.5")]
+    pub side_gamma: String,
+    /// Smoothing passes (points projected onto their local planes) before the search.
+    #[arg(long, default_value_t = DEFAULT_SMOOTHING_PASSES)]
+    pub smoothing: usize,
     /// Include the visibility of every direction in the output.
     #[arg(long)]
     pub scores: bool,
@@ -128,6 +136,13 @@ pub(super) fn run_viewpoint(g: &GlobalArgs, a: &ViewpointArgs) -> anyhow::Result
         distance: a.distance,
         intrinsics: Intrinsics::default(),
         hpr: a.radius.get(DEFAULT_VIEWPOINT_GAMMA),
+        side_hpr: match a.side_gamma.as_str() {
+            "none" => None,
+            g => Some(HprRadius::Gamma(g.parse().map_err(|_| {
+                anyhow::anyhow!("--side-gamma: expected a number or `none`, got {g:?}")
+            })?)),
+        },
+        smoothing_passes: a.smoothing,
     };
     let vp = best_viewpoint(&cloud.positions, &params)?;
     let out = ViewpointOut {

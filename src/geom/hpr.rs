@@ -30,8 +30,8 @@ use hull::{HullError, hull_vertices};
 /// flattens the flipped set onto a sphere and everything becomes "visible" (γ = 4: found
 /// 2.5× the truly visible points). γ = 1.5 is the best or within 0.03 of it for
 /// 2048-point clouds; it is also what `Open3D`'s documented `radius = diameter · 100` gives
-/// for a camera about 3 diameters away. The viewpoint search uses a smaller one, see
-/// [`crate::geom::viewpoint::DEFAULT_VIEWPOINT_GAMMA`].
+/// for a camera about 3 diameters away. The viewpoint search uses smaller ones, see
+/// [`crate::geom::viewpoint::DEFAULT_SIDE_GAMMA`].
 pub const DEFAULT_GAMMA: f32 = 1.5;
 
 /// The flipping sphere's radius.

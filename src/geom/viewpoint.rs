@@ -2,6 +2,16 @@
 //! image is the one that sees the most points under Hidden Point Removal (§TOSC candidate
 //! generation, after Katz et al. 2007), searched over a Fibonacci sphere of directions
 //! around the cloud's centroid.
+//!
+//! Two refinements make the rule work on real single-view scans (`viewpoint_rule_study` and
+//! `viewpoint_two_radius_study` in `tests/hpr_depth.rs`: the virtual scanner's noisy,
+//! occluded views of 5 real meshes): the cloud is first smoothed (each point projected onto
+//! the PCA plane of its 16 nearest neighbours: depth noise makes HPR hide points in the
+//! dips of a frontal view and pushes the maximum oblique), and two flipping radii are used:
+//! a conservative one picks the side the surface faces (an open shell is also visible from
+//! behind, and a large radius cannot tell), a larger one picks the direction within that
+//! hemisphere. On 80 noisy scans the error to the scan direction went from median 50°,
+//! worst 69° (one radius γ = 0.5, raw points) to median 11°, 90th percentile 26°, worst 54°.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -9,13 +19,27 @@ use serde::{Deserialize, Serialize};
 
 use super::camera::{Camera, Intrinsics};
 use super::hpr::{HprCloud, HprError, HprRadius};
+use super::kdtree::KdTree;
+use super::normals::plane_normal;
 
 /// Default number of candidate directions: ≈ 18° between neighbours, fine enough that the
 /// count changes little between neighbouring directions on the paper's 2048-point clouds,
 /// and ≈ 60 ms on 2 cores.
 pub const DEFAULT_DIRECTIONS: usize = 128;
 
-/// Default `γ` of the search's Hidden Point Removal (`R = max‖p − C‖ · 10^γ`): smaller than
+/// Default `γ` of the search's direction radius (`R = max‖p − C‖ · 10^γ`), used within the
+/// hemisphere that [`DEFAULT_SIDE_GAMMA`] picked: on smoothed noisy scans γ = 1 finds the
+/// scan direction best (median 11°; γ = 0.5 there: 24°), but alone it lands behind the shell
+/// on some scans (worst 175°), which the side choice prevents.
+pub const DEFAULT_VIEWPOINT_GAMMA: f32 = 1.0;
+
+/// Default smoothing passes before the search (see the module docs; 2 passes did no better).
+pub const DEFAULT_SMOOTHING_PASSES: usize = 1;
+
+/// Neighbours of the smoothing's local planes.
+const SMOOTHING_NEIGHBOURS: usize = 16;
+
+/// Default `γ` of the radius that picks the side: smaller than
 /// [`crate::geom::hpr::DEFAULT_GAMMA`] on purpose.
 ///
 /// A single-view partial cloud is an open shell, and an open shell is genuinely visible
@@ -28,7 +52,7 @@ pub const DEFAULT_DIRECTIONS: usize = 128;
 /// is the scanner's side and the view whose depth image looks like a real one: median
 /// 16°, worst 48° at γ = 0.5 (γ ≤ 0.5 all behave alike; outliers past 150° start at
 /// γ = 0.75).
-pub const DEFAULT_VIEWPOINT_GAMMA: f32 = 0.5;
+pub const DEFAULT_SIDE_GAMMA: f32 = 0.5;
 
 /// Fraction of the image's half-extent (the narrower one) that the cloud's bounding sphere
 /// fills when the distance is fitted.
@@ -44,8 +68,15 @@ pub struct ViewpointParams {
     pub distance: Option<f32>,
     /// The camera the depth image will be rendered with (for the fitted distance).
     pub intrinsics: Intrinsics,
-    /// HPR flipping radius (default γ = [`DEFAULT_VIEWPOINT_GAMMA`]).
+    /// HPR flipping radius that picks the direction (default γ = [`DEFAULT_VIEWPOINT_GAMMA`]).
     pub hpr: HprRadius,
+    /// HPR flipping radius that picks the side first (default γ = [`DEFAULT_SIDE_GAMMA`]);
+    /// `None` searches the whole sphere with `hpr` alone (the paper's plain rule).
+    #[serde(default)]
+    pub side_hpr: Option<HprRadius>,
+    /// Smoothing passes before the search (default [`DEFAULT_SMOOTHING_PASSES`]; 0 = none).
+    #[serde(default)]
+    pub smoothing_passes: usize,
 }
 
 impl Default for ViewpointParams {
@@ -55,6 +86,8 @@ impl Default for ViewpointParams {
             distance: None,
             intrinsics: Intrinsics::default(),
             hpr: HprRadius::Gamma(DEFAULT_VIEWPOINT_GAMMA),
+            side_hpr: Some(HprRadius::Gamma(DEFAULT_SIDE_GAMMA)),
+            smoothing_passes: DEFAULT_SMOOTHING_PASSES,
         }
     }
 }
@@ -70,11 +103,16 @@ pub struct Viewpoint {
     pub target: [f32; 3],
     /// Camera distance from the centroid, metres.
     pub distance: f32,
-    /// Indices (ascending) of the points HPR finds visible from `camera_pos`.
+    /// Indices (ascending) of the points HPR (direction radius) finds visible from
+    /// `camera_pos`.
     pub visible: Vec<usize>,
-    /// Every candidate direction (centroid → camera) with its visible-point count, in
-    /// Fibonacci order: the visibility over the sphere.
+    /// Every candidate direction (centroid → camera) with its visible-point count at the
+    /// direction radius, in Fibonacci order: the visibility over the sphere.
     pub scores: Vec<([f32; 3], usize)>,
+    /// The direction that saw the most points at the side radius (the chosen direction lies
+    /// within 90° of it); equal to `direction` without a side radius.
+    #[serde(default)]
+    pub side: [f32; 3],
 }
 
 impl Viewpoint {
@@ -121,8 +159,10 @@ pub fn fit_distance(radius: f32, intrinsics: &Intrinsics) -> f32 {
 }
 
 /// Searches `params.directions` directions around the centroid of `points`, places the
-/// camera at `params.distance` along each, runs HPR from each (in parallel) and keeps the
-/// one that sees the most points (ties → the lowest direction index).
+/// camera at `params.distance` along each, runs HPR from each (in parallel, on the smoothed
+/// points) and keeps the one that sees the most points (ties → the lowest direction
+/// index) — within 90° of the direction that sees the most at the side radius, when there
+/// is one.
 ///
 /// # Errors
 /// [`HprError::InvalidParameter`] for zero directions or a distance that is not positive
@@ -138,7 +178,6 @@ pub fn best_viewpoint(
             detail: "at least one direction is needed".into(),
         });
     }
-    let cloud = HprCloud::new(points)?;
     let centroid = {
         let mut s = [0.0f64; 3];
         for p in points {
@@ -163,18 +202,32 @@ pub fn best_viewpoint(
             ),
         });
     }
+    let mut smoothed = points.to_vec();
+    for _ in 0..params.smoothing_passes {
+        smoothed = smooth(&smoothed);
+    }
+    let cloud = HprCloud::new(&smoothed)?;
     let dirs = fibonacci_sphere(params.directions);
+    let eye = |d: &[f32; 3]| (centroid + Vec3::from(*d) * distance).to_array();
+    let side = match params.side_hpr {
+        Some(radius) => {
+            let counts: Vec<usize> = dirs
+                .par_iter()
+                .map(|d| cloud.visible_from(eye(d), radius).map(|v| v.len()))
+                .collect::<Result<_, _>>()?;
+            Some(dirs[arg_max(&counts, |_| true)])
+        }
+        None => None,
+    };
     let mut runs: Vec<Vec<usize>> = dirs
         .par_iter()
-        .map(|d| {
-            cloud.visible_from(
-                (centroid + Vec3::from(*d) * distance).to_array(),
-                params.hpr,
-            )
-        })
+        .map(|d| cloud.visible_from(eye(d), params.hpr))
         .collect::<Result<_, _>>()?;
-    let best = (0..runs.len()).fold(0, |b, i| if runs[i].len() > runs[b].len() { i } else { b });
-    let scores = dirs.iter().zip(&runs).map(|(d, v)| (*d, v.len())).collect();
+    let counts: Vec<usize> = runs.iter().map(Vec::len).collect();
+    let best = arg_max(&counts, |i| {
+        side.is_none_or(|s| Vec3::from(dirs[i]).dot(Vec3::from(s)) > 0.0)
+    });
+    let scores = dirs.iter().zip(&counts).map(|(d, n)| (*d, *n)).collect();
     let direction = dirs[best];
     Ok(Viewpoint {
         camera_pos: (centroid + Vec3::from(direction) * distance).to_array(),
@@ -183,7 +236,40 @@ pub fn best_viewpoint(
         distance,
         visible: std::mem::take(&mut runs[best]),
         scores,
+        side: side.unwrap_or(direction),
     })
+}
+
+/// The index of the largest count among those `allowed` (ties → the lowest index; 0 when
+/// none is allowed, which cannot happen for a hemisphere around one of the directions).
+fn arg_max(counts: &[usize], allowed: impl Fn(usize) -> bool) -> usize {
+    let mut best: Option<usize> = None;
+    for (i, &n) in counts.iter().enumerate() {
+        if allowed(i) && best.is_none_or(|b| n > counts[b]) {
+            best = Some(i);
+        }
+    }
+    best.unwrap_or(0)
+}
+
+/// One smoothing pass: every point projected onto the least-squares plane of its
+/// [`SMOOTHING_NEIGHBOURS`] nearest neighbours (itself included), which removes depth noise
+/// along the surface normal and keeps the order of the points.
+fn smooth(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    let tree = KdTree::new(points);
+    tree.knn_all(points, SMOOTHING_NEIGHBOURS)
+        .iter()
+        .zip(points)
+        .map(|(nb, p)| {
+            let c = nb
+                .iter()
+                .fold(Vec3::ZERO, |s, n| s + Vec3::from(points[n.index]))
+                / nb.len().max(1) as f32;
+            let n = Vec3::from(plane_normal(nb.iter().map(|n| points[n.index])));
+            let q = Vec3::from(*p);
+            (q - n * (q - c).dot(n)).to_array()
+        })
+        .collect()
 }
 
 #[cfg(test)]
