@@ -7,5 +7,7 @@
 pub mod cli;
 pub mod cloud;
 pub mod geom;
+pub mod grasp;
+pub mod hand;
 pub mod render;
 pub mod shapes;

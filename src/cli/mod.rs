@@ -11,6 +11,8 @@ mod convert;
 mod demo;
 mod depth;
 mod hpr;
+mod grasp_metrics;
+mod hand;
 mod info;
 mod metrics;
 mod render;
@@ -77,6 +79,10 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Render clouds and meshes into one PNG, offscreen (no window or display needed).
     Render(render::RenderArgs),
+    /// Write a posed hand mesh (Shadow hand or a MANO-format model).
+    Hand(hand::HandArgs),
+    /// Grasp metrics of given grasp vectors: penetration, contact, diversity, physics.
+    GraspMetrics(grasp_metrics::GraspMetricsArgs),
 }
 
 /// Runs a parsed command line.
@@ -98,5 +104,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scan(a) => synth::run_scan(g, &a),
         Command::Demo(a) => demo::run(g, &a),
         Command::Render(a) => render::run(g, &a),
+        Command::Hand(a) => hand::run(g, &a),
+        Command::GraspMetrics(a) => grasp_metrics::run(g, &a),
     }
 }

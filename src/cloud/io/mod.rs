@@ -111,6 +111,29 @@ impl IoError {
     }
 }
 
+/// One numeric array of an NPY or NPZ file (see [`read_arrays`]).
+#[derive(Debug, Clone)]
+pub struct NumArray {
+    /// The NPZ key (empty for an NPY file).
+    pub name: String,
+    /// The array's shape.
+    pub shape: Vec<usize>,
+    /// The values in C (row-major) order; integers and booleans converted to f64.
+    pub values: Vec<f64>,
+}
+
+/// Reads the numeric arrays of an `.npz` archive, or the one array of an `.npy` file
+/// (string arrays are skipped), with the same header checks and decompression bounds as
+/// [`read_geometry`].
+///
+/// # Errors
+/// The file cannot be read, or is not a well-formed NPY/NPZ.
+pub fn read_arrays(path: &Path) -> Result<Vec<NumArray>, IoError> {
+    let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
+    let npz = matches!(Format::of(path), Ok(Format::Npz));
+    npy::read_numeric(path, &bytes, npz)
+}
+
 /// File formats known by extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {

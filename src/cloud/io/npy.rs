@@ -884,3 +884,29 @@ pub(super) fn write_npz_mesh(w: &mut dyn Write, mesh: &TriMesh) -> std::io::Resu
     }
     finish(&mut npz, w)
 }
+
+/// Every numeric array of an NPZ archive (`npz`) or the one array of an NPY file, as f64 in
+/// C order; used by loaders of non-geometry arrays (MANO models, grasp vectors).
+pub(super) fn read_numeric(path: &Path, bytes: &[u8], npz: bool) -> Result<Vec<super::NumArray>, IoError> {
+    let arrays = if npz {
+        read_entries(path, bytes)?
+    } else {
+        vec![(String::new(), parse_array(path, bytes, "")?)]
+    };
+    let mut out = Vec::with_capacity(arrays.len());
+    for (name, a) in arrays {
+        let values = match a.values {
+            Values::Float(v) => v,
+            // MANO's kinematic tree and faces are integers; every one this reads is < 2^53.
+            Values::Int(v) => v.into_iter().map(|x| x as f64).collect(),
+            Values::Bool(v) => v.into_iter().map(|b| f64::from(u8::from(b))).collect(),
+            Values::Str(_) => continue,
+        };
+        out.push(super::NumArray {
+            name,
+            shape: a.shape,
+            values,
+        });
+    }
+    Ok(out)
+}

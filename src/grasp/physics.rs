@@ -1,0 +1,215 @@
+//! The simulated grasp tests of the reference, on rapier3d 0.36.1 (the release built on
+//! parry3d 0.31.1, so hand pieces and object parts are the same parry shapes).
+//!
+//! - **Displacement**: the hand's solid pieces are fixed colliders; the object is a dynamic
+//!   body made of its convex decomposition (parry's V-HACD; a cloud's convex hull), mass
+//!   1 kg, friction 3, restitution 0.5; gravity 9.8 m/s² along −y of the object frame;
+//!   dt = 1/240 s; 35 steps; the result is |final − initial| of the object's centre of mass.
+//! - **Six-direction test**: from the same start, a force of 500 N/m³ × the object's volume
+//!   along each of ±x, ±y, ±z for 50 steps (one run per direction, gravity on as in the
+//!   reference's simulation loop); success when the object moves less than 2 cm in every
+//!   direction.
+//!
+//! Contact coefficients combine by product, as in Bullet (the reference's engine): the hand
+//! has friction 3 and restitution 0, so a contact has friction 9 and restitution 0 there as
+//! in `PyBullet`. Bullet's 150 solver iterations have no exact rapier counterpart; rapier's
+//! substeps (`solver_iterations`, 4 by default) play that role.
+
+use parry3d::math::{Pose, Vector};
+use parry3d::shape::SharedShape;
+use parry3d::transformation::vhacd::VHACDParameters;
+use rapier3d::prelude::{
+    CoefficientCombineRule, ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
+};
+use serde::Serialize;
+
+use super::GraspError;
+use super::object::ObjectShape;
+use crate::hand::SolidPiece;
+
+/// Parameters of the physics tests (defaults: the reference protocol).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PhysicsParams {
+    /// Gravity magnitude along −y, m/s².
+    pub gravity: f32,
+    /// Time step, s.
+    pub dt: f32,
+    /// Steps of the displacement test.
+    pub steps: usize,
+    /// Object mass, kg.
+    pub mass: f32,
+    /// Object friction coefficient.
+    pub friction: f32,
+    /// Object restitution.
+    pub restitution: f32,
+    /// Hand friction coefficient.
+    pub hand_friction: f32,
+    /// rapier solver iterations (substeps) per step.
+    pub solver_iterations: usize,
+    /// Steps per direction of the six-direction test.
+    pub six_steps: usize,
+    /// Force per object volume of the six-direction test, N/m³.
+    pub force_per_volume: f32,
+    /// Largest displacement that still passes the six-direction test, m.
+    pub six_threshold: f32,
+}
+
+impl Default for PhysicsParams {
+    fn default() -> Self {
+        Self {
+            gravity: 9.8,
+            dt: 1.0 / 240.0,
+            steps: 35,
+            mass: 1.0,
+            friction: 3.0,
+            restitution: 0.5,
+            hand_friction: 3.0,
+            solver_iterations: 4,
+            six_steps: 50,
+            force_per_volume: 500.0,
+            six_threshold: 0.02,
+        }
+    }
+}
+
+/// The result of the six-direction test.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SixDirection {
+    /// Displacement per direction (+x, −x, +y, −y, +z, −z), cm.
+    pub displacements_cm: [f32; 6],
+    /// Whether every displacement is below the threshold.
+    pub success: bool,
+}
+
+/// The object as the simulation sees it.
+#[derive(Clone)]
+pub struct PhysicsObject {
+    /// Convex parts (a compound), object frame.
+    pub shape: SharedShape,
+    /// Volume used for the six-direction force, m³.
+    pub volume: f32,
+    /// Number of convex parts.
+    pub parts: usize,
+}
+
+impl std::fmt::Debug for PhysicsObject {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PhysicsObject")
+            .field("volume", &self.volume)
+            .field("parts", &self.parts)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PhysicsObject {
+    /// The object's convex decomposition: V-HACD (resolution 64, at most 32 hulls) for a mesh,
+    /// the convex hull for a cloud.
+    ///
+    /// # Errors
+    /// [`GraspError::Mesh`] when no convex part could be built.
+    pub fn from_object(object: &ObjectShape) -> Result<Self, GraspError> {
+        let params = VHACDParameters {
+            resolution: 64,
+            max_convex_hulls: 32,
+            ..VHACDParameters::default()
+        };
+        let shape = if let Some(mesh) = object.mesh() {
+            let vs: Vec<Vector> = mesh.vertices.iter().map(|&p| Vector::from(p)).collect();
+            SharedShape::convex_decomposition_with_params(&vs, &mesh.faces, &params)
+        } else {
+            let vs: Vec<Vector> = object.points().iter().map(|&p| Vector::from(p)).collect();
+            SharedShape::convex_hull(&vs)
+                .ok_or_else(|| GraspError::Mesh("the cloud has no convex hull".into()))?
+        };
+        let parts = shape.as_compound().map_or(1, |c| c.shapes().len());
+        if parts == 0 {
+            return Err(GraspError::Mesh("V-HACD gave no convex part".into()));
+        }
+        Ok(Self {
+            shape,
+            volume: object.volume(),
+            parts,
+        })
+    }
+
+    /// An object from any parry shape (tests, primitives).
+    #[must_use]
+    pub fn from_shape(shape: SharedShape, volume: f32) -> Self {
+        Self {
+            shape,
+            volume,
+            parts: 1,
+        }
+    }
+}
+
+/// A world with the hand fixed and the object dynamic at the identity pose.
+fn world(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams) -> (PhysicsWorld, RigidBodyHandle) {
+    let mut w = PhysicsWorld::new();
+    w.gravity = Vector::new(0.0, -p.gravity, 0.0);
+    w.integration_parameters.dt = p.dt;
+    w.integration_parameters.num_solver_iterations = p.solver_iterations.max(1);
+    for piece in hand {
+        w.colliders.insert(
+            ColliderBuilder::new(piece.shape.clone())
+                .position(piece.pose)
+                .friction(p.hand_friction)
+                .restitution(0.0)
+                .friction_combine_rule(CoefficientCombineRule::Multiply)
+                .restitution_combine_rule(CoefficientCombineRule::Multiply),
+        );
+    }
+    let body = w.bodies.insert(
+        RigidBodyBuilder::dynamic()
+            .pose(Pose::IDENTITY)
+            .can_sleep(false),
+    );
+    let collider = ColliderBuilder::new(object.shape.clone())
+        .mass(p.mass)
+        .friction(p.friction)
+        .restitution(p.restitution)
+        .friction_combine_rule(CoefficientCombineRule::Multiply)
+        .restitution_combine_rule(CoefficientCombineRule::Multiply);
+    w.colliders.insert_with_parent(collider, body, &mut w.bodies);
+    (w, body)
+}
+
+fn com(w: &PhysicsWorld, body: RigidBodyHandle) -> Vector {
+    w.bodies.get(body).map_or(Vector::ZERO, |b| b.center_of_mass())
+}
+
+/// Runs `steps` steps with a constant extra force; returns the centre-of-mass displacement, m.
+fn run(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams, steps: usize, force: Vector) -> f32 {
+    let (mut w, body) = world(object, hand, p);
+    // One zero-length update computes the world-space centre of mass before the first step.
+    if let Some(b) = w.bodies.get_mut(body) {
+        b.recompute_mass_properties_from_colliders(&w.colliders);
+        b.add_force(force, true);
+    }
+    let start = com(&w, body);
+    for _ in 0..steps {
+        w.step();
+    }
+    (com(&w, body) - start).length()
+}
+
+/// The displacement test: object displacement under gravity after `steps` steps, m.
+#[must_use]
+pub fn simulate_displacement(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams) -> f32 {
+    run(object, hand, p, p.steps, Vector::ZERO)
+}
+
+/// The six-direction test.
+#[must_use]
+pub fn six_direction_test(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams) -> SixDirection {
+    let f = p.force_per_volume * object.volume;
+    let dirs = [Vector::X, -Vector::X, Vector::Y, -Vector::Y, Vector::Z, -Vector::Z];
+    let mut displacements_cm = [0.0; 6];
+    for (d, dir) in displacements_cm.iter_mut().zip(dirs) {
+        *d = run(object, hand, p, p.six_steps, dir * f) * 100.0;
+    }
+    SixDirection {
+        success: displacements_cm.iter().all(|&d| d < p.six_threshold * 100.0),
+        displacements_cm,
+    }
+}
