@@ -139,7 +139,10 @@ fn text(r: &Report) -> String {
         r.object_kind,
         r.object_volume_cm3
     );
-    let _ = writeln!(s, "  #  depth cm  volume cm³  contact  displacement cm  six-dir");
+    let _ = writeln!(
+        s,
+        "  #  depth cm  volume cm³  contact  displacement cm  six-dir"
+    );
     for (k, m) in r.grasps.iter().enumerate() {
         let _ = writeln!(
             s,

@@ -70,8 +70,8 @@ pub(super) fn read_grasps(path: &Path) -> anyhow::Result<(Vec<Vec<f32>>, Option<
     if ext == "json" {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read {}", path.display()))?;
-        let v: serde_json::Value = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not JSON", path.display()))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
         let (list, normalised) = match &v {
             serde_json::Value::Object(o) => (
                 o.get("grasps").cloned().unwrap_or(serde_json::Value::Null),
@@ -110,12 +110,24 @@ pub(super) fn read_grasps(path: &Path) -> anyhow::Result<(Vec<Vec<f32>>, Option<
 }
 
 /// De-normalises when asked and checks the length against the hand's layout.
-pub(super) fn physical(hand: &dyn HandModel, x: Vec<f32>, normalised: bool) -> anyhow::Result<Vec<f32>> {
+pub(super) fn physical(
+    hand: &dyn HandModel,
+    x: Vec<f32>,
+    normalised: bool,
+) -> anyhow::Result<Vec<f32>> {
     let dims = hand.layout().dims();
     if x.len() != dims {
-        bail!("grasp vector has {} values, the {} hand takes {dims}", x.len(), hand.name());
+        bail!(
+            "grasp vector has {} values, the {} hand takes {dims}",
+            x.len(),
+            hand.name()
+        );
     }
-    Ok(if normalised { hand.layout().denormalise(&x) } else { x })
+    Ok(if normalised {
+        hand.layout().denormalise(&x)
+    } else {
+        x
+    })
 }
 
 pub(super) fn run(g: &GlobalArgs, a: &HandArgs) -> anyhow::Result<()> {

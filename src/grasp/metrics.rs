@@ -22,7 +22,9 @@ use serde::Serialize;
 
 use super::GraspError;
 use super::object::ObjectShape;
-use super::physics::{PhysicsObject, PhysicsParams, SixDirection, simulate_displacement, six_direction_test};
+use super::physics::{
+    PhysicsObject, PhysicsParams, SixDirection, simulate_displacement, six_direction_test,
+};
 use crate::hand::{BlockKind, HandModel, SolidPiece};
 
 /// How the penetration depth measures a point's depth.
@@ -156,19 +158,28 @@ pub fn penetration_volume(
     pitch: f32,
 ) -> Result<f32, GraspError> {
     if pitch.is_nan() || pitch <= 0.0 {
-        return Err(GraspError::InvalidParameter(format!("voxel pitch {pitch} must be > 0")));
+        return Err(GraspError::InvalidParameter(format!(
+            "voxel pitch {pitch} must be > 0"
+        )));
     }
     let oa = object.aabb();
-    let boxes: Vec<Aabb> = pieces.iter().map(|p| p.shape.compute_aabb(&p.pose)).collect();
+    let boxes: Vec<Aabb> = pieces
+        .iter()
+        .map(|p| p.shape.compute_aabb(&p.pose))
+        .collect();
     let mut total = 0usize;
     for (me, (piece, pa)) in pieces.iter().zip(&boxes).enumerate() {
-        let Some(ov) = pa.intersection(&oa) else { continue };
+        let Some(ov) = pa.intersection(&oa) else {
+            continue;
+        };
         let lo = (ov.mins / pitch - 0.5).ceil();
         let hi = (ov.maxs / pitch - 0.5).floor();
         if hi.x < lo.x || hi.y < lo.y || hi.z < lo.z {
             continue;
         }
-        let cells = f64::from(hi.x - lo.x + 1.0) * f64::from(hi.y - lo.y + 1.0) * f64::from(hi.z - lo.z + 1.0);
+        let cells = f64::from(hi.x - lo.x + 1.0)
+            * f64::from(hi.y - lo.y + 1.0)
+            * f64::from(hi.z - lo.z + 1.0);
         if cells > f64::from(1u32 << 27) {
             return Err(GraspError::InvalidParameter(format!(
                 "voxel pitch {pitch} m gives {cells:.0} cells for one hand piece"
@@ -189,10 +200,9 @@ pub fn penetration_volume(
                         continue;
                     }
                     // Count a cell once: only for the first piece containing it.
-                    let earlier = pieces[..me]
-                        .iter()
-                        .zip(&boxes)
-                        .any(|(p, b)| b.contains_local_point(c) && p.shape.contains_point(&p.pose, c));
+                    let earlier = pieces[..me].iter().zip(&boxes).any(|(p, b)| {
+                        b.contains_local_point(c) && p.shape.contains_point(&p.pose, c)
+                    });
                     if !earlier && object.contains(c.to_array()) {
                         total += 1;
                     }
@@ -288,7 +298,11 @@ pub fn diversity(hand: &dyn HandModel, grasps: &[Vec<f32>]) -> Result<Diversity,
     let normed: Vec<Vec<f32>> = grasps.iter().map(|g| layout.normalise(g)).collect();
     let std_of = |d: usize, data: &[Vec<f32>]| -> f32 {
         let mean = data.iter().map(|g| f64::from(g[d])).sum::<f64>() / n as f64;
-        let var = data.iter().map(|g| (f64::from(g[d]) - mean).powi(2)).sum::<f64>() / n as f64;
+        let var = data
+            .iter()
+            .map(|g| (f64::from(g[d]) - mean).powi(2))
+            .sum::<f64>()
+            / n as f64;
         var.sqrt() as f32
     };
     let joint_dims: Vec<usize> = layout
@@ -306,7 +320,10 @@ pub fn diversity(hand: &dyn HandModel, grasps: &[Vec<f32>]) -> Result<Diversity,
         .iter()
         .map(|g| hand.base_pose(g))
         .collect::<Result<Vec<_>, _>>()?;
-    let t: Vec<Vec<f32>> = poses.iter().map(|p| p.translation.to_array().to_vec()).collect();
+    let t: Vec<Vec<f32>> = poses
+        .iter()
+        .map(|p| p.translation.to_array().to_vec())
+        .collect();
     let translation_std_cm = (0..3).map(|d| std_of(d, &t)).sum::<f32>() / 3.0 * 100.0;
     let mut angle = 0.0f64;
     let mut pairs = 0usize;
@@ -362,7 +379,11 @@ pub fn summarise(metrics: &[GraspMetrics]) -> Summary {
     Summary {
         grasps: metrics.len(),
         mean_penetration_depth_cm: metrics.iter().map(|m| m.penetration_depth_cm).sum::<f32>() / n,
-        mean_penetration_volume_cm3: metrics.iter().map(|m| m.penetration_volume_cm3).sum::<f32>() / n,
+        mean_penetration_volume_cm3: metrics
+            .iter()
+            .map(|m| m.penetration_volume_cm3)
+            .sum::<f32>()
+            / n,
         contact_ratio_percent: metrics.iter().filter(|m| m.contact).count() as f32 / n * 100.0,
         mean_displacement_cm: mean_d,
         std_displacement_cm: std_d,

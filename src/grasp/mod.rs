@@ -14,7 +14,9 @@ pub use metrics::{
     evaluate_with_physics, penetration_depth, penetration_volume, point_contacts, summarise,
 };
 pub use object::{ObjectShape, SurfaceQuery};
-pub use physics::{PhysicsObject, PhysicsParams, SixDirection, simulate_displacement, six_direction_test};
+pub use physics::{
+    PhysicsObject, PhysicsParams, SixDirection, simulate_displacement, six_direction_test,
+};
 
 use crate::hand::HandError;
 
@@ -28,7 +30,9 @@ pub enum GraspError {
     #[error("the object is empty (no faces, or fewer than 4 points)")]
     EmptyObject,
     /// The object mesh encloses no volume: open or inside-out.
-    #[error("the object mesh encloses volume {volume:.3e} m³: it must be closed and outward-facing")]
+    #[error(
+        "the object mesh encloses volume {volume:.3e} m³: it must be closed and outward-facing"
+    )]
     NotSolid {
         /// The signed volume found, m³.
         volume: f64,
@@ -40,3 +44,7 @@ pub enum GraspError {
     #[error("invalid parameter: {0}")]
     InvalidParameter(String),
 }
+
+#[cfg(test)]
+#[allow(clippy::expect_used, clippy::unwrap_used)]
+mod tests;

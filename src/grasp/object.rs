@@ -14,8 +14,8 @@ use glam::Vec3;
 use parry3d::bounding_volume::Aabb;
 use parry3d::math::Vector;
 use parry3d::query::PointQuery;
-use parry3d::shape::{SharedShape, TriMeshFlags};
 use parry3d::shape::TriMesh as ParryMesh;
+use parry3d::shape::{SharedShape, TriMeshFlags};
 
 use super::GraspError;
 use crate::cloud::{PointCloud, TriMesh};
@@ -34,7 +34,11 @@ impl SurfaceQuery {
     /// Signed distance: negative inside, metres.
     #[must_use]
     pub fn signed(&self) -> f32 {
-        if self.inside { -self.distance } else { self.distance }
+        if self.inside {
+            -self.distance
+        } else {
+            self.distance
+        }
     }
 }
 
@@ -133,8 +137,7 @@ impl ObjectShape {
         };
         let pts: Vec<Vector> = points.iter().map(|&p| Vector::from(p)).collect();
         let aabb = Aabb::from_points(pts.iter().copied());
-        let volume = SharedShape::convex_hull(&pts)
-            .map_or(0.0, |h| h.mass_properties(1.0).mass());
+        let volume = SharedShape::convex_hull(&pts).map_or(0.0, |h| h.mass_properties(1.0).mass());
         Ok(Self {
             vertices: KdTree::new(&points),
             kind: Kind::Cloud { points, normals },

@@ -144,7 +144,11 @@ impl PhysicsObject {
 }
 
 /// A world with the hand fixed and the object dynamic at the identity pose.
-fn world(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams) -> (PhysicsWorld, RigidBodyHandle) {
+fn world(
+    object: &PhysicsObject,
+    hand: &[SolidPiece],
+    p: &PhysicsParams,
+) -> (PhysicsWorld, RigidBodyHandle) {
     let mut w = PhysicsWorld::new();
     w.gravity = Vector::new(0.0, -p.gravity, 0.0);
     w.integration_parameters.dt = p.dt;
@@ -170,16 +174,25 @@ fn world(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams) -> (Phy
         .restitution(p.restitution)
         .friction_combine_rule(CoefficientCombineRule::Multiply)
         .restitution_combine_rule(CoefficientCombineRule::Multiply);
-    w.colliders.insert_with_parent(collider, body, &mut w.bodies);
+    w.colliders
+        .insert_with_parent(collider, body, &mut w.bodies);
     (w, body)
 }
 
 fn com(w: &PhysicsWorld, body: RigidBodyHandle) -> Vector {
-    w.bodies.get(body).map_or(Vector::ZERO, |b| b.center_of_mass())
+    w.bodies
+        .get(body)
+        .map_or(Vector::ZERO, |b| b.center_of_mass())
 }
 
 /// Runs `steps` steps with a constant extra force; returns the centre-of-mass displacement, m.
-fn run(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams, steps: usize, force: Vector) -> f32 {
+fn run(
+    object: &PhysicsObject,
+    hand: &[SolidPiece],
+    p: &PhysicsParams,
+    steps: usize,
+    force: Vector,
+) -> f32 {
     let (mut w, body) = world(object, hand, p);
     // One zero-length update computes the world-space centre of mass before the first step.
     if let Some(b) = w.bodies.get_mut(body) {
@@ -195,21 +208,38 @@ fn run(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams, steps: us
 
 /// The displacement test: object displacement under gravity after `steps` steps, m.
 #[must_use]
-pub fn simulate_displacement(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams) -> f32 {
+pub fn simulate_displacement(
+    object: &PhysicsObject,
+    hand: &[SolidPiece],
+    p: &PhysicsParams,
+) -> f32 {
     run(object, hand, p, p.steps, Vector::ZERO)
 }
 
 /// The six-direction test.
 #[must_use]
-pub fn six_direction_test(object: &PhysicsObject, hand: &[SolidPiece], p: &PhysicsParams) -> SixDirection {
+pub fn six_direction_test(
+    object: &PhysicsObject,
+    hand: &[SolidPiece],
+    p: &PhysicsParams,
+) -> SixDirection {
     let f = p.force_per_volume * object.volume;
-    let dirs = [Vector::X, -Vector::X, Vector::Y, -Vector::Y, Vector::Z, -Vector::Z];
+    let dirs = [
+        Vector::X,
+        -Vector::X,
+        Vector::Y,
+        -Vector::Y,
+        Vector::Z,
+        -Vector::Z,
+    ];
     let mut displacements_cm = [0.0; 6];
     for (d, dir) in displacements_cm.iter_mut().zip(dirs) {
         *d = run(object, hand, p, p.six_steps, dir * f) * 100.0;
     }
     SixDirection {
-        success: displacements_cm.iter().all(|&d| d < p.six_threshold * 100.0),
+        success: displacements_cm
+            .iter()
+            .all(|&d| d < p.six_threshold * 100.0),
         displacements_cm,
     }
 }

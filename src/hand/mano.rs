@@ -107,17 +107,29 @@ impl ManoModel {
             return bad("the model has no vertices or no joints".into());
         }
         if self.j_regressor.len() != j * n {
-            return bad(format!("J_regressor has {} values, expected {j}×{n}", self.j_regressor.len()));
+            return bad(format!(
+                "J_regressor has {} values, expected {j}×{n}",
+                self.j_regressor.len()
+            ));
         }
         if self.weights.len() != n * j {
-            return bad(format!("weights has {} values, expected {n}×{j}", self.weights.len()));
+            return bad(format!(
+                "weights has {} values, expected {n}×{j}",
+                self.weights.len()
+            ));
         }
         if self.shapedirs.len() != n * 3 * b {
-            return bad(format!("shapedirs has {} values, expected {n}×3×{b}", self.shapedirs.len()));
+            return bad(format!(
+                "shapedirs has {} values, expected {n}×3×{b}",
+                self.shapedirs.len()
+            ));
         }
         let p = 9 * (j - 1);
         if self.posedirs.len() != n * 3 * p {
-            return bad(format!("posedirs has {} values, expected {n}×3×{p}", self.posedirs.len()));
+            return bad(format!(
+                "posedirs has {} values, expected {n}×3×{p}",
+                self.posedirs.len()
+            ));
         }
         if let Some(f) = self.faces.iter().flatten().find(|&&i| i as usize >= n) {
             return bad(format!("face index {f} out of range (N = {n})"));
@@ -151,15 +163,23 @@ impl ManoModel {
         };
         let rows3 = |a: &NumArray| -> Result<Vec<[f64; 3]>, HandError> {
             if a.shape.len() != 2 || a.shape[1] != 3 {
-                return Err(invalid(format!("{:?} must be N×3, is {:?}", a.name, a.shape)));
+                return Err(invalid(format!(
+                    "{:?} must be N×3, is {:?}",
+                    a.name, a.shape
+                )));
             }
-            Ok(a.values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+            Ok(a.values
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2]])
+                .collect())
         };
         let v_template = rows3(get("v_template")?)?;
         let faces = rows3(get("faces")?)?
             .into_iter()
             .map(|f| {
-                if f.iter().all(|&i| i >= 0.0 && i.fract() == 0.0 && i < f64::from(u32::MAX)) {
+                if f.iter()
+                    .all(|&i| i >= 0.0 && i.fract() == 0.0 && i < f64::from(u32::MAX))
+                {
                     Ok(f.map(|i| i as u32))
                 } else {
                     Err(invalid("faces must hold non-negative integers".into()))
@@ -168,7 +188,10 @@ impl ManoModel {
             .collect::<Result<Vec<_>, _>>()?;
         let kin = get("kintree_table")?;
         if kin.shape.len() != 2 || kin.shape[0] != 2 {
-            return Err(invalid(format!("kintree_table must be 2×J, is {:?}", kin.shape)));
+            return Err(invalid(format!(
+                "kintree_table must be 2×J, is {:?}",
+                kin.shape
+            )));
         }
         let j = kin.shape[1];
         let parents = kin.values[..j]
@@ -215,7 +238,11 @@ impl ManoModel {
                 w.extend(values)?;
                 w.finish()
             };
-            put("v_template", &[n, 3], self.v_template.iter().flatten().copied().collect())?;
+            put(
+                "v_template",
+                &[n, 3],
+                self.v_template.iter().flatten().copied().collect(),
+            )?;
             put("J_regressor", &[j, n], self.j_regressor.clone())?;
             put("weights", &[n, j], self.weights.clone())?;
             put("shapedirs", &[n, 3, b], self.shapedirs.clone())?;
@@ -260,7 +287,11 @@ impl ManoModel {
                 let mut v = DVec3::from(self.v_template[i]);
                 for (d, c) in [&mut v.x, &mut v.y, &mut v.z].into_iter().enumerate() {
                     let row = &self.shapedirs[(i * 3 + d) * b..(i * 3 + d + 1) * b];
-                    *c += row.iter().enumerate().map(|(k, s)| s * beta(k)).sum::<f64>();
+                    *c += row
+                        .iter()
+                        .enumerate()
+                        .map(|(k, s)| s * beta(k))
+                        .sum::<f64>();
                 }
                 v
             })
@@ -538,7 +569,9 @@ fn vertex_normals(vertices: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<[f32; 3]> {
             acc[i as usize] += n;
         }
     }
-    acc.into_iter().map(|n| n.normalize_or_zero().to_array()).collect()
+    acc.into_iter()
+        .map(|n| n.normalize_or_zero().to_array())
+        .collect()
 }
 
 impl HandModel for ManoHand {

@@ -216,3 +216,12 @@ pub fn load_hand(spec: &str) -> Result<Box<dyn HandModel>, HandError> {
         detail: "unknown hand: use `shadow` or `mano:FILE.npz`".into(),
     })
 }
+
+#[cfg(test)]
+#[allow(
+    clippy::expect_used,
+    clippy::unwrap_used,
+    clippy::erasing_op,
+    clippy::identity_op
+)]
+mod tests;

@@ -304,14 +304,16 @@ impl UrdfHand {
         let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
         for (j, joint) in robot.joints.iter().enumerate() {
             let find = |n: &str| {
-                link_index
-                    .get(n)
-                    .copied()
-                    .ok_or_else(|| invalid(format!("joint {:?} names unknown link {n:?}", joint.name)))
+                link_index.get(n).copied().ok_or_else(|| {
+                    invalid(format!("joint {:?} names unknown link {n:?}", joint.name))
+                })
             };
             let (p, c) = (find(&joint.parent.link)?, find(&joint.child.link)?);
             if parent_of[c].replace(j).is_some() {
-                return Err(invalid(format!("link {:?} has two parent joints", joint.child.link)));
+                return Err(invalid(format!(
+                    "link {:?} has two parent joints",
+                    joint.child.link
+                )));
             }
             children[p].push(j);
         }
@@ -342,8 +344,11 @@ impl UrdfHand {
         joint_order.sort_unstable(); // URDF order for the joint vector
         let new_link: BTreeMap<usize, usize> =
             order.iter().enumerate().map(|(n, &o)| (o, n)).collect();
-        let new_joint: BTreeMap<usize, usize> =
-            joint_order.iter().enumerate().map(|(n, &o)| (o, n)).collect();
+        let new_joint: BTreeMap<usize, usize> = joint_order
+            .iter()
+            .enumerate()
+            .map(|(n, &o)| (o, n))
+            .collect();
 
         let mut joints = Vec::with_capacity(joint_order.len());
         for &j in &joint_order {
@@ -363,7 +368,10 @@ impl UrdfHand {
                 (u.limit.lower as f32, u.limit.upper as f32)
             };
             if lower > upper {
-                return Err(invalid(format!("joint {:?}: lower limit above upper", u.name)));
+                return Err(invalid(format!(
+                    "joint {:?}: lower limit above upper",
+                    u.name
+                )));
             }
             let mimic = match &u.mimic {
                 None => None,
@@ -374,7 +382,10 @@ impl UrdfHand {
                         .position(|o| o.name == m.joint)
                         .and_then(|o| new_joint.get(&o).copied())
                         .ok_or_else(|| {
-                            invalid(format!("joint {:?} mimics unknown joint {:?}", u.name, m.joint))
+                            invalid(format!(
+                                "joint {:?} mimics unknown joint {:?}",
+                                u.name, m.joint
+                            ))
                         })?;
                     Some((
                         target,
@@ -421,7 +432,10 @@ impl UrdfHand {
                     let m = geometry_mesh(dir, &c.geometry, &origin)?;
                     let pts: Vec<Vector> = m.vertices.iter().map(|&p| v3(p)).collect();
                     let shape = SharedShape::convex_hull(&pts).ok_or_else(|| {
-                        invalid(format!("link {:?}: collision mesh has no convex hull", u.name))
+                        invalid(format!(
+                            "link {:?}: collision mesh has no convex hull",
+                            u.name
+                        ))
                     })?;
                     collision.push((Pose::IDENTITY, shape));
                 }
@@ -479,7 +493,10 @@ impl UrdfHand {
     /// Names of the actuated joints (the joint vector's order).
     #[must_use]
     pub fn joint_names(&self) -> Vec<String> {
-        self.actuated.iter().map(|&j| self.joints[j].name.clone()).collect()
+        self.actuated
+            .iter()
+            .map(|&j| self.joints[j].name.clone())
+            .collect()
     }
 
     /// `(lower, upper)` of each actuated joint.

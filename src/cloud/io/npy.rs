@@ -887,7 +887,11 @@ pub(super) fn write_npz_mesh(w: &mut dyn Write, mesh: &TriMesh) -> std::io::Resu
 
 /// Every numeric array of an NPZ archive (`npz`) or the one array of an NPY file, as f64 in
 /// C order; used by loaders of non-geometry arrays (MANO models, grasp vectors).
-pub(super) fn read_numeric(path: &Path, bytes: &[u8], npz: bool) -> Result<Vec<super::NumArray>, IoError> {
+pub(super) fn read_numeric(
+    path: &Path,
+    bytes: &[u8],
+    npz: bool,
+) -> Result<Vec<super::NumArray>, IoError> {
     let arrays = if npz {
         read_entries(path, bytes)?
     } else {
