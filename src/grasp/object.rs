@@ -44,7 +44,7 @@ impl SurfaceQuery {
 
 enum Kind {
     Mesh {
-        mesh: ParryMesh,
+        mesh: Box<ParryMesh>,
         source: TriMesh,
     },
     Cloud {
@@ -108,7 +108,7 @@ impl ObjectShape {
         Ok(Self {
             vertices: KdTree::new(&mesh.vertices),
             kind: Kind::Mesh {
-                mesh: pm,
+                mesh: Box::new(pm),
                 source: mesh.clone(),
             },
             aabb,

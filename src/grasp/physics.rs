@@ -182,7 +182,7 @@ fn world(
 fn com(w: &PhysicsWorld, body: RigidBodyHandle) -> Vector {
     w.bodies
         .get(body)
-        .map_or(Vector::ZERO, |b| b.center_of_mass())
+        .map_or(Vector::ZERO, rapier3d::dynamics::RigidBody::center_of_mass)
 }
 
 /// Runs `steps` steps with a constant extra force; returns the centre-of-mass displacement, m.
@@ -194,12 +194,14 @@ fn run(
     force: Vector,
 ) -> f32 {
     let (mut w, body) = world(object, hand, p);
-    // One zero-length update computes the world-space centre of mass before the first step.
+    // The start is the centre of mass of the colliders as attached (the body at identity);
+    // rapier's world-space centre of mass is only refreshed by a step.
+    let mut start = Vector::ZERO;
     if let Some(b) = w.bodies.get_mut(body) {
         b.recompute_mass_properties_from_colliders(&w.colliders);
+        start = b.position().transform_point(b.local_center_of_mass());
         b.add_force(force, true);
     }
-    let start = com(&w, body);
     for _ in 0..steps {
         w.step();
     }

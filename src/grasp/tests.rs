@@ -234,6 +234,16 @@ fn physics_free_fall_and_six_direction_without_a_hand() {
     let t = p.steps as f32 * p.dt;
     let expected = 0.5 * p.gravity * t * t; // 10.4 cm
     assert!((d / expected - 1.0).abs() < 0.05, "{d} vs {expected}");
+    // An object whose centre of mass is away from its body origin falls the same.
+    let offset = PhysicsObject::from_shape(
+        SharedShape::compound(vec![(
+            Pose::from_translation(Vector::new(0.5, 0.2, -0.3)),
+            SharedShape::cuboid(0.03, 0.03, 0.03),
+        )]),
+        2.16e-4,
+    );
+    let d2 = simulate_displacement(&offset, &[], &p);
+    assert!((d2 / expected - 1.0).abs() < 0.05, "{d2} vs {expected}");
     let six = six_direction_test(&cube_object(0.03), &[], &p);
     assert!(!six.success);
     assert!(six.displacements_cm.iter().all(|&d| d > 2.0));

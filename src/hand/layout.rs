@@ -1,6 +1,6 @@
 //! Grasp-vector layouts: dimension names, blocks and per-dimension bounds.
 //!
-//! Normalisation is the reference's min-max map, x_n = 2 (x − lower) / (upper − lower) − 1,
+//! Normalisation is the reference's min-max map, `x_n = 2 (x − lower) / (upper − lower) − 1`,
 //! per dimension; values outside the bounds map outside [-1, 1] (extrapolated, not clamped).
 
 use serde::Serialize;

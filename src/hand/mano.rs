@@ -3,17 +3,19 @@
 //!
 //! Skinning, for J joints, pose θ (J axis-angle triples, joint 0 the global rotation) and
 //! shape β:
-//! 1. v_shaped = T + S β (template plus shape blend shapes);
-//! 2. J = 𝒥 v_shaped (joint regressor);
-//! 3. v_posed = v_shaped + P (R(θ_k) − I)_{k≥1} (pose blend shapes on the flattened,
-//!    row-major rotation residuals of joints 1..J);
-//! 4. G_k = G_parent(k) · [R(θ_k) | J_k − J_parent(k)], G_0 = [R(θ_0) | J_0];
-//! 5. v = Σ_k w_ik · G_k · [I | −J_k] · v_posed_i.
+//! ```text
+//! 1. v_shaped = T + S β                     (template plus shape blend shapes)
+//! 2. J = 𝒥 v_shaped                          (joint regressor)
+//! 3. v_posed = v_shaped + P (R(θ_k) − I)_k≥1 (pose blend shapes on the flattened,
+//!                                             row-major rotation residuals of joints 1..J)
+//! 4. G_k = G_parent(k) · [R(θ_k) | J_k − J_parent(k)],  G_0 = [R(θ_0) | J_0]
+//! 5. v = Σ_k w_ik · G_k · [I | −J_k] · v_posed_i
+//! ```
 //!
 //! MANO's flat hand mean is used (no `hands_mean` is added), as in the reference. The grasp
 //! vector (`grasp_normalization.json`, bundled in `assets/hands/mano/`) is
 //! `[global rotation 3 | 15 finger joints × 3 | betas 10 | translation 3]`, and the hand's
-//! vertices in the object frame are MANO(θ, β) − J_centre + translation with J_centre the
+//! vertices in the object frame are `MANO(θ, β) − J_centre + translation` with `J_centre` the
 //! posed middle-finger MCP (MANO joint 4, the reference's keypoint 9).
 //!
 //! The `.npz` (made by `scripts/convert_mano.py`) holds `v_template` (N×3), `faces` (F×3),
@@ -372,7 +374,7 @@ impl ManoModel {
             .collect();
         ManoOutput {
             vertices,
-            joints: g_t.iter().map(|t| t.to_array()).collect(),
+            joints: g_t.iter().map(DVec3::to_array).collect(),
         }
     }
 
@@ -575,7 +577,7 @@ fn vertex_normals(vertices: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<[f32; 3]> {
 }
 
 impl HandModel for ManoHand {
-    fn name(&self) -> &str {
+    fn name(&self) -> &'static str {
         "mano"
     }
 

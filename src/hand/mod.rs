@@ -7,7 +7,7 @@
 //! dimension to [-1, 1]).
 //!
 //! - [`shadow::ShadowHand`] (the default): the Shadow hand URDF through [`urdf::UrdfHand`];
-//!   translation 3 + rotation 6D 6 + 22 finger joints (the DexGraspNet layout).
+//!   translation 3 + rotation 6D 6 + 22 finger joints (the `DexGraspNet` layout).
 //! - [`mano::ManoHand`]: a MANO-format model (linear blend skinning) in the reference's
 //!   61-dim layout. MANO cannot ship: `scripts/convert_mano.py` turns a user's
 //!   `MANO_RIGHT.pkl` into the `.npz` that [`mano::ManoModel::load`] reads.
@@ -120,7 +120,7 @@ impl std::fmt::Debug for SolidPiece {
 /// [`VectorLayout::normalise`] and [`VectorLayout::denormalise`] convert.
 pub trait HandModel: Send + Sync {
     /// Short name (`shadow`, `mano`).
-    fn name(&self) -> &str;
+    fn name(&self) -> &'static str;
     /// The grasp vector's layout and bounds.
     fn layout(&self) -> &VectorLayout;
     /// Part names (links or fingers), indexed by [`HandSurface::part`].
@@ -189,10 +189,10 @@ pub fn random_vector(hand: &dyn HandModel, seed: u64) -> Vec<f32> {
     let layout = hand.layout();
     let mut x = hand.rest_vector();
     for b in layout.blocks.iter().filter(|b| b.kind == BlockKind::Joints) {
-        for i in b.start..b.end {
-            let (lo, hi) = (layout.lower[i], layout.upper[i]);
+        let bounds = layout.lower.iter().zip(&layout.upper);
+        for (v, (&lo, &hi)) in x.iter_mut().zip(bounds).take(b.end).skip(b.start) {
             if lo.is_finite() && hi.is_finite() && hi > lo {
-                x[i] = rng.random_range(lo..hi);
+                *v = rng.random_range(lo..hi);
             }
         }
     }

@@ -1,6 +1,6 @@
 //! The Shadow hand (the default hand): the URDF in `assets/hands/shadow/` rooted at its palm.
 //!
-//! Grasp vector, 31 dims (the DexGraspNet layout):
+//! Grasp vector, 31 dims (the `DexGraspNet` layout):
 //! - 0..3 `translation`: the palm frame's origin in the object frame, metres, bounds
 //!   [-0.25, 0.25] per axis ([`TRANSLATION_BOUND`]: the palm of a hand grasping an object
 //!   up to ~0.3 m across stays within 0.25 m of its centre);
@@ -133,7 +133,7 @@ fn block(name: &str, kind: BlockKind, start: usize, end: usize) -> Block {
 }
 
 impl HandModel for ShadowHand {
-    fn name(&self) -> &str {
+    fn name(&self) -> &'static str {
         "shadow"
     }
 

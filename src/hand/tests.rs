@@ -128,9 +128,7 @@ fn shadow_limits_clamp_and_vectors_round_trip() {
     assert!(xn[9..].iter().all(|v| (-1.0..=1.0).contains(v)));
     let back = h.layout().denormalise(&xn);
     assert!(x.iter().zip(&back).all(|(a, b)| (a - b).abs() < 1e-5));
-    let lay = h
-        .layout()
-        .clamp_joints(&h.layout().denormalise(&vec![3.0; 31]));
+    let lay = h.layout().clamp_joints(&h.layout().denormalise(&[3.0; 31]));
     assert!(lay[9..].iter().zip(&limits).all(|(v, (_, hi))| v == hi));
     // compose/split round trip through the 6D rotation.
     let palm = Pose::from_parts(
@@ -307,7 +305,7 @@ fn closing_faces_close_an_open_box() {
     let mut all = open;
     all.extend(closing);
     let mesh = crate::cloud::TriMesh {
-        vertices: vs.iter().map(|v| v.to_array()).collect(),
+        vertices: vs.iter().map(Vec3::to_array).collect(),
         faces: all,
         ..Default::default()
     };

@@ -281,6 +281,7 @@ impl UrdfHand {
     /// # Errors
     /// The URDF or a mesh cannot be read; the root link is unknown; a joint names a missing
     /// link, a link has two parents, or a mimic joint names a missing joint.
+    #[allow(clippy::too_many_lines)] // one pass over the tree; helpers would thread 6 maps
     pub fn load(path: &Path, options: &UrdfOptions) -> Result<Self, HandError> {
         let text = std::fs::read_to_string(path).map_err(|e| IoError::new(path, e))?;
         let robot = urdf_rs::read_from_string(&text).map_err(|e| HandError::Urdf {
