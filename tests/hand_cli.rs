@@ -3,6 +3,8 @@
 
 use std::process::Command;
 
+use tosc::hand::HandModel;
+
 fn tosc() -> Command {
     Command::new(env!("CARGO_BIN_EXE_tosc"))
 }
@@ -40,7 +42,6 @@ fn hand_writes_a_posed_mesh() {
 fn grasp_metrics_reports_units_and_contact() {
     let dir = tempfile::tempdir().unwrap();
     let hand = tosc::hand::shadow::ShadowHand::load_default().unwrap();
-    use tosc::hand::HandModel;
     let near = hand.rest_vector();
     let mut far = near.clone();
     far[0] = 1.0;
