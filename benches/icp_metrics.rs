@@ -47,8 +47,9 @@ use tosc::cloud::io::read_mesh;
 use tosc::geom::icp::{IcpParams, Pairing, icp, icp_from};
 use tosc::geom::kdtree::KdTree;
 use tosc::geom::metrics::{DcdParams, MetricsParams, NearestPairs, completion_metrics};
-use tosc::geom::sampling::sample_mesh;
+use tosc::geom::sampling::{resample, sample_mesh};
 use tosc::geom::umeyama::Similarity;
+use tosc::shapes::{ScanParams, scan};
 
 const MESH: &str = "pybullet_mug.obj";
 const SIZES: [usize; 2] = [2048, 100_000];
@@ -69,6 +70,35 @@ fn bench_transform() -> Similarity {
     let axis = Unit::new_normalize(Vector3::new(1.0, 2.0, 3.0));
     let r = Rotation3::from_axis_angle(&axis, 5f64.to_radians());
     Similarity::from_parts(1.05, r.matrix(), &Vector3::new(0.005, -0.003, 0.004))
+}
+
+/// The app's case: the mug's complete cloud (2048 of the scanner's 16384 points) moved by
+/// [`view_transform`] onto one scanner view (seed 0, defaults: 1 mm noise, 10 % occlusion,
+/// 2048 points).
+fn single_view() -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let path = format!(
+        "{}/../shared/data/objects/{MESH}",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mesh = read_mesh(Path::new(&path)).expect("the bench mesh loads");
+    let params = ScanParams {
+        views: 1,
+        ..ScanParams::default()
+    };
+    let view = scan(&mesh, &params)
+        .expect("the bench mesh scans")
+        .remove(0);
+    let complete = resample(&view.complete, 2048, 0).expect("non-empty");
+    (
+        view_transform().apply_all(&complete.positions),
+        view.partial.positions,
+    )
+}
+
+/// Rotation vector (0.3, 0.4, −0.2) rad, scale 1.5, translation (0.1, −0.05, 0.02) m.
+fn view_transform() -> Similarity {
+    let r = Rotation3::new(Vector3::new(0.3, 0.4, -0.2));
+    Similarity::from_parts(1.5, r.matrix(), &Vector3::new(0.1, -0.05, 0.02))
 }
 
 fn configure<'a>(c: &'a mut Criterion, name: &str) -> BenchmarkGroup<'a, WallTime> {
@@ -108,6 +138,13 @@ fn bench_icp(c: &mut Criterion) {
         if n == 2048 {
             let params = IcpParams::default();
             g.bench_with_input(BenchmarkId::new("multi_start", n), &n, |b, _| {
+                b.iter(|| {
+                    icp(black_box(&source), black_box(&target), None, &params)
+                        .expect("bench ICP runs")
+                });
+            });
+            let (source, target) = single_view();
+            g.bench_with_input(BenchmarkId::new("single_view", n), &n, |b, _| {
                 b.iter(|| {
                     icp(black_box(&source), black_box(&target), None, &params)
                         .expect("bench ICP runs")
