@@ -8,7 +8,8 @@
 //! with the *source* `P_gen` (the generated, complete shape) moved onto the *target* `P_in`
 //! (the observed, partial input). Point-to-point iterations alternate nearest-neighbour
 //! correspondences with a weighted Umeyama solve ([`super::umeyama`]) over all pairs,
-//! which decreases the squared-distance (CD-ℓ2) form of the objective monotonically.
+//! which decreases the squared-distance (CD-ℓ2) form of the objective monotonically; a
+//! point-to-plane refinement follows (below).
 //!
 //! **Which chamfer directions** ([`Pairing`]). The input is partial and the generated shape
 //! complete: every observed point should lie on the generated surface, but most of the
@@ -25,55 +26,86 @@
 //! [`COLLAPSE_RATIO`] of the target's size is stopped and reported as
 //! [`GeomError::Degenerate`] instead of returning a scale of 1e-17.
 //!
+//! **Single-view targets.** The one-sided chamfer does not mind a source that extends
+//! beyond what the camera saw: against one view a larger mug whose bottom contains the
+//! scanned bottom, or a shape tilted a few degrees with its handle off, are local minima
+//! 1.1–2× the truth's objective that no start escaped. A target that is a depth scan —
+//! fewer than 45 % of its points hidden behind others along its best axis — therefore gets,
+//! with target → source pairs, a second term ([`IcpParams::visible_weight`]): the part of
+//! the transformed source a camera on the target's side of it would see (an orthographic
+//! z-buffer along that axis) paired to its nearest target points, the closest 80 % kept
+//! (the scanner's occluder and grazing surfaces leave seen-looking source points without
+//! scan points). That is the symmetric chamfer restricted to what one camera can see.
+//!
 //! **Task weighting.** With [`TaskMasks`], a second set of pairs between the task subsets
 //! (neighbours searched within the subsets only, same directions) enters the same solve
 //! with total weight `w_task` — each set's pairs are weighted by `1 / pairs`, so the
 //! objective is exactly `CD + w_task · CD_task` in the chosen directions.
 //!
-//! **Starts.** ICP is local; with `multi_start` it starts from the identity rotation and from
-//! every proper rotation mapping the source's principal axes onto the target's (4 sign
-//! choices, or all 24 axis permutations). Each rotation is placed in up to three ways
-//! ([`Placement`]): centroids aligned with the scale set to the ratio of the clouds' RMS
-//! radii, and — for a single-view target — twice on the *visible side*. A single view's
-//! centroid lies ~0.3 radii in front of the complete shape's and its RMS radius is 5–25 %
-//! smaller, so the centroid placement starts the partial surface inside the shape, where
-//! ICP settles 3–10° and several per cent off. A depth scan is flattest along its viewing
-//! direction, so the target's least-variance axis `±e₃` is taken as the camera direction;
-//! for each sign the part of the rotated source a distant camera there would see is found
-//! with a coarse z-buffer, and its centroid and RMS radius (not the whole source's) are
-//! matched to the target's. Every start is probed for a few iterations on subsampled
-//! clouds (in parallel), the best few get a short run at full resolution, and the best of
-//! those runs to convergence.
+//! **Starts.** ICP is local. With `multi_start` and a complete target, it starts from the
+//! identity and from every proper rotation mapping the source's principal axes onto the
+//! target's (4 sign choices, or all 24 axis permutations), centroids aligned and scale set
+//! to the ratio of the clouds' RMS radii. Against a single view those starts fail: its
+//! centroid lies ~0.3 radii in front of the complete shape's, its RMS radius is 5–25 %
+//! smaller, and its principal axes are unrelated to the shape's. So a single view gets
+//! *view hypotheses* instead ([`Placement::View`]): the target's viewing axis is the
+//! direction along which it is most nearly a height field; for each of 42 directions the
+//! part of the source a camera there would see is found with a z-buffer; each is matched
+//! to the target seen from either end of the axis — the direction onto the axis, the roll
+//! from the major axes of the two silhouettes (half or quarter turns), the scale from the
+//! RMS radii and the translation from the centroids of the *visible part* and the target —
+//! and the best [`IcpParams::view_keep`] of those (up to 336) by their objective as placed
+//! are kept.
 //!
-//! **Point-to-plane refinement.** Between two independent samplings of one surface the
-//! point-to-point chamfer minimiser is itself off: a target point's nearest source sample
-//! lies about half the sampling spacing away along the surface, and shrinking the source
-//! shrinks that spacing, which biases the scale low by roughly (spacing / radius)² — 1–4 %
-//! for a 2048-point source against a single view. So by default ([`IcpParams::plane_iterations`])
-//! the point-to-point result is refined by Gauss–Newton steps on the point-to-plane form
-//! of the same one-sided objective, `Σ (n_p · (tr(k p) − q))²` with `n_p` the source's
-//! normal (PCA of its [`IcpParams::normal_neighbours`] nearest neighbours): the distance to
-//! the generated *surface* rather than to its samples. Those iterations are reported
-//! separately ([`IcpResult::refinement`]); `plane_iterations = 0` returns the plain Eq. 1
-//! (point-to-point) minimiser.
+//! **Schedule.** Every start is probed for `probe_iterations` point-to-point iterations at
+//! probe resolution (at most `probe_points` queries per direction, strided, against the
+//! full trees); the best `keep_starts` settle (`settle_iterations` more, then the
+//! refinement, still at probe resolution); the best `final_starts` of those run at full
+//! resolution (`max_iterations` point-to-point iterations, then the refinement) and the
+//! one with the lowest point-to-point objective wins.
 //!
-//! **Accuracy.** Complete shapes aligned onto single-view scans (1 mm noise, 10 %
-//! occlusion, 2048 points) of the test meshes, from random similarities: see
-//! `tests/icp_scans.rs` for the table. Between complete clouds of 8192 points: scale within
-//! 0.3 % and rotation within 0.35°.
+//! **Refinement.** Between two independent samplings of one surface the point-to-point
+//! chamfer minimiser is itself off: a target point's nearest source sample lies about half
+//! the sampling spacing away along the surface, and shrinking the source shrinks that
+//! spacing, which biases the scale low by roughly (spacing / radius)² — 1–4 % for a 2048-point
+//! source against a single view, 0.3–0.6 % between complete 8192-point clouds. The
+//! refinement ([`IcpParams::plane_iterations`], see [`Refinement`]) instead measures each
+//! target point's distance to the source *surface*: a second-order jet fitted to each source
+//! sample's neighbours, blended over its nearest samples so that the residual does not
+//! jump when the nearest sample changes, under a Cauchy loss (width twice the residuals'
+//! robust deviation at its start), minimised by Gauss–Newton steps over the similarity
+//! with a line search. `plane_iterations = 0` returns the plain point-to-point result.
+//!
+//! **Accuracy** (tests/icp_scans.rs and tests/icp_metrics.rs print their tables). Complete
+//! 8192-point clouds from random similarities: scale within 0.03 %, rotation within 0.05°.
+//! A complete source resampled to 2048 points aligned onto one scanner view (1 mm noise,
+//! 10 % occlusion): rotation errors 0.2° median, 1.5° at most; scale errors 0.4 % median,
+//! up to ~2.5 % — the refinement's own minimum, started at the truth, lies up to 1.6 % off
+//! for a thin-walled mug or cup at that density. Views that do not determine the pose (a
+//! mug with its handle hidden, a cup seen from its side) end in whichever pose fits best;
+//! thin-walled shapes seen from above have narrow basins, and a few per cent of the scans
+//! end in a local minimum (listed in tests/icp_scans.rs).
+//!
+//! **Determinism.** Probes run in parallel but every sum is taken in a fixed order (chunks
+//! of 4096 pairs), so results are bit-identical run to run and independent of the number of
+//! threads.
 
-use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use std::sync::Arc;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use tracing::debug;
 
+mod surface;
+mod views;
+
+use surface::{Jet, fit_jets, refine};
+use views::{DepthGrid, SINGLE_VIEW_HIDDEN, TargetView, mean_spacing, target_view};
+
 use super::GeomError;
 use super::kdtree::KdTree;
-use super::normals::plane_normal;
 use super::pca::PrincipalFrame;
-use super::viewpoint::fibonacci_sphere;
 use super::umeyama::{PairMoments, Similarity};
 
 /// Which nearest-neighbour directions make the correspondences (see the module docs).
@@ -96,8 +128,9 @@ pub enum Pairing {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct IcpParams {
-    /// Full-resolution point-to-point iterations at most (default 100; point-to-point ICP
-    /// crawls along near-symmetries such as a cup turning about its axis).
+    /// Full-resolution point-to-point iterations at most (default 10: the refinement
+    /// finishes the alignment; without it, 100 lets point-to-point ICP crawl along
+    /// near-symmetries such as a cup turning about its axis).
     pub max_iterations: usize,
     /// Stop when the objective's relative change `|f_{k−1} − f_k| / f_{k−1}` falls below this
     /// (default 1e-6). 0 runs exactly `max_iterations` (unless the fit becomes exact).
@@ -113,44 +146,44 @@ pub struct IcpParams {
     pub trim_fraction: f64,
     /// Correspondence directions (default [`Pairing::TargetToSource`]).
     pub pairing: Pairing,
-    /// Start from several initial rotations (default true); else from the identity with
+    /// Start from several initial transforms (default true); else from the identity with
     /// centroids aligned ([`icp`]) or from the given transform ([`icp_from`]).
     pub multi_start: bool,
-    /// With `multi_start`, try all 24 axis permutations of the principal frames instead of
-    /// the 4 sign flips (default true: near-equal variances make the principal axes of
-    /// cylinders and cups arbitrary, and 24 starts leave at most 45° to turn about each
-    /// principal axis).
+    /// With `multi_start` and a complete target, try all 24 axis permutations of the
+    /// principal frames instead of the 4 sign flips (default true: near-equal variances
+    /// make the principal axes of cylinders and cups arbitrary, and 24 starts leave at most
+    /// 45° to turn about each principal axis).
     pub axis_permutations: bool,
-    /// With `multi_start`, also start from view hypotheses ([`Placement::View`]; default
-    /// true): what a single-view target needs.
+    /// With `multi_start` and a single-view target, start from view hypotheses instead of
+    /// principal frames ([`Placement::View`]; default true).
     pub view_starts: bool,
     /// With `view_starts`, how many view hypotheses (of up to 336) are probed: the best
-    /// by their objective as placed (default 24).
+    /// by their objective as placed (default 16).
     pub view_keep: usize,
     /// For a single-view target with [`Pairing::TargetToSource`]: the weight of the
-    /// visible-source term in the point-to-point objective (default 1; 0 turns it off).
+    /// visible-source term in the point-to-point objective (default 1, as the target term;
+    /// 0 turns it off and with it the single-view test unless `view_starts`).
     pub visible_weight: f64,
-    /// With `multi_start`, iterations of each probe, and of each finalist's short run at full
-    /// resolution (default 8).
+    /// With `multi_start`, point-to-point iterations of each probe (default 5).
     pub probe_iterations: usize,
-    /// With `multi_start`, starts are probed on evenly strided subsets of at most this many
-    /// points per cloud (default 256): ranking starts needs no full resolution.
+    /// With `multi_start`, probes and settling runs query at most this many points per
+    /// correspondence direction, evenly strided, against the full kd-trees (default 128):
+    /// ranking starts needs no full resolution.
     pub probe_points: usize,
-    /// With `multi_start`, how many of the probed starts settle for `settle_iterations`
-    /// more at probe resolution (default 8).
+    /// With `multi_start`, how many of the probed starts settle (default 6).
     pub keep_starts: usize,
-    /// With `multi_start`, iterations of the settling runs (default 24: point-to-point
-    /// ICP takes that long to turn a mug about its axis until the handle matches).
+    /// With `multi_start`, point-to-point iterations of each settling run before its
+    /// refinement at probe resolution (default 8).
     pub settle_iterations: usize,
-    /// With `multi_start`, how many settled starts run to convergence at full resolution;
-    /// the best of them (by the objective) is refined (default 2).
+    /// With `multi_start`, how many settled starts run at full resolution; the one with
+    /// the lowest objective wins (default 1).
     pub final_starts: usize,
-    /// Point-to-plane iterations refining the point-to-point result (default 10; 0 turns
-    /// the refinement off). Each stops early at `tolerance` or when a step would increase
-    /// the point-to-plane objective.
+    /// Iterations of the point-to-plane refinement (default 10; 0 turns it off). It stops
+    /// earlier at `tolerance`, or when no step along the Gauss–Newton direction decreases
+    /// its objective.
     pub plane_iterations: usize,
-    /// Neighbours of each source point (itself included) whose PCA gives its normal and to
-    /// which its local quadric is fitted for the refinement (default 12, at least 6).
+    /// Neighbours of each source point (itself included) to which its local surface (PCA
+    /// normal and jet) is fitted for the refinement (default 12, at least 6).
     pub normal_neighbours: usize,
 }
 
@@ -194,8 +227,8 @@ pub struct TaskMasks<'a> {
 pub enum Placement {
     /// The transform given to [`icp_from`].
     Given,
-    /// A principal-frame rotation, centroids aligned, scale the ratio of the clouds' RMS
-    /// radii.
+    /// A principal-frame rotation (or the identity), centroids aligned, scale the ratio of
+    /// the clouds' RMS radii.
     Centroids,
     /// A view hypothesis: the source's part visible from one direction matched to the
     /// target seen along its viewing axis (rotation, centroids, RMS radii).
@@ -206,60 +239,66 @@ pub enum Placement {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IcpResult {
     /// The similarity taking source points onto the target: `tr(k ·)` of Eq. 1 (after the
-    /// point-to-plane refinement, when it ran).
+    /// refinement, when it ran).
     pub transform: Similarity,
     /// Root-mean-square distance of the (kept) whole-shape point-to-point pairs at
-    /// `transform`, in target units.
+    /// `transform`, in target units (target → source pairs for the default pairing).
     pub rmse: f64,
     /// RMS distance of the kept task-region pairs at `transform`, when masks were given.
     pub task_rmse: Option<f64>,
-    /// Point-to-point objective (Eq. 1) of the winning start at full resolution, one value
+    /// Point-to-point objective of the winning start at full resolution (Eq. 1 in the
+    /// chosen directions, with the visible-source term for a single-view target), one value
     /// per transform: `residuals[0]` where the full-resolution iterations began (the start
-    /// itself, or the end of its probe with `multi_start`), `residuals[i]` after iteration
-    /// `i` (so `iterations + 1` values); non-increasing up to rounding.
+    /// itself, or where it settled with `multi_start`), `residuals[i]` after iteration `i`
+    /// (so `iterations + 1` values). Non-increasing up to rounding, except with the
+    /// visible-source term, whose visible part moves with the pose (increases of up to
+    /// ~1 % occur).
     pub residuals: Vec<f64>,
     /// The winning start's transform at each entry of `residuals` (for the `icp_iter`
-    /// timeline).
+    /// timeline); the refinement's follow in [`Refinement::history`].
     pub history: Vec<Similarity>,
     /// Full-resolution point-to-point iterations the winning start ran.
     pub iterations: usize,
-    /// Iterations of its probe before that (0 without `multi_start`).
+    /// Point-to-point iterations of its probe and settling run before that (0 without
+    /// `multi_start`).
     pub probe_iterations: usize,
-    /// Which rotation won: 0 the identity (or the given transform), then the
-    /// principal-frame starts (1–4 the sign flips, 5–24 the other axis permutations).
+    /// Which start won: 0 the identity (or the given transform); then for a complete target
+    /// the principal-frame starts (1–4 the sign flips, 5–24 the other axis permutations),
+    /// for a single-view target the kept view hypotheses in the order they were made.
     pub start_index: usize,
     /// How that start placed the source.
     pub placement: Placement,
-    /// Number of starts tried (rotations × placements).
+    /// Number of starts probed.
     pub starts: usize,
-    /// Whether the winning start's point-to-point run met the tolerance before
-    /// `max_iterations`.
+    /// Whether the winning start's full-resolution point-to-point run met the tolerance
+    /// before `max_iterations`.
     pub converged: bool,
-    /// The point-to-plane refinement that followed, unless `plane_iterations = 0`.
+    /// The refinement that followed, unless `plane_iterations = 0`.
     pub refinement: Option<Refinement>,
 }
 
-/// The point-to-plane refinement of an [`IcpResult`].
+/// The point-to-plane refinement of an [`IcpResult`] (see the module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Refinement {
-    /// Point-to-plane objective (the weighted mean of squared distances to the source's
-    /// tangent planes, task term included) at the last point-to-point transform, then after
-    /// each accepted step (`iterations + 1` values, non-increasing).
+    /// Its objective, the weighted mean of the Cauchy loss `c² ln(1 + r²/c²)` of each
+    /// target point's distance `r` to the source's local surface (task term included), at
+    /// the last point-to-point transform, then after each accepted step (`iterations + 1`
+    /// values, non-increasing: a step that would increase it is not taken). `c` is fixed
+    /// at the start, so values compare within one refinement only.
     pub residuals: Vec<f64>,
     /// The transform at each entry of `residuals`; the last is [`IcpResult::transform`].
     pub history: Vec<Similarity>,
     /// Accepted steps.
     pub iterations: usize,
-    /// Whether it stopped at the tolerance (or on a step that would not decrease the
-    /// objective) rather than at `plane_iterations`.
+    /// Whether it stopped at the tolerance or because no step decreased the objective,
+    /// rather than at `plane_iterations`.
     pub converged: bool,
 }
 
 /// Below this ratio of the transformed source's RMS radius to the target's, a run counts as
-/// collapsed (see [`Pairing::SourceToTarget`]): a genuine alignment of a part onto a whole
-/// is rarely smaller than a tenth of it, and a collapse passes any threshold on its way to
-/// zero.
-pub const COLLAPSE_RATIO: f64 = 0.01;
+/// collapsed (see [`Pairing::SourceToTarget`]): a part aligned onto a whole is rarely under
+/// a tenth of its size, and a collapse passes any threshold on its way to zero.
+pub const COLLAPSE_RATIO: f64 = 0.1;
 
 /// Aligns `source` onto `target` from automatic starts (see [`IcpParams::multi_start`]).
 ///
@@ -274,8 +313,8 @@ pub const COLLAPSE_RATIO: f64 = 0.01;
 /// principal frames leave the normal's sign to the starts.
 ///
 /// # Performance
-/// 2048 against 2048 points with the defaults (75 starts): see the `icp/multi_start`
-/// criterion bench.
+/// 2048 against 2048 points with the defaults: see the `icp/multi_start` (complete target)
+/// and `icp/single_view` criterion benches.
 ///
 /// # Example
 /// ```
@@ -323,7 +362,7 @@ pub fn icp_from(
         .compose(&Similarity::translation(alignment.source_centroid));
     let start = Start {
         transform: local,
-        rotation: 0,
+        index: 0,
         placement: Placement::Given,
     };
     alignment.run(&[start], &params)
@@ -439,7 +478,8 @@ const VISIBLE_DEPTH: f64 = 0.5;
 #[derive(Clone, Copy)]
 struct Start {
     transform: Similarity,
-    rotation: usize,
+    /// The start's index (see [`IcpResult::start_index`]).
+    index: usize,
     placement: Placement,
 }
 
@@ -474,8 +514,7 @@ impl Alignment {
             _ => None,
         };
         let pair_set = |s: Vec<[f32; 3]>, t: Vec<[f32; 3]>, jets: Option<Vec<Jet>>, weight: f64| {
-            let (source, target) =
-                rayon::join(|| Indexed::new(s, jets), || Indexed::new(t, None));
+            let (source, target) = rayon::join(|| Indexed::new(s, jets), || Indexed::new(t, None));
             Arc::new(PairSet {
                 source,
                 target,
@@ -486,7 +525,8 @@ impl Alignment {
         let task = task.map(|(s, t, j)| pair_set(s, t, j, params.w_task));
         // A single-view target (see `SINGLE_VIEW_HIDDEN`): view starts and, with target →
         // source pairs, the visible-source term.
-        let view = (params.view_starts || params.visible_weight > 0.0)
+        let view = ((params.multi_start && params.view_starts)
+            || (params.visible_weight > 0.0 && params.pairing == Pairing::TargetToSource))
             .then(|| target_view(&main.target))
             .filter(|v| v.hidden_share < SINGLE_VIEW_HIDDEN);
         let visible = view
@@ -531,7 +571,7 @@ impl Alignment {
         let zero = Vector3::zeros();
         let centred = |i: usize, r: &Matrix3<f64>| Start {
             transform: Similarity::from_parts(rms_scale, r, &zero),
-            rotation: i,
+            index: i,
             placement: Placement::Centroids,
         };
         let mut starts = vec![centred(0, &Matrix3::identity())];
@@ -541,7 +581,7 @@ impl Alignment {
         if let Some(view) = self.view.as_ref().filter(|_| params.view_starts) {
             let views = self.view_starts(view, params);
             starts.extend(views.into_iter().enumerate().map(|(k, s)| Start {
-                rotation: 1 + k,
+                index: 1 + k,
                 ..s
             }));
         } else {
@@ -555,103 +595,8 @@ impl Alignment {
         starts
     }
 
-    /// The view hypotheses (see the module docs), best [`IcpParams::view_keep`] by their
-    /// objective on the probe clouds.
-    fn view_starts(&self, view: &TargetView, params: &IcpParams) -> Vec<Start> {
-        let target = &self.fine.main.target.points;
-        let v = view.axis;
-        let Some(tm) = Moments::of(target.iter().map(|p| vec3(p))) else {
-            return Vec::new();
-        };
-        let source = subsample(&self.fine.main.source.points, VISIBILITY_POINTS);
-        let cell = VISIBILITY_CELL
-            * if source.len() == self.fine.main.source.points.len() {
-                mean_spacing(&source, &self.fine.main.source.tree)
-            } else {
-                mean_spacing(&source, &KdTree::new(&source))
-            };
-        let dirs = fibonacci_sphere(VIEW_DIRECTIONS);
-        let views: Vec<(Vector3<f64>, Moments)> = dirs
-            .par_iter()
-            .filter_map(|d| {
-                let u = Vector3::new(f64::from(d[0]), f64::from(d[1]), f64::from(d[2]));
-                let grid = DepthGrid::new(&source, &u, cell);
-                let m = Moments::of(
-                    source
-                        .iter()
-                        .zip(&grid.depth)
-                        .zip(&grid.cell)
-                        .filter(|((_, z), c)| **z >= grid.front[**c] - cell)
-                        .map(|((p, _), _)| vec3(p)),
-                )?;
-                Some((u, m))
-            })
-            .collect();
-        let mut hypotheses = Vec::new();
-        for (j, (u, m)) in views.iter().enumerate() {
-            let k = if params.with_scale && m.rms_radius() > 0.0 {
-                tm.rms_radius() / m.rms_radius()
-            } else {
-                1.0
-            };
-            let (a_v, round_v) = m.major_axis_across(u);
-            for (s, sign) in [1.0, -1.0].into_iter().enumerate() {
-                let vs = v * sign;
-                let (a_t, round_t) = tm.major_axis_across(&vs);
-                let frame = |a: &Vector3<f64>, w: &Vector3<f64>| {
-                    Matrix3::from_columns(&[*a, w.cross(a), *w])
-                };
-                let from = frame(&a_v, u);
-                // A round silhouette leaves the roll to quarter turns, else to half turns.
-                let rolls: &[f64] = if round_v || round_t {
-                    &[0.0, 0.5, 1.0, 1.5]
-                } else {
-                    &[0.0, 1.0]
-                };
-                for (l, roll) in rolls.iter().enumerate() {
-                    let turn = Rotation3::from_axis_angle(
-                        &nalgebra::Unit::new_unchecked(vs),
-                        roll * std::f64::consts::PI,
-                    );
-                    let to = turn * frame(&a_t, &vs);
-                    let r = to * from.transpose();
-                    // The visible part's centroid onto the target's (the origin).
-                    let t = -(k * (r * m.centroid));
-                    hypotheses.push(Start {
-                        transform: Similarity::from_parts(k, &r, &t),
-                        rotation: 8 * j + 4 * s + l,
-                        placement: Placement::View,
-                    });
-                }
-            }
-        }
-        // Keep the best few by their objective as placed, on fewer queries still.
-        let probe = Problem {
-            queries: self.coarse.queries.min(SCORE_QUERIES),
-            visible: None,
-            ..self.coarse.clone()
-        };
-        let scores: Vec<f64> = hypotheses
-            .par_iter()
-            .map(|h| probe.evaluate(&h.transform).objective)
-            .collect();
-        let mut order: Vec<usize> = (0..hypotheses.len()).collect();
-        order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(a.cmp(&b)));
-        order.truncate(params.view_keep);
-        order.sort_unstable();
-        debug!(
-            view = ?[v.x, v.y, v.z],
-            hypotheses = hypotheses.len(),
-            kept = order.len(),
-            "ICP view starts"
-        );
-        order.iter().map(|&i| hypotheses[i]).collect()
-    }
-
-    /// With several starts: probes each (in parallel, at probe resolution), lets the best
-    /// `keep_starts` settle for `settle_iterations` more, runs the best `final_starts` of
-    /// those at full resolution to convergence, and refines the best of them. Returns the
-    /// winner in the original frames.
+    /// Runs the schedule of the module docs from `starts` (one start: straight to full
+    /// resolution) and returns the winner in the original frames.
     fn run(&self, starts: &[Start], params: &IcpParams) -> Result<IcpResult, GeomError> {
         let (tol, max_it) = (params.tolerance, params.max_iterations);
         let finals: Vec<Finalist> = if starts.len() > 1 {
@@ -666,8 +611,8 @@ impl Alignment {
                 })
                 .collect()
         };
-        // Each finalist to convergence at full resolution, then refined; the winner has the
-        // lowest objective (Eq. 1, point-to-point) at its final transform.
+        // Each finalist at full resolution, then refined; the winner has the lowest
+        // point-to-point objective at its final transform.
         let done: Vec<Result<Done, GeomError>> = finals
             .into_par_iter()
             .map(|f| {
@@ -693,7 +638,7 @@ impl Alignment {
             .collect();
         for d in done.iter().flatten() {
             debug!(
-                start = d.start.rotation,
+                start = d.start.index,
                 objective = d.eval.objective,
                 scale = d.transform.scale,
                 "ICP finalist"
@@ -707,18 +652,12 @@ impl Alignment {
                 a.eval
                     .objective
                     .total_cmp(&b.eval.objective)
-                    .then(a.start.rotation.cmp(&b.start.rotation))
+                    .then(a.start.index.cmp(&b.start.index))
             })
             .map(|(k, _)| k);
         let mut done = done;
         let Some(best) = best else {
-            return Err(done
-                .into_iter()
-                .find_map(Result::err)
-                .unwrap_or(GeomError::Degenerate {
-                    what: "ICP",
-                    detail: "no start".into(),
-                }));
+            return Err(first_error(done));
         };
         let Done {
             start,
@@ -729,7 +668,7 @@ impl Alignment {
             eval,
         } = done.swap_remove(best)?;
         debug!(
-            start = start.rotation,
+            start = start.index,
             placement = ?start.placement,
             objective = run.eval.objective,
             iterations = run.iterations,
@@ -754,7 +693,7 @@ impl Alignment {
             history: run.history.iter().map(to_world).collect(),
             iterations: run.iterations,
             probe_iterations,
-            start_index: start.rotation,
+            start_index: start.index,
             placement: start.placement,
             starts: starts.len(),
             converged: run.converged,
@@ -777,14 +716,14 @@ impl Alignment {
         for (s, r) in starts.iter().zip(&probed) {
             match r {
                 Ok(run) => debug!(
-                    start = s.rotation,
+                    start = s.index,
                     placement = ?s.placement,
                     objective = run.eval.objective,
                     scale = run.transform.scale,
                     "ICP probe"
                 ),
                 Err(e) => {
-                    debug!(start = s.rotation, placement = ?s.placement, error = %e, "ICP probe failed");
+                    debug!(start = s.index, placement = ?s.placement, error = %e, "ICP probe failed");
                 }
             }
         }
@@ -842,346 +781,9 @@ impl Alignment {
     }
 }
 
-/// The target's viewing axis and how much of it a camera along that axis would not see.
-fn target_view(target: &Indexed) -> TargetView {
-    let points = &target.points;
-    let cell = VISIBILITY_CELL * mean_spacing(points, &target.tree);
-    // The axis search on a strided subset (cells grown to hold as many points each).
-    let subset = subsample(points, VIEW_SEARCH_POINTS);
-    let sub_cell = cell * (points.len() as f64 / subset.len().max(1) as f64).sqrt();
-    let axis = view_direction(&subset, sub_cell);
-    let grid = DepthGrid::new(points, &axis, cell);
-    let hidden = grid
-        .depth
-        .iter()
-        .zip(&grid.cell)
-        .filter(|(z, c)| **z < grid.front[**c] - cell)
-        .count();
-    let view = TargetView {
-        axis,
-        hidden_share: hidden as f64 / points.len().max(1) as f64,
-    };
-    debug!(axis = ?[axis.x, axis.y, axis.z], hidden_share = view.hidden_share, "ICP target view");
-    view
-}
-
 fn vec3(p: &[f32; 3]) -> Vector3<f64> {
     Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
 }
-
-/// Mean distance to the nearest other point, over at most 256 strided points.
-fn mean_spacing(points: &[[f32; 3]], tree: &KdTree) -> f64 {
-    let probe = subsample(points, 256);
-    probe
-        .iter()
-        .map(|p| tree.knn(p, 2).get(1).map_or(0.0, |n| f64::from(n.dist2).sqrt()))
-        .sum::<f64>()
-        / probe.len().max(1) as f64
-}
-
-/// Count, centroid and covariance of a set of points.
-struct Moments {
-    centroid: Vector3<f64>,
-    cov: Matrix3<f64>,
-}
-
-impl Moments {
-    /// `None` for fewer than 4 points.
-    fn of(points: impl Iterator<Item = Vector3<f64>>) -> Option<Self> {
-        let (mut n, mut sum, mut outer) = (0usize, Vector3::zeros(), Matrix3::zeros());
-        for v in points {
-            n += 1;
-            sum += v;
-            outer += v * v.transpose();
-        }
-        if n < 4 {
-            return None;
-        }
-        let c = sum / n as f64;
-        Some(Self {
-            centroid: c,
-            cov: outer / n as f64 - c * c.transpose(),
-        })
-    }
-
-    fn rms_radius(&self) -> f64 {
-        self.cov.trace().max(0.0).sqrt()
-    }
-
-    /// The major axis of the spread across `w` (unit, ⟂ `w`), and whether that spread is
-    /// nearly round (minor/major variance above [`ROUND_SILHOUETTE`]).
-    fn major_axis_across(&self, w: &Vector3<f64>) -> (Vector3<f64>, bool) {
-        let a = if w.x.abs() < 0.9 {
-            Vector3::x()
-        } else {
-            Vector3::y()
-        };
-        let a = (a - w * w.dot(&a)).normalize();
-        let b = w.cross(&a);
-        let (xx, xy, yy) = (
-            a.dot(&(self.cov * a)),
-            a.dot(&(self.cov * b)),
-            b.dot(&(self.cov * b)),
-        );
-        // 2×2 symmetric eigen-problem in closed form.
-        let half = 0.5 * (xx - yy);
-        let root = (half * half + xy * xy).sqrt();
-        let (major, minor) = (0.5 * (xx + yy) + root, 0.5 * (xx + yy) - root);
-        let angle = 0.5 * (2.0 * xy).atan2(xx - yy);
-        let axis = a * angle.cos() + b * angle.sin();
-        (axis, major <= 0.0 || minor >= ROUND_SILHOUETTE * major)
-    }
-}
-
-/// The viewing axis of a target (up to sign) and the share of its points hidden behind
-/// others along it.
-struct TargetView {
-    axis: Vector3<f64>,
-    hidden_share: f64,
-}
-
-/// A target with fewer of its points hidden along its best axis counts as a single view
-/// (measured: 0–39 % for 50 scanner views of the test meshes, the most for a mug seen into
-/// its opening; 53–71 % for complete clouds and two-thirds cuts).
-const SINGLE_VIEW_HIDDEN: f64 = 0.45;
-
-/// Minor/major variance ratio above which a silhouette counts as round.
-const ROUND_SILHOUETTE: f64 = 0.6;
-
-/// Target queries that score each view hypothesis as placed.
-const SCORE_QUERIES: usize = 48;
-
-/// Directions in the source frame a view hypothesis is made for (spread by the
-/// Fibonacci spiral: neighbours about 30° apart).
-const VIEW_DIRECTIONS: usize = 42;
-
-/// An orthographic depth buffer of points along a direction: square cells across it, the
-/// frontmost depth per cell.
-///
-/// Hand-written rather than [`super::hpr`]: it runs for dozens of directions per
-/// alignment, and a coarse depth buffer answers "which points face this way" in O(n)
-/// without a convex hull.
-struct DepthGrid {
-    /// Depth of each point along the direction (larger: nearer the camera).
-    depth: Vec<f64>,
-    /// Cell of each point.
-    cell: Vec<usize>,
-    /// Frontmost depth per cell.
-    front: Vec<f64>,
-}
-
-impl DepthGrid {
-    fn new(points: &[[f32; 3]], u: &Vector3<f64>, cell: f64) -> Self {
-        /// Cells per side at most (a cloud a few hundred spacings across).
-        const MAX_CELLS: usize = 256;
-        let a = if u.x.abs() < 0.9 {
-            Vector3::x()
-        } else {
-            Vector3::y()
-        };
-        let a = (a - u * u.dot(&a)).normalize();
-        let b = u.cross(&a);
-        let proj: Vec<[f64; 3]> = points
-            .iter()
-            .map(|p| {
-                let v = vec3(p);
-                [v.dot(&a), v.dot(&b), v.dot(u)]
-            })
-            .collect();
-        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for q in &proj {
-            for k in 0..2 {
-                lo[k] = lo[k].min(q[k]);
-                hi[k] = hi[k].max(q[k]);
-            }
-        }
-        let cells = |k: usize| {
-            let n = (hi[k] - lo[k]) / cell;
-            if n.is_finite() && n >= 0.0 {
-                (n as usize + 1).min(MAX_CELLS)
-            } else {
-                1
-            }
-        };
-        let (nx, ny) = (cells(0), cells(1));
-        let index = |q: &[f64; 3]| {
-            let ix = (((q[0] - lo[0]) / cell) as usize).min(nx - 1);
-            let iy = (((q[1] - lo[1]) / cell) as usize).min(ny - 1);
-            iy * nx + ix
-        };
-        let cell_of: Vec<usize> = proj.iter().map(index).collect();
-        let mut front = vec![f64::NEG_INFINITY; nx * ny];
-        for (q, &c) in proj.iter().zip(&cell_of) {
-            front[c] = front[c].max(q[2]);
-        }
-        Self {
-            depth: proj.iter().map(|q| q[2]).collect(),
-            cell: cell_of,
-            front,
-        }
-    }
-
-    /// Mean depth of the points behind their cell's front: 0 for a surface that is a
-    /// height field along the direction (every point seen).
-    fn mean_hidden_depth(&self) -> f64 {
-        self.depth
-            .iter()
-            .zip(&self.cell)
-            .map(|(z, &c)| self.front[c] - z)
-            .sum::<f64>()
-            / self.depth.len().max(1) as f64
-    }
-}
-
-/// The viewing axis of a single-view scan (up to sign): the direction along which the
-/// points are most nearly a height field (least depth hidden behind the front of a depth
-/// buffer), over a hemisphere of directions, then refined once around the best. Each
-/// direction's score also counts a tenth of the depth spread, so that among the directions
-/// a flat patch is a height field for, the one it is flattest along wins.
-fn view_direction(points: &[[f32; 3]], cell: f64) -> Vector3<f64> {
-    let score = |u: &Vector3<f64>| {
-        let grid = DepthGrid::new(points, u, cell);
-        let n = grid.depth.len().max(1) as f64;
-        let mean = grid.depth.iter().sum::<f64>() / n;
-        let var = grid.depth.iter().map(|z| (z - mean).powi(2)).sum::<f64>() / n;
-        grid.mean_hidden_depth() + 0.1 * var.sqrt()
-    };
-    let candidates: Vec<Vector3<f64>> = fibonacci_sphere(2 * VIEW_SEARCH)
-        .iter()
-        .filter(|d| d[2] >= 0.0)
-        .map(|d| Vector3::new(f64::from(d[0]), f64::from(d[1]), f64::from(d[2])))
-        .collect();
-    let best = |cands: &[Vector3<f64>]| -> Vector3<f64> {
-        let scores: Vec<f64> = cands.par_iter().map(score).collect();
-        let i = (0..cands.len())
-            .min_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(a.cmp(&b)))
-            .unwrap_or(0);
-        cands.get(i).copied().unwrap_or_else(Vector3::z)
-    };
-    let coarse = best(&candidates);
-    // Six neighbours at a third of the search spacing.
-    let step = 0.35 * (4.0 * std::f64::consts::PI / (2 * VIEW_SEARCH) as f64).sqrt();
-    let a = if coarse.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let a = (a - coarse * coarse.dot(&a)).normalize();
-    let b = coarse.cross(&a);
-    let mut local = vec![coarse];
-    for k in 0..6 {
-        let phi = k as f64 * std::f64::consts::FRAC_PI_3;
-        local.push((coarse + step * (a * phi.cos() + b * phi.sin())).normalize());
-    }
-    best(&local)
-}
-
-/// Target points the viewing-axis search runs on at most.
-const VIEW_SEARCH_POINTS: usize = 512;
-
-/// Directions (over a hemisphere) searched for a scan's viewing axis.
-const VIEW_SEARCH: usize = 64;
-
-/// The source surface around one of its points to second order (an osculating jet,
-/// Cazals & Pouget 2005): its height above the point's PCA tangent plane,
-/// `h(u, v) = c₀ + c₁u + c₂v + ½(c₃u² + 2c₄uv + c₅v²)`, fitted by least squares to the
-/// point's neighbours, in the frame `(e₁, e₂, n)`. The refinement measures a target point's
-/// distance to this surface rather than to the tangent plane: the tangent plane of the
-/// nearest *sample* misses a curved surface by `κℓ²/2` at the sample spacing ℓ, which
-/// biases the scale of a sparse source and makes the objective jump whenever the nearest
-/// sample changes.
-#[derive(Debug, Clone, Copy)]
-struct Jet {
-    frame: [[f32; 3]; 3],
-    coef: [f32; 6],
-}
-
-impl Jet {
-    /// `(r, m)`: the signed distance `r = k h(u, v) − n'·d` (target units) of the target point
-    /// at offset `d` from the transformed sample, along the sample's normal rotated by `rot`
-    /// (tangential coordinates `(u, v)` in source units, `k` the scale), and the gradient
-    /// `m = ∂r/∂y = n' − h_u e₁' − h_v e₂'` with respect to the transformed sample `y`.
-    fn residual(&self, rot: &Matrix3<f64>, k: f64, d: &Vector3<f64>) -> (f64, Vector3<f64>) {
-        let axis = |i: usize| rot * vec3(&self.frame[i]);
-        let (e1, e2, n) = (axis(0), axis(1), axis(2));
-        let (u, v) = (e1.dot(d) / k, e2.dot(d) / k);
-        let c = self.coef.map(f64::from);
-        let h = c[0] + c[1] * u + c[2] * v + 0.5 * (c[3] * u * u + 2.0 * c[4] * u * v + c[5] * v * v);
-        let (hu, hv) = (c[1] + c[3] * u + c[4] * v, c[2] + c[4] * u + c[5] * v);
-        (k * h - n.dot(d), n - e1 * hu - e2 * hv)
-    }
-}
-
-/// A [`Jet`] per point from its `k` nearest neighbours (itself included), on the point's
-/// own sheet: neighbours further than [`SHEET`] times the neighbourhood's radius from the
-/// point's PCA tangent plane are dropped before the fit (the other wall of a thin mug or
-/// cup, the far side of a handle). Too few neighbours left for the six coefficients keep
-/// the tangent plane (all zero); no normal at all gives a zero frame, which the refinement
-/// skips.
-fn fit_jets(points: &[[f32; 3]], k: usize) -> Vec<Jet> {
-    let tree = KdTree::new(points);
-    points
-        .par_iter()
-        .map(|p| {
-            let flat = Jet {
-                frame: [[0.0; 3]; 3],
-                coef: [0.0; 6],
-            };
-            let o = vec3(p);
-            let nb = tree.knn(p, k);
-            let radius = nb.last().map_or(0.0, |m| f64::from(m.dist2).sqrt());
-            let n = vec3(&plane_normal(nb.iter().map(|m| points[m.index])));
-            if n.norm_squared() == 0.0 {
-                return flat;
-            }
-            let sheet: Vec<Vector3<f64>> = nb
-                .iter()
-                .map(|m| vec3(&points[m.index]) - o)
-                .filter(|d| n.dot(d).abs() <= SHEET * radius)
-                .collect();
-            let n = vec3(&plane_normal(sheet.iter().map(|d| {
-                let q = o + d;
-                [q.x as f32, q.y as f32, q.z as f32]
-            })));
-            if n.norm_squared() == 0.0 {
-                return flat;
-            }
-            let a = if n.x.abs() < 0.9 {
-                Vector3::x()
-            } else {
-                Vector3::y()
-            };
-            let e1 = (a - n * n.dot(&a)).normalize();
-            let e2 = n.cross(&e1);
-            let mut ata = SMatrix::<f64, 6, 6>::zeros();
-            let mut atb = SVector::<f64, 6>::zeros();
-            for d in &sheet {
-                let (u, v, h) = (e1.dot(d), e2.dot(d), n.dot(d));
-                let row = SVector::<f64, 6>::from([1.0, u, v, 0.5 * u * u, u * v, 0.5 * v * v]);
-                ata += row * row.transpose();
-                atb += row * h;
-            }
-            let coef = if sheet.len() < 8 {
-                [0.0; 6]
-            } else {
-                ata.cholesky()
-                    .map(|c| c.solve(&atb))
-                    .filter(|x| x.iter().all(|v| v.is_finite()))
-                    .map_or([0.0; 6], |x| std::array::from_fn(|i| x[i] as f32))
-            };
-            let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
-            Jet {
-                frame: [f(e1), f(e2), f(n)],
-                coef,
-            }
-        })
-        .collect()
-}
-
-/// Distance from a point's tangent plane, in neighbourhood radii, beyond which a neighbour
-/// is on another sheet (a smooth sheet curving at the radius of the neighbourhood itself
-/// stays within 0.3).
-const SHEET: f64 = 0.3;
 
 /// A finalist's full-resolution run and refinement.
 struct Done {
@@ -1197,14 +799,14 @@ struct Done {
 /// A start that reached the last round.
 struct Finalist {
     start: Start,
-    /// Iterations of its probe.
+    /// Point-to-point iterations of its probe and settling run.
     probe_iterations: usize,
-    /// Its full-resolution run so far.
+    /// Where it settled (at probe resolution), or the start itself.
     run: Result<Run, GeomError>,
 }
 
 /// The first error of failed runs (every run failed), for the caller.
-fn first_error(runs: impl IntoIterator<Item = Result<Run, GeomError>>) -> GeomError {
+fn first_error<T>(runs: impl IntoIterator<Item = Result<T, GeomError>>) -> GeomError {
     runs.into_iter()
         .find_map(Result::err)
         .unwrap_or(GeomError::Degenerate {
@@ -1317,56 +919,6 @@ impl Problem {
         }
     }
 
-    /// The point-to-plane residuals `n · (y − q)` at `t` of every kept pair, set by set, with
-    /// the pair's weight, its transformed source point `y` and rotated normal `n`.
-    fn plane_pairs(&self, t: &Similarity) -> Vec<PlanePair> {
-        let mut out = Vec::new();
-        let inv = t.inverse();
-        let r = t.rotation_matrix();
-        for (set, is_task) in self.sets() {
-            let Some(jets) = set.source.jets.as_deref() else {
-                continue;
-            };
-            let source_point = |i: usize| Vector3::from(t.apply_f64(set.source.points[i].map(f64::from)));
-            for &from_source in self.directions() {
-                let pairs: Vec<PlanePair> = if from_source {
-                    correspondences(set, t, &inv, true, self.queries)
-                        .iter()
-                        .map(|p| {
-                            let y = source_point(p.source as usize);
-                            let q = vec3(&set.target.points[p.target as usize]);
-                            let (residual, m) = jets[p.source as usize].residual(&r, t.scale, &(q - y));
-                            PlanePair::new(&[(1.0, y, m)], residual, p.dist2, is_task)
-                        })
-                        .collect()
-                } else {
-                    let points = &set.target.points;
-                    let (len, count) = (points.len(), points.len().min(self.queries));
-                    let index = |i: usize| if count == len { i } else { i * len / count };
-                    let pair = |i: usize| {
-                        let q = vec3(&points[index(i)]);
-                        blended(set, jets, t, &r, &inv, &q, is_task)
-                    };
-                    if count < PARALLEL_MIN {
-                        (0..count).filter_map(pair).collect()
-                    } else {
-                        (0..count).into_par_iter().filter_map(pair).collect()
-                    }
-                };
-                let kept = trim(pairs, self.trim, |p| p.dist2);
-                let w = set.weight / kept.len().max(1) as f64;
-                out.extend(kept.into_iter().map(|p| PlanePair { weight: w, ..p }));
-            }
-        }
-        out
-    }
-
-    /// The robust point-to-plane objective at `t` and its Gauss–Newton system (see
-    /// [`refine`]), with Cauchy width `c`.
-    fn evaluate_plane(&self, t: &Similarity, c: f64) -> PlaneMoments {
-        PlaneMoments::of(&self.plane_pairs(t), c)
-    }
-
     /// Whether the transformed source has shrunk to nothing against the target.
     fn collapsed(&self, t: &Similarity) -> bool {
         t.scale * self.source_radius < COLLAPSE_RATIO * self.target_radius
@@ -1471,302 +1023,6 @@ fn objective(r: &Result<Run, GeomError>) -> f64 {
     r.as_ref().map_or(f64::INFINITY, |r| r.eval.objective)
 }
 
-/// Gauss–Newton (iteratively reweighted) on the robust point-to-plane objective
-/// `Σ w c² ln(1 + r²/c²)`, `r = n · (y − q)`, from `t`: `y` the transformed source point, `n`
-/// its rotated normal, `q` its target point. The Cauchy loss is `r²` for small residuals;
-/// its width `c` is fixed at the start, [`PLANE_KERNEL`] times the robust standard
-/// deviation (1.4826 · median |r|) of the whole-shape residuals, so that pairs across a
-/// thin wall (a nearest sample on the inner side of a mug) or onto an occluder count
-/// little. Each step linearises a similarity `Δ(y) = e^σ exp([ω]×) y + τ` applied after `t`
-/// (about the target's centroid, the origin of the centred frame): `r + σ n·y + ω·(y × n) +
-/// τ·n`, normals held at their current rotation within a step. A step that would increase
-/// the objective (with fresh correspondences) is halved up to 3 times, then the
-/// refinement stops; it also stops at the tolerance.
-fn refine(problem: &Problem, t: Similarity, iterations: usize, tol: f64) -> Refinement {
-    let pairs = problem.plane_pairs(&t);
-    let mut abs: Vec<f64> = pairs
-        .iter()
-        .filter(|p| !p.task)
-        .map(|p| p.residual.abs())
-        .collect();
-    let c = if abs.is_empty() {
-        f64::INFINITY
-    } else {
-        let mid = abs.len() / 2;
-        let (_, median, _) = abs.select_nth_unstable_by(mid, f64::total_cmp);
-        // A perfect fit still needs a positive width.
-        (PLANE_KERNEL * 1.4826 * *median).max(1e-9 * problem.target_radius)
-    };
-    let mut m = PlaneMoments::of(&pairs, c);
-    let mut out = Refinement {
-        residuals: vec![m.objective()],
-        history: vec![t],
-        iterations: 0,
-        converged: false,
-    };
-    let mut current = t;
-    while out.iterations < iterations {
-        let prev = m.objective();
-        let Some(step) = m.solve(problem.with_scale) else {
-            out.converged = true;
-            break;
-        };
-        // Along the Gauss–Newton direction: halve until the objective decreases, then keep
-        // doubling while it does — the step of a fixed-pair model undershoots along the
-        // poorly constrained directions (a single view's scale against its depth), where
-        // plain iterations crawl.
-        let try_step = |factor: f64| {
-            let next = scaled_step(&step, factor).compose(&current);
-            if problem.collapsed(&next) {
-                return None;
-            }
-            let mn = problem.evaluate_plane(&next, c);
-            Some((next, mn))
-        };
-        let mut best: Option<(Similarity, PlaneMoments)> = None;
-        let mut factor = 1.0;
-        for _ in 0..4 {
-            match try_step(factor) {
-                Some((n, mn)) if mn.objective() <= prev => {
-                    best = Some((n, mn));
-                    break;
-                }
-                _ => factor *= 0.5,
-            }
-        }
-        let Some(mut accepted) = best else {
-            debug!(objective = prev, "ICP refinement: no decreasing step");
-            out.converged = true;
-            break;
-        };
-        if factor >= 1.0 {
-            for _ in 0..LINE_DOUBLINGS {
-                factor *= 2.0;
-                match try_step(factor) {
-                    Some((n, mn)) if mn.objective() < accepted.1.objective() => accepted = (n, mn),
-                    _ => break,
-                }
-            }
-        }
-        let (next, m_next) = accepted;
-        let f = m_next.objective();
-        out.iterations += 1;
-        out.residuals.push(f);
-        out.history.push(next);
-        current = next;
-        m = m_next;
-        if prev <= 0.0 || (prev - f) / prev < tol {
-            out.converged = true;
-            break;
-        }
-    }
-    out
-}
-
-/// Doublings of the refinement's line search at most (steps up to 2× Gauss–Newton's).
-const LINE_DOUBLINGS: usize = 1;
-
-/// Cauchy width of the refinement in robust standard deviations of its first residuals.
-const PLANE_KERNEL: f64 = 2.0;
-
-/// A similarity step scaled in its parameters: `factor · (σ, ω, τ)`.
-fn scaled_step(step: &Similarity, factor: f64) -> Similarity {
-    let r = Rotation3::from_matrix_unchecked(step.rotation_matrix());
-    let w = r.scaled_axis() * factor;
-    Similarity::from_parts(
-        step.scale.powf(factor),
-        Rotation3::new(w).matrix(),
-        &(step.translation_vector() * factor),
-    )
-}
-
-/// One point-to-plane pair of [`Problem::plane_pairs`]: its residual, the residual's
-/// gradient with respect to the step `(σ, ω, τ)`, and its weight.
-#[derive(Clone, Copy)]
-struct PlanePair {
-    jacobian: [f64; 7],
-    residual: f64,
-    /// Squared distance to the nearest sample (what trimming ranks by).
-    dist2: f64,
-    weight: f64,
-    task: bool,
-}
-
-impl PlanePair {
-    /// From the jets of one or more samples, each `(w, y, m)`: blend weight, transformed
-    /// sample and gradient of its residual with respect to it (`J = [m·y, y × m, m]`,
-    /// blended).
-    fn new(parts: &[(f64, Vector3<f64>, Vector3<f64>)], residual: f64, dist2: f64, task: bool) -> Self {
-        let total: f64 = parts.iter().map(|p| p.0).sum();
-        let mut jacobian = [0.0; 7];
-        for (w, y, m) in parts {
-            let c = y.cross(m);
-            let j = [m.dot(y), c.x, c.y, c.z, m.x, m.y, m.z];
-            for (a, b) in jacobian.iter_mut().zip(j) {
-                *a += w / total * b;
-            }
-        }
-        Self {
-            jacobian,
-            residual,
-            dist2,
-            weight: 1.0,
-            task,
-        }
-    }
-}
-
-/// Samples whose jets a target point's residual blends (the nearest [`BLEND`] − 1, weighted
-/// `1 − d²/d²_BLEND` by the squared distance to the last: the weight of a sample vanishes as
-/// it leaves the set, so the residual is continuous in the pose instead of jumping whenever
-/// the nearest sample changes).
-const BLEND: usize = 4;
-
-/// The blended jet residual of target point `q` (see [`BLEND`]).
-fn blended(
-    set: &PairSet,
-    jets: &[Jet],
-    t: &Similarity,
-    r: &Matrix3<f64>,
-    inv: &Similarity,
-    q: &Vector3<f64>,
-    task: bool,
-) -> Option<PlanePair> {
-    let local = inv.apply_f64([q.x, q.y, q.z]).map(|v| v as f32);
-    let nb = set.source.tree.knn(&local, BLEND);
-    let first = nb.first()?;
-    let far = f64::from(nb.last()?.dist2);
-    let mut parts = [(0.0, Vector3::zeros(), Vector3::zeros()); BLEND];
-    let (mut residual, mut total) = (0.0, 0.0);
-    for (part, n) in parts.iter_mut().zip(&nb) {
-        let w = if nb.len() < BLEND || far <= 0.0 {
-            1.0
-        } else {
-            1.0 - f64::from(n.dist2) / far
-        };
-        let y = Vector3::from(t.apply_f64(set.source.points[n.index].map(f64::from)));
-        let (rv, m) = jets[n.index].residual(r, t.scale, &(q - y));
-        *part = (w, y, m);
-        residual += w * rv;
-        total += w;
-    }
-    if total <= 0.0 {
-        return None;
-    }
-    let y = Vector3::from(t.apply_f64(set.source.points[first.index].map(f64::from)));
-    let dist2 = (y - q).norm_squared();
-    Some(PlanePair::new(&parts[..nb.len()], residual / total, dist2, task))
-}
-
-/// Weighted normal equations of one point-to-plane Gauss–Newton step: `Σ w J Jᵀ` (upper
-/// triangle of the 7×7, parameters `σ, ω, τ`), `Σ w r J` and the robust objective.
-#[derive(Clone, Copy, Default)]
-struct PlaneMoments {
-    jj: [f64; 28],
-    jr: [f64; 7],
-    loss: f64,
-    count: usize,
-}
-
-impl PlaneMoments {
-    /// The sums over `pairs` (chunk by chunk, in order: deterministic).
-    fn of(pairs: &[PlanePair], c: f64) -> Self {
-        let mut total = Self::default();
-        for chunk in pairs.chunks(CHUNK) {
-            let mut m = Self::default();
-            for p in chunk {
-                m.add(p, c);
-            }
-            total.merge(&m);
-        }
-        total
-    }
-
-    fn add(&mut self, p: &PlanePair, c: f64) {
-        let (j, r) = (&p.jacobian, p.residual);
-        if p.weight <= 0.0 || j.iter().all(|v| *v == 0.0) {
-            return;
-        }
-        let u = (r / c).powi(2);
-        // IRLS weight of the Cauchy loss c² ln(1 + r²/c²): ρ'(r) / (2r) = 1 / (1 + r²/c²).
-        let w = p.weight / (1.0 + u);
-        let mut k = 0;
-        for a in 0..7 {
-            for b in a..7 {
-                self.jj[k] += w * j[a] * j[b];
-                k += 1;
-            }
-            self.jr[a] += w * r * j[a];
-        }
-        self.loss += if c.is_finite() {
-            p.weight * c * c * u.ln_1p()
-        } else {
-            p.weight * r * r
-        };
-        self.count += 1;
-    }
-
-    fn merge(&mut self, o: &Self) {
-        for (a, b) in self.jj.iter_mut().zip(&o.jj) {
-            *a += b;
-        }
-        for (a, b) in self.jr.iter_mut().zip(&o.jr) {
-            *a += b;
-        }
-        self.loss += o.loss;
-        self.count += o.count;
-    }
-
-    fn objective(&self) -> f64 {
-        self.loss
-    }
-
-    /// The step `Δ` minimising the linearised objective, `None` when there are too few
-    /// pairs. Directions the pairs do not constrain (a plane slides along itself) get no
-    /// step: eigenvalues below 1e-10 of the largest are dropped from the inverse.
-    fn solve(&self, with_scale: bool) -> Option<Similarity> {
-        if self.count < 7 {
-            return None;
-        }
-        let mut a = SMatrix::<f64, 7, 7>::zeros();
-        let mut k = 0;
-        for i in 0..7 {
-            for j in i..7 {
-                a[(i, j)] = self.jj[k];
-                a[(j, i)] = self.jj[k];
-                k += 1;
-            }
-        }
-        let mut b = SVector::<f64, 7>::from(self.jr);
-        if !with_scale {
-            // σ = 0: decouple its row and column.
-            for i in 0..7 {
-                a[(0, i)] = 0.0;
-                a[(i, 0)] = 0.0;
-            }
-            a[(0, 0)] = 1.0;
-            b[0] = 0.0;
-        }
-        let eig = a.symmetric_eigen();
-        let max = eig.eigenvalues.iter().fold(0.0f64, |m, v| m.max(*v));
-        if !(max > 0.0 && max.is_finite()) {
-            return None;
-        }
-        let mut x = SVector::<f64, 7>::zeros();
-        for (i, &l) in eig.eigenvalues.iter().enumerate() {
-            if l > 1e-10 * max {
-                let v = eig.eigenvectors.column(i);
-                x -= v * (v.dot(&b) / l);
-            }
-        }
-        let scale = if with_scale { x[0].exp() } else { 1.0 };
-        let rotation = Rotation3::new(Vector3::new(x[1], x[2], x[3]));
-        let step = Similarity::from_parts(scale, rotation.matrix(), &Vector3::new(x[4], x[5], x[6]));
-        let finite = step.scale.is_finite() && step.translation.iter().all(|v| v.is_finite());
-        finite.then_some(step)
-    }
-}
-
 /// A correspondence: source index, target index, squared distance at the current transform.
 #[derive(Clone, Copy)]
 struct Pair {
@@ -1829,7 +1085,9 @@ fn trim<T: Copy>(pairs: Vec<T>, rho: f64, dist2: impl Fn(&T) -> f64) -> Vec<T> {
     let mut order: Vec<usize> = (0..pairs.len()).collect();
     // Ties broken by index: deterministic.
     order.select_nth_unstable_by(keep - 1, |&a, &b| {
-        dist2(&pairs[a]).total_cmp(&dist2(&pairs[b])).then(a.cmp(&b))
+        dist2(&pairs[a])
+            .total_cmp(&dist2(&pairs[b]))
+            .then(a.cmp(&b))
     });
     let mut chosen = order[..keep].to_vec();
     chosen.sort_unstable();
