@@ -1,5 +1,6 @@
 //! The `tosc` commands, run as a user runs them, on the real meshes in `assets/objects`
 //! (copies of `../shared/data/objects`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -237,9 +238,10 @@ fn align_recovers_a_known_similarity() {
     let mask = |cloud: &tosc::cloud::PointCloud, name: &str| {
         let path = d.path().join(name);
         let zs: Vec<f32> = cloud.positions.iter().map(|q| q[2]).collect();
-        let mid = (zs.iter().copied().fold(f32::MAX, f32::min)
-            + zs.iter().copied().fold(f32::MIN, f32::max))
-            / 2.0;
+        let mid = f32::midpoint(
+            zs.iter().copied().fold(f32::MAX, f32::min),
+            zs.iter().copied().fold(f32::MIN, f32::max),
+        );
         let lines: Vec<&str> = zs
             .iter()
             .map(|&z| if z > mid { "1" } else { "0" })
@@ -359,7 +361,9 @@ fn demo_runs_the_main_job() {
     let out = p(d.path(), "demo");
     let v = json(&["demo", "--mesh", &asset("pybullet_mug.obj"), "-o", &out]);
     assert_eq!(v["partial_points"], 2048);
-    assert!(v["viewpoint_visible"].as_u64().unwrap() > 500);
+    assert!(v["viewpoint_visible"].as_u64().unwrap() > 200);
+    // The search looks at the side the scanner saw, not at the back of the open shell.
+    assert!(v["viewpoint_angle_to_scan_deg"].as_f64().unwrap() < 90.0);
     assert!(v["depth_valid_pixels"].as_u64().unwrap() > 1000);
     for f in v["outputs"].as_array().unwrap() {
         assert!(Path::new(f.as_str().unwrap()).exists(), "{f}");

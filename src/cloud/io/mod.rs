@@ -14,7 +14,7 @@
 //! | glTF (`.gltf .glb`) | triangle primitives of the default scene, node transforms applied; nodes/meshes (or the materials of a multi-primitive mesh) → parts | GLB: one mesh, one primitive per part |
 //!
 //! NPZ arrays: positions from the first key of `points`, `positions`, `xyz`, `pc` present,
-//! else the first 2-D array with at least 3 columns in archive order; `normals` (float N×3),
+//! else the first 2-D float array with at least 3 columns, in archive order; `normals` (float N×3),
 //! `colors` (uint8 N×3 or float 0..1), `faces` (integer M×3, makes a mesh) and `face_parts`
 //! (integer M); every other 1-D array of length N becomes an attribute (bool → mask, integer →
 //! label, float → scalar), with label names from a string array `<name>__names`.
@@ -27,7 +27,8 @@
 //! Robustness: every size a header declares is checked against the bytes that follow before
 //! anything is allocated for it, so a hostile or truncated file is a clean
 //! [`IoErrorKind::Malformed`], never a panic or a huge allocation (the parsers are fuzzed:
-//! `fuzz/`).
+//! `fuzz/`). Compressed data is bounded by its format's best ratio (LZF 88×; NPZ entries
+//! 1100×, deflate's), node instancing in glTF by 8 vertices or indices per input byte.
 
 mod attrs;
 mod gltf_io;
@@ -117,7 +118,7 @@ pub enum Format {
     Ply,
     /// Point Cloud Library PCD.
     Pcd,
-    /// Whitespace-separated text, one point per line.
+    /// Text, one point per line (numbers separated by whitespace or commas).
     Xyz,
     /// `NumPy` array, N×3 or N×D.
     Npy,
@@ -220,6 +221,11 @@ impl Geometry {
         }
     }
 }
+
+/// Most columns a text row or an N×D array may have. Each extra column becomes an attribute
+/// (a name, a vector and a map entry, ~100 bytes), so a one-row file of a million numbers
+/// would otherwise take 50× its size.
+const MAX_COLUMNS: usize = 4096;
 
 /// Largest extent above which a loader warns that units are probably not metres.
 pub const UNITS_WARNING_EXTENT_M: f32 = 2.0;
@@ -402,7 +408,18 @@ pub fn atomic_write(
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    let tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| IoError::new(path, e))?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".tosc-").suffix(".tmp");
+    // Temporary files are private (0600) by default; the result is an ordinary file that
+    // other users and tools may read, like one written by `File::create` under umask 022.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        builder.permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    let tmp = builder
+        .tempfile_in(dir)
+        .map_err(|e| IoError::new(path, e))?;
     {
         let mut w = BufWriter::new(tmp.as_file());
         write(&mut w).map_err(|e| IoError::new(path, e))?;

@@ -3,13 +3,13 @@
 //!
 //! Hand-written for speed, with spatial pruning in the manner of bucket-based FPS
 //! (`QuickFPS`, Han et al. 2023): the points are split by a kd-tree into buckets of at most
-//! [`BUCKET`] points, each with its bounding box and the largest of its points' current
+//! `BUCKET` (128) points, each with its bounding box and the largest of its points' current
 //! distances to the picks. A new pick can only lower the distance of a point closer to it
 //! than that point's current distance, so a bucket whose box is farther from the pick than
 //! its largest distance is skipped whole. After the first picks most buckets are skipped,
 //! and the cost falls from n·N distance updates to about N·log n. Inside a bucket the
 //! coordinates and distances are separate arrays (`SoA`) padded to a multiple of
-//! [`LANES`], so the update loop is SIMD; when many buckets need updating (the first
+//! `LANES` (8), so the update loop is SIMD; when many buckets need updating (the first
 //! picks of a large cloud) they are updated in parallel.
 
 use rayon::prelude::*;
@@ -33,7 +33,9 @@ const PAR_MIN_POINTS: usize = 32 * 1024;
 ///
 /// # Performance
 /// A kd-tree split (O(N log N)), then per pick only the buckets the pick can affect:
-/// ≈ 10 ms for 2048 from 100k, ≈ 0.2 ms for 512 from 2048 (see the benches).
+/// ≈ 30 ms for 2048 from 100k, ≈ 0.2 ms for 512 from 2048 on 2 cores
+/// (`benches/sampling_hpr_depth.rs`; `Open3D`'s single-threaded O(nN)
+/// `farthest_point_down_sample` on the same inputs: ≈ 260 ms and ≈ 1.1 ms).
 pub fn fps(points: &[[f32; 3]], n: usize, start_index: usize) -> Result<Vec<usize>, GeomError> {
     if n == 0 {
         return Ok(Vec::new());
@@ -61,14 +63,7 @@ pub fn fps(points: &[[f32; 3]], n: usize, start_index: usize) -> Result<Vec<usiz
     let cap = b.cap;
     let mut picks = Vec::with_capacity(n);
     let mut last = start_index;
-    let mut todo: Vec<bool> = vec![
-        false;
-        if points.len() < PAR_MIN_POINTS {
-            0
-        } else {
-            b.len()
-        }
-    ];
+    let mut todo = vec![false; b.len()];
     loop {
         picks.push(last);
         let slot = b.slot_of[last] as usize;
@@ -81,21 +76,16 @@ pub fn fps(points: &[[f32; 3]], n: usize, start_index: usize) -> Result<Vec<usiz
         // the pick's distance to its box (a 1e-5 margin keeps rounding of the two distance
         // formulas from skipping one that the plain loop would update). The bucket holding
         // the pick always updates: its maximum may have been the pick.
-        let needs = |b: &Buckets, k: usize| {
-            k == slot / cap || b.state[k].0 > b.box_dist2(k, p) * (1.0 - 1e-5)
-        };
-        if points.len() < PAR_MIN_POINTS {
-            for k in 0..b.len() {
-                if needs(&b, k) {
-                    b.update(k, p);
-                }
+        let mut count = 0;
+        for (k, t) in todo.iter_mut().enumerate() {
+            *t = k == slot / cap || b.state[k].0 > b.box_dist2(k, p) * (1.0 - 1e-5);
+            count += usize::from(*t);
+        }
+        if count * cap < PAR_MIN_POINTS {
+            for k in (0..b.len()).filter(|&k| todo[k]) {
+                b.update(k, p);
             }
         } else {
-            let mut count = 0;
-            for (k, t) in todo.iter_mut().enumerate() {
-                *t = needs(&b, k);
-                count += usize::from(*t);
-            }
             let Buckets {
                 x,
                 y,
@@ -105,23 +95,14 @@ pub fn fps(points: &[[f32; 3]], n: usize, start_index: usize) -> Result<Vec<usiz
                 state,
                 ..
             } = &mut b;
-            let work = |(k, (d, st)): (usize, (&mut [f32], &mut (f32, u32)))| {
-                if todo[k] {
+            dist.par_chunks_mut(cap)
+                .zip(state.par_iter_mut())
+                .enumerate()
+                .filter(|(k, _)| todo[*k])
+                .for_each(|(k, (d, st))| {
                     let r = k * cap..(k + 1) * cap;
                     *st = update(&x[r.clone()], &y[r.clone()], &z[r.clone()], d, &orig[r], p);
-                }
-            };
-            if count * cap >= PAR_MIN_POINTS {
-                dist.par_chunks_mut(cap)
-                    .zip(state.par_iter_mut())
-                    .enumerate()
-                    .for_each(work);
-            } else {
-                dist.chunks_mut(cap)
-                    .zip(state.iter_mut())
-                    .enumerate()
-                    .for_each(work);
-            }
+                });
         }
         let best = b
             .state
