@@ -16,8 +16,13 @@
 //!     TransformationEstimationPointToPoint(with_scaling = True),
 //!     ICPConvergenceCriteria(relative_fitness = 0, relative_rmse = 0, max_iteration = 30))`
 //!     (includes building the kd-tree on the target, as `Open3D` does).
-//!   - `icp/multi_start`: `icp` with `IcpParams::default()` (target → source pairs, 25
-//!     starts probed on 1024-point subsets, 3 finalists, up to 100 iterations).
+//!   - `icp/multi_start`: `icp` with `IcpParams::default()` (target → source pairs, a
+//!     complete target: principal-frame starts, then the refinement).
+//!   - `icp/single_view`: `icp` with the defaults, the mug's complete cloud onto one scanner
+//!     view (see [`single_view`]): view starts, visible-source term, refinement.
+//!   - `icp/warm_start`: the app's interactive re-run on the same single view: `icp_from`
+//!     from the previous result (with task masks) after `w_task` changed from 1 to 3, the
+//!     refinement alone (`max_iterations: 0`, as `icp_from`'s docs advise).
 //! - Metrics: prediction = seed 3, ground truth = seed 4, no normalisation.
 //!   - `metrics/chamfer_fscore`: both nearest-neighbour passes (kd-tree builds included),
 //!     CD-ℓ1, CD-ℓ2 and F-Score@0.001 m: comparable to `point-cloud-utils`
@@ -44,7 +49,7 @@ use criterion::{
 };
 use nalgebra::{Rotation3, Unit, Vector3};
 use tosc::cloud::io::read_mesh;
-use tosc::geom::icp::{IcpParams, Pairing, icp, icp_from};
+use tosc::geom::icp::{IcpParams, Pairing, TaskMasks, icp, icp_from};
 use tosc::geom::kdtree::KdTree;
 use tosc::geom::metrics::{DcdParams, MetricsParams, NearestPairs, completion_metrics};
 use tosc::geom::sampling::{resample, sample_mesh};
@@ -74,8 +79,10 @@ fn bench_transform() -> Similarity {
 
 /// The app's case: the mug's complete cloud (2048 of the scanner's 16384 points) moved by
 /// [`view_transform`] onto one scanner view (seed 0, defaults: 1 mm noise, 10 % occlusion,
-/// 2048 points).
-fn single_view() -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+/// 2048 points), with task masks (source, target): the points above the mug's mid-height
+/// (object frame), a stand-in for a detected task region.
+#[allow(clippy::type_complexity)]
+fn single_view() -> (Vec<[f32; 3]>, Vec<[f32; 3]>, (Vec<bool>, Vec<bool>)) {
     let path = format!(
         "{}/../shared/data/objects/{MESH}",
         env!("CARGO_MANIFEST_DIR")
@@ -89,9 +96,19 @@ fn single_view() -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
         .expect("the bench mesh scans")
         .remove(0);
     let complete = resample(&view.complete, 2048, 0).expect("non-empty");
+    let (lo, hi) = complete
+        .positions
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(lo, hi), p| {
+            (lo.min(p[2]), hi.max(p[2]))
+        });
+    let upper =
+        |pts: &[[f32; 3]]| -> Vec<bool> { pts.iter().map(|p| p[2] > 0.5 * (lo + hi)).collect() };
+    let masks = (upper(&complete.positions), upper(&view.partial.positions));
     (
         view_transform().apply_all(&complete.positions),
         view.partial.positions,
+        masks,
     )
 }
 
@@ -120,6 +137,7 @@ fn bench_icp(c: &mut Criterion) {
             multi_start: false,
             tolerance: 0.0,
             max_iterations: 30,
+            plane_iterations: 0,
             ..IcpParams::default()
         };
         g.throughput(Throughput::Elements(n as u64));
@@ -143,11 +161,34 @@ fn bench_icp(c: &mut Criterion) {
                         .expect("bench ICP runs")
                 });
             });
-            let (source, target) = single_view();
+            let (source, target, masks) = single_view();
             g.bench_with_input(BenchmarkId::new("single_view", n), &n, |b, _| {
                 b.iter(|| {
                     icp(black_box(&source), black_box(&target), None, &params)
                         .expect("bench ICP runs")
+                });
+            });
+            // The app's re-run: w_task changed, re-aligned from the previous result.
+            let task = TaskMasks {
+                source: &masks.0,
+                target: &masks.1,
+            };
+            let previous = icp(&source, &target, Some(task), &params).expect("bench ICP runs");
+            let rerun = IcpParams {
+                w_task: 3.0,
+                max_iterations: 0,
+                ..params
+            };
+            g.bench_with_input(BenchmarkId::new("warm_start", n), &n, |b, _| {
+                b.iter(|| {
+                    icp_from(
+                        black_box(&source),
+                        black_box(&target),
+                        Some(task),
+                        &previous.transform,
+                        &rerun,
+                    )
+                    .expect("bench ICP runs")
                 });
             });
         }

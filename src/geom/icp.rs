@@ -22,9 +22,11 @@
 //! point-to-point ICP (as `Open3D`'s `registration_icp`), right when the *source* is the
 //! part. With a scale, source → target pairs onto a partial target are ill-posed: the
 //! objective is not scale-invariant in that direction, and shrinking the whole source onto
-//! one patch drives it to zero. A run whose transformed source shrinks below
-//! [`COLLAPSE_RATIO`] of the target's size is stopped and reported as
-//! [`GeomError::Degenerate`] instead of returning a scale of 1e-17.
+//! one patch drives it to zero (to 1e-17 before this was guarded). A single-view target
+//! (see below) with this pairing and a scale is refused up front
+//! ([`GeomError::InvalidParameter`] naming `pairing`); against any other target, a run
+//! whose transformed source shrinks below [`COLLAPSE_RATIO`] of the target's size is
+//! stopped and reported as [`GeomError::Degenerate`].
 //!
 //! **Single-view targets.** The one-sided chamfer does not mind a source that extends
 //! beyond what the camera saw: against one view a larger mug whose bottom contains the
@@ -60,9 +62,11 @@
 //! **Schedule.** Every start is probed for `probe_iterations` point-to-point iterations at
 //! probe resolution (at most `probe_points` queries per direction, strided, against the
 //! full trees); the best `keep_starts` settle (`settle_iterations` more, then the
-//! refinement, still at probe resolution); the best `final_starts` of those run at full
-//! resolution (`max_iterations` point-to-point iterations, then the refinement) and the
-//! one with the lowest point-to-point objective wins.
+//! refinement, still at probe resolution); the best `final_starts` of those are refined at
+//! full resolution and the one with the lowest point-to-point objective wins. (Without the
+//! refinement, `plane_iterations = 0`, they run `max_iterations` point-to-point iterations
+//! at full resolution instead; a single start — [`icp_from`], or `multi_start` off — runs
+//! `max_iterations` point-to-point iterations, then the refinement.)
 //!
 //! **Refinement.** Between two independent samplings of one surface the point-to-point
 //! chamfer minimiser is itself off: a target point's nearest source sample lies about half
@@ -78,20 +82,27 @@
 //!
 //! **Accuracy** (tests/icp_scans.rs and tests/icp_metrics.rs print their tables). Complete
 //! 8192-point clouds from random similarities: scale within 0.03 %, rotation within 0.05°.
-//! A complete source resampled to 2048 points aligned onto one scanner view (1 mm noise,
-//! 10 % occlusion): rotation errors 0.2° median, 1.5° at most; scale errors 0.4 % median,
-//! up to ~2.5 % — the refinement's own minimum, started at the truth, lies up to 1.6 % off
-//! for a thin-walled mug or cup at that density. Views that do not determine the pose (a
-//! mug with its handle hidden, a cup seen from its side) end in whichever pose fits best;
-//! thin-walled shapes seen from above have narrow basins, and a few per cent of the scans
-//! end in a local minimum (listed in tests/icp_scans.rs).
+//! A complete source aligned onto one scanner view (1 mm noise, 10 % occlusion; 5 real
+//! meshes × 6 views, random similarities with scale 0.5–2): with 2048 source points, scale
+//! errors median 0.5 %, 90th percentile 1.3 %, worst 3 %, rotation median 0.2°, 90th
+//! percentile 1.1°; with 8192, scale median 0.2 %, 90th percentile 0.7 %. The worst scale
+//! errors are thin-walled vessels (the cup, the mugs), whose 2048 samples lie about a
+//! wall's thickness apart. Views that do not determine the pose (a mug with its handle
+//! hidden, a cup seen from its side) end in whichever pose fits best (3 of 60 cases), and
+//! 5 of 60 end in a local minimum that the truth beats clearly (listed by the test).
+//!
+//! **Performance.** A source's jets and a target's viewing axis depend on that cloud
+//! alone, so the last few are remembered (keyed by their exact coordinates): re-aligning
+//! the same clouds (a warm start with another `w_task`, the app's interactive re-run)
+//! skips their preparation. Bench numbers: `cargo bench --bench icp_metrics -- icp/`.
 //!
 //! **Determinism.** Probes run in parallel but every sum is taken in a fixed order (chunks
 //! of 4096 pairs), so results are bit-identical run to run and independent of the number of
 //! threads.
 
 use nalgebra::{Matrix3, Vector3};
-use std::sync::Arc;
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -114,7 +125,10 @@ use super::umeyama::{PairMoments, Similarity};
 pub enum Pairing {
     /// Each transformed source point to its nearest target point (classic ICP). With
     /// `with_scale` only for a source that is the part: onto a partial target the scale
-    /// collapses (reported as [`GeomError::Degenerate`]).
+    /// collapses. [`icp`] and [`icp_from`] refuse it for a single-view target
+    /// ([`GeomError::InvalidParameter`] naming `pairing`), and stop a run whose scale
+    /// collapses below [`COLLAPSE_RATIO`] against any other target
+    /// ([`GeomError::Degenerate`]).
     SourceToTarget,
     /// Each target point to its nearest transformed source point: right for a complete
     /// source and a partial target (the default).
@@ -342,6 +356,12 @@ pub fn icp(
 /// `max_iterations` iterations, like `Open3D`'s `registration_icp` with
 /// `TransformationEstimationPointToPoint(with_scaling)` and [`Pairing::SourceToTarget`].
 ///
+/// **Warm starts.** To re-align from a previous result after `w_task` or the task masks
+/// changed (the app's interactive re-run), pass `max_iterations: 0`: the refinement alone
+/// then runs from `initial` (see the `icp/warm_start` bench). Point-to-point iterations from
+/// a refined result only pull it towards the point-to-point minimum (biased low in scale)
+/// for the refinement to undo.
+///
 /// # Errors
 /// As [`icp`].
 pub fn icp_from(
@@ -385,6 +405,60 @@ const VISIBILITY_POINTS: usize = 4096;
 /// The z-buffer cell, in mean nearest-neighbour distances of the source: about two sample
 /// spacings, so that each cell holds a few front points.
 const VISIBILITY_CELL: f64 = 4.0;
+
+/// What the last few alignments derived from their clouds alone, for the next call on
+/// the same cloud (the app re-aligns one candidate onto one input many times): a source's
+/// jets ([`fit_jets`], the costliest preparation: a KNN query and two small fits per point)
+/// and a target's viewing axis. Keyed by the exact bits of the centred points (and the
+/// neighbour count), so a hit gives what a fresh computation would, bit for bit.
+struct Memo<T> {
+    entries: Mutex<VecDeque<MemoEntry<T>>>,
+}
+
+type MemoEntry<T> = (Vec<[f32; 3]>, usize, Arc<T>);
+
+/// Entries kept per memo, and points kept over all of a memo's entries.
+const MEMO_ENTRIES: usize = 16;
+const MEMO_POINTS: usize = 1 << 19;
+
+static JETS: Memo<Vec<Jet>> = Memo::new();
+static VIEWS: Memo<TargetView> = Memo::new();
+
+impl<T> Memo<T> {
+    const fn new() -> Self {
+        Self {
+            entries: Mutex::new(VecDeque::new()),
+        }
+    }
+
+    /// The value for `(points, key)`, from the memo or made (and remembered).
+    fn get_or_insert(&self, points: &[[f32; 3]], key: usize, make: impl FnOnce() -> T) -> Arc<T> {
+        let same = |p: &[[f32; 3]]| {
+            p.len() == points.len()
+                && p.iter()
+                    .zip(points)
+                    .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits))
+        };
+        // A poisoned lock (a panic elsewhere) only costs the memo.
+        if let Ok(entries) = self.entries.lock()
+            && let Some((_, _, v)) = entries.iter().find(|(p, k, _)| *k == key && same(p))
+        {
+            return Arc::clone(v);
+        }
+        let value = Arc::new(make());
+        if points.len() <= MEMO_POINTS
+            && let Ok(mut entries) = self.entries.lock()
+        {
+            entries.push_back((points.to_vec(), key, Arc::clone(&value)));
+            while entries.len() > MEMO_ENTRIES
+                || entries.iter().map(|e| e.0.len()).sum::<usize>() > MEMO_POINTS
+            {
+                entries.pop_front();
+            }
+        }
+        value
+    }
+}
 
 /// One cloud (centred), the kd-tree on it and, for the refinement, the local surface at
 /// each point.
@@ -502,7 +576,12 @@ impl Alignment {
                 .collect()
         };
         let (src, tgt) = (centre(source, &cs), centre(target, &ct));
-        let jets = (params.plane_iterations > 0).then(|| fit_jets(&src, params.normal_neighbours));
+        let jets = (params.plane_iterations > 0).then(|| {
+            let k = params.normal_neighbours;
+            JETS.get_or_insert(&src, k, || fit_jets(&src, k))
+                .as_ref()
+                .clone()
+        });
         let task = match task {
             Some(m) if params.w_task > 0.0 => Some((
                 task_subset(&src, m.source, "task.source")?,
@@ -525,10 +604,23 @@ impl Alignment {
         let task = task.map(|(s, t, j)| pair_set(s, t, j, params.w_task));
         // A single-view target (see `SINGLE_VIEW_HIDDEN`): view starts and, with target →
         // source pairs, the visible-source term.
+        let scaled_from_source = params.pairing == Pairing::SourceToTarget && params.with_scale;
         let view = ((params.multi_start && params.view_starts)
-            || (params.visible_weight > 0.0 && params.pairing == Pairing::TargetToSource))
-            .then(|| target_view(&main.target))
+            || (params.visible_weight > 0.0 && params.pairing == Pairing::TargetToSource)
+            || scaled_from_source)
+            .then(|| *VIEWS.get_or_insert(&main.target.points, 0, || target_view(&main.target)))
             .filter(|v| v.hidden_share < SINGLE_VIEW_HIDDEN);
+        if scaled_from_source && view.is_some() {
+            // Every source point pulled onto a one-sided target: the objective falls
+            // monotonically as the source shrinks onto a patch of it (scale → 0).
+            return Err(GeomError::InvalidParameter {
+                name: "pairing",
+                detail: "source-to-target pairs with a scale onto a single-view (partial) \
+                         target collapse the scale towards 0; use target-to-source pairs (the \
+                         default), or with_scale = false"
+                    .into(),
+            });
+        }
         let visible = view
             .as_ref()
             .filter(|_| params.visible_weight > 0.0 && params.pairing == Pairing::TargetToSource)
@@ -580,10 +672,12 @@ impl Alignment {
         }
         if let Some(view) = self.view.as_ref().filter(|_| params.view_starts) {
             let views = self.view_starts(view, params);
-            starts.extend(views.into_iter().enumerate().map(|(k, s)| Start {
-                index: 1 + k,
-                ..s
-            }));
+            starts.extend(
+                views
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, s)| Start { index: 1 + k, ..s }),
+            );
         } else {
             let (es, et) = (&self.source_frame.axes, &self.target_frame.axes);
             for m in axis_maps(params.axis_permutations) {
@@ -608,15 +702,25 @@ impl Alignment {
                     start: *s,
                     probe_iterations: 0,
                     run: Ok(Run::initial(&self.fine, s.transform)),
+                    at_full: true,
                 })
                 .collect()
         };
         // Each finalist at full resolution, then refined; the winner has the lowest
-        // point-to-point objective at its final transform.
+        // point-to-point objective at its final transform. A settled finalist has had its
+        // point-to-point iterations and a refinement at probe resolution already: more
+        // point-to-point iterations at full resolution would only pull it back towards the
+        // point-to-point minimum (biased low in scale) for the refinement to undo.
+        let settled = starts.len() > 1 && params.plane_iterations > 0;
+        let p2p = if settled { 0 } else { max_it };
         let done: Vec<Result<Done, GeomError>> = finals
             .into_par_iter()
             .map(|f| {
-                let run = f.run?.restart(&self.fine, max_it, tol)?;
+                let run = if f.at_full {
+                    f.run?.resume(&self.fine, p2p, tol)?
+                } else {
+                    f.run?.restart(&self.fine, p2p, tol)?
+                };
                 let refinement = (params.plane_iterations > 0)
                     .then(|| refine(&self.fine, run.transform, params.plane_iterations, tol));
                 let (transform, eval) = match &refinement {
@@ -775,6 +879,7 @@ impl Alignment {
                     start: starts[i],
                     probe_iterations: run.as_ref().map_or(0, |r| r.iterations),
                     run,
+                    at_full: false,
                 }
             })
             .collect())
@@ -803,6 +908,8 @@ struct Finalist {
     probe_iterations: usize,
     /// Where it settled (at probe resolution), or the start itself.
     run: Result<Run, GeomError>,
+    /// Whether `run` was evaluated at full resolution already (a single start).
+    at_full: bool,
 }
 
 /// The first error of failed runs (every run failed), for the caller.

@@ -251,13 +251,27 @@ pub(super) fn refine(problem: &Problem, t: Similarity, iterations: usize, tol: f
         out.history.push(next);
         current = next;
         m = m_next;
-        if prev <= 0.0 || (prev - f) / prev < tol {
+        if prev <= 0.0 || (prev - f) / prev < tol || tiny(&scaled_step(&step, factor), problem) {
             out.converged = true;
             break;
         }
     }
     out
 }
+
+/// Whether a refinement step moved the source by less than [`STEP_TOL`]: in scale
+/// (relative), rotation (radians) and translation (relative to the target's RMS radius).
+/// The objective's relative change alone rarely falls under a tight tolerance: each step
+/// re-pairs the target points, which moves the objective by ~1e-5 even at the minimum.
+fn tiny(step: &Similarity, problem: &Problem) -> bool {
+    step.scale.ln().abs() < STEP_TOL
+        && step.rotation_angle() < STEP_TOL
+        && step.translation_vector().norm() < STEP_TOL * problem.target_radius
+}
+
+/// Step size under which the refinement has converged (1e-4: 0.01 % of scale, 0.006°; the
+/// errors that matter are ten times larger).
+const STEP_TOL: f64 = 1e-4;
 
 /// Doublings of the refinement's line search at most (steps up to 2× Gauss–Newton's).
 const LINE_DOUBLINGS: usize = 1;
@@ -324,6 +338,13 @@ impl PlanePair {
 const BLEND: usize = 4;
 
 /// The blended jet residual of target point `q` (see [`BLEND`]).
+///
+/// PCA normals are unoriented, so each blended sample's residual and gradient are first
+/// turned to agree with the nearest sample's normal (else two samples of one sheet with
+/// opposite normals cancel); samples on another sheet than the nearest one — a normal
+/// more than 60° from its, or off its tangent plane by more than [`SHEET`] of their
+/// distance to it (the other wall of a thin mug, whose normal is anti-parallel) — are left
+/// out.
 fn blended(
     set: &PairSet,
     jets: &[Jet],
@@ -337,32 +358,50 @@ fn blended(
     let nb = set.source.tree.knn(&local, BLEND);
     let first = nb.first()?;
     let far = f64::from(nb.last()?.dist2);
+    let p0 = vec3(&set.source.points[first.index]);
+    let n0 = vec3(&jets[first.index].frame[2]);
     let mut parts = [(0.0, Vector3::zeros(), Vector3::zeros()); BLEND];
-    let (mut residual, mut total) = (0.0, 0.0);
-    for (part, n) in parts.iter_mut().zip(&nb) {
+    let (mut residual, mut total, mut used) = (0.0, 0.0, 0);
+    for n in &nb {
+        let p = vec3(&set.source.points[n.index]);
+        let orient = vec3(&jets[n.index].frame[2]).dot(&n0);
+        let off = p - p0;
+        if n.index != first.index
+            && (orient.abs() < SAME_SHEET_NORMALS || n0.dot(&off).abs() > SHEET * off.norm())
+        {
+            continue;
+        }
         let w = if nb.len() < BLEND || far <= 0.0 {
             1.0
         } else {
             1.0 - f64::from(n.dist2) / far
         };
-        let y = Vector3::from(t.apply_f64(set.source.points[n.index].map(f64::from)));
+        let y = Vector3::from(t.apply_f64([p.x, p.y, p.z]));
         let (rv, m) = jets[n.index].residual(r, t.scale, &(q - y));
-        *part = (w, y, m);
-        residual += w * rv;
+        let sign = if orient < 0.0 { -1.0 } else { 1.0 };
+        parts[used] = (w, y, m * sign);
+        used += 1;
+        residual += w * sign * rv;
         total += w;
     }
+    let y0 = Vector3::from(t.apply_f64([p0.x, p0.y, p0.z]));
+    let dist2 = (y0 - q).norm_squared();
     if total <= 0.0 {
-        return None;
+        // The nearest sample alone, at the blend's edge (all at one distance).
+        let (rv, m) = jets[first.index].residual(r, t.scale, &(q - y0));
+        return Some(PlanePair::new(&[(1.0, y0, m)], rv, dist2, task));
     }
-    let y = Vector3::from(t.apply_f64(set.source.points[first.index].map(f64::from)));
-    let dist2 = (y - q).norm_squared();
     Some(PlanePair::new(
-        &parts[..nb.len()],
+        &parts[..used],
         residual / total,
         dist2,
         task,
     ))
 }
+
+/// |cos| of the angle between two samples' normals below which they are on different
+/// sheets (60°).
+const SAME_SHEET_NORMALS: f64 = 0.5;
 
 /// Weighted normal equations of one point-to-plane Gauss–Newton step: `Σ w J Jᵀ` (upper
 /// triangle of the 7×7, parameters `σ, ω, τ`), `Σ w r J` and the robust objective.
@@ -471,5 +510,45 @@ impl PlaneMoments {
             Similarity::from_parts(scale, rotation.matrix(), &Vector3::new(x[4], x[5], x[6]));
         let finite = step.scale.is_finite() && step.translation.iter().all(|v| v.is_finite());
         finite.then_some(step)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::icp::Indexed;
+
+    /// Flat jets on two parallel sheets 4 mm apart (the walls of a thin vessel), samples
+    /// 10 mm apart, every other column's normal flipped (PCA leaves the sign free): a point
+    /// 2 mm above the upper sheet is 2 mm from the surface, whatever its nearest samples.
+    #[test]
+    fn blended_residual_ignores_normal_signs_and_the_other_wall() {
+        let mut points = Vec::new();
+        let mut jets = Vec::new();
+        for (z, sheet) in [(0.0f32, 0), (-0.004, 1)] {
+            for i in 0..20 {
+                for j in 0..20 {
+                    points.push([i as f32 * 0.01, j as f32 * 0.01, z]);
+                    let n = if (i + sheet) % 2 == 0 { 1.0 } else { -1.0 };
+                    jets.push(Jet {
+                        frame: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, n]],
+                        coef: [0.0; 6],
+                    });
+                }
+            }
+        }
+        let q = Vector3::new(0.103, 0.1, 0.002);
+        let set = PairSet {
+            source: Indexed::new(points, Some(jets.clone())),
+            target: Indexed::new(vec![[0.103, 0.1, 0.002]], None),
+            weight: 1.0,
+        };
+        let id = Similarity::IDENTITY;
+        let pair = blended(&set, &jets, &id, &Matrix3::identity(), &id, &q, false).unwrap();
+        assert!(
+            (pair.residual.abs() - 0.002).abs() < 1e-6,
+            "{}",
+            pair.residual
+        );
     }
 }

@@ -201,6 +201,7 @@ impl Moments {
 
 /// The viewing axis of a target (up to sign) and the share of its points hidden behind
 /// others along it.
+#[derive(Clone, Copy)]
 pub(super) struct TargetView {
     pub(super) axis: Vector3<f64>,
     pub(super) hidden_share: f64,
