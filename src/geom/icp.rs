@@ -1063,16 +1063,7 @@ impl Run {
         iterations: usize,
         tol: f64,
     ) -> Result<Self, GeomError> {
-        let eval = problem.evaluate(&t);
-        let run = Self {
-            transform: t,
-            residuals: vec![eval.objective],
-            history: vec![t],
-            eval,
-            iterations: 0,
-            converged: false,
-        };
-        run.resume(problem, iterations, tol)
+        Self::initial(problem, t).resume(problem, iterations, tol)
     }
 
     /// A fresh run on `problem` from where this one ended (its residual history starts
