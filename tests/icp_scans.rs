@@ -7,7 +7,7 @@
 //! random similarity (any rotation, scale 0.5–2, translation up to 0.2 m per axis) and
 //! aligns it back with the default [`icp`]. Every case falls in one of three classes:
 //!
-//! - **Posed**: rotation (modulo each mesh's symmetry, as in tests/icp_metrics.rs) and the
+//! - **Posed**: rotation (modulo each mesh's symmetry, as in `tests/icp_metrics.rs`) and the
 //!   points' displacement against the truth within [`ANGLE_TOL_DEG`] and [`POINT_TOL`].
 //!   Every posed case must also have its scale within [`SCALE_TOL_SPARSE`] /
 //!   [`SCALE_TOL_DENSE`].
@@ -155,7 +155,7 @@ fn symmetric_error(est: &Similarity, truth: &Similarity, sym: Symmetry) -> (f64,
     }
 }
 
-/// The meshes and their symmetries, measured in tests/icp_metrics.rs (`MESHES` there).
+/// The meshes and their symmetries, measured in `tests/icp_metrics.rs` (`MESHES` there).
 const MESHES: [(&str, Symmetry); 5] = [
     ("pybullet_mug.obj", Symmetry::None),
     (

@@ -80,7 +80,7 @@
 //! robust deviation at its start), minimised by Gauss–Newton steps over the similarity
 //! with a line search. `plane_iterations = 0` returns the plain point-to-point result.
 //!
-//! **Accuracy** (tests/icp_scans.rs and tests/icp_metrics.rs print their tables). Complete
+//! **Accuracy** (`tests/icp_scans.rs` and `tests/icp_metrics.rs` print their tables). Complete
 //! 8192-point clouds from random similarities: scale within 0.03 %, rotation within 0.05°.
 //! A complete source aligned onto one scanner view (1 mm noise, 10 % occlusion; 5 real
 //! meshes × 6 views, random similarities with scale 0.5–2): with 2048 source points, scale
@@ -141,6 +141,7 @@ pub enum Pairing {
 /// ICP parameters; every field has a default (`#[serde(default)]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
+#[allow(clippy::struct_excessive_bools)] // independent switches of a serialised config
 pub struct IcpParams {
     /// Full-resolution point-to-point iterations at most (default 10: the refinement
     /// finishes the alignment; without it, 100 lets point-to-point ICP crawl along
@@ -691,6 +692,7 @@ impl Alignment {
 
     /// Runs the schedule of the module docs from `starts` (one start: straight to full
     /// resolution) and returns the winner in the original frames.
+    #[allow(clippy::too_many_lines)] // one schedule, told in order
     fn run(&self, starts: &[Start], params: &IcpParams) -> Result<IcpResult, GeomError> {
         let (tol, max_it) = (params.tolerance, params.max_iterations);
         let finals: Vec<Finalist> = if starts.len() > 1 {

@@ -5,9 +5,11 @@ use nalgebra::{Matrix3, Rotation3, Vector3};
 use rayon::prelude::*;
 use tracing::debug;
 
+use std::sync::Arc;
+
 use super::{
-    Alignment, IcpParams, Indexed, Placement, Problem, Start, VISIBILITY_CELL, VISIBILITY_POINTS,
-    subsample, vec3,
+    Alignment, IcpParams, Indexed, PairSet, Placement, Problem, Start, VISIBILITY_CELL,
+    VISIBILITY_POINTS, subsample, vec3,
 };
 use crate::geom::kdtree::KdTree;
 use crate::geom::umeyama::Similarity;
@@ -19,7 +21,7 @@ impl Alignment {
     pub(super) fn view_starts(&self, view: &TargetView, params: &IcpParams) -> Vec<Start> {
         let target = &self.fine.main.target.points;
         let v = view.axis;
-        let Some(tm) = Moments::of(target.iter().map(|p| vec3(p))) else {
+        let Some(tm) = Moments::of(target.iter().map(vec3)) else {
             return Vec::new();
         };
         let source = subsample(&self.fine.main.source.points, VISIBILITY_POINTS);
@@ -84,8 +86,17 @@ impl Alignment {
                 }
             }
         }
-        // Keep the best few by their objective as placed, on fewer queries still.
+        // Keep the best few by their objective as placed, on fewer queries still, against a
+        // strided subset of the source: most hypotheses are far off, and a query far from a
+        // kd-tree's points visits most of its leaves (with all 2048 source points, scoring
+        // took a third of the alignment).
+        let main = &self.fine.main;
         let probe = Problem {
+            main: Arc::new(PairSet {
+                source: Indexed::new(subsample(&main.source.points, SCORE_SOURCE_POINTS), None),
+                target: Indexed::new(subsample(&main.target.points, SCORE_QUERIES), None),
+                weight: main.weight,
+            }),
             queries: self.coarse.queries.min(SCORE_QUERIES),
             visible: None,
             ..self.coarse.clone()
@@ -218,6 +229,9 @@ const ROUND_SILHOUETTE: f64 = 0.6;
 /// Target queries that score each view hypothesis as placed.
 const SCORE_QUERIES: usize = 48;
 
+/// Source points (strided) the view hypotheses are scored against.
+const SCORE_SOURCE_POINTS: usize = 512;
+
 /// Directions in the source frame a view hypothesis is made for (spread by the
 /// Fibonacci spiral: neighbours about 30° apart).
 const VIEW_DIRECTIONS: usize = 42;
@@ -336,8 +350,8 @@ fn view_direction(points: &[[f32; 3]], cell: f64) -> Vector3<f64> {
     let a = (a - coarse * coarse.dot(&a)).normalize();
     let b = coarse.cross(&a);
     let mut local = vec![coarse];
-    for k in 0..6 {
-        let phi = k as f64 * std::f64::consts::FRAC_PI_3;
+    for k in 0..6u8 {
+        let phi = f64::from(k) * std::f64::consts::FRAC_PI_3;
         local.push((coarse + step * (a * phi.cos() + b * phi.sin())).normalize());
     }
     best(&local)
