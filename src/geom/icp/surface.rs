@@ -269,9 +269,11 @@ fn tiny(step: &Similarity, problem: &Problem) -> bool {
         && step.translation_vector().norm() < STEP_TOL * problem.target_radius
 }
 
-/// Step size under which the refinement has converged (1e-4: 0.01 % of scale, 0.006°; the
-/// errors that matter are ten times larger).
-const STEP_TOL: f64 = 1e-4;
+/// Step size under which the refinement has converged (5e-4: 0.05 % of scale, 0.03°, 0.05 %
+/// of the target's radius; Gauss–Newton steps shrink geometrically, so what is left is
+/// smaller still, and the errors that matter are ten times larger). Re-pairing alone moves
+/// a converged pose by ~1e-4, so a tighter bound would rarely stop a warm start.
+const STEP_TOL: f64 = 5e-4;
 
 /// Doublings of the refinement's line search at most (steps up to 2× Gauss–Newton's).
 const LINE_DOUBLINGS: usize = 1;
