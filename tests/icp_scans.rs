@@ -450,7 +450,7 @@ fn icp_recovers_the_briefs_example_pose() {
             1e3 * r.rmse
         );
         assert!((e.scale - 1.0).abs() < 0.01, "{n}: scale {}", e.scale);
-        assert!(e.rotation_angle().to_degrees() < 1.0, "{n}: {:?}", e);
+        assert!(e.rotation_angle().to_degrees() < 1.0, "{n}: {e:?}");
         assert_eq!(r.placement, Placement::View);
     }
 }
