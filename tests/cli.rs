@@ -365,6 +365,10 @@ fn demo_runs_the_main_job() {
     // The search looks at the side the scanner saw, not at the back of the open shell.
     assert!(v["viewpoint_angle_to_scan_deg"].as_f64().unwrap() < 90.0);
     assert!(v["depth_valid_pixels"].as_u64().unwrap() > 1000);
+    // The perturbed copy is aligned back onto the single view (measured: 1.6 % and 0.17°;
+    // 2.6 % and 5.5° before the view starts and the point-to-surface refinement).
+    assert!(v["scale_error_percent"].as_f64().unwrap() < 2.5, "{v}");
+    assert!(v["rotation_error_deg"].as_f64().unwrap() < 1.0, "{v}");
     for f in v["outputs"].as_array().unwrap() {
         assert!(Path::new(f.as_str().unwrap()).exists(), "{f}");
     }

@@ -151,7 +151,11 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
         scale_error_percent: (residual.scale - 1.0).abs() * 100.0,
         rotation_error_deg: residual.rotation_angle().to_degrees(),
         icp_rmse_m: result.rmse,
-        icp_iterations: result.iterations,
+        // Every iteration of the winning start: probe and settling (point-to-point, probe
+        // resolution), full resolution, and the point-to-surface refinement.
+        icp_iterations: result.probe_iterations
+            + result.iterations
+            + result.refinement.as_ref().map_or(0, |r| r.iterations),
         aligned_vs_truth,
         partial_vs_truth,
         outputs: [
