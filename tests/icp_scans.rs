@@ -32,7 +32,7 @@ use rayon::prelude::*;
 use tosc::cloud::io::read_mesh;
 use tosc::cloud::{PointCloud, TriMesh};
 use tosc::geom::GeomError;
-use tosc::geom::icp::{IcpParams, IcpResult, Pairing, Placement, icp, icp_from};
+use tosc::geom::icp::{IcpParams, IcpResult, Pairing, Placement, TaskMasks, icp, icp_from};
 use tosc::geom::kdtree::KdTree;
 use tosc::geom::pca::PrincipalFrame;
 use tosc::geom::sampling::resample;
@@ -509,6 +509,60 @@ fn icp_on_a_scan_is_deterministic() {
         assert!(w[1] <= w[0], "{:?}", refinement.residuals);
     }
     assert_eq!(a.residuals.len(), a.iterations + 1);
+}
+
+#[test]
+fn warm_start_after_a_task_weight_change_matches_a_cold_alignment() {
+    // The app's re-run: w_task goes from 1 to 3 and the candidate is re-aligned from the
+    // previous result with the refinement alone (`max_iterations: 0`, as `icp_from`'s docs
+    // advise). It must land where a cold multi-start alignment with w_task = 3 does. The
+    // task region: the points above the mug's mid-height (object frame), both clouds.
+    let v = views(0, 0, 1).remove(0);
+    let local = resample(&v.complete, 2048, 7).unwrap().positions;
+    let pose = random_similarity(11);
+    let source = pose.apply_all(&local);
+    let (lo, hi) = local.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| {
+        (lo.min(p[2]), hi.max(p[2]))
+    });
+    let upper =
+        |pts: &[[f32; 3]]| -> Vec<bool> { pts.iter().map(|p| p[2] > 0.5 * (lo + hi)).collect() };
+    let (ms, mt) = (upper(&local), upper(&v.partial));
+    let task = TaskMasks {
+        source: &ms,
+        target: &mt,
+    };
+    let first = icp(&source, &v.partial, Some(task), &IcpParams::default()).unwrap();
+    let heavier = IcpParams {
+        w_task: 3.0,
+        ..IcpParams::default()
+    };
+    let cold = icp(&source, &v.partial, Some(task), &heavier).unwrap();
+    let warm_params = IcpParams {
+        max_iterations: 0,
+        ..heavier
+    };
+    let warm = icp_from(
+        &source,
+        &v.partial,
+        Some(task),
+        &first.transform,
+        &warm_params,
+    )
+    .unwrap();
+    let d = warm.transform.compose(&cold.transform.inverse());
+    let refinement = warm.refinement.as_ref().unwrap();
+    println!(
+        "warm start: {} refinement steps, {:.3} % and {:.3}° from the cold result",
+        refinement.iterations,
+        100.0 * (d.scale - 1.0),
+        d.rotation_angle().to_degrees()
+    );
+    assert_eq!(warm.iterations, 0);
+    assert!((d.scale - 1.0).abs() < 0.005, "{d:?}");
+    assert!(d.rotation_angle().to_degrees() < 0.5, "{d:?}");
+    // And it is still right against the truth (this view determines the pose).
+    let e = warm.transform.compose(&pose);
+    assert!((e.scale - 1.0).abs() < SCALE_TOL_SPARSE, "{e:?}");
 }
 
 #[test]
