@@ -9,3 +9,7 @@ pub mod cloud;
 pub mod geom;
 pub mod render;
 pub mod shapes;
+pub mod generate;
+pub mod pipeline;
+pub mod regions;
+pub mod session;

@@ -14,6 +14,7 @@ mod hpr;
 mod info;
 mod metrics;
 mod render;
+mod run;
 mod sample;
 mod synth;
 
@@ -77,6 +78,11 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Render clouds and meshes into one PNG, offscreen (no window or display needed).
     Render(render::RenderArgs),
+    /// Task-oriented shape completion, stages 0–8: viewpoint, depth, candidates per λ, task
+    /// regions, Eq. 1 alignment, fusion, score, restoration.
+    Run(run::RunArgs),
+    /// Run a saved session again and check every stage result is bit-identical.
+    Replay(run::ReplayArgs),
 }
 
 /// Runs a parsed command line.
@@ -98,5 +104,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scan(a) => synth::run_scan(g, &a),
         Command::Demo(a) => demo::run(g, &a),
         Command::Render(a) => render::run(g, &a),
+        Command::Run(a) => run::run(g, &a),
+        Command::Replay(a) => run::replay(g, &a),
     }
 }

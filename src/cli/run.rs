@@ -1,0 +1,428 @@
+//! `tosc run` and `tosc replay`: the completion pipeline (stages 0–8) on a partial cloud,
+//! and a saved session run again with a bit-for-bit check.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::Context;
+use serde::Serialize;
+
+use super::GlobalArgs;
+use super::common::{emit, load};
+use crate::cloud::io::{Geometry, write_cloud};
+use crate::cloud::{Attribute, PointCloud};
+use crate::generate::command::CommandParams;
+use crate::generate::import::ImportParams;
+use crate::generate::{GeneratorSpec, PriorParams};
+use crate::geom::depth::write_depth;
+use crate::pipeline::{
+    Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
+};
+use crate::regions::RegionMethod;
+use crate::session::Session;
+use crate::shapes::Category;
+
+/// Arguments of `tosc run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// The partial cloud (any format `tosc` reads; a mesh is sampled).
+    pub cloud: PathBuf,
+    /// Category prompt C (mug, cup, bowl, bottle, cylinder_bottle, knife, hammer,
+    /// fryingpan, spatula, trigger_sprayer, pen).
+    #[arg(long)]
+    pub category: String,
+    /// Task text G, e.g. "pour water from the mug".
+    #[arg(long, default_value = "")]
+    pub task: String,
+    /// Control scales λ, comma-separated.
+    #[arg(long, default_value = "0.3,0.5,0.7,0.9", value_delimiter = ',')]
+    pub scales: Vec<f32>,
+    /// Candidate generator: `prior`, `command:PROG` (the external protocol,
+    /// docs/plugins.md) or `import:DIR`.
+    #[arg(long, default_value = "prior")]
+    pub generator: String,
+    /// Time limit of a `command:` generator, seconds.
+    #[arg(long, default_value_t = 600.0)]
+    pub timeout: f64,
+    /// Task regions: `parts` (prior part labels + task lexicon), `manual` (the input's
+    /// "selection" mask) or `import:DIR`.
+    #[arg(long, default_value = "parts")]
+    pub regions: String,
+    /// `w_task` of Eq. 1.
+    #[arg(long, default_value_t = 1.0)]
+    pub w_task: f64,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write every stage's clouds (PLY with masks), the depth image and report.json here.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Save the session (inputs by path and hash, every parameter) to this JSON file.
+    #[arg(long)]
+    pub session: Option<PathBuf>,
+    // ---- Rerun recording: `--rrd OUT.rrd` / `--connect` are added here by the record
+    // ---- branch (cli/common.rs RerunArgs, flattened); nothing else in this file needs them.
+}
+
+/// Arguments of `tosc replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// The session file.
+    pub session: PathBuf,
+    /// Write every stage's clouds here, as `tosc run -o` does.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+}
+
+/// The plausibility model for `run` and `replay`. The DAE (`models::dae`) is wired here at
+/// merge; until then the score and restore stages report "no plausibility model".
+fn shape_model() -> Option<Arc<dyn ShapeModel>> {
+    None
+}
+
+#[derive(Serialize)]
+struct CandidateReport {
+    index: usize,
+    scale: f32,
+    source: String,
+    generated_points: usize,
+    task_points_generated: usize,
+    icp_scale: f64,
+    icp_rmse_m: f64,
+    icp_task_rmse_m: Option<f64>,
+    icp_iterations: usize,
+    observed_in_fused: usize,
+    plausibility: Option<f32>,
+}
+
+#[derive(Serialize)]
+struct RunReport {
+    input: PathBuf,
+    category: Category,
+    task: String,
+    input_points: usize,
+    viewpoint: Option<[f32; 3]>,
+    prior_template_seed: Option<u64>,
+    task_parts: Vec<String>,
+    task_points_input: usize,
+    candidates: Vec<CandidateReport>,
+    chosen: Option<usize>,
+    /// Why the run stopped early (no model: the score stage).
+    stopped: Option<String>,
+    stages: Vec<StageTime>,
+    outputs: Vec<PathBuf>,
+    session: Option<PathBuf>,
+}
+
+#[derive(Serialize)]
+struct StageTime {
+    stage: Stage,
+    cached: bool,
+    seconds: f64,
+}
+
+fn parse_generator(spec: &str, timeout: f64) -> anyhow::Result<GeneratorSpec> {
+    if spec == "prior" {
+        return Ok(GeneratorSpec::Prior(PriorParams::default()));
+    }
+    if let Some(prog) = spec.strip_prefix("command:") {
+        let mut words = prog.split_whitespace();
+        let program = words.next().context("command: needs a program")?;
+        return Ok(GeneratorSpec::Command(CommandParams {
+            program: PathBuf::from(program),
+            args: words.map(str::to_owned).collect(),
+            timeout_s: timeout,
+            ..CommandParams::default()
+        }));
+    }
+    if let Some(dir) = spec.strip_prefix("import:") {
+        return Ok(GeneratorSpec::Import(ImportParams {
+            dir: PathBuf::from(dir),
+        }));
+    }
+    anyhow::bail!("--generator must be prior, command:PROG or import:DIR, got {spec:?}")
+}
+
+fn parse_regions(spec: &str) -> anyhow::Result<RegionMethod> {
+    match spec {
+        "parts" => Ok(RegionMethod::Parts),
+        "manual" => Ok(RegionMethod::Manual),
+        _ => match spec.strip_prefix("import:") {
+            Some(dir) => Ok(RegionMethod::Import {
+                dir: PathBuf::from(dir),
+            }),
+            None => anyhow::bail!("--regions must be parts, manual or import:DIR, got {spec:?}"),
+        },
+    }
+}
+
+pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
+    let category: Category = a.category.parse()?;
+    let cloud = match load(g, &a.cloud)? {
+        Geometry::Cloud(c) => c,
+        Geometry::Mesh(m) => crate::geom::sampling::sample_mesh(&m, 2048, a.seed)
+            .with_context(|| format!("cannot sample the mesh {}", a.cloud.display()))?,
+    };
+    let mut params = PipelineParams {
+        seed: a.seed,
+        ..PipelineParams::default()
+    };
+    params.generate.generator = parse_generator(&a.generator, a.timeout)?;
+    params.generate.scales.clone_from(&a.scales);
+    params.regions.method = parse_regions(&a.regions)?;
+    params.align.icp.w_task = a.w_task;
+    let mut pipeline = Pipeline::new(params, shape_model());
+    pipeline.set_input(PipelineInput {
+        cloud,
+        category,
+        task: a.task.clone(),
+    });
+    let (stages, error) = execute(&mut pipeline);
+    let stopped = check_stop(error)?;
+    let session = match &a.session {
+        Some(path) => {
+            let s = Session::record(&pipeline, &a.cloud, g.scale, Stage::Restore, path)?;
+            s.save(path)?;
+            Some(path.clone())
+        }
+        None => None,
+    };
+    let outputs = match &a.output {
+        Some(dir) => write_outputs(&pipeline, dir)?,
+        None => Vec::new(),
+    };
+    report(g, &pipeline, &a.cloud, stages, stopped, outputs, session)
+}
+
+pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
+    let session = Session::load(&a.session)?;
+    let (input_path, _) = session.load_input(&a.session)?;
+    let r = session.replay(&a.session, shape_model())?;
+    let stopped = check_stop(r.error)?;
+    let outputs = match &a.output {
+        Some(dir) => write_outputs(&r.pipeline, dir)?,
+        None => Vec::new(),
+    };
+    if !r.mismatched.is_empty() {
+        anyhow::bail!(
+            "replay of {} differs from the recording at stage(s) {}",
+            a.session.display(),
+            r.mismatched
+                .iter()
+                .map(|s| s.name())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    if !g.json {
+        eprintln!(
+            "replay of {}: {} stage results identical to the recording",
+            a.session.display(),
+            r.matched.len()
+        );
+    }
+    report(g, &r.pipeline, &input_path, Vec::new(), stopped, outputs, None)
+}
+
+/// Runs to the end; a missing model is not an error for the CLI (stages 0–6 stand).
+fn execute(pipeline: &mut Pipeline) -> (Vec<StageTime>, Option<PipelineError>) {
+    let mut stages = Vec::new();
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let r = pipeline.run(Stage::Restore, &cancel, &mut |e| {
+        if let crate::pipeline::Event::Finished {
+            stage,
+            cached,
+            seconds,
+            ..
+        } = e
+        {
+            tracing::info!("stage {stage}: {seconds:.3} s{}", if cached { " (cached)" } else { "" });
+            stages.push(StageTime {
+                stage,
+                cached,
+                seconds,
+            });
+        }
+    });
+    (stages, r.err())
+}
+
+/// `Ok(Some(note))` when the run stopped at the score stage for want of a model.
+fn check_stop(error: Option<PipelineError>) -> anyhow::Result<Option<String>> {
+    match error {
+        None => Ok(None),
+        Some(e) if matches!(e.source, StageError::NoModel) => {
+            tracing::warn!("{e}");
+            Ok(Some(e.to_string()))
+        }
+        Some(e) => Err(e.into()),
+    }
+}
+
+fn with_mask(mut cloud: PointCloud, name: &str, mask: &[bool]) -> PointCloud {
+    if mask.len() == cloud.len() {
+        cloud
+            .attributes
+            .insert(name.into(), Attribute::Mask(mask.to_vec()));
+    }
+    cloud
+}
+
+/// Writes every stage's clouds as PLY (with their masks), the depth image and nothing else.
+fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut out = Vec::new();
+    let mut put = |name: String, cloud: &PointCloud| -> anyhow::Result<()> {
+        let path = dir.join(name);
+        write_cloud(&path, cloud)?;
+        out.push(path);
+        Ok(())
+    };
+    let regions = p.regions_output();
+    if let Some(i) = p.input_output() {
+        let c = match regions {
+            Some(r) => with_mask(i.cloud.clone(), "task", &r.input),
+            None => i.cloud.clone(),
+        };
+        put("input.ply".into(), &c)?;
+    }
+    if let Some(prior) = p.generate_output().and_then(|g| g.prior.as_ref()) {
+        put("prior.ply".into(), &prior.cloud)?;
+    }
+    if let Some(g) = p.generate_output() {
+        for (i, c) in g.candidates.iter().enumerate() {
+            let mask = regions.and_then(|r| r.candidates.get(i).cloned().flatten());
+            let cloud = match mask {
+                Some(m) => with_mask(c.cloud.clone(), "task", &m),
+                None => c.cloud.clone(),
+            };
+            put(format!("candidate_{i}_generated.ply"), &cloud)?;
+        }
+    }
+    if let Some(a) = p.align_output() {
+        for (i, c) in a.candidates.iter().enumerate() {
+            let cloud = with_mask(PointCloud::from_positions(c.aligned.clone()), "task", &c.task_mask);
+            put(format!("candidate_{i}_aligned.ply"), &cloud)?;
+        }
+    }
+    if let Some(f) = p.fuse_output() {
+        for (i, c) in f.candidates.iter().enumerate() {
+            put(format!("candidate_{i}_fused.ply"), c)?;
+        }
+    }
+    if let Some(r) = p.restore_output() {
+        put("restored.ply".into(), &r.restored)?;
+    }
+    if let Some(d) = p.depth_output() {
+        let path = dir.join("depth.png");
+        write_depth(&path, &d.image, &d.camera)?;
+        out.push(path);
+    }
+    Ok(out)
+}
+
+fn report(
+    g: &GlobalArgs,
+    p: &Pipeline,
+    input: &Path,
+    stages: Vec<StageTime>,
+    stopped: Option<String>,
+    outputs: Vec<PathBuf>,
+    session: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    let inp = p.input().context("the pipeline has no input")?;
+    let regions = p.regions_output();
+    let scores = p.score_output();
+    let mut candidates = Vec::new();
+    if let (Some(gen_out), Some(al), Some(fu)) = (p.generate_output(), p.align_output(), p.fuse_output()) {
+        for (i, ((c, a), f)) in gen_out
+            .candidates
+            .iter()
+            .zip(&al.candidates)
+            .zip(&fu.candidates)
+            .enumerate()
+        {
+            candidates.push(CandidateReport {
+                index: i,
+                scale: c.scale,
+                source: c.source.clone(),
+                generated_points: c.cloud.len(),
+                task_points_generated: a.task_mask.iter().filter(|&&b| b).count(),
+                icp_scale: a.transform.scale,
+                icp_rmse_m: a.refine.rmse,
+                icp_task_rmse_m: a.refine.task_rmse,
+                icp_iterations: a.refine.iterations,
+                observed_in_fused: f.mask("observed").map_or(0, |m| m.iter().filter(|&&b| b).count()),
+                plausibility: scores.and_then(|s| s.evaluations.get(i)).map(|e| e.plausibility),
+            });
+        }
+    }
+    let rep = RunReport {
+        input: input.to_path_buf(),
+        category: inp.category,
+        task: inp.task.clone(),
+        input_points: p.input_output().map_or(0, |i| i.cloud.len()),
+        viewpoint: p.viewpoint_output().map(|v| v.viewpoint.camera_pos),
+        prior_template_seed: p
+            .generate_output()
+            .and_then(|g| g.prior.as_ref())
+            .map(|pr| pr.template_seed),
+        task_parts: regions.map(|r| r.parts.clone()).unwrap_or_default(),
+        task_points_input: regions.map_or(0, |r| r.input.iter().filter(|&&b| b).count()),
+        candidates,
+        chosen: p.restore_output().map(|r| r.chosen),
+        stopped,
+        stages,
+        outputs,
+        session,
+    };
+    if let Some(dir) = rep.outputs.first().and_then(|p| p.parent()) {
+        let path = dir.join("report.json");
+        crate::cloud::io::atomic_write(&path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &rep).map_err(std::io::Error::other)?;
+            w.write_all(b"\n")
+        })?;
+    }
+    emit(g, &rep, || {
+        let mut s = format!(
+            "{} ({} points), category {}, task {:?} -> parts [{}] ({} input points)\n",
+            rep.input.display(),
+            rep.input_points,
+            rep.category,
+            rep.task,
+            rep.task_parts.join(", "),
+            rep.task_points_input
+        );
+        for c in &rep.candidates {
+            s += &format!(
+                "  candidate {} λ={:.2}: {} generated points ({} task), ICP scale {:.3} rmse {:.2} mm{} in {} it, fused: {} observed{}\n",
+                c.index,
+                c.scale,
+                c.generated_points,
+                c.task_points_generated,
+                c.icp_scale,
+                c.icp_rmse_m * 1e3,
+                c.icp_task_rmse_m
+                    .map(|t| format!(" (task {:.2} mm)", t * 1e3))
+                    .unwrap_or_default(),
+                c.icp_iterations,
+                c.observed_in_fused,
+                c.plausibility
+                    .map(|p| format!(", plausibility {p:.3}"))
+                    .unwrap_or_default()
+            );
+        }
+        match (rep.chosen, &rep.stopped) {
+            (Some(c), _) => s += &format!("chosen: candidate {c}"),
+            (None, Some(why)) => s += &format!("no choice: {why}"),
+            (None, None) => s += "no choice",
+        }
+        if let Some(dir) = rep.outputs.first().and_then(|p| p.parent()) {
+            s += &format!("\noutputs in {}", dir.display());
+        }
+        if let Some(sp) = &rep.session {
+            s += &format!("\nsession saved to {}", sp.display());
+        }
+        s
+    })
+}

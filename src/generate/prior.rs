@@ -1,0 +1,497 @@
+//! The built-in, offline generator: shape priors fitted to the observation.
+//!
+//! The paper's generator (ControlNet on the depth view, then Hunyuan3D) hallucinates a
+//! complete object that agrees with what was seen; how strongly it agrees is the ControlNet
+//! scale λ. This generator does the same with the procedural category models of
+//! [`crate::shapes`] as the prior:
+//!
+//! 1. **Template fit.** The category prompt C picks the shape model. `templates` objects
+//!    are drawn from it (seeds `seed, seed + 1, …`), each sampled on its outer surface
+//!    (`template_points`) and aligned onto the partial input with the scale-aware ICP of
+//!    Eq. 1 (`geom::icp`, multi-start, input → template pairs since the input is partial).
+//!    Each fit is scored by `rmse(P_in → T)² + mean d²(T_vis → P_in)`, where `T_vis` are
+//!    the template points visible (HPR) from the depth stage's camera: the first term asks
+//!    that every observed point lie on the template, the second that the template not
+//!    show surface where the camera saw none. The best-scoring template is the prior `Q`
+//!    (in the input frame, with its part labels).
+//! 2. **Symmetry.** Mirror planes (the template's x, y, z planes) and rotations (about its
+//!    x, y, z axes; continuous if three test angles agree, then 8 images 45° apart) are
+//!    detected on the template itself: a transform is a symmetry when under 2 % of the
+//!    transformed template points lie farther than twice the template's spacing from it.
+//!    Every detected symmetry, mapped into the input frame by the fit, maps `P_in` to new
+//!    evidence `S`: the images that land within the support radius of `Q` (the symmetry
+//!    holds there) and not on `P_in` already. Evidence `E = P_in ∪ S`.
+//! 3. **One candidate per λ ∈ [0, 1].** Each prior point `q` with its nearest evidence
+//!    point `e` at distance `d`: if `d ≤ r` (supported), it moves to
+//!    `q + λ·exp(−(d/r)²)·(e − q)` — a large λ snaps the prior onto the observed details;
+//!    otherwise (`q` lies in a hole of the observation) it is kept only when its own uniform
+//!    draw `u_q ≥ λ` — a large λ reproduces the holes, a small one trusts the prior.
+//!    λ = 0 returns the fitted template; λ = 1 the observation (plus its symmetric images)
+//!    resampled on the template's support. The support radius is
+//!    `r = max(3 × median spacing of P_in, 1.5 × fit rmse)` unless set.
+//!
+//! Every generated point keeps the `part` label of its template point and a `supported`
+//! mask (whether evidence was within `r`). The candidates are in the input frame
+//! ([`ShapeFrame::Input`]), so alignment only refines them.
+
+use std::sync::atomic::AtomicBool;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::{
+    GenerateError, GenerateOutput, GenerateRequest, Generated, Generator, ShapeFrame,
+    check_cancel, geom,
+};
+use crate::cloud::{Attribute, PointCloud};
+use crate::geom::camera::Camera;
+use crate::geom::depth::splat::median_spacing;
+use crate::geom::hpr::{HprRadius, hpr};
+use crate::geom::icp::{IcpParams, Pairing, icp};
+use crate::geom::kdtree::KdTree;
+use crate::geom::sampling::resample;
+use crate::geom::umeyama::Similarity;
+use crate::shapes::surface::sample_outer_surface;
+use crate::shapes::{Category, generate};
+
+/// Parameters of the prior generator; every field has a default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PriorParams {
+    /// Templates drawn from the category model and fitted (default 6).
+    pub templates: usize,
+    /// Points sampled on each template for fitting (default 4096).
+    pub template_points: usize,
+    /// Complete the observation by the template's symmetries (default true).
+    pub symmetry: bool,
+    /// Support radius `r`, metres; `None` = `max(3 × spacing, 1.5 × fit rmse)` (default).
+    pub support_radius: Option<f32>,
+    /// ICP of the template fit (default: `geom::icp` defaults, multi-start,
+    /// input → template pairs).
+    pub icp: IcpParams,
+}
+
+impl Default for PriorParams {
+    fn default() -> Self {
+        Self {
+            templates: 6,
+            template_points: 4096,
+            symmetry: true,
+            support_radius: None,
+            icp: IcpParams::default(),
+        }
+    }
+}
+
+/// A symmetry of the fitted prior, in the input frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Symmetry {
+    /// Mirror about the plane through `point` with unit `normal`.
+    Mirror {
+        /// A point of the plane.
+        point: [f32; 3],
+        /// Unit normal.
+        normal: [f32; 3],
+    },
+    /// Rotation by `angle_deg` about the axis through `point` along unit `axis`.
+    Rotation {
+        /// A point of the axis.
+        point: [f32; 3],
+        /// Unit axis.
+        axis: [f32; 3],
+        /// Angle, degrees.
+        angle_deg: f32,
+    },
+}
+
+impl Symmetry {
+    /// Applies the symmetry to a point.
+    #[must_use]
+    pub fn apply(&self, p: [f32; 3]) -> [f32; 3] {
+        let v = |a: [f32; 3]| glam::Vec3::from(a);
+        match *self {
+            Self::Mirror { point, normal } => {
+                let (n, q) = (v(normal), v(p) - v(point));
+                (v(p) - 2.0 * q.dot(n) * n).to_array()
+            }
+            Self::Rotation {
+                point,
+                axis,
+                angle_deg,
+            } => {
+                let r = glam::Quat::from_axis_angle(v(axis), angle_deg.to_radians());
+                (v(point) + r * (v(p) - v(point))).to_array()
+            }
+        }
+    }
+}
+
+/// One template's fit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TemplateFit {
+    /// The template's seed.
+    pub seed: u64,
+    /// Its score (lower is better; see the module docs).
+    pub score: f64,
+    /// ICP rmse of its fit, metres.
+    pub rmse: f64,
+}
+
+/// The category prior fitted to an observation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FittedPrior {
+    /// The category model used.
+    pub category: Category,
+    /// Seed of the chosen template.
+    pub template_seed: u64,
+    /// The similarity taking template coordinates into the observation's frame.
+    pub transform: Similarity,
+    /// The template's surface sample in the observation's frame, with `part` labels.
+    pub cloud: PointCloud,
+    /// ICP rmse of the chosen fit, metres.
+    pub rmse: f64,
+    /// Every template tried, in seed order.
+    pub templates: Vec<TemplateFit>,
+    /// The template's symmetries, in the observation's frame.
+    pub symmetries: Vec<Symmetry>,
+}
+
+/// Fits the category's shape model to `target` (see the module docs, step 1). With a
+/// `camera`, the target is a partial view from it (input → template pairs and the
+/// visibility term); without, it is a complete shape (symmetric chamfer pairs and score).
+///
+/// # Errors
+/// [`GenerateError::InvalidParameter`] for zero templates; ICP and HPR failures on every
+/// template; [`GenerateError::Cancelled`].
+pub fn fit_prior(
+    category: Category,
+    target: &[[f32; 3]],
+    camera: Option<&Camera>,
+    params: &PriorParams,
+    seed: u64,
+    cancel: &AtomicBool,
+) -> Result<FittedPrior, GenerateError> {
+    if params.templates == 0 || params.template_points < 16 {
+        return Err(GenerateError::InvalidParameter {
+            name: "prior.templates",
+            detail: "need at least one template of at least 16 points".into(),
+        });
+    }
+    let icp_params = IcpParams {
+        pairing: if camera.is_some() {
+            params.icp.pairing
+        } else {
+            Pairing::Symmetric
+        },
+        ..params.icp
+    };
+    let target_tree = KdTree::new(target);
+    let fits: Vec<Result<(TemplateFit, PointCloud, Similarity), GenerateError>> = (0
+        ..params.templates as u64)
+        .into_par_iter()
+        .map(|k| {
+            check_cancel(cancel)?;
+            let s = seed.wrapping_add(k);
+            let object = generate(category, s);
+            let template = sample_outer_surface(&object.mesh, params.template_points, s)
+                .map_err(geom(format!("sampling the {category} template {s}")))?;
+            let fit = icp(&template.positions, target, None, &icp_params)
+                .map_err(geom(format!("fitting the {category} template {s}")))?;
+            let placed = fit.transform.apply_all(&template.positions);
+            let score = match camera {
+                Some(cam) => {
+                    let visible = hpr(&placed, cam.pose.position, HprRadius::default())
+                        .map_err(|e| GenerateError::InvalidParameter {
+                            name: "prior.visibility",
+                            detail: e.to_string(),
+                        })?;
+                    fit.rmse.powi(2) + mean_sq_to(&target_tree, visible.iter().map(|&i| placed[i]))
+                }
+                None => fit.rmse.powi(2) + mean_sq_to(&target_tree, placed.iter().copied()),
+            };
+            Ok((
+                TemplateFit {
+                    seed: s,
+                    score,
+                    rmse: fit.rmse,
+                },
+                template,
+                fit.transform,
+            ))
+        })
+        .collect();
+    check_cancel(cancel)?;
+    let mut templates = Vec::new();
+    let mut best: Option<(TemplateFit, PointCloud, Similarity)> = None;
+    let mut last_err = None;
+    for f in fits {
+        match f {
+            Ok(fit) => {
+                templates.push(fit.0);
+                if best.as_ref().is_none_or(|b| fit.0.score < b.0.score) {
+                    best = Some(fit);
+                }
+            }
+            Err(e) => {
+                tracing::warn!("prior template skipped: {e}");
+                last_err = Some(e);
+            }
+        }
+    }
+    let Some((chosen, template, transform)) = best else {
+        return Err(last_err.unwrap_or(GenerateError::Cancelled));
+    };
+    let symmetries = if params.symmetry {
+        detect_symmetries(&template.positions)
+            .into_iter()
+            .map(|s| map_symmetry(&s, &transform))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let mut cloud = template;
+    cloud.positions = transform.apply_all(&cloud.positions);
+    if let Some(normals) = &mut cloud.normals {
+        let r = transform.rotation_matrix();
+        for n in normals.iter_mut() {
+            let v = r * nalgebra::Vector3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2]));
+            *n = [v.x as f32, v.y as f32, v.z as f32];
+        }
+    }
+    Ok(FittedPrior {
+        category,
+        template_seed: chosen.seed,
+        transform,
+        cloud,
+        rmse: chosen.rmse,
+        templates,
+        symmetries,
+    })
+}
+
+/// Mean squared distance from `points` to the tree's points (0 for no points).
+fn mean_sq_to(tree: &KdTree, points: impl Iterator<Item = [f32; 3]>) -> f64 {
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for p in points {
+        if let Some(nb) = tree.nearest(&p) {
+            sum += f64::from(nb.dist2);
+            n += 1;
+        }
+    }
+    if n == 0 { 0.0 } else { sum / n as f64 }
+}
+
+/// Symmetries of a template in its own (bounding-box-centred) frame.
+fn detect_symmetries(points: &[[f32; 3]]) -> Vec<Symmetry> {
+    let tree = KdTree::new(points);
+    let spacing = median_spacing(points);
+    let far2 = (2.0 * spacing).powi(2);
+    let holds = |s: &Symmetry| {
+        let far = points
+            .iter()
+            .filter(|&&p| tree.nearest(&s.apply(p)).is_none_or(|nb| nb.dist2 > far2))
+            .count();
+        (far as f64) < 0.02 * points.len() as f64
+    };
+    let axes = [[1.0f32, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let mut found = Vec::new();
+    for axis in axes {
+        let mirror = Symmetry::Mirror {
+            point: [0.0; 3],
+            normal: axis,
+        };
+        if holds(&mirror) {
+            found.push(mirror);
+        }
+    }
+    for axis in axes {
+        let rot = |angle_deg| Symmetry::Rotation {
+            point: [0.0; 3],
+            axis,
+            angle_deg,
+        };
+        if [37.0, 90.0, 161.0].iter().all(|&a| holds(&rot(a))) {
+            found.extend((1..8).map(|k| rot(45.0 * k as f32)));
+        } else if holds(&rot(180.0)) {
+            found.push(rot(180.0));
+        }
+    }
+    found
+}
+
+/// A template-frame symmetry `S` in the input frame: `T ∘ S ∘ T⁻¹`.
+fn map_symmetry(s: &Symmetry, t: &Similarity) -> Symmetry {
+    let r = t.rotation_matrix();
+    let dir = |a: [f32; 3]| {
+        let v = r * nalgebra::Vector3::new(f64::from(a[0]), f64::from(a[1]), f64::from(a[2]));
+        let v = v.normalize();
+        [v.x as f32, v.y as f32, v.z as f32]
+    };
+    match *s {
+        Symmetry::Mirror { point, normal } => Symmetry::Mirror {
+            point: t.apply(point),
+            normal: dir(normal),
+        },
+        Symmetry::Rotation {
+            point,
+            axis,
+            angle_deg,
+        } => Symmetry::Rotation {
+            point: t.apply(point),
+            axis: dir(axis),
+            angle_deg,
+        },
+    }
+}
+
+/// The built-in generator (see the module docs).
+#[derive(Debug, Clone)]
+pub struct PriorGenerator {
+    params: PriorParams,
+}
+
+impl PriorGenerator {
+    /// A generator with these parameters.
+    #[must_use]
+    pub fn new(params: PriorParams) -> Self {
+        Self { params }
+    }
+}
+
+impl Generator for PriorGenerator {
+    fn name(&self) -> String {
+        "prior".into()
+    }
+
+    fn generate(
+        &self,
+        req: &GenerateRequest<'_>,
+        cancel: &AtomicBool,
+    ) -> Result<GenerateOutput, GenerateError> {
+        if let Some(bad) = req.scales.iter().find(|l| !(0.0..=1.0).contains(*l)) {
+            return Err(GenerateError::InvalidParameter {
+                name: "scales",
+                detail: format!("the prior generator takes λ in [0, 1], got {bad}"),
+            });
+        }
+        if req.points == 0 {
+            return Err(GenerateError::InvalidParameter {
+                name: "points",
+                detail: "at least one generated point is needed".into(),
+            });
+        }
+        let input = &req.input.positions;
+        let prior = fit_prior(
+            req.category,
+            input,
+            Some(req.camera),
+            &self.params,
+            req.seed,
+            cancel,
+        )?;
+        check_cancel(cancel)?;
+
+        let spacing = median_spacing(input);
+        let r = self
+            .params
+            .support_radius
+            .unwrap_or_else(|| (3.0 * spacing).max(1.5 * prior.rmse as f32));
+        if !(r.is_finite() && r > 0.0) {
+            return Err(GenerateError::InvalidParameter {
+                name: "prior.support_radius",
+                detail: format!("must be positive and finite, got {r}"),
+            });
+        }
+        let evidence = symmetric_evidence(input, &prior, r, spacing);
+        let evidence_tree = KdTree::new(&evidence);
+
+        // The prior at N_gen points; every λ perturbs the same sample.
+        let q = resample(&prior.cloud, req.points, req.seed)
+            .map_err(geom("resampling the fitted prior"))?;
+        let nearest: Vec<Option<([f32; 3], f32)>> = q
+            .positions
+            .par_iter()
+            .map(|p| {
+                evidence_tree
+                    .nearest(p)
+                    .map(|nb| (evidence[nb.index], nb.dist2.sqrt()))
+            })
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(req.seed ^ 0x7052_696f_7200);
+        let draws: Vec<f32> = (0..q.len()).map(|_| rng.random::<f32>()).collect();
+
+        let candidates = req
+            .scales
+            .iter()
+            .map(|&lambda| {
+                let mut keep = Vec::with_capacity(q.len());
+                let mut moved = Vec::with_capacity(q.len());
+                let mut supported = Vec::with_capacity(q.len());
+                for (i, p) in q.positions.iter().enumerate() {
+                    match nearest[i] {
+                        Some((e, d)) if d <= r => {
+                            let w = lambda * (-(d / r).powi(2)).exp();
+                            keep.push(i);
+                            moved.push(std::array::from_fn(|k| p[k] + w * (e[k] - p[k])));
+                            supported.push(true);
+                        }
+                        _ if draws[i] >= lambda => {
+                            keep.push(i);
+                            moved.push(*p);
+                            supported.push(false);
+                        }
+                        _ => {}
+                    }
+                }
+                let mut cloud = q.select(&keep);
+                cloud.positions = moved;
+                cloud.normals = None;
+                cloud
+                    .attributes
+                    .insert("supported".into(), Attribute::Mask(supported));
+                Generated {
+                    scale: lambda,
+                    cloud,
+                    mesh: None,
+                    image: None,
+                    frame: ShapeFrame::Input,
+                    source: format!(
+                        "prior:{} template {}",
+                        prior.category, prior.template_seed
+                    ),
+                }
+            })
+            .collect();
+        Ok(GenerateOutput {
+            candidates,
+            prior: Some(prior),
+        })
+    }
+}
+
+/// `P_in` and its symmetric images that the prior confirms (within `r` of it) and that add
+/// information (farther than the spacing from `P_in`).
+fn symmetric_evidence(
+    input: &[[f32; 3]],
+    prior: &FittedPrior,
+    r: f32,
+    spacing: f32,
+) -> Vec<[f32; 3]> {
+    let mut evidence = input.to_vec();
+    if prior.symmetries.is_empty() {
+        return evidence;
+    }
+    let prior_tree = KdTree::new(&prior.cloud.positions);
+    let input_tree = KdTree::new(input);
+    let (r2, s2) = (r * r, spacing * spacing);
+    for s in &prior.symmetries {
+        evidence.extend(input.iter().map(|&p| s.apply(p)).filter(|p| {
+            prior_tree.nearest(p).is_some_and(|nb| nb.dist2 <= r2)
+                && input_tree.nearest(p).is_none_or(|nb| nb.dist2 > s2)
+        }));
+    }
+    evidence
+}

@@ -1,0 +1,60 @@
+//! Stage 0: the partial cloud `P_in`, resampled to `N_in` points (the paper: 2048), with
+//! its attributes (a painted "selection" mask survives).
+
+use serde::{Deserialize, Serialize};
+
+use super::{PipelineInput, StageError};
+use crate::cloud::PointCloud;
+use crate::geom::sampling::resample;
+
+/// Parameters of stage 0.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct InputParams {
+    /// `N_in` (default 2048, the paper's); 0 keeps the cloud as it is.
+    pub points: usize,
+}
+
+impl Default for InputParams {
+    fn default() -> Self {
+        Self { points: 2048 }
+    }
+}
+
+/// Stage 0's result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InputOutput {
+    /// `P_in` at `N_in` points (random subset without replacement, ascending; duplicates
+    /// when the scan has fewer points).
+    pub cloud: PointCloud,
+    /// Points of the cloud as given.
+    pub source_points: usize,
+}
+
+/// Resamples the input.
+///
+/// # Errors
+/// [`StageError::Invalid`] for a cloud under 16 points or with non-finite coordinates.
+pub fn run(input: &PipelineInput, params: &InputParams, seed: u64) -> Result<InputOutput, StageError> {
+    let c = &input.cloud;
+    if c.len() < 16 {
+        return Err(StageError::Invalid(format!(
+            "the input cloud has {} points; at least 16 are needed",
+            c.len()
+        )));
+    }
+    if c.positions.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(StageError::Invalid(
+            "the input cloud has non-finite coordinates".into(),
+        ));
+    }
+    let cloud = if params.points == 0 {
+        c.clone()
+    } else {
+        resample(c, params.points, seed)?
+    };
+    Ok(InputOutput {
+        cloud,
+        source_points: c.len(),
+    })
+}

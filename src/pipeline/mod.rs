@@ -1,0 +1,761 @@
+//! The completion pipeline (DESIGN §1, stages 0–8): input → viewpoint → depth → generate →
+//! regions → align → fuse → score → restore, one file per stage.
+//!
+//! **Caching.** Every stage result is stored with a key: the SHA-256 of the upstream
+//! stage's key, the stage's name and its parameters (as JSON), so a key changes exactly when
+//! something the stage depends on changed. Running the pipeline recomputes only stages
+//! whose key differs from the stored one: a parameter change invalidates that stage and
+//! everything downstream, nothing upstream. The align stage keeps a second, inner cache:
+//! its global multi-start search depends on the shapes alone (no task term, no masks), so
+//! a change of `w_task` or of the regions only re-runs the local refinement, warm-started
+//! from the cached search (see [`align`]).
+//!
+//! **Running.** [`Pipeline::run`] runs synchronously and reports [`Event`]s (each stage's
+//! start, its result as soon as it exists, or its error); [`Worker`] runs it on a thread
+//! with cancellation, for the app. A failed stage reports which stage and why, drops its
+//! own (now stale) result and those downstream, and leaves every earlier result intact.
+//!
+//! **Determinism.** Every random choice takes [`PipelineParams::seed`]; the same input and
+//! parameters give bit-identical results (sessions check this on replay).
+
+pub mod align;
+pub mod depth;
+pub mod fuse;
+pub mod generate;
+pub mod input;
+pub mod regions;
+pub mod restore;
+pub mod score;
+pub mod viewpoint;
+
+use std::fmt;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::cloud::PointCloud;
+use crate::cloud::io::IoError;
+use crate::generate::{GenerateError, GenerateOutput};
+use crate::geom::GeomError;
+use crate::geom::hpr::HprError;
+use crate::regions::{Regions, RegionsError, RegionsParams};
+use crate::shapes::Category;
+
+pub use align::{AlignOutput, AlignParams, AlignedCandidate};
+pub use depth::{DepthOutput, DepthParams};
+pub use fuse::{FuseOutput, FuseParams};
+pub use generate::GenerateParams;
+pub use input::{InputOutput, InputParams};
+pub use restore::{RestoreOutput, RestoreParams};
+pub use score::{Evaluation, ScoreOutput, ShapeModel};
+pub use viewpoint::ViewpointOutput;
+
+/// A stage of the pipeline, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// 0: the partial cloud resampled to `N_in`.
+    Input,
+    /// 1: the HPR viewpoint.
+    Viewpoint,
+    /// 2: the depth image.
+    Depth,
+    /// 3: candidates per control scale.
+    Generate,
+    /// 4: task-region masks.
+    Regions,
+    /// 5: Eq. 1 alignment.
+    Align,
+    /// 6: fusion into `N_can` points.
+    Fuse,
+    /// 7: plausibility.
+    Score,
+    /// 8: restoration of the chosen candidate.
+    Restore,
+}
+
+impl Stage {
+    /// Every stage, in order.
+    pub const ALL: [Self; 9] = [
+        Self::Input,
+        Self::Viewpoint,
+        Self::Depth,
+        Self::Generate,
+        Self::Regions,
+        Self::Align,
+        Self::Fuse,
+        Self::Score,
+        Self::Restore,
+    ];
+
+    /// The stage's number (DESIGN §1's table).
+    #[must_use]
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Its name.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Input => "input",
+            Self::Viewpoint => "viewpoint",
+            Self::Depth => "depth",
+            Self::Generate => "generate",
+            Self::Regions => "regions",
+            Self::Align => "align",
+            Self::Fuse => "fuse",
+            Self::Score => "score",
+            Self::Restore => "restore",
+        }
+    }
+}
+
+impl fmt::Display for Stage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Every parameter of the pipeline; each has a documented default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PipelineParams {
+    /// Seed of every random choice (default 0).
+    pub seed: u64,
+    /// Stage 0.
+    pub input: InputParams,
+    /// Stage 1 (`geom::viewpoint` defaults: 100 Fibonacci directions, γ = 0.5).
+    pub viewpoint: crate::geom::viewpoint::ViewpointParams,
+    /// Stage 2.
+    pub depth: DepthParams,
+    /// Stage 3.
+    pub generate: GenerateParams,
+    /// Stage 4.
+    pub regions: RegionsParams,
+    /// Stage 5.
+    pub align: AlignParams,
+    /// Stage 6.
+    pub fuse: FuseParams,
+    /// Stage 8 (and the user's choice of candidate).
+    pub restore: RestoreParams,
+}
+
+impl Default for PipelineParams {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            input: InputParams::default(),
+            viewpoint: crate::geom::viewpoint::ViewpointParams::default(),
+            depth: DepthParams::default(),
+            generate: GenerateParams::default(),
+            regions: RegionsParams::default(),
+            align: AlignParams::default(),
+            fuse: FuseParams::default(),
+            restore: RestoreParams::default(),
+        }
+    }
+}
+
+/// What the pipeline completes: `P_in` (any size; stage 0 resamples it), C and G.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PipelineInput {
+    /// The partial cloud, metres, object frame (attributes such as a "selection" mask are
+    /// kept).
+    pub cloud: PointCloud,
+    /// Category C (the prompt).
+    pub category: Category,
+    /// Task text G.
+    pub task: String,
+}
+
+/// Why a stage failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// No input was set.
+    #[error("no input cloud")]
+    NoInput,
+    /// The score stage has no model.
+    #[error(
+        "no plausibility model: the score and restore stages need the DAE (candidates up to \
+         fusion are available)"
+    )]
+    NoModel,
+    /// The plausibility model failed.
+    #[error("the plausibility model failed: {0}")]
+    Model(String),
+    /// Cancelled by the user.
+    #[error("cancelled")]
+    Cancelled,
+    /// A parameter out of range or inputs that do not fit together.
+    #[error("{0}")]
+    Invalid(String),
+    /// A geometry kernel's precondition.
+    #[error(transparent)]
+    Geom(#[from] GeomError),
+    /// Hidden point removal.
+    #[error(transparent)]
+    Hpr(#[from] HprError),
+    /// A file.
+    #[error(transparent)]
+    Io(#[from] IoError),
+    /// Generation.
+    #[error(transparent)]
+    Generate(#[from] GenerateError),
+    /// Regions.
+    #[error(transparent)]
+    Regions(#[from] RegionsError),
+}
+
+/// A stage failure: which stage, and why.
+#[derive(Debug, thiserror::Error)]
+#[error("stage {stage} failed: {source}")]
+pub struct PipelineError {
+    /// The stage.
+    pub stage: Stage,
+    /// Why.
+    #[source]
+    pub source: StageError,
+}
+
+/// A stage's result, shared (the app keeps them while the pipeline runs on).
+#[derive(Debug, Clone)]
+pub enum StageResult {
+    /// Stage 0.
+    Input(Arc<InputOutput>),
+    /// Stage 1.
+    Viewpoint(Arc<ViewpointOutput>),
+    /// Stage 2.
+    Depth(Arc<DepthOutput>),
+    /// Stage 3.
+    Generate(Arc<GenerateOutput>),
+    /// Stage 4.
+    Regions(Arc<Regions>),
+    /// Stage 5.
+    Align(Arc<AlignOutput>),
+    /// Stage 6.
+    Fuse(Arc<FuseOutput>),
+    /// Stage 7.
+    Score(Arc<ScoreOutput>),
+    /// Stage 8.
+    Restore(Arc<RestoreOutput>),
+}
+
+/// What a run reports, in order.
+#[derive(Debug, Clone)]
+pub enum Event {
+    /// A stage started computing (not sent for cached stages).
+    Started {
+        /// Which.
+        stage: Stage,
+    },
+    /// A stage's result exists.
+    Finished {
+        /// Which.
+        stage: Stage,
+        /// The result.
+        result: StageResult,
+        /// Whether it came from the cache.
+        cached: bool,
+        /// Wall time, seconds (0 when cached).
+        seconds: f64,
+    },
+    /// A stage failed; the run stops there.
+    Failed {
+        /// Which.
+        stage: Stage,
+        /// The error, as text.
+        error: String,
+    },
+}
+
+/// A SHA-256 cache key.
+pub type Key = [u8; 32];
+
+/// The key of `parts` (length-prefixed, so concatenations cannot collide).
+#[must_use]
+pub fn key_of(parts: &[&[u8]]) -> Key {
+    let mut h = Sha256::new();
+    for p in parts {
+        h.update((p.len() as u64).to_le_bytes());
+        h.update(p);
+    }
+    h.finalize().into()
+}
+
+/// JSON bytes of a value, for keys and fingerprints. Every pipeline type serialises (a
+/// failure would be a bug: non-string map keys, which these types do not have).
+#[must_use]
+pub fn json_bytes<T: Serialize>(value: &T) -> Vec<u8> {
+    serde_json::to_vec(value).unwrap_or_else(|e| {
+        tracing::warn!("cannot serialise a cache key part: {e}");
+        Vec::new()
+    })
+}
+
+/// Lower-case hex of a key.
+#[must_use]
+pub fn hex(key: &Key) -> String {
+    key.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+type Slot<T> = Option<(Key, Arc<T>)>;
+
+/// The stored results.
+#[derive(Default)]
+struct Cache {
+    input: Slot<InputOutput>,
+    viewpoint: Slot<ViewpointOutput>,
+    depth: Slot<DepthOutput>,
+    generate: Slot<GenerateOutput>,
+    regions: Slot<Regions>,
+    align: Slot<AlignOutput>,
+    fuse: Slot<FuseOutput>,
+    score: Slot<ScoreOutput>,
+    restore: Slot<RestoreOutput>,
+    /// The align stage's global search, kept across failures and parameter changes (its own
+    /// key says when it is valid).
+    search: Option<Arc<align::Search>>,
+}
+
+impl Cache {
+    /// Drops `stage`'s result and everything after it.
+    fn clear_from(&mut self, stage: Stage) {
+        let i = stage.index();
+        if i <= 0 {
+            self.input = None;
+        }
+        if i <= 1 {
+            self.viewpoint = None;
+        }
+        if i <= 2 {
+            self.depth = None;
+        }
+        if i <= 3 {
+            self.generate = None;
+        }
+        if i <= 4 {
+            self.regions = None;
+        }
+        if i <= 5 {
+            self.align = None;
+        }
+        if i <= 6 {
+            self.fuse = None;
+        }
+        if i <= 7 {
+            self.score = None;
+        }
+        self.restore = None;
+    }
+}
+
+/// The pipeline: input, parameters, optional plausibility model, and the cache.
+pub struct Pipeline {
+    input: Option<Arc<PipelineInput>>,
+    /// Every parameter; edit freely between runs (only what changed re-runs).
+    pub params: PipelineParams,
+    model: Option<Arc<dyn ShapeModel>>,
+    cache: Cache,
+    /// Stages computed (not cached) by the last run, in order.
+    recomputed: Vec<Stage>,
+}
+
+impl fmt::Debug for Pipeline {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Pipeline")
+            .field("params", &self.params)
+            .field("has_input", &self.input.is_some())
+            .field("model", &self.model.as_ref().map(|m| m.name()))
+            .finish_non_exhaustive()
+    }
+}
+
+impl Pipeline {
+    /// A pipeline with these parameters and plausibility model (`None`: the score stage
+    /// fails with [`StageError::NoModel`], the stages before it work).
+    #[must_use]
+    pub fn new(params: PipelineParams, model: Option<Arc<dyn ShapeModel>>) -> Self {
+        Self {
+            input: None,
+            params,
+            model,
+            cache: Cache::default(),
+            recomputed: Vec::new(),
+        }
+    }
+
+    /// Sets the input (a new input invalidates every stage whose key it changes, i.e. all).
+    pub fn set_input(&mut self, input: PipelineInput) {
+        self.input = Some(Arc::new(input));
+    }
+
+    /// The input, when set.
+    #[must_use]
+    pub fn input(&self) -> Option<&PipelineInput> {
+        self.input.as_deref()
+    }
+
+    /// Replaces the plausibility model.
+    pub fn set_model(&mut self, model: Option<Arc<dyn ShapeModel>>) {
+        self.model = model;
+    }
+
+    /// The plausibility model's name, when there is one.
+    #[must_use]
+    pub fn model_name(&self) -> Option<String> {
+        self.model.as_ref().map(|m| m.name())
+    }
+
+    /// Stages the last [`Pipeline::run`] computed rather than took from the cache.
+    #[must_use]
+    pub fn recomputed(&self) -> &[Stage] {
+        &self.recomputed
+    }
+
+    /// The latest result of `stage`, if it has one.
+    #[must_use]
+    pub fn result(&self, stage: Stage) -> Option<StageResult> {
+        let c = &self.cache;
+        Some(match stage {
+            Stage::Input => StageResult::Input(c.input.as_ref()?.1.clone()),
+            Stage::Viewpoint => StageResult::Viewpoint(c.viewpoint.as_ref()?.1.clone()),
+            Stage::Depth => StageResult::Depth(c.depth.as_ref()?.1.clone()),
+            Stage::Generate => StageResult::Generate(c.generate.as_ref()?.1.clone()),
+            Stage::Regions => StageResult::Regions(c.regions.as_ref()?.1.clone()),
+            Stage::Align => StageResult::Align(c.align.as_ref()?.1.clone()),
+            Stage::Fuse => StageResult::Fuse(c.fuse.as_ref()?.1.clone()),
+            Stage::Score => StageResult::Score(c.score.as_ref()?.1.clone()),
+            Stage::Restore => StageResult::Restore(c.restore.as_ref()?.1.clone()),
+        })
+    }
+
+    /// Stage 0's result.
+    #[must_use]
+    pub fn input_output(&self) -> Option<&InputOutput> {
+        self.cache.input.as_ref().map(|s| &*s.1)
+    }
+    /// Stage 1's result.
+    #[must_use]
+    pub fn viewpoint_output(&self) -> Option<&ViewpointOutput> {
+        self.cache.viewpoint.as_ref().map(|s| &*s.1)
+    }
+    /// Stage 2's result.
+    #[must_use]
+    pub fn depth_output(&self) -> Option<&DepthOutput> {
+        self.cache.depth.as_ref().map(|s| &*s.1)
+    }
+    /// Stage 3's result.
+    #[must_use]
+    pub fn generate_output(&self) -> Option<&GenerateOutput> {
+        self.cache.generate.as_ref().map(|s| &*s.1)
+    }
+    /// Stage 4's result.
+    #[must_use]
+    pub fn regions_output(&self) -> Option<&Regions> {
+        self.cache.regions.as_ref().map(|s| &*s.1)
+    }
+    /// Stage 5's result.
+    #[must_use]
+    pub fn align_output(&self) -> Option<&AlignOutput> {
+        self.cache.align.as_ref().map(|s| &*s.1)
+    }
+    /// Stage 6's result.
+    #[must_use]
+    pub fn fuse_output(&self) -> Option<&FuseOutput> {
+        self.cache.fuse.as_ref().map(|s| &*s.1)
+    }
+    /// Stage 7's result.
+    #[must_use]
+    pub fn score_output(&self) -> Option<&ScoreOutput> {
+        self.cache.score.as_ref().map(|s| &*s.1)
+    }
+    /// Stage 8's result.
+    #[must_use]
+    pub fn restore_output(&self) -> Option<&RestoreOutput> {
+        self.cache.restore.as_ref().map(|s| &*s.1)
+    }
+
+    /// SHA-256 of each existing stage result's JSON (what a session records and a replay
+    /// compares), in stage order.
+    #[must_use]
+    pub fn fingerprints(&self) -> Vec<(Stage, String)> {
+        let c = &self.cache;
+        let mut out = Vec::new();
+        let mut push = |stage: Stage, bytes: Option<Vec<u8>>| {
+            if let Some(b) = bytes {
+                out.push((stage, hex(&key_of(&[&b]))));
+            }
+        };
+        push(Stage::Input, c.input.as_ref().map(|s| json_bytes(&*s.1)));
+        push(Stage::Viewpoint, c.viewpoint.as_ref().map(|s| json_bytes(&*s.1)));
+        push(Stage::Depth, c.depth.as_ref().map(|s| json_bytes(&*s.1)));
+        push(Stage::Generate, c.generate.as_ref().map(|s| json_bytes(&*s.1)));
+        push(Stage::Regions, c.regions.as_ref().map(|s| json_bytes(&*s.1)));
+        push(Stage::Align, c.align.as_ref().map(|s| json_bytes(&*s.1)));
+        push(Stage::Fuse, c.fuse.as_ref().map(|s| json_bytes(&*s.1)));
+        push(Stage::Score, c.score.as_ref().map(|s| json_bytes(&*s.1)));
+        push(Stage::Restore, c.restore.as_ref().map(|s| json_bytes(&*s.1)));
+        out
+    }
+
+    /// Runs every stage up to and including `until`, reusing cached results whose key is
+    /// unchanged, reporting to `on_event`; stops at the first failure.
+    ///
+    /// # Errors
+    /// [`PipelineError`] naming the stage that failed (earlier results stay).
+    #[allow(clippy::too_many_lines)] // one stage after another, in order
+    pub fn run(
+        &mut self,
+        until: Stage,
+        cancel: &AtomicBool,
+        on_event: &mut dyn FnMut(Event),
+    ) -> Result<(), PipelineError> {
+        self.recomputed.clear();
+        let input = self.input.clone();
+        let params = self.params.clone();
+        let model = self.model.clone();
+        let mut ctx = Ctx {
+            cancel,
+            on_event,
+            recomputed: &mut self.recomputed,
+        };
+        let cache = &mut self.cache;
+        let result = (|| -> Result<(), (Stage, StageError)> {
+            let inp = input.as_deref().ok_or((Stage::Input, StageError::NoInput))?;
+            let k0 = key_of(&[
+                b"input",
+                &json_bytes(inp),
+                &json_bytes(&params.input),
+                &params.seed.to_le_bytes(),
+            ]);
+            let s0 = ctx.stage(Stage::Input, &mut cache.input, k0, StageResult::Input, || {
+                input::run(inp, &params.input, params.seed)
+            })?;
+            if until == Stage::Input {
+                return Ok(());
+            }
+            let k1 = key_of(&[&k0, b"viewpoint", &json_bytes(&params.viewpoint)]);
+            let s1 = ctx.stage(
+                Stage::Viewpoint,
+                &mut cache.viewpoint,
+                k1,
+                StageResult::Viewpoint,
+                || viewpoint::run(&s0, &params.viewpoint),
+            )?;
+            if until == Stage::Viewpoint {
+                return Ok(());
+            }
+            let k2 = key_of(&[&k1, b"depth", &json_bytes(&params.depth)]);
+            let s2 = ctx.stage(Stage::Depth, &mut cache.depth, k2, StageResult::Depth, || {
+                depth::run(&s0, &s1, &params.viewpoint, &params.depth)
+            })?;
+            if until == Stage::Depth {
+                return Ok(());
+            }
+            let k3 = key_of(&[&k2, b"generate", &json_bytes(&params.generate)]);
+            let s3 = ctx.stage(
+                Stage::Generate,
+                &mut cache.generate,
+                k3,
+                StageResult::Generate,
+                || generate::run(inp, &s0, &s2, &params.generate, params.seed, cancel),
+            )?;
+            if until == Stage::Generate {
+                return Ok(());
+            }
+            let k4 = key_of(&[&k3, b"regions", &json_bytes(&params.regions)]);
+            let s4 = ctx.stage(
+                Stage::Regions,
+                &mut cache.regions,
+                k4,
+                StageResult::Regions,
+                || regions::run(inp, &s0, &s2, &s3, &params.regions, params.seed, cancel),
+            )?;
+            if until == Stage::Regions {
+                return Ok(());
+            }
+            let k5 = key_of(&[&k4, b"align", &json_bytes(&params.align)]);
+            let search_key = align::search_key(&k3, &params.align);
+            let previous = cache.search.clone();
+            let s5 = ctx.stage(Stage::Align, &mut cache.align, k5, StageResult::Align, || {
+                align::run(
+                    &s0,
+                    &s3,
+                    &s4,
+                    &params.align,
+                    search_key,
+                    previous.as_deref(),
+                    cancel,
+                )
+            })?;
+            cache.search = Some(Arc::new(s5.search.clone()));
+            if until == Stage::Align {
+                return Ok(());
+            }
+            let k6 = key_of(&[&k5, b"fuse", &json_bytes(&params.fuse)]);
+            let s6 = ctx.stage(Stage::Fuse, &mut cache.fuse, k6, StageResult::Fuse, || {
+                fuse::run(&s0, &s4, &s5, &params.fuse)
+            })?;
+            if until == Stage::Fuse {
+                return Ok(());
+            }
+            let model_name = model.as_ref().map(|m| m.name()).unwrap_or_default();
+            let k7 = key_of(&[&k6, b"score", model_name.as_bytes()]);
+            let s7 = ctx.stage(Stage::Score, &mut cache.score, k7, StageResult::Score, || {
+                score::run(model.as_deref(), &s6)
+            })?;
+            if until == Stage::Score {
+                return Ok(());
+            }
+            let k8 = key_of(&[&k7, b"restore", &json_bytes(&params.restore)]);
+            ctx.stage(
+                Stage::Restore,
+                &mut cache.restore,
+                k8,
+                StageResult::Restore,
+                || restore::run(&s6, &s7, &params.restore),
+            )?;
+            Ok(())
+        })();
+        result.map_err(|(stage, source)| {
+            cache.clear_from(stage);
+            (ctx.on_event)(Event::Failed {
+                stage,
+                error: source.to_string(),
+            });
+            PipelineError { stage, source }
+        })
+    }
+
+    /// [`Pipeline::run`] without events.
+    ///
+    /// # Errors
+    /// As [`Pipeline::run`].
+    pub fn run_quiet(&mut self, until: Stage) -> Result<(), PipelineError> {
+        self.run(until, &AtomicBool::new(false), &mut |_| {})
+    }
+}
+
+/// What every stage step shares.
+struct Ctx<'a> {
+    cancel: &'a AtomicBool,
+    on_event: &'a mut dyn FnMut(Event),
+    recomputed: &'a mut Vec<Stage>,
+}
+
+impl Ctx<'_> {
+    /// Returns the cached result when its key matches, else computes and stores it.
+    fn stage<T>(
+        &mut self,
+        stage: Stage,
+        slot: &mut Slot<T>,
+        key: Key,
+        wrap: fn(Arc<T>) -> StageResult,
+        compute: impl FnOnce() -> Result<T, StageError>,
+    ) -> Result<Arc<T>, (Stage, StageError)> {
+        if let Some((k, v)) = slot.as_ref()
+            && *k == key
+        {
+            let v = v.clone();
+            (self.on_event)(Event::Finished {
+                stage,
+                result: wrap(v.clone()),
+                cached: true,
+                seconds: 0.0,
+            });
+            return Ok(v);
+        }
+        if self.cancel.load(Ordering::Relaxed) {
+            return Err((stage, StageError::Cancelled));
+        }
+        (self.on_event)(Event::Started { stage });
+        let t = Instant::now();
+        let value = compute().map_err(|e| match e {
+            StageError::Generate(GenerateError::Cancelled) => (stage, StageError::Cancelled),
+            e => (stage, e),
+        })?;
+        let value = Arc::new(value);
+        *slot = Some((key, value.clone()));
+        self.recomputed.push(stage);
+        (self.on_event)(Event::Finished {
+            stage,
+            result: wrap(value.clone()),
+            cached: false,
+            seconds: t.elapsed().as_secs_f64(),
+        });
+        Ok(value)
+    }
+}
+
+/// The pipeline running on a worker thread: events arrive on a channel as each stage
+/// finishes; [`Worker::cancel`] stops it at the next stage (or inside generation);
+/// [`Worker::join`] gives the pipeline back with its cache.
+#[derive(Debug)]
+pub struct Worker {
+    handle: JoinHandle<(Pipeline, Result<(), PipelineError>)>,
+    events: Receiver<Event>,
+    cancel: Arc<AtomicBool>,
+}
+
+impl Worker {
+    /// Moves `pipeline` onto a new thread and runs it up to `until`.
+    #[must_use]
+    pub fn spawn(mut pipeline: Pipeline, until: Stage) -> Self {
+        let (tx, rx): (Sender<Event>, Receiver<Event>) = channel();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let flag = cancel.clone();
+        let handle = std::thread::spawn(move || {
+            let r = pipeline.run(until, &flag, &mut |e| {
+                // The receiver may be gone (the app closed); the run goes on regardless.
+                let _ = tx.send(e);
+            });
+            (pipeline, r)
+        });
+        Self {
+            handle,
+            events: rx,
+            cancel,
+        }
+    }
+
+    /// The event channel (poll with `try_recv` from a UI loop).
+    #[must_use]
+    pub fn events(&self) -> &Receiver<Event> {
+        &self.events
+    }
+
+    /// Asks the run to stop.
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    /// Whether the thread has finished.
+    #[must_use]
+    pub fn is_finished(&self) -> bool {
+        self.handle.is_finished()
+    }
+
+    /// Waits for the run and returns the pipeline and its outcome.
+    ///
+    /// # Errors
+    /// The run's [`PipelineError`]; a panic on the worker is reported as
+    /// [`StageError::Invalid`] on the input stage (the pipeline is then lost, with `None`).
+    pub fn join(self) -> (Option<Pipeline>, Result<(), PipelineError>) {
+        match self.handle.join() {
+            Ok((p, r)) => (Some(p), r),
+            Err(_) => (
+                None,
+                Err(PipelineError {
+                    stage: Stage::Input,
+                    source: StageError::Invalid("the pipeline worker panicked".into()),
+                }),
+            ),
+        }
+    }
+}

@@ -1,0 +1,482 @@
+//! The completion pipeline on real data: scans of the shared meshes and of procedural
+//! shapes with known ground truth.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::float_cmp)]
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use tosc::cloud::io::{read_mesh, write_cloud};
+use tosc::cloud::{Attribute, PointCloud};
+use tosc::generate::command::CommandParams;
+use tosc::generate::import::{ImportParams, list_candidates, read_reference_sample};
+use tosc::generate::{GenerateError, GeneratorSpec, PriorParams};
+use tosc::geom::kdtree::KdTree;
+use tosc::geom::metrics::chamfer_l2;
+use tosc::pipeline::{
+    Evaluation, Event, Pipeline, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
+    Worker,
+};
+use tosc::regions::RegionMethod;
+use tosc::session::Session;
+use tosc::shapes::{Category, ScanParams, scan};
+
+const MUG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/objects/pybullet_mug.obj");
+const BOTTLE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/data/objects/robosuite_bottle.stl"
+);
+const EXAMPLE: &str = env!("CARGO_BIN_EXE_tosc-example-generator");
+
+/// One noisy, occluded view of a mesh: (partial, complete ground truth).
+fn scan_mesh(mesh: &tosc::cloud::TriMesh, seed: u64) -> (PointCloud, PointCloud) {
+    let params = ScanParams {
+        views: 1,
+        seed,
+        ..ScanParams::default()
+    };
+    let s = scan(mesh, &params).unwrap().into_iter().next().unwrap();
+    (s.partial, s.complete)
+}
+
+fn fast_params() -> PipelineParams {
+    let mut p = PipelineParams::default();
+    p.generate.generator = GeneratorSpec::Prior(PriorParams {
+        templates: 4,
+        ..PriorParams::default()
+    });
+    p
+}
+
+fn pipeline(cloud: PointCloud, category: Category, task: &str, params: PipelineParams) -> Pipeline {
+    let mut p = Pipeline::new(params, None);
+    p.set_input(PipelineInput {
+        cloud,
+        category,
+        task: task.into(),
+    });
+    p
+}
+
+fn mean_dist(from: &[[f32; 3]], to: &[[f32; 3]]) -> f64 {
+    let tree = KdTree::new(to);
+    from.iter()
+        .map(|p| f64::from(tree.nearest(p).unwrap().dist2.sqrt()))
+        .sum::<f64>()
+        / from.len() as f64
+}
+
+#[test]
+fn prior_candidates_differ_across_lambda_and_large_lambda_stays_close() {
+    let mesh = read_mesh(Path::new(MUG)).unwrap();
+    let (partial, _) = scan_mesh(&mesh, 3);
+    let mut p = pipeline(partial, Category::Mug, "pour water from the mug", fast_params());
+    p.run_quiet(Stage::Generate).unwrap();
+    let g = p.generate_output().unwrap();
+    assert_eq!(g.candidates.len(), 4);
+    let input = &p.input_output().unwrap().cloud.positions;
+    let d: Vec<f64> = g
+        .candidates
+        .iter()
+        .map(|c| mean_dist(&c.cloud.positions, input))
+        .collect();
+    // Monotone: the larger λ, the closer the generated shape stays to the observation.
+    assert!(d.windows(2).all(|w| w[1] < w[0]), "gen -> input distances {d:?}");
+    // Visibly different: the λ = 0.3 shape keeps far more of the unobserved side.
+    let (lo, hi) = (&g.candidates[0].cloud, &g.candidates[3].cloud);
+    assert!(lo.len() > hi.len() + 300, "{} vs {} points", lo.len(), hi.len());
+    assert!(d[0] > 1.5 * d[3], "{d:?}");
+    let prior = g.prior.as_ref().unwrap();
+    assert_eq!(prior.category, Category::Mug);
+    assert!(!prior.symmetries.is_empty(), "a mug has a mirror plane");
+}
+
+#[test]
+fn prior_completion_reduces_chamfer_to_ground_truth() {
+    // A real mesh and a procedural shape whose seed is outside the template range.
+    let mug = read_mesh(Path::new(MUG)).unwrap();
+    let bottle = tosc::shapes::generate(Category::Bottle, 1000).mesh;
+    for (mesh, category, task) in [
+        (&mug, Category::Mug, "drink from the mug"),
+        (&bottle, Category::Bottle, "pour from the bottle"),
+    ] {
+        let (partial, truth) = scan_mesh(mesh, 5);
+        let mut p = pipeline(partial, category, task, fast_params());
+        p.run_quiet(Stage::Fuse).unwrap();
+        let input = &p.input_output().unwrap().cloud.positions;
+        let before = chamfer_l2(input, &truth.positions).unwrap();
+        let fused = &p.fuse_output().unwrap().candidates;
+        assert_eq!(fused[1].len(), 2048);
+        for (i, c) in fused.iter().enumerate() {
+            let after = chamfer_l2(&c.positions, &truth.positions).unwrap();
+            assert!(
+                after < 0.6 * before,
+                "{category} candidate {i}: CD-l2 {after:.3e} vs input alone {before:.3e}"
+            );
+        }
+        // Fusion keeps observed points unmoved.
+        let obs = fused[0].mask("observed").unwrap();
+        let input_tree = KdTree::new(input);
+        for (q, _) in fused[0].positions.iter().zip(obs).filter(|(_, o)| **o) {
+            assert_eq!(input_tree.nearest(q).unwrap().dist2, 0.0);
+        }
+    }
+}
+
+#[test]
+fn parts_regions_follow_the_task() {
+    let mesh = read_mesh(Path::new(MUG)).unwrap();
+    let (partial, _) = scan_mesh(&mesh, 3);
+    let mut p = pipeline(partial, Category::Mug, "pour water from the mug", fast_params());
+    p.run_quiet(Stage::Regions).unwrap();
+    let r = p.regions_output().unwrap();
+    assert_eq!(r.parts, vec!["handle".to_string()]);
+    let share = r.input.iter().filter(|&&b| b).count() as f64 / r.input.len() as f64;
+    assert!(share > 0.01 && share < 0.5, "handle share of the input {share}");
+    for m in &r.candidates {
+        let m = m.as_ref().unwrap();
+        assert!(m.iter().any(|&b| b) && !m.iter().all(|&b| b));
+    }
+}
+
+#[test]
+fn changing_w_task_reruns_align_and_after_only() {
+    let mesh = read_mesh(Path::new(BOTTLE)).unwrap();
+    let (partial, _) = scan_mesh(&mesh, 2);
+    let mut p = pipeline(partial, Category::Bottle, "open the bottle", fast_params());
+    p.run_quiet(Stage::Fuse).unwrap();
+    assert_eq!(p.recomputed().len(), 7);
+    let before = p.align_output().unwrap().clone();
+
+    p.params.align.icp.w_task = 5.0;
+    p.run_quiet(Stage::Fuse).unwrap();
+    assert_eq!(p.recomputed(), &[Stage::Align, Stage::Fuse]);
+    let after = p.align_output().unwrap();
+    assert!(after.search_reused, "the global search must come from the cache");
+    assert_eq!(after.search, before.search);
+    assert!(after.candidates.iter().all(|c| c.task_term));
+    assert_ne!(after.candidates[0].transform, before.candidates[0].transform);
+    // The residuals are kept for the convergence plot, non-increasing.
+    let res = &after.candidates[0].refine.residuals;
+    assert!(res.len() >= 2);
+    assert!(res.windows(2).all(|w| w[1] <= w[0] * (1.0 + 1e-9)), "{res:?}");
+
+    // Nothing changed: nothing re-runs.
+    p.run_quiet(Stage::Fuse).unwrap();
+    assert!(p.recomputed().is_empty());
+    // A fusion parameter: fusion only.
+    p.params.fuse.points = 1024;
+    p.run_quiet(Stage::Fuse).unwrap();
+    assert_eq!(p.recomputed(), &[Stage::Fuse]);
+    assert_eq!(p.fuse_output().unwrap().candidates[0].len(), 1024);
+    // Scales: generation and everything after, not the viewpoint or depth.
+    p.params.generate.scales = vec![0.2, 0.8];
+    p.run_quiet(Stage::Fuse).unwrap();
+    assert_eq!(
+        p.recomputed(),
+        &[Stage::Generate, Stage::Regions, Stage::Align, Stage::Fuse]
+    );
+}
+
+/// A test double for the DAE: plausibility from the distance to the ground truth; the
+/// "restoration" is the ground truth's first points.
+struct TruthScorer(Vec<[f32; 3]>);
+
+impl ShapeModel for TruthScorer {
+    fn name(&self) -> String {
+        "truth-scorer".into()
+    }
+    fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError> {
+        Ok(clouds
+            .iter()
+            .map(|c| {
+                let cd = chamfer_l2(c, &self.0).unwrap() as f32;
+                let mu = vec![cd * 1e3; 4];
+                Evaluation {
+                    plausibility: tosc::pipeline::score::plausibility_from_mu(&mu),
+                    mu,
+                    sigma: vec![1.0; 4],
+                    restored: self.0[..2048].to_vec(),
+                }
+            })
+            .collect())
+    }
+}
+
+#[test]
+fn score_needs_a_model_and_earlier_results_stand() {
+    let mesh = tosc::shapes::generate(Category::Mug, 1001).mesh;
+    let (partial, truth) = scan_mesh(&mesh, 1);
+    let mut p = pipeline(partial, Category::Mug, "hold the mug", fast_params());
+    let err = p.run_quiet(Stage::Restore).unwrap_err();
+    assert_eq!(err.stage, Stage::Score);
+    assert!(matches!(err.source, StageError::NoModel));
+    assert!(err.to_string().contains("no plausibility model"), "{err}");
+    assert!(p.fuse_output().is_some() && p.score_output().is_none());
+
+    p.set_model(Some(Arc::new(TruthScorer(truth.positions.clone()))));
+    p.run_quiet(Stage::Restore).unwrap();
+    assert_eq!(p.recomputed(), &[Stage::Score, Stage::Restore]);
+    let s = p.score_output().unwrap();
+    let cds: Vec<f64> = p
+        .fuse_output()
+        .unwrap()
+        .candidates
+        .iter()
+        .map(|c| chamfer_l2(&c.positions, &truth.positions).unwrap())
+        .collect();
+    let best_cd = cds
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .unwrap()
+        .0;
+    assert_eq!(s.best, best_cd);
+    assert_eq!(p.restore_output().unwrap().chosen, best_cd);
+    assert_eq!(s.kl_terms[0].len(), 4);
+    // The user's choice re-runs the restore stage only.
+    p.params.restore.choose = Some((best_cd + 1) % 4);
+    p.run_quiet(Stage::Restore).unwrap();
+    assert_eq!(p.recomputed(), &[Stage::Restore]);
+    assert!(p.restore_output().unwrap().user_choice);
+    p.params.restore.choose = Some(9);
+    let err = p.run_quiet(Stage::Restore).unwrap_err();
+    assert_eq!(err.stage, Stage::Restore);
+    assert!(p.score_output().is_some());
+}
+
+fn command_params(mode: &str, timeout_s: f64) -> PipelineParams {
+    let mut p = PipelineParams::default();
+    p.generate.generator = GeneratorSpec::Command(CommandParams {
+        program: PathBuf::from(EXAMPLE),
+        args: vec!["--mode".into(), mode.into()],
+        timeout_s,
+        ..CommandParams::default()
+    });
+    p
+}
+
+#[test]
+fn command_protocol_end_to_end_and_its_failures() {
+    let mesh = read_mesh(Path::new(BOTTLE)).unwrap();
+    let (partial, _) = scan_mesh(&mesh, 4);
+    let mut p = pipeline(partial, Category::Bottle, "pour", command_params("ok", 60.0));
+    p.run_quiet(Stage::Fuse).unwrap();
+    let g = p.generate_output().unwrap();
+    assert_eq!(
+        g.candidates.iter().map(|c| c.scale).collect::<Vec<_>>(),
+        vec![0.3, 0.5, 0.7, 0.9]
+    );
+    assert!(g.candidates.iter().all(|c| c.image.is_some()));
+    assert_eq!(g.candidates[0].image.as_ref().unwrap().width, 400);
+    assert!(p.fuse_output().is_some());
+
+    for (mode, check) in [
+        ("hang", "did not finish within"),
+        ("fail", "failing on purpose"),
+        ("garbage", "not a valid tosc-generate-result JSON"),
+        ("partial", "partial output"),
+        ("missing", "shape_0.ply"),
+    ] {
+        let timeout = if mode == "hang" { 1.0 } else { 60.0 };
+        p.params = command_params(mode, timeout);
+        let err = p.run_quiet(Stage::Fuse).unwrap_err();
+        assert_eq!(err.stage, Stage::Generate, "{mode}");
+        let text = err.to_string();
+        assert!(text.contains(check), "{mode}: {text}");
+        if mode == "hang" {
+            assert!(matches!(
+                err.source,
+                StageError::Generate(GenerateError::Timeout { .. })
+            ));
+        }
+        // Earlier results intact; the failed stage's stale result is gone.
+        assert!(p.depth_output().is_some(), "{mode}");
+        assert!(p.generate_output().is_none() && p.fuse_output().is_none(), "{mode}");
+    }
+}
+
+#[test]
+fn import_layouts() {
+    let mesh = read_mesh(Path::new(MUG)).unwrap();
+    let (partial, truth) = scan_mesh(&mesh, 6);
+
+    // Layout 2: lambda_<λ>.<ext>, a cloud and a mesh, an image.
+    let dir = tempfile::tempdir().unwrap();
+    write_cloud(&dir.path().join("lambda_0.9.ply"), &truth).unwrap();
+    tosc::cloud::io::write_mesh(&dir.path().join("lambda_0.4.obj"), &mesh).unwrap();
+    let grey = tosc::generate::RgbaImage {
+        width: 2,
+        height: 1,
+        rgba: vec![0; 8],
+    };
+    write_png(&dir.path().join("lambda_0.4.png"), &grey);
+    let listed = list_candidates(dir.path()).unwrap();
+    assert_eq!(listed.iter().map(|c| c.scale).collect::<Vec<_>>(), vec![0.4, 0.9]);
+    assert!(listed[0].image.is_some() && listed[1].image.is_none());
+
+    let mut params = fast_params();
+    params.generate.generator = GeneratorSpec::Import(ImportParams {
+        dir: dir.path().to_path_buf(),
+    });
+    let mut p = pipeline(partial.clone(), Category::Mug, "hold the mug", params);
+    p.run_quiet(Stage::Fuse).unwrap();
+    let g = p.generate_output().unwrap();
+    assert_eq!(g.candidates.len(), 2);
+    assert!(g.candidates[0].mesh.is_some() && g.candidates[0].image.is_some());
+    assert_eq!(g.candidates[1].cloud.len(), 2048);
+    // The imported truth, aligned by the search, lies on the input.
+    let aligned = &p.align_output().unwrap().candidates[1].aligned;
+    let d = mean_dist(&p.input_output().unwrap().cloud.positions, aligned);
+    assert!(d < 0.003, "input -> aligned truth {d}");
+
+    // Layout 3: the reference's per-sample files.
+    let reference = tempfile::tempdir().unwrap();
+    write_cloud(&reference.path().join("partial_point_cloud.ply"), &partial).unwrap();
+    write_cloud(&reference.path().join("complete.npy"), &truth).unwrap();
+    std::fs::write(
+        reference.path().join("viewpoint.json"),
+        r#"[{"final_viewpoint": [0.1, 0.2, 0.3]}, {"final_viewpoint": [0.0, 0.0, 0.5], "guidence": "pour tea", "sample_identifier": "OIShape_partial_test_CATE_mug_OBJ(x)"}]"#,
+    )
+    .unwrap();
+    let sample = read_reference_sample(reference.path()).unwrap();
+    assert_eq!(sample.guidance.as_deref(), Some("pour tea"));
+    assert_eq!(sample.partial.len(), partial.len());
+    assert_eq!(sample.complete.unwrap().len(), truth.len());
+    let listed = list_candidates(reference.path()).unwrap();
+    assert_eq!(listed.len(), 1);
+    assert_eq!(listed[0].scale, 1.0);
+
+    // Layout 1 with a broken manifest: a clear error.
+    let broken = tempfile::tempdir().unwrap();
+    std::fs::write(broken.path().join("candidates.json"), "{").unwrap();
+    let e = list_candidates(broken.path()).unwrap_err().to_string();
+    assert!(e.contains("candidates.json"), "{e}");
+    let empty = tempfile::tempdir().unwrap();
+    assert!(list_candidates(empty.path()).unwrap_err().to_string().contains("no candidates"));
+}
+
+fn write_png(path: &Path, img: &tosc::generate::RgbaImage) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), img.width, img.height);
+    enc.set_color(png::ColorType::Rgba);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header().unwrap().write_image_data(&img.rgba).unwrap();
+}
+
+#[test]
+fn manual_and_imported_regions() {
+    let mesh = read_mesh(Path::new(MUG)).unwrap();
+    let (mut partial, _) = scan_mesh(&mesh, 3);
+    // A painted selection: the upper half of the scan.
+    let mid = partial.positions.iter().map(|p| p[1]).sum::<f32>() / partial.len() as f32;
+    let sel: Vec<bool> = partial.positions.iter().map(|p| p[1] > mid).collect();
+    partial
+        .attributes
+        .insert("selection".into(), Attribute::Mask(sel));
+    let mut params = fast_params();
+    params.regions.method = RegionMethod::Manual;
+    let mut p = pipeline(partial.clone(), Category::Mug, "", params);
+    p.run_quiet(Stage::Align).unwrap();
+    let input = &p.input_output().unwrap().cloud;
+    let r = p.regions_output().unwrap();
+    assert_eq!(r.input, input.mask("selection").unwrap());
+    // Candidates had no mask: transferred at alignment.
+    let a = p.align_output().unwrap();
+    assert!(a.candidates.iter().all(|c| c.mask_transferred && c.task_term));
+
+    // Imported: an image-space mask of the whole depth view marks the visible points only.
+    let dir = tempfile::tempdir().unwrap();
+    let k = p.depth_output().unwrap().camera.intrinsics;
+    let white = tosc::generate::RgbaImage {
+        width: k.width,
+        height: k.height,
+        rgba: vec![255; (k.width * k.height * 4) as usize],
+    };
+    write_png(&dir.path().join("input_mask.png"), &white);
+    std::fs::write(
+        dir.path().join("candidate_1_mask.txt"),
+        "1\n".repeat(p.generate_output().unwrap().candidates[1].cloud.len()),
+    )
+    .unwrap();
+    p.params.regions.method = RegionMethod::Import {
+        dir: dir.path().to_path_buf(),
+    };
+    p.run_quiet(Stage::Regions).unwrap();
+    assert_eq!(p.recomputed(), &[Stage::Regions]);
+    let r = p.regions_output().unwrap();
+    let visible = p.viewpoint_output().unwrap().viewpoint.visible.len();
+    let marked = r.input.iter().filter(|&&b| b).count();
+    assert!(marked > visible / 2 && marked < input.len(), "{marked} marked, {visible} visible");
+    assert!(r.candidates[0].is_none());
+    assert!(r.candidates[1].as_ref().unwrap().iter().all(|&b| b));
+    // A wrong-length mask file is a clear error.
+    std::fs::write(dir.path().join("candidate_1_mask.txt"), "1\n0\n").unwrap();
+    let e = p.run_quiet(Stage::Regions).unwrap_err().to_string();
+    assert!(e.contains("candidate_1_mask.txt") && e.contains("2 entries"), "{e}");
+}
+
+#[test]
+fn worker_reports_each_stage_and_cancels() {
+    let mesh = read_mesh(Path::new(BOTTLE)).unwrap();
+    let (partial, _) = scan_mesh(&mesh, 7);
+    let p = pipeline(partial, Category::Bottle, "hold", fast_params());
+    let w = Worker::spawn(p, Stage::Fuse);
+    let mut finished = Vec::new();
+    for e in w.events() {
+        if let Event::Finished { stage, cached, .. } = e {
+            assert!(!cached);
+            finished.push(stage);
+        }
+    }
+    let (p, r) = w.join();
+    r.unwrap();
+    assert_eq!(finished, Stage::ALL[..7].to_vec());
+    let mut p = p.unwrap();
+
+    // Cancelled before it starts: the first stage to compute reports it.
+    p.params.generate.scales = vec![0.5];
+    let w = Worker::spawn(p, Stage::Fuse);
+    w.cancel();
+    let (p, r) = w.join();
+    let err = r.unwrap_err();
+    assert!(matches!(err.source, StageError::Cancelled), "{err}");
+    assert!(p.unwrap().depth_output().is_some());
+}
+
+#[test]
+fn session_replay_is_bit_identical() {
+    let mesh = read_mesh(Path::new(MUG)).unwrap();
+    let (partial, _) = scan_mesh(&mesh, 8);
+    let dir = tempfile::tempdir().unwrap();
+    let input_path = dir.path().join("scan.ply");
+    write_cloud(&input_path, &partial).unwrap();
+    let cloud = tosc::cloud::io::read_cloud(&input_path).unwrap();
+    let mut params = fast_params();
+    params.seed = 11;
+    params.align.icp.w_task = 2.0;
+    let mut p = pipeline(cloud, Category::Mug, "pour water", params);
+    let err = p.run_quiet(Stage::Restore).unwrap_err();
+    assert_eq!(err.stage, Stage::Score);
+    let session_path = dir.path().join("sessions").join("run.json");
+    std::fs::create_dir_all(session_path.parent().unwrap()).unwrap();
+    let s = Session::record(&p, &input_path, 1.0, Stage::Restore, &session_path).unwrap();
+    assert_eq!(s.input.path, PathBuf::from("../scan.ply"));
+    assert_eq!(s.results.len(), 7);
+    s.save(&session_path).unwrap();
+    let loaded = Session::load(&session_path).unwrap();
+    assert_eq!(loaded, s);
+    let r = loaded.replay(&session_path, None).unwrap();
+    assert!(r.identical(), "mismatched {:?}", r.mismatched);
+    assert_eq!(r.matched.len(), 7);
+    assert_eq!(
+        r.pipeline.fuse_output().unwrap(),
+        p.fuse_output().unwrap(),
+        "bit-identical fused candidates"
+    );
+    // A changed input is refused.
+    let mut other = partial.clone();
+    other.positions[0][0] += 1e-3;
+    write_cloud(&input_path, &other).unwrap();
+    let e = loaded.replay(&session_path, None).unwrap_err().to_string();
+    assert!(e.contains("SHA-256"), "{e}");
+}
