@@ -6,10 +6,10 @@
 
 pub mod cli;
 pub mod cloud;
-pub mod geom;
-pub mod render;
-pub mod shapes;
 pub mod generate;
+pub mod geom;
 pub mod pipeline;
 pub mod regions;
+pub mod render;
 pub mod session;
+pub mod shapes;

@@ -20,7 +20,10 @@ use tosc::regions::RegionMethod;
 use tosc::session::Session;
 use tosc::shapes::{Category, ScanParams, scan};
 
-const MUG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/objects/pybullet_mug.obj");
+const MUG: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/data/objects/pybullet_mug.obj"
+);
 const BOTTLE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../shared/data/objects/robosuite_bottle.stl"
@@ -69,7 +72,12 @@ fn mean_dist(from: &[[f32; 3]], to: &[[f32; 3]]) -> f64 {
 fn prior_candidates_differ_across_lambda_and_large_lambda_stays_close() {
     let mesh = read_mesh(Path::new(MUG)).unwrap();
     let (partial, _) = scan_mesh(&mesh, 3);
-    let mut p = pipeline(partial, Category::Mug, "pour water from the mug", fast_params());
+    let mut p = pipeline(
+        partial,
+        Category::Mug,
+        "pour water from the mug",
+        fast_params(),
+    );
     p.run_quiet(Stage::Generate).unwrap();
     let g = p.generate_output().unwrap();
     assert_eq!(g.candidates.len(), 4);
@@ -80,10 +88,18 @@ fn prior_candidates_differ_across_lambda_and_large_lambda_stays_close() {
         .map(|c| mean_dist(&c.cloud.positions, input))
         .collect();
     // Monotone: the larger λ, the closer the generated shape stays to the observation.
-    assert!(d.windows(2).all(|w| w[1] < w[0]), "gen -> input distances {d:?}");
+    assert!(
+        d.windows(2).all(|w| w[1] < w[0]),
+        "gen -> input distances {d:?}"
+    );
     // Visibly different: the λ = 0.3 shape keeps far more of the unobserved side.
     let (lo, hi) = (&g.candidates[0].cloud, &g.candidates[3].cloud);
-    assert!(lo.len() > hi.len() + 300, "{} vs {} points", lo.len(), hi.len());
+    assert!(
+        lo.len() > hi.len() + 300,
+        "{} vs {} points",
+        lo.len(),
+        hi.len()
+    );
     assert!(d[0] > 1.5 * d[3], "{d:?}");
     let prior = g.prior.as_ref().unwrap();
     assert_eq!(prior.category, Category::Mug);
@@ -124,14 +140,46 @@ fn prior_completion_reduces_chamfer_to_ground_truth() {
 
 #[test]
 fn parts_regions_follow_the_task() {
-    let mesh = read_mesh(Path::new(MUG)).unwrap();
-    let (partial, _) = scan_mesh(&mesh, 3);
-    let mut p = pipeline(partial, Category::Mug, "pour water from the mug", fast_params());
+    // A procedural mug (seed outside the template range) seen from its handle's side: the
+    // scan carries the true part labels to compare with.
+    let mesh = tosc::shapes::generate(Category::Mug, 1000).mesh;
+    let params = ScanParams {
+        views: 1,
+        seed: 1,
+        viewpoints: tosc::shapes::Viewpoints::Directions(vec![[0.8, 0.5, 0.35]]),
+        ..ScanParams::default()
+    };
+    let partial = scan(&mesh, &params).unwrap().remove(0).partial;
+    let mut p = pipeline(
+        partial,
+        Category::Mug,
+        "pour water from the mug",
+        fast_params(),
+    );
     p.run_quiet(Stage::Regions).unwrap();
     let r = p.regions_output().unwrap();
     assert_eq!(r.parts, vec!["handle".to_string()]);
-    let share = r.input.iter().filter(|&&b| b).count() as f64 / r.input.len() as f64;
-    assert!(share > 0.01 && share < 0.5, "handle share of the input {share}");
+    assert_eq!(r.intent.as_deref(), Some("use"));
+    let input = &p.input_output().unwrap().cloud;
+    let (labels, names) = input.labels("part").unwrap();
+    let handle = names.iter().position(|n| n == "handle").unwrap() as u32;
+    let truth: Vec<bool> = labels.iter().map(|&l| l == handle).collect();
+    let inter = truth
+        .iter()
+        .zip(&r.input)
+        .filter(|(a, b)| **a && **b)
+        .count();
+    let union = truth
+        .iter()
+        .zip(&r.input)
+        .filter(|(a, b)| **a || **b)
+        .count();
+    let iou = inter as f64 / union as f64;
+    assert!(
+        truth.iter().filter(|&&b| b).count() > 50,
+        "the handle is in view"
+    );
+    assert!(iou > 0.6, "handle IoU of the transferred mask {iou:.3}");
     for m in &r.candidates {
         let m = m.as_ref().unwrap();
         assert!(m.iter().any(|&b| b) && !m.iter().all(|&b| b));
@@ -151,14 +199,23 @@ fn changing_w_task_reruns_align_and_after_only() {
     p.run_quiet(Stage::Fuse).unwrap();
     assert_eq!(p.recomputed(), &[Stage::Align, Stage::Fuse]);
     let after = p.align_output().unwrap();
-    assert!(after.search_reused, "the global search must come from the cache");
+    assert!(
+        after.search_reused,
+        "the global search must come from the cache"
+    );
     assert_eq!(after.search, before.search);
     assert!(after.candidates.iter().all(|c| c.task_term));
-    assert_ne!(after.candidates[0].transform, before.candidates[0].transform);
+    assert_ne!(
+        after.candidates[0].transform,
+        before.candidates[0].transform
+    );
     // The residuals are kept for the convergence plot, non-increasing.
     let res = &after.candidates[0].refine.residuals;
     assert!(res.len() >= 2);
-    assert!(res.windows(2).all(|w| w[1] <= w[0] * (1.0 + 1e-9)), "{res:?}");
+    assert!(
+        res.windows(2).all(|w| w[1] <= w[0] * (1.0 + 1e-9)),
+        "{res:?}"
+    );
 
     // Nothing changed: nothing re-runs.
     p.run_quiet(Stage::Fuse).unwrap();
@@ -259,7 +316,12 @@ fn command_params(mode: &str, timeout_s: f64) -> PipelineParams {
 fn command_protocol_end_to_end_and_its_failures() {
     let mesh = read_mesh(Path::new(BOTTLE)).unwrap();
     let (partial, _) = scan_mesh(&mesh, 4);
-    let mut p = pipeline(partial, Category::Bottle, "pour", command_params("ok", 60.0));
+    let mut p = pipeline(
+        partial,
+        Category::Bottle,
+        "pour",
+        command_params("ok", 60.0),
+    );
     p.run_quiet(Stage::Fuse).unwrap();
     let g = p.generate_output().unwrap();
     assert_eq!(
@@ -291,7 +353,10 @@ fn command_protocol_end_to_end_and_its_failures() {
         }
         // Earlier results intact; the failed stage's stale result is gone.
         assert!(p.depth_output().is_some(), "{mode}");
-        assert!(p.generate_output().is_none() && p.fuse_output().is_none(), "{mode}");
+        assert!(
+            p.generate_output().is_none() && p.fuse_output().is_none(),
+            "{mode}"
+        );
     }
 }
 
@@ -311,7 +376,10 @@ fn import_layouts() {
     };
     write_png(&dir.path().join("lambda_0.4.png"), &grey);
     let listed = list_candidates(dir.path()).unwrap();
-    assert_eq!(listed.iter().map(|c| c.scale).collect::<Vec<_>>(), vec![0.4, 0.9]);
+    assert_eq!(
+        listed.iter().map(|c| c.scale).collect::<Vec<_>>(),
+        vec![0.4, 0.9]
+    );
     assert!(listed[0].image.is_some() && listed[1].image.is_none());
 
     let mut params = fast_params();
@@ -326,8 +394,15 @@ fn import_layouts() {
     assert_eq!(g.candidates[1].cloud.len(), 2048);
     // The imported truth, aligned by the search, lies on the input.
     let aligned = &p.align_output().unwrap().candidates[1].aligned;
-    let d = mean_dist(&p.input_output().unwrap().cloud.positions, aligned);
-    assert!(d < 0.003, "input -> aligned truth {d}");
+    let input = &p.input_output().unwrap().cloud.positions;
+    let d = mean_dist(input, aligned);
+    // As close as the truth in its own place (sampling spacing plus scan noise).
+    let resampled = &p.generate_output().unwrap().candidates[1].cloud.positions;
+    let baseline = mean_dist(input, resampled);
+    assert!(
+        d < 1.15 * baseline,
+        "input -> aligned truth {d}, in place {baseline}"
+    );
 
     // Layout 3: the reference's per-sample files.
     let reference = tempfile::tempdir().unwrap();
@@ -352,7 +427,12 @@ fn import_layouts() {
     let e = list_candidates(broken.path()).unwrap_err().to_string();
     assert!(e.contains("candidates.json"), "{e}");
     let empty = tempfile::tempdir().unwrap();
-    assert!(list_candidates(empty.path()).unwrap_err().to_string().contains("no candidates"));
+    assert!(
+        list_candidates(empty.path())
+            .unwrap_err()
+            .to_string()
+            .contains("no candidates")
+    );
 }
 
 fn write_png(path: &Path, img: &tosc::generate::RgbaImage) {
@@ -360,7 +440,10 @@ fn write_png(path: &Path, img: &tosc::generate::RgbaImage) {
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), img.width, img.height);
     enc.set_color(png::ColorType::Rgba);
     enc.set_depth(png::BitDepth::Eight);
-    enc.write_header().unwrap().write_image_data(&img.rgba).unwrap();
+    enc.write_header()
+        .unwrap()
+        .write_image_data(&img.rgba)
+        .unwrap();
 }
 
 #[test]
@@ -377,12 +460,16 @@ fn manual_and_imported_regions() {
     params.regions.method = RegionMethod::Manual;
     let mut p = pipeline(partial.clone(), Category::Mug, "", params);
     p.run_quiet(Stage::Align).unwrap();
-    let input = &p.input_output().unwrap().cloud;
+    let input = p.input_output().unwrap().cloud.clone();
     let r = p.regions_output().unwrap();
     assert_eq!(r.input, input.mask("selection").unwrap());
     // Candidates had no mask: transferred at alignment.
     let a = p.align_output().unwrap();
-    assert!(a.candidates.iter().all(|c| c.mask_transferred && c.task_term));
+    assert!(
+        a.candidates
+            .iter()
+            .all(|c| c.mask_transferred && c.task_term)
+    );
 
     // Imported: an image-space mask of the whole depth view marks the visible points only.
     let dir = tempfile::tempdir().unwrap();
@@ -406,13 +493,19 @@ fn manual_and_imported_regions() {
     let r = p.regions_output().unwrap();
     let visible = p.viewpoint_output().unwrap().viewpoint.visible.len();
     let marked = r.input.iter().filter(|&&b| b).count();
-    assert!(marked > visible / 2 && marked < input.len(), "{marked} marked, {visible} visible");
+    assert!(
+        marked > visible / 2 && marked < input.len(),
+        "{marked} marked, {visible} visible"
+    );
     assert!(r.candidates[0].is_none());
     assert!(r.candidates[1].as_ref().unwrap().iter().all(|&b| b));
     // A wrong-length mask file is a clear error.
     std::fs::write(dir.path().join("candidate_1_mask.txt"), "1\n0\n").unwrap();
     let e = p.run_quiet(Stage::Regions).unwrap_err().to_string();
-    assert!(e.contains("candidate_1_mask.txt") && e.contains("2 entries"), "{e}");
+    assert!(
+        e.contains("candidate_1_mask.txt") && e.contains("2 entries"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -479,4 +572,68 @@ fn session_replay_is_bit_identical() {
     write_cloud(&input_path, &other).unwrap();
     let e = loaded.replay(&session_path, None).unwrap_err().to_string();
     assert!(e.contains("SHA-256"), "{e}");
+}
+
+#[test]
+fn cli_run_and_replay_on_the_bundled_sample() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let dir = tempfile::tempdir().unwrap();
+    let session = dir.path().join("s.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tosc"))
+        .current_dir(root)
+        .args([
+            "run",
+            "assets/samples/pybullet_mug_partial.ply",
+            "--category",
+            "mug",
+            "--task",
+            "pour water from the mug",
+            "--scales",
+            "0.3,0.9",
+            "--json",
+            "--session",
+        ])
+        .arg(&session)
+        .arg("-o")
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let c = v["candidates"].as_array().unwrap();
+    assert_eq!(c.len(), 2);
+    assert_eq!(c[1]["scale"].as_f64().unwrap() as f32, 0.9);
+    assert!(
+        v["chosen"].is_null()
+            && v["stopped"]
+                .as_str()
+                .unwrap()
+                .contains("no plausibility model")
+    );
+    for f in [
+        "input.ply",
+        "candidate_1_fused.ply",
+        "candidate_0_aligned.ply",
+        "depth.png",
+        "report.json",
+    ] {
+        assert!(dir.path().join("out").join(f).is_file(), "{f}");
+    }
+    let fused = tosc::cloud::io::read_cloud(&dir.path().join("out/candidate_1_fused.ply")).unwrap();
+    assert!(fused.mask("observed").is_some() && fused.mask("task").is_some());
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tosc"))
+        .arg("replay")
+        .arg(&session)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("identical"));
 }

@@ -14,8 +14,8 @@ use std::process::ExitCode;
 
 use tosc::cloud::PointCloud;
 use tosc::cloud::io::write_cloud;
-use tosc::generate::command::{JobResult, ResultCandidate, Job, RESULT_FORMAT, RESULT_VERSION};
 use tosc::generate::ShapeFrame;
+use tosc::generate::command::{Job, JobResult, RESULT_FORMAT, RESULT_VERSION, ResultCandidate};
 use tosc::geom::camera::Camera;
 use tosc::geom::depth::{backproject, read_depth};
 
@@ -25,7 +25,9 @@ fn main() -> ExitCode {
         [dir] => ("ok", dir),
         [flag, mode, dir] if flag == "--mode" => (mode.as_str(), dir),
         _ => {
-            eprintln!("usage: tosc-example-generator [--mode ok|hang|fail|garbage|partial|missing] JOB_DIR");
+            eprintln!(
+                "usage: tosc-example-generator [--mode ok|hang|fail|garbage|partial|missing] JOB_DIR"
+            );
             return ExitCode::from(2);
         }
     };
@@ -54,7 +56,8 @@ fn run(mode: &str, dir: &Path) -> Result<(), String> {
     }
     let job_path = dir.join("job.json");
     let text = std::fs::read(&job_path).map_err(|e| format!("{}: {e}", job_path.display()))?;
-    let job: Job = serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", job_path.display()))?;
+    let job: Job =
+        serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", job_path.display()))?;
     let (depth, _) = read_depth(&dir.join(&job.depth_png)).map_err(|e| e.to_string())?;
     let camera = Camera {
         intrinsics: job.intrinsics,
@@ -65,7 +68,8 @@ fn run(mode: &str, dir: &Path) -> Result<(), String> {
         return Err("the depth image is empty".into());
     }
     let n = seen.len() as f32;
-    let centroid: [f32; 3] = std::array::from_fn(|k| seen.positions.iter().map(|p| p[k]).sum::<f32>() / n);
+    let centroid: [f32; 3] =
+        std::array::from_fn(|k| seen.positions.iter().map(|p| p[k]).sum::<f32>() / n);
     let f = camera.pose.forward().to_array();
     let mirrored: Vec<[f32; 3]> = seen
         .positions
@@ -79,12 +83,17 @@ fn run(mode: &str, dir: &Path) -> Result<(), String> {
     for (i, &lambda) in job.scales.iter().enumerate() {
         // Keep every k-th mirrored point so that a share 1 − λ of the guess survives.
         let keep = ((1.0 - lambda).clamp(0.0, 1.0) * mirrored.len() as f32) as usize;
-        let stride = if keep == 0 { usize::MAX } else { mirrored.len().div_ceil(keep) };
+        let stride = if keep == 0 {
+            usize::MAX
+        } else {
+            mirrored.len().div_ceil(keep)
+        };
         let mut pts = seen.positions.clone();
         pts.extend(mirrored.iter().step_by(stride.max(1)).take(keep));
         let shape = format!("shape_{i}.ply");
         if !(mode == "missing" && i == 0) {
-            write_cloud(&dir.join(&shape), &PointCloud::from_positions(pts)).map_err(|e| e.to_string())?;
+            write_cloud(&dir.join(&shape), &PointCloud::from_positions(pts))
+                .map_err(|e| e.to_string())?;
         }
         let image = format!("image_{i}.png");
         write_grey(&dir.join(&image), &depth.depth, depth.width, depth.height)?;
@@ -113,7 +122,11 @@ fn write_grey(path: &PathBuf, depth: &[f32], w: u32, h: u32) -> Result<(), Strin
     let data: Vec<u8> = depth
         .iter()
         .flat_map(|&d| {
-            let v = if d > 0.0 { (255.0 * (1.0 - 0.8 * d / max)) as u8 } else { 0 };
+            let v = if d > 0.0 {
+                (255.0 * (1.0 - 0.8 * d / max)) as u8
+            } else {
+                0
+            };
             [v, v, v]
         })
         .collect();

@@ -221,7 +221,15 @@ pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
             r.matched.len()
         );
     }
-    report(g, &r.pipeline, &input_path, Vec::new(), stopped, outputs, None)
+    report(
+        g,
+        &r.pipeline,
+        &input_path,
+        Vec::new(),
+        stopped,
+        outputs,
+        None,
+    )
 }
 
 /// Runs to the end; a missing model is not an error for the CLI (stages 0–6 stand).
@@ -236,7 +244,10 @@ fn execute(pipeline: &mut Pipeline) -> (Vec<StageTime>, Option<PipelineError>) {
             ..
         } = e
         {
-            tracing::info!("stage {stage}: {seconds:.3} s{}", if cached { " (cached)" } else { "" });
+            tracing::info!(
+                "stage {stage}: {seconds:.3} s{}",
+                if cached { " (cached)" } else { "" }
+            );
             stages.push(StageTime {
                 stage,
                 cached,
@@ -301,7 +312,11 @@ fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     }
     if let Some(a) = p.align_output() {
         for (i, c) in a.candidates.iter().enumerate() {
-            let cloud = with_mask(PointCloud::from_positions(c.aligned.clone()), "task", &c.task_mask);
+            let cloud = with_mask(
+                PointCloud::from_positions(c.aligned.clone()),
+                "task",
+                &c.task_mask,
+            );
             put(format!("candidate_{i}_aligned.ply"), &cloud)?;
         }
     }
@@ -334,7 +349,9 @@ fn report(
     let regions = p.regions_output();
     let scores = p.score_output();
     let mut candidates = Vec::new();
-    if let (Some(gen_out), Some(al), Some(fu)) = (p.generate_output(), p.align_output(), p.fuse_output()) {
+    if let (Some(gen_out), Some(al), Some(fu)) =
+        (p.generate_output(), p.align_output(), p.fuse_output())
+    {
         for (i, ((c, a), f)) in gen_out
             .candidates
             .iter()
@@ -352,8 +369,12 @@ fn report(
                 icp_rmse_m: a.refine.rmse,
                 icp_task_rmse_m: a.refine.task_rmse,
                 icp_iterations: a.refine.iterations,
-                observed_in_fused: f.mask("observed").map_or(0, |m| m.iter().filter(|&&b| b).count()),
-                plausibility: scores.and_then(|s| s.evaluations.get(i)).map(|e| e.plausibility),
+                observed_in_fused: f
+                    .mask("observed")
+                    .map_or(0, |m| m.iter().filter(|&&b| b).count()),
+                plausibility: scores
+                    .and_then(|s| s.evaluations.get(i))
+                    .map(|e| e.plausibility),
             });
         }
     }

@@ -345,7 +345,11 @@ fn read_result(dir: &Path, req: &GenerateRequest<'_>) -> Result<GenerateOutput, 
             &path,
             format!(
                 "partial output: no candidate for scale(s) {missing:?} (listed: {:?})",
-                result.candidates.iter().map(|c| c.scale).collect::<Vec<_>>()
+                result
+                    .candidates
+                    .iter()
+                    .map(|c| c.scale)
+                    .collect::<Vec<_>>()
             ),
         ));
     }

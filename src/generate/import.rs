@@ -66,7 +66,10 @@ impl Generator for ImportGenerator {
         check_cancel(cancel)?;
         let found: Vec<f32> = listed.iter().map(|c| c.scale).collect();
         if found.len() != req.scales.len()
-            || found.iter().zip(req.scales).any(|(a, b)| (a - b).abs() > 1e-6)
+            || found
+                .iter()
+                .zip(req.scales)
+                .any(|(a, b)| (a - b).abs() > 1e-6)
         {
             tracing::info!(
                 "{}: using the directory's scales {found:?} (asked {:?})",
@@ -77,7 +80,8 @@ impl Generator for ImportGenerator {
         let mut candidates = Vec::with_capacity(listed.len());
         for (i, entry) in listed.into_iter().enumerate() {
             check_cancel(cancel)?;
-            let (cloud, mesh) = load_shape(&entry.shape, req.points, req.seed.wrapping_add(i as u64))?;
+            let (cloud, mesh) =
+                load_shape(&entry.shape, req.points, req.seed.wrapping_add(i as u64))?;
             let image = entry.image.as_deref().map(load_image).transpose()?;
             candidates.push(Generated {
                 scale: entry.scale,
@@ -153,10 +157,7 @@ pub fn list_candidates(dir: &Path) -> Result<Vec<ListedCandidate>, GenerateError
         });
     } else {
         let entries = std::fs::read_dir(dir).map_err(|e| IoError::new(dir, e))?;
-        let mut names: Vec<PathBuf> = entries
-            .filter_map(Result::ok)
-            .map(|e| e.path())
-            .collect();
+        let mut names: Vec<PathBuf> = entries.filter_map(Result::ok).map(|e| e.path()).collect();
         names.sort();
         let mut images = Vec::new();
         for path in names {
@@ -167,7 +168,10 @@ pub fn list_candidates(dir: &Path) -> Result<Vec<ListedCandidate>, GenerateError
                 continue;
             };
             let Ok(scale) = value.parse::<f32>() else {
-                return Err(bad(&path, format!("{value:?} after lambda_ is not a number")));
+                return Err(bad(
+                    &path,
+                    format!("{value:?} after lambda_ is not a number"),
+                ));
             };
             let ext = path
                 .extension()
@@ -235,14 +239,16 @@ pub fn load_shape(
             if c.is_empty() {
                 return Err(empty());
             }
-            let c = resample(&c, n, seed).map_err(geom(format!("resampling {}", path.display())))?;
+            let c =
+                resample(&c, n, seed).map_err(geom(format!("resampling {}", path.display())))?;
             Ok((c, None))
         }
         Geometry::Mesh(m) => {
             if m.faces.is_empty() {
                 return Err(empty());
             }
-            let c = sample_mesh(&m, n, seed).map_err(geom(format!("sampling {}", path.display())))?;
+            let c =
+                sample_mesh(&m, n, seed).map_err(geom(format!("sampling {}", path.display())))?;
             Ok((c, Some(m)))
         }
     }
@@ -263,7 +269,9 @@ pub fn load_image(path: &Path) -> Result<RgbaImage, GenerateError> {
         .output_buffer_size()
         .ok_or_else(|| bad("image too large".into()))?;
     let mut buf = vec![0u8; size];
-    let frame = reader.next_frame(&mut buf).map_err(|e| bad(e.to_string()))?;
+    let frame = reader
+        .next_frame(&mut buf)
+        .map_err(|e| bad(e.to_string()))?;
     let (w, h) = (frame.width, frame.height);
     let data = &buf[..frame.buffer_size()];
     let channels = match frame.color_type {
@@ -332,8 +340,8 @@ pub fn read_reference_sample(dir: &Path) -> Result<ReferenceSample, GenerateErro
     let (mut final_viewpoint, mut guidance, mut identifier) = (None, None, None);
     if vp_path.is_file() {
         let text = std::fs::read(&vp_path).map_err(|e| IoError::new(&vp_path, e))?;
-        let value: serde_json::Value = serde_json::from_slice(&text)
-            .map_err(|e| IoError::malformed(&vp_path, "JSON", e))?;
+        let value: serde_json::Value =
+            serde_json::from_slice(&text).map_err(|e| IoError::malformed(&vp_path, "JSON", e))?;
         let last = value
             .as_array()
             .and_then(|a| a.last())

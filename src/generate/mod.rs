@@ -129,7 +129,9 @@ pub enum GenerateError {
         source: std::io::Error,
     },
     /// The external program ran past its time limit (it was killed).
-    #[error("the generator program {program} did not finish within {seconds} s (killed); job dir {job_dir}")]
+    #[error(
+        "the generator program {program} did not finish within {seconds} s (killed); job dir {job_dir}"
+    )]
     Timeout {
         /// The program.
         program: PathBuf,
@@ -198,6 +200,17 @@ impl Default for GeneratorSpec {
 }
 
 impl GeneratorSpec {
+    /// A fingerprint of the files this generator reads besides its parameters (the import
+    /// directory's or the program's names, sizes and times): part of the stage's cache key.
+    #[must_use]
+    pub fn external_fingerprint(&self) -> Vec<u8> {
+        match self {
+            Self::Prior(_) => Vec::new(),
+            Self::Command(p) => crate::pipeline::files_fingerprint(&p.program),
+            Self::Import(p) => crate::pipeline::files_fingerprint(&p.dir),
+        }
+    }
+
     /// Builds the generator.
     #[must_use]
     pub fn build(&self) -> Box<dyn Generator> {

@@ -16,8 +16,9 @@
 //!    (in the input frame, with its part labels).
 //! 2. **Symmetry.** Mirror planes (the template's x, y, z planes) and rotations (about its
 //!    x, y, z axes; continuous if three test angles agree, then 8 images 45° apart) are
-//!    detected on the template itself: a transform is a symmetry when under 2 % of the
-//!    transformed template points lie farther than twice the template's spacing from it.
+//!    detected on the template itself: a transform is a symmetry when under 1.5 % of the
+//!    transformed template points lie farther than four times the template's median
+//!    spacing from it (a mug's handle, 4 % of its surface, breaks its rotations).
 //!    Every detected symmetry, mapped into the input frame by the fit, maps `P_in` to new
 //!    evidence `S`: the images that land within the support radius of `Q` (the symmetry
 //!    holds there) and not on `P_in` already. Evidence `E = P_in ∪ S`.
@@ -42,8 +43,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::{
-    GenerateError, GenerateOutput, GenerateRequest, Generated, Generator, ShapeFrame,
-    check_cancel, geom,
+    GenerateError, GenerateOutput, GenerateRequest, Generated, Generator, ShapeFrame, check_cancel,
+    geom,
 };
 use crate::cloud::{Attribute, PointCloud};
 use crate::geom::camera::Camera;
@@ -189,40 +190,41 @@ pub fn fit_prior(
         ..params.icp
     };
     let target_tree = KdTree::new(target);
-    let fits: Vec<Result<(TemplateFit, PointCloud, Similarity), GenerateError>> = (0
-        ..params.templates as u64)
-        .into_par_iter()
-        .map(|k| {
-            check_cancel(cancel)?;
-            let s = seed.wrapping_add(k);
-            let object = generate(category, s);
-            let template = sample_outer_surface(&object.mesh, params.template_points, s)
-                .map_err(geom(format!("sampling the {category} template {s}")))?;
-            let fit = icp(&template.positions, target, None, &icp_params)
-                .map_err(geom(format!("fitting the {category} template {s}")))?;
-            let placed = fit.transform.apply_all(&template.positions);
-            let score = match camera {
-                Some(cam) => {
-                    let visible = hpr(&placed, cam.pose.position, HprRadius::default())
-                        .map_err(|e| GenerateError::InvalidParameter {
-                            name: "prior.visibility",
-                            detail: e.to_string(),
-                        })?;
-                    fit.rmse.powi(2) + mean_sq_to(&target_tree, visible.iter().map(|&i| placed[i]))
-                }
-                None => fit.rmse.powi(2) + mean_sq_to(&target_tree, placed.iter().copied()),
-            };
-            Ok((
-                TemplateFit {
-                    seed: s,
-                    score,
-                    rmse: fit.rmse,
-                },
-                template,
-                fit.transform,
-            ))
-        })
-        .collect();
+    let fits: Vec<Result<(TemplateFit, PointCloud, Similarity), GenerateError>> =
+        (0..params.templates as u64)
+            .into_par_iter()
+            .map(|k| {
+                check_cancel(cancel)?;
+                let s = seed.wrapping_add(k);
+                let object = generate(category, s);
+                let template = sample_outer_surface(&object.mesh, params.template_points, s)
+                    .map_err(geom(format!("sampling the {category} template {s}")))?;
+                let fit = icp(&template.positions, target, None, &icp_params)
+                    .map_err(geom(format!("fitting the {category} template {s}")))?;
+                let placed = fit.transform.apply_all(&template.positions);
+                let score = match camera {
+                    Some(cam) => {
+                        let visible = hpr(&placed, cam.pose.position, HprRadius::default())
+                            .map_err(|e| GenerateError::InvalidParameter {
+                                name: "prior.visibility",
+                                detail: e.to_string(),
+                            })?;
+                        fit.rmse.powi(2)
+                            + mean_sq_to(&target_tree, visible.iter().map(|&i| placed[i]))
+                    }
+                    None => fit.rmse.powi(2) + mean_sq_to(&target_tree, placed.iter().copied()),
+                };
+                Ok((
+                    TemplateFit {
+                        seed: s,
+                        score,
+                        rmse: fit.rmse,
+                    },
+                    template,
+                    fit.transform,
+                ))
+            })
+            .collect();
     check_cancel(cancel)?;
     let mut templates = Vec::new();
     let mut best: Option<(TemplateFit, PointCloud, Similarity)> = None;
@@ -288,13 +290,15 @@ fn mean_sq_to(tree: &KdTree, points: impl Iterator<Item = [f32; 3]>) -> f64 {
 fn detect_symmetries(points: &[[f32; 3]]) -> Vec<Symmetry> {
     let tree = KdTree::new(points);
     let spacing = median_spacing(points);
-    let far2 = (2.0 * spacing).powi(2);
+    // Two independent samplings of one surface leave ~5 % of points farther than twice the
+    // median spacing from each other (Poisson), under 0.01 % beyond four times.
+    let far2 = (4.0 * spacing).powi(2);
     let holds = |s: &Symmetry| {
         let far = points
             .iter()
             .filter(|&&p| tree.nearest(&s.apply(p)).is_none_or(|nb| nb.dist2 > far2))
             .count();
-        (far as f64) < 0.02 * points.len() as f64
+        (far as f64) < 0.015 * points.len() as f64
     };
     let axes = [[1.0f32, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     let mut found = Vec::new();
@@ -458,10 +462,7 @@ impl Generator for PriorGenerator {
                     mesh: None,
                     image: None,
                     frame: ShapeFrame::Input,
-                    source: format!(
-                        "prior:{} template {}",
-                        prior.category, prior.template_seed
-                    ),
+                    source: format!("prior:{} template {}", prior.category, prior.template_seed),
                 }
             })
             .collect();

@@ -133,9 +133,7 @@ pub fn run(
                 let src = &c.cloud.positions;
                 let r = match c.frame {
                     ShapeFrame::Own => icp(src, target, None, &search_params),
-                    ShapeFrame::Input => {
-                        icp_from(src, target, None, &identity(), &search_params)
-                    }
+                    ShapeFrame::Input => icp_from(src, target, None, &identity(), &search_params),
                 };
                 r.map_err(|e| StageError::Invalid(format!("aligning candidate {i}: {e}")))
             })

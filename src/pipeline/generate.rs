@@ -46,7 +46,9 @@ pub fn run(
         return Err(StageError::Invalid("no control scales given".into()));
     }
     if let Some(bad) = params.scales.iter().find(|l| !l.is_finite()) {
-        return Err(StageError::Invalid(format!("control scale {bad} is not finite")));
+        return Err(StageError::Invalid(format!(
+            "control scale {bad} is not finite"
+        )));
     }
     let generator = params.generator.build();
     let request = GenerateRequest {

@@ -35,7 +35,11 @@ pub struct InputOutput {
 ///
 /// # Errors
 /// [`StageError::Invalid`] for a cloud under 16 points or with non-finite coordinates.
-pub fn run(input: &PipelineInput, params: &InputParams, seed: u64) -> Result<InputOutput, StageError> {
+pub fn run(
+    input: &PipelineInput,
+    params: &InputParams,
+    seed: u64,
+) -> Result<InputOutput, StageError> {
     let c = &input.cloud;
     if c.len() < 16 {
         return Err(StageError::Invalid(format!(

@@ -298,6 +298,33 @@ pub fn json_bytes<T: Serialize>(value: &T) -> Vec<u8> {
     })
 }
 
+/// A fingerprint of files outside the parameters that a stage reads (an import directory,
+/// an external program): each file's name, size and modification time, sorted, so that
+/// editing a file there re-runs the stage. Unreadable entries contribute nothing (the stage
+/// itself reports them).
+#[must_use]
+pub fn files_fingerprint(path: &std::path::Path) -> Vec<u8> {
+    let stamp = |p: &std::path::Path| -> Option<String> {
+        let m = std::fs::metadata(p).ok()?;
+        let t = m
+            .modified()
+            .ok()?
+            .duration_since(std::time::UNIX_EPOCH)
+            .ok()?
+            .as_nanos();
+        Some(format!("{}|{}|{t}\n", p.display(), m.len()))
+    };
+    let mut lines: Vec<String> = match std::fs::read_dir(path) {
+        Ok(entries) => entries
+            .filter_map(Result::ok)
+            .filter_map(|e| stamp(&e.path()))
+            .collect(),
+        Err(_) => stamp(path).into_iter().collect(),
+    };
+    lines.sort();
+    lines.concat().into_bytes()
+}
+
 /// Lower-case hex of a key.
 #[must_use]
 pub fn hex(key: &Key) -> String {
@@ -493,14 +520,26 @@ impl Pipeline {
             }
         };
         push(Stage::Input, c.input.as_ref().map(|s| json_bytes(&*s.1)));
-        push(Stage::Viewpoint, c.viewpoint.as_ref().map(|s| json_bytes(&*s.1)));
+        push(
+            Stage::Viewpoint,
+            c.viewpoint.as_ref().map(|s| json_bytes(&*s.1)),
+        );
         push(Stage::Depth, c.depth.as_ref().map(|s| json_bytes(&*s.1)));
-        push(Stage::Generate, c.generate.as_ref().map(|s| json_bytes(&*s.1)));
-        push(Stage::Regions, c.regions.as_ref().map(|s| json_bytes(&*s.1)));
+        push(
+            Stage::Generate,
+            c.generate.as_ref().map(|s| json_bytes(&*s.1)),
+        );
+        push(
+            Stage::Regions,
+            c.regions.as_ref().map(|s| json_bytes(&*s.1)),
+        );
         push(Stage::Align, c.align.as_ref().map(|s| json_bytes(&*s.1)));
         push(Stage::Fuse, c.fuse.as_ref().map(|s| json_bytes(&*s.1)));
         push(Stage::Score, c.score.as_ref().map(|s| json_bytes(&*s.1)));
-        push(Stage::Restore, c.restore.as_ref().map(|s| json_bytes(&*s.1)));
+        push(
+            Stage::Restore,
+            c.restore.as_ref().map(|s| json_bytes(&*s.1)),
+        );
         out
     }
 
@@ -527,16 +566,22 @@ impl Pipeline {
         };
         let cache = &mut self.cache;
         let result = (|| -> Result<(), (Stage, StageError)> {
-            let inp = input.as_deref().ok_or((Stage::Input, StageError::NoInput))?;
+            let inp = input
+                .as_deref()
+                .ok_or((Stage::Input, StageError::NoInput))?;
             let k0 = key_of(&[
                 b"input",
                 &json_bytes(inp),
                 &json_bytes(&params.input),
                 &params.seed.to_le_bytes(),
             ]);
-            let s0 = ctx.stage(Stage::Input, &mut cache.input, k0, StageResult::Input, || {
-                input::run(inp, &params.input, params.seed)
-            })?;
+            let s0 = ctx.stage(
+                Stage::Input,
+                &mut cache.input,
+                k0,
+                StageResult::Input,
+                || input::run(inp, &params.input, params.seed),
+            )?;
             if until == Stage::Input {
                 return Ok(());
             }
@@ -552,13 +597,22 @@ impl Pipeline {
                 return Ok(());
             }
             let k2 = key_of(&[&k1, b"depth", &json_bytes(&params.depth)]);
-            let s2 = ctx.stage(Stage::Depth, &mut cache.depth, k2, StageResult::Depth, || {
-                depth::run(&s0, &s1, &params.viewpoint, &params.depth)
-            })?;
+            let s2 = ctx.stage(
+                Stage::Depth,
+                &mut cache.depth,
+                k2,
+                StageResult::Depth,
+                || depth::run(&s0, &s1, &params.viewpoint, &params.depth),
+            )?;
             if until == Stage::Depth {
                 return Ok(());
             }
-            let k3 = key_of(&[&k2, b"generate", &json_bytes(&params.generate)]);
+            let k3 = key_of(&[
+                &k2,
+                b"generate",
+                &json_bytes(&params.generate),
+                &params.generate.generator.external_fingerprint(),
+            ]);
             let s3 = ctx.stage(
                 Stage::Generate,
                 &mut cache.generate,
@@ -569,7 +623,12 @@ impl Pipeline {
             if until == Stage::Generate {
                 return Ok(());
             }
-            let k4 = key_of(&[&k3, b"regions", &json_bytes(&params.regions)]);
+            let k4 = key_of(&[
+                &k3,
+                b"regions",
+                &json_bytes(&params.regions),
+                &params.regions.method.external_fingerprint(),
+            ]);
             let s4 = ctx.stage(
                 Stage::Regions,
                 &mut cache.regions,
@@ -583,17 +642,23 @@ impl Pipeline {
             let k5 = key_of(&[&k4, b"align", &json_bytes(&params.align)]);
             let search_key = align::search_key(&k3, &params.align);
             let previous = cache.search.clone();
-            let s5 = ctx.stage(Stage::Align, &mut cache.align, k5, StageResult::Align, || {
-                align::run(
-                    &s0,
-                    &s3,
-                    &s4,
-                    &params.align,
-                    search_key,
-                    previous.as_deref(),
-                    cancel,
-                )
-            })?;
+            let s5 = ctx.stage(
+                Stage::Align,
+                &mut cache.align,
+                k5,
+                StageResult::Align,
+                || {
+                    align::run(
+                        &s0,
+                        &s3,
+                        &s4,
+                        &params.align,
+                        search_key,
+                        previous.as_deref(),
+                        cancel,
+                    )
+                },
+            )?;
             cache.search = Some(Arc::new(s5.search.clone()));
             if until == Stage::Align {
                 return Ok(());
@@ -607,9 +672,13 @@ impl Pipeline {
             }
             let model_name = model.as_ref().map(|m| m.name()).unwrap_or_default();
             let k7 = key_of(&[&k6, b"score", model_name.as_bytes()]);
-            let s7 = ctx.stage(Stage::Score, &mut cache.score, k7, StageResult::Score, || {
-                score::run(model.as_deref(), &s6)
-            })?;
+            let s7 = ctx.stage(
+                Stage::Score,
+                &mut cache.score,
+                k7,
+                StageResult::Score,
+                || score::run(model.as_deref(), &s6),
+            )?;
             if until == Stage::Score {
                 return Ok(());
             }

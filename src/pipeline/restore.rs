@@ -40,9 +40,13 @@ pub fn run(
 ) -> Result<RestoreOutput, StageError> {
     let n = fused.candidates.len().min(score.evaluations.len());
     let chosen = params.choose.unwrap_or(score.best);
-    let e = score.evaluations.get(chosen).filter(|_| chosen < n).ok_or_else(|| {
-        StageError::Invalid(format!("candidate {chosen} chosen, but there are {n}"))
-    })?;
+    let e = score
+        .evaluations
+        .get(chosen)
+        .filter(|_| chosen < n)
+        .ok_or_else(|| {
+            StageError::Invalid(format!("candidate {chosen} chosen, but there are {n}"))
+        })?;
     if e.restored.is_empty() {
         return Err(StageError::Model(format!(
             "{} restored candidate {chosen} to an empty cloud",

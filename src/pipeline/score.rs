@@ -57,7 +57,11 @@ pub struct ScoreOutput {
 /// it returns the wrong number of evaluations or a non-finite plausibility.
 pub fn run(model: Option<&dyn ShapeModel>, fused: &FuseOutput) -> Result<ScoreOutput, StageError> {
     let model = model.ok_or(StageError::NoModel)?;
-    let clouds: Vec<Vec<[f32; 3]>> = fused.candidates.iter().map(|c| c.positions.clone()).collect();
+    let clouds: Vec<Vec<[f32; 3]>> = fused
+        .candidates
+        .iter()
+        .map(|c| c.positions.clone())
+        .collect();
     let evaluations = model.evaluate(&clouds)?;
     if evaluations.len() != clouds.len() {
         return Err(StageError::Model(format!(
@@ -73,10 +77,13 @@ pub fn run(model: Option<&dyn ShapeModel>, fused: &FuseOutput) -> Result<ScoreOu
             model.name()
         )));
     }
-    let best = evaluations
-        .iter()
-        .enumerate()
-        .fold(0, |b, (i, e)| if e.plausibility > evaluations[b].plausibility { i } else { b });
+    let best = evaluations.iter().enumerate().fold(0, |b, (i, e)| {
+        if e.plausibility > evaluations[b].plausibility {
+            i
+        } else {
+            b
+        }
+    });
     let kl_terms = evaluations
         .iter()
         .map(|e| e.mu.iter().map(|m| 0.5 - m).collect())

@@ -31,15 +31,13 @@ use crate::geom::depth::{SplatParams, render_cloud};
 /// [`RegionsError::NoMask`] without an input mask; [`RegionsError::BadMask`] for a file of
 /// the wrong length, size or content.
 pub fn detect(dir: &Path, req: &RegionsRequest<'_>) -> Result<Regions, RegionsError> {
-    let input = read_mask(dir, "input_mask", &req.input.positions, req.camera)?.ok_or_else(|| {
-        RegionsError::NoMask {
-            what: "the input".into(),
-            hint: format!(
-                "{} has no input_mask.{{txt,json,npy,png}}",
-                dir.display()
-            ),
-        }
-    })?;
+    let input =
+        read_mask(dir, "input_mask", &req.input.positions, req.camera)?.ok_or_else(|| {
+            RegionsError::NoMask {
+                what: "the input".into(),
+                hint: format!("{} has no input_mask.{{txt,json,npy,png}}", dir.display()),
+            }
+        })?;
     let candidates = req
         .generated
         .candidates
@@ -102,7 +100,10 @@ fn read_mask(
                     .map(|(i, l)| match l {
                         "0" | "false" => Ok(false),
                         "1" | "true" => Ok(true),
-                        _ => Err(bad(&path, format!("line {}: expected 0 or 1, got {l:?}", i + 1))),
+                        _ => Err(bad(
+                            &path,
+                            format!("line {}: expected 0 or 1, got {l:?}", i + 1),
+                        )),
                     })
                     .collect::<Result<Vec<bool>, _>>()?
             }
@@ -128,7 +129,10 @@ fn read_npy_flags(path: &Path) -> Result<Vec<bool>, RegionsError> {
     };
     let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("malformed NPY: {e}")))?;
     if npy.shape().len() != 1 {
-        return Err(bad(format!("expected a 1-D array, got shape {:?}", npy.shape())));
+        return Err(bad(format!(
+            "expected a 1-D array, got shape {:?}",
+            npy.shape()
+        )));
     }
     let npyz::DType::Plain(ty) = npy.dtype() else {
         return Err(bad("expected a plain numeric array".into()));
@@ -164,7 +168,10 @@ pub fn project_image_mask(
     points: &[[f32; 3]],
     camera: &Camera,
 ) -> Result<Vec<bool>, RegionsError> {
-    let image = load_image(path)?;
+    let image = load_image(path).map_err(|e| RegionsError::BadMask {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     let k = camera.intrinsics;
     if (image.width, image.height) != (k.width, k.height) {
         return Err(RegionsError::BadMask {

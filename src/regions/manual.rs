@@ -60,7 +60,11 @@ fn painted(
         Some(m) if m.len() == cloud.len() => Ok(Some(m.to_vec())),
         Some(m) => Err(RegionsError::BadMask {
             path: what.into(),
-            detail: format!("mask {attribute:?} has {} entries for {} points", m.len(), cloud.len()),
+            detail: format!(
+                "mask {attribute:?} has {} entries for {} points",
+                m.len(),
+                cloud.len()
+            ),
         }),
         None => Ok(None),
     }

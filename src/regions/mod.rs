@@ -44,6 +44,18 @@ pub enum RegionMethod {
     },
 }
 
+impl RegionMethod {
+    /// A fingerprint of the mask files an import reads (names, sizes, times): part of the
+    /// stage's cache key, so editing a mask re-runs the stage.
+    #[must_use]
+    pub fn external_fingerprint(&self) -> Vec<u8> {
+        match self {
+            Self::Import { dir } => crate::pipeline::files_fingerprint(dir),
+            _ => Vec::new(),
+        }
+    }
+}
+
 /// Parameters of the regions stage; every field has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]

@@ -16,9 +16,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::cloud::io::{IoError, atomic_write, read_cloud};
-use crate::pipeline::{
-    Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage,
-};
+use crate::pipeline::{Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage};
 use crate::shapes::Category;
 
 /// `format` of a session file.
@@ -154,7 +152,8 @@ impl Session {
             path: session_path.to_path_buf(),
             detail: "the pipeline has no input to record".into(),
         })?;
-        let absolute = std::fs::canonicalize(input_path).map_err(|e| IoError::new(input_path, e))?;
+        let absolute =
+            std::fs::canonicalize(input_path).map_err(|e| IoError::new(input_path, e))?;
         let base = absolute_dir(session_path)?;
         Ok(Self {
             format: SESSION_FORMAT.into(),
@@ -221,7 +220,10 @@ impl Session {
     ///
     /// # Errors
     /// [`SessionError::InputMissing`], [`SessionError::InputChanged`], the file's errors.
-    pub fn load_input(&self, session_path: &Path) -> Result<(PathBuf, PipelineInput), SessionError> {
+    pub fn load_input(
+        &self,
+        session_path: &Path,
+    ) -> Result<(PathBuf, PipelineInput), SessionError> {
         let base = absolute_dir(session_path)?;
         let tried = vec![base.join(&self.input.path), self.input.absolute.clone()];
         let path = tried
@@ -288,7 +290,10 @@ impl Session {
 
 /// The absolute directory holding `file` (which may not exist yet).
 fn absolute_dir(file: &Path) -> Result<PathBuf, IoError> {
-    let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = file
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::canonicalize(dir).map_err(|e| IoError::new(dir, e))
 }
 
