@@ -43,7 +43,7 @@ fn main() -> ExitCode {
 fn run(mode: &str, dir: &Path) -> Result<(), String> {
     match mode {
         "hang" => {
-            std::thread::sleep(std::time::Duration::from_secs(3600));
+            std::thread::sleep(std::time::Duration::from_hours(1));
             return Ok(());
         }
         "fail" => return Err("failing on purpose (mode fail)".into()),

@@ -27,8 +27,8 @@ use crate::shapes::Category;
 pub struct RunArgs {
     /// The partial cloud (any format `tosc` reads; a mesh is sampled).
     pub cloud: PathBuf,
-    /// Category prompt C (mug, cup, bowl, bottle, cylinder_bottle, knife, hammer,
-    /// fryingpan, spatula, trigger_sprayer, pen).
+    /// Category prompt C (mug, cup, bowl, bottle, `cylinder_bottle`, knife, hammer,
+    /// fryingpan, spatula, `trigger_sprayer`, pen).
     #[arg(long)]
     pub category: String,
     /// Task text G, e.g. "pour water from the mug".
@@ -336,6 +336,7 @@ fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+#[allow(clippy::too_many_lines, clippy::format_push_string)] // one report, field by field
 fn report(
     g: &GlobalArgs,
     p: &Pipeline,

@@ -93,7 +93,7 @@ pub struct Job {
     pub depth_png: String,
     /// Metres per PNG unit.
     pub depth_unit_m: f32,
-    /// Camera intrinsics (pixels; OpenCV convention).
+    /// Camera intrinsics (pixels; `OpenCV` convention).
     pub intrinsics: Intrinsics,
     /// Camera pose in the object frame (rotation columns = camera axes; position).
     pub pose: Pose,

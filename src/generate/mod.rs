@@ -4,9 +4,9 @@
 //! Three generators implement [`Generator`]:
 //! - [`prior`] (built-in, offline): the category's procedural shape model fitted to the
 //!   observation, completed by the object's symmetries; λ trades faithfulness to the
-//!   observed points (and their holes) against the prior, like the paper's ControlNet scale;
+//!   observed points (and their holes) against the prior, like the paper's `ControlNet` scale;
 //! - [`command`]: the external command protocol (`job.json` in, files and `result.json`
-//!   out), for ControlNet + Hunyuan3D or anything else (`docs/plugins.md`);
+//!   out), for `ControlNet` + `Hunyuan3D` or anything else (`docs/plugins.md`);
 //! - [`import`]: a directory of precomputed candidates, or the reference's per-sample files.
 
 pub mod command;
@@ -38,7 +38,7 @@ pub struct GenerateRequest<'a> {
     pub camera: &'a Camera,
     /// The category prompt C.
     pub category: Category,
-    /// The task text G (generators may ignore it; the paper's ControlNet does).
+    /// The task text G (generators may ignore it; the paper's `ControlNet` does).
     pub task: &'a str,
     /// Control scales λ, one candidate each.
     pub scales: &'a [f32],

@@ -1,7 +1,7 @@
 //! The built-in, offline generator: shape priors fitted to the observation.
 //!
-//! The paper's generator (ControlNet on the depth view, then Hunyuan3D) hallucinates a
-//! complete object that agrees with what was seen; how strongly it agrees is the ControlNet
+//! The paper's generator (`ControlNet` on the depth view, then `Hunyuan3D`) hallucinates a
+//! complete object that agrees with what was seen; how strongly it agrees is the `ControlNet`
 //! scale λ. This generator does the same with the procedural category models of
 //! [`crate::shapes`] as the prior:
 //!

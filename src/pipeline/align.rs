@@ -31,7 +31,7 @@ use crate::geom::umeyama::Similarity;
 use crate::regions::Regions;
 
 /// Parameters of stage 5.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default)]
 pub struct AlignParams {
     /// The ICP (default `geom::icp` defaults: `w_task` = 1, scale estimated, input → shape
@@ -40,15 +40,6 @@ pub struct AlignParams {
     /// Radius for transferring the input's mask to a candidate without one, metres
     /// (`None` = 3 × the input's median spacing, default).
     pub transfer_radius: Option<f32>,
-}
-
-impl Default for AlignParams {
-    fn default() -> Self {
-        Self {
-            icp: IcpParams::default(),
-            transfer_radius: None,
-        }
-    }
 }
 
 /// The global search of every candidate, with the key it is valid for.

@@ -123,7 +123,7 @@ impl fmt::Display for Stage {
 }
 
 /// Every parameter of the pipeline; each has a documented default.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PipelineParams {
     /// Seed of every random choice (default 0).
@@ -144,22 +144,6 @@ pub struct PipelineParams {
     pub fuse: FuseParams,
     /// Stage 8 (and the user's choice of candidate).
     pub restore: RestoreParams,
-}
-
-impl Default for PipelineParams {
-    fn default() -> Self {
-        Self {
-            seed: 0,
-            input: InputParams::default(),
-            viewpoint: crate::geom::viewpoint::ViewpointParams::default(),
-            depth: DepthParams::default(),
-            generate: GenerateParams::default(),
-            regions: RegionsParams::default(),
-            align: AlignParams::default(),
-            fuse: FuseParams::default(),
-            restore: RestoreParams::default(),
-        }
-    }
 }
 
 /// What the pipeline completes: `P_in` (any size; stage 0 resamples it), C and G.
@@ -328,7 +312,11 @@ pub fn files_fingerprint(path: &std::path::Path) -> Vec<u8> {
 /// Lower-case hex of a key.
 #[must_use]
 pub fn hex(key: &Key) -> String {
-    key.iter().map(|b| format!("{b:02x}")).collect()
+    use std::fmt::Write;
+    key.iter().fold(String::with_capacity(64), |mut s, b| {
+        let _ = write!(s, "{b:02x}"); // writing to a String cannot fail
+        s
+    })
 }
 
 type Slot<T> = Option<(Key, Arc<T>)>;
@@ -354,7 +342,7 @@ impl Cache {
     /// Drops `stage`'s result and everything after it.
     fn clear_from(&mut self, stage: Stage) {
         let i = stage.index();
-        if i <= 0 {
+        if i == 0 {
             self.input = None;
         }
         if i <= 1 {

@@ -128,10 +128,7 @@ impl Replay {
 /// The file's [`IoError`].
 pub fn file_sha256(path: &Path) -> Result<String, IoError> {
     let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
-    Ok(Sha256::digest(&bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect())
+    Ok(crate::pipeline::hex(&Sha256::digest(&bytes).into()))
 }
 
 impl Session {
