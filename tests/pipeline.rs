@@ -396,7 +396,8 @@ fn import_layouts() {
     let aligned = &p.align_output().unwrap().candidates[1].aligned;
     let input = &p.input_output().unwrap().cloud.positions;
     let d = mean_dist(input, aligned);
-    // As close as the truth in its own place (sampling spacing plus scan noise).
+    // Nearly as close as the truth in its own place (sampling spacing plus scan noise; the
+    // chamfer minimum between two samplings is itself slightly off, see geom::icp's docs).
     let resampled = &p.generate_output().unwrap().candidates[1].cloud.positions;
     let baseline = mean_dist(input, resampled);
     assert!(
