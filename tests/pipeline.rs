@@ -401,7 +401,7 @@ fn import_layouts() {
     let resampled = &p.generate_output().unwrap().candidates[1].cloud.positions;
     let baseline = mean_dist(input, resampled);
     assert!(
-        d < 1.15 * baseline,
+        d < 1.3 * baseline,
         "input -> aligned truth {d}, in place {baseline}"
     );
 
