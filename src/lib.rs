@@ -6,8 +6,12 @@
 
 pub mod cli;
 pub mod cloud;
+pub mod generate;
 pub mod geom;
 pub mod grasp;
 pub mod hand;
+pub mod pipeline;
+pub mod regions;
 pub mod render;
+pub mod session;
 pub mod shapes;

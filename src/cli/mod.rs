@@ -16,6 +16,7 @@ mod hpr;
 mod info;
 mod metrics;
 mod render;
+mod run;
 mod sample;
 mod synth;
 
@@ -83,6 +84,11 @@ pub enum Command {
     Hand(hand::HandArgs),
     /// Grasp metrics of given grasp vectors: penetration, contact, diversity, physics.
     GraspMetrics(grasp_metrics::GraspMetricsArgs),
+    /// Task-oriented shape completion, stages 0–8: viewpoint, depth, candidates per λ, task
+    /// regions, Eq. 1 alignment, fusion, score, restoration.
+    Run(run::RunArgs),
+    /// Run a saved session again and check every stage result is bit-identical.
+    Replay(run::ReplayArgs),
 }
 
 /// Runs a parsed command line.
@@ -106,5 +112,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Render(a) => render::run(g, &a),
         Command::Hand(a) => hand::run(g, &a),
         Command::GraspMetrics(a) => grasp_metrics::run(g, &a),
+        Command::Run(a) => run::run(g, &a),
+        Command::Replay(a) => run::replay(g, &a),
     }
 }
