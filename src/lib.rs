@@ -7,5 +7,6 @@
 pub mod cli;
 pub mod cloud;
 pub mod geom;
+pub mod record;
 pub mod render;
 pub mod shapes;

@@ -7,9 +7,11 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 
 use super::GlobalArgs;
-use super::common::{emit, load_mask, load_points};
+use super::common::{RecordArgs, emit, finish_recording, load_mask, load_points};
 use crate::cloud::io;
 use crate::geom::icp::{IcpParams, Pairing, TaskMasks, icp};
+use crate::record::paths;
+use crate::render::color::{ColorBy, label_color};
 
 /// Correspondence directions, as on the command line.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -61,6 +63,9 @@ pub struct AlignArgs {
     /// Write the aligned source here.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
+    /// Rerun recording.
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 #[derive(Serialize)]
@@ -112,7 +117,18 @@ pub(super) fn run(g: &GlobalArgs, a: &AlignArgs) -> anyhow::Result<()> {
         multi_start: !a.single_start,
         ..IcpParams::default()
     };
+    let rec = a.record.recorder()?;
+    rec.set_stage(0, "input")?;
+    rec.log_cloud(paths::INPUT, &target, &ColorBy::Rgb)?;
+    rec.log_cloud(
+        &paths::candidate_generated(0),
+        &source,
+        &ColorBy::Solid(label_color(1)),
+    )?;
     let result = icp(&source.positions, &target.positions, task, &params)?;
+    rec.set_stage(5, "align")?;
+    rec.log_alignment(0, &source.positions, &result, label_color(1))?;
+    finish_recording(rec);
     if let Some(out) = &a.output {
         let mut moved = source.clone();
         moved.positions = result.transform.apply_all(&source.positions);

@@ -269,3 +269,64 @@ fn read_npy_flags(file: &Path) -> anyhow::Result<Vec<bool>> {
         ),
     })
 }
+
+/// `--connect [URL]`, `--spawn`, `--rrd FILE`: where the commands that produce data record
+/// to Rerun (see `docs/recording.md`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct RecordArgs {
+    /// Stream to a running Rerun viewer (default address rerun+http://127.0.0.1:9876/proxy).
+    /// A missing viewer is a warning, not an error.
+    #[arg(long, value_name = "URL", num_args = 0..=1,
+          default_missing_value = crate::record::DEFAULT_URL)]
+    pub connect: Option<String>,
+    /// Start a Rerun viewer (`rerun` on PATH: `pip install rerun-sdk==0.36.3`) and stream
+    /// to it.
+    #[arg(long, conflicts_with = "connect")]
+    pub spawn: bool,
+    /// Record to an .rrd file (open it with `rerun FILE`).
+    #[arg(long, value_name = "FILE")]
+    pub rrd: Option<std::path::PathBuf>,
+}
+
+impl RecordArgs {
+    /// The recorder these flags ask for (disabled without any). A viewer that cannot be
+    /// spawned is a warning (the file, if any, is still written); a file that cannot be
+    /// created is an error.
+    ///
+    /// # Errors
+    /// An invalid `--connect` address or an `--rrd` file that cannot be created.
+    pub fn recorder(&self) -> anyhow::Result<crate::record::Recorder> {
+        use crate::record::{APP_ID, RecordError, Recorder, Sink};
+        let sink = Sink {
+            connect: self.connect.clone(),
+            spawn: self.spawn,
+            rrd: self.rrd.clone(),
+        };
+        match Recorder::new(APP_ID, &sink) {
+            Err(err @ RecordError::Spawn(_)) => {
+                tracing::warn!("{err}; not streaming");
+                let file_only = Sink {
+                    spawn: false,
+                    ..sink
+                };
+                Ok(Recorder::new(APP_ID, &file_only)?)
+            }
+            other => Ok(other?),
+        }
+    }
+}
+
+/// Finishes a recording: writes the file's footer and warns when the viewer never got the
+/// data.
+pub fn finish_recording(rec: crate::record::Recorder) {
+    if !rec.is_enabled() {
+        return;
+    }
+    let status = rec.finish();
+    if let Some(problem) = status.problem() {
+        tracing::warn!("{problem}");
+    }
+    if let Some(file) = &status.file {
+        tracing::info!("recording written to {}", file.display());
+    }
+}

@@ -1,6 +1,7 @@
 //! `tosc demo`: the main job on bundled data, end to end through the foundation: scan a
 //! real mesh, pick the HPR viewpoint, render its depth, align a perturbed complete copy back
-//! onto the partial scan (Eq. 1's scaled ICP) and measure the result.
+//! onto the partial scan (Eq. 1's scaled ICP) and measure the result. With `--rrd`,
+//! `--connect` or `--spawn` every stage goes to Rerun too (`docs/recording.md`).
 
 use std::path::PathBuf;
 
@@ -11,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::GlobalArgs;
-use super::common::{emit, load_mesh};
+use super::common::{RecordArgs, emit, finish_recording, load_mesh};
 use crate::cloud::io::{self, atomic_write};
 use crate::geom::camera::{Camera, Intrinsics};
 use crate::geom::depth::{SplatParams, render_cloud, write_depth};
@@ -20,6 +21,8 @@ use crate::geom::metrics::{CompletionMetrics, MetricsParams, completion_metrics}
 use crate::geom::sampling::resample;
 use crate::geom::umeyama::Similarity;
 use crate::geom::viewpoint::{ViewpointParams, best_viewpoint};
+use crate::record::{Layout, color_by_parts, paths};
+use crate::render::color::{ColorBy, MASK_SELECTED, MESH_DEFAULT, label_color};
 use crate::shapes::{ScanParams, scan};
 
 /// Arguments of `tosc demo`.
@@ -34,6 +37,9 @@ pub struct DemoArgs {
     /// Output folder.
     #[arg(short, long, default_value = "out/demo")]
     pub output: PathBuf,
+    /// Rerun recording.
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 #[derive(Serialize)]
@@ -66,6 +72,7 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.output)
         .with_context(|| format!("cannot create {}", a.output.display()))?;
     let out = |name: &str| a.output.join(name);
+    let rec = a.record.recorder()?;
 
     // 1. A partial scan, as OakInk-PartialPC makes them (noise, occlusion, 2048 points).
     let params = ScanParams {
@@ -78,12 +85,19 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
         .next()
         .context("the scanner returned no view")?;
     let truth = &s.complete;
+    rec.set_stage(0, "input")?;
+    rec.log_mesh(paths::TRUTH, &mesh, &ColorBy::Solid(MESH_DEFAULT))?;
+    rec.log_cloud(paths::INPUT, &s.partial, &color_by_parts(&s.partial))?;
+    rec.log_camera(&paths::scan_camera(s.view_index), &s.camera)?;
+    rec.log_depth(&paths::scan_depth(s.view_index), &s.depth)?;
 
     // 2. Stage 1: the viewpoint that sees most of the partial cloud under HPR.
     let vp = best_viewpoint(&s.partial.positions, &ViewpointParams::default())?;
     let camera: Camera = vp.camera(Intrinsics::default());
     let to_scan = (glam::Vec3::from(s.camera.pose.position) - glam::Vec3::from(vp.target))
         .normalize_or_zero();
+    rec.set_stage(1, "viewpoint")?;
+    rec.log_camera(paths::VIEWPOINT, &camera)?;
     let viewpoint_angle_to_scan_deg = to_scan
         .dot(glam::Vec3::from(vp.direction))
         .clamp(-1.0, 1.0)
@@ -94,6 +108,9 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
     let visible: Vec<[f32; 3]> = vp.visible.iter().map(|&i| s.partial.positions[i]).collect();
     let depth = render_cloud(&visible, &camera, &SplatParams::default());
     write_depth(&out("depth.png"), &depth, &camera)?;
+    rec.log_positions(paths::INPUT_VISIBLE, &visible, MASK_SELECTED, None)?;
+    rec.set_stage(2, "depth")?;
+    rec.log_depth(paths::VIEWPOINT_DEPTH, &depth)?;
 
     // 4. A "generated" complete shape in its own frame and scale: the truth moved by a
     //    random similarity. Aligning it back is stage 5's job.
@@ -117,6 +134,12 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
     let mut moved = generated.clone();
     moved.positions = perturbation.apply_all(&generated.positions);
     moved.normals = None;
+    rec.set_stage(3, "generate")?;
+    rec.send_layout(&Layout {
+        candidates: 1,
+        candidate_images: false,
+    })?;
+    rec.log_cloud(&paths::candidate_generated(0), &moved, &ColorBy::Solid(label_color(1)))?;
 
     let result = icp(
         &moved.positions,
@@ -124,6 +147,8 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
         None,
         &IcpParams::default(),
     )?;
+    rec.set_stage(5, "align")?;
+    rec.log_alignment(0, &moved.positions, &result, label_color(1))?;
     let recovered = result.transform;
     // recovered ∘ perturbation should be the identity.
     let residual = recovered.compose(&perturbation);
@@ -133,6 +158,22 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
     let metrics = MetricsParams::default();
     let aligned_vs_truth = completion_metrics(&aligned.positions, &truth.positions, &metrics)?;
     let partial_vs_truth = completion_metrics(&s.partial.positions, &truth.positions, &metrics)?;
+    rec.set_stage(10, "evaluate")?;
+    for (name, m) in [("aligned", &aligned_vs_truth), ("partial", &partial_vs_truth)] {
+        rec.log_scalar(&paths::metric(&format!("{name}/cd_l1")), m.cd_l1)?;
+        rec.log_scalar(&paths::metric(&format!("{name}/cd_l2")), m.cd_l2)?;
+        rec.log_scalar(&paths::metric(&format!("{name}/fscore")), m.fscore)?;
+        rec.log_scalar(&paths::metric(&format!("{name}/dcd")), m.dcd)?;
+    }
+    rec.log_scalar(
+        &paths::metric("scale_error_percent"),
+        (residual.scale - 1.0).abs() * 100.0,
+    )?;
+    rec.log_scalar(
+        &paths::metric("rotation_error_deg"),
+        residual.rotation_angle().to_degrees(),
+    )?;
+    finish_recording(rec);
 
     io::write_cloud(&out("partial.ply"), &s.partial)?;
     io::write_cloud(&out("complete.ply"), truth)?;
@@ -213,3 +254,4 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
         )
     })
 }
+

@@ -7,13 +7,15 @@ use clap::Args;
 use serde::Serialize;
 
 use super::GlobalArgs;
-use super::common::{emit, load, parse_vec3};
+use super::common::{RecordArgs, emit, finish_recording, load, parse_vec3};
 use crate::cloud::io::Geometry;
 use crate::geom::camera::{Camera, Intrinsics};
 use crate::geom::depth::io::{sidecar_path, write_depth};
 use crate::geom::depth::render_mesh;
 use crate::geom::depth::splat::{SplatParams, SplatRadius, render_cloud};
 use crate::geom::hpr::{HprRadius, hpr};
+use crate::record::paths;
+use crate::render::color::{ColorBy, MESH_DEFAULT};
 
 /// Arguments of `tosc depth`.
 #[derive(Debug, Args)]
@@ -44,6 +46,9 @@ pub struct DepthArgs {
     /// Output PNG (the camera goes beside it as .json).
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Rerun recording.
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 #[derive(Serialize)]
@@ -75,9 +80,15 @@ pub(super) fn run(g: &GlobalArgs, a: &DepthArgs) -> anyhow::Result<()> {
         a.camera,
         target,
     );
+    let rec = a.record.recorder()?;
+    rec.set_stage(0, "input")?;
     let image = match geometry {
-        Geometry::Mesh(m) => render_mesh(&m, &camera)?,
+        Geometry::Mesh(m) => {
+            rec.log_mesh(paths::INPUT, &m, &ColorBy::Solid(MESH_DEFAULT))?;
+            render_mesh(&m, &camera)?
+        }
         Geometry::Cloud(c) => {
+            rec.log_cloud(paths::INPUT, &c, &ColorBy::Rgb)?;
             // Splat only what the camera can see: discs of the far side would otherwise show
             // through the gaps between front discs of a sparse cloud.
             let points = if a.all_points || c.len() < 4 {
@@ -91,6 +102,10 @@ pub(super) fn run(g: &GlobalArgs, a: &DepthArgs) -> anyhow::Result<()> {
         }
     };
     write_depth(&a.output, &image, &camera)?;
+    rec.set_stage(2, "depth")?;
+    rec.log_camera(paths::VIEWPOINT, &camera)?;
+    rec.log_depth(paths::VIEWPOINT_DEPTH, &image)?;
+    finish_recording(rec);
     let out = DepthOut {
         output: &a.output,
         sidecar: sidecar_path(&a.output),

@@ -7,9 +7,11 @@ use clap::Args;
 use serde::Serialize;
 
 use super::GlobalArgs;
-use super::common::{emit, load_points, parse_vec3};
+use super::common::{RecordArgs, emit, finish_recording, load_points, parse_vec3};
 use crate::cloud::io;
 use crate::geom::camera::Intrinsics;
+use crate::record::paths;
+use crate::render::color::{ColorBy, MASK_SELECTED};
 use crate::geom::hpr::{DEFAULT_GAMMA, HprRadius, hpr};
 use crate::geom::viewpoint::{
     DEFAULT_DIRECTIONS, DEFAULT_VIEWPOINT_GAMMA, ViewpointParams, best_viewpoint,
@@ -107,6 +109,9 @@ pub struct ViewpointArgs {
     /// Points sampled from a mesh given as CLOUD.
     #[arg(long, default_value_t = 16384)]
     pub mesh_samples: usize,
+    /// Rerun recording.
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 #[derive(Serialize)]
@@ -130,6 +135,14 @@ pub(super) fn run_viewpoint(g: &GlobalArgs, a: &ViewpointArgs) -> anyhow::Result
         hpr: a.radius.get(DEFAULT_VIEWPOINT_GAMMA),
     };
     let vp = best_viewpoint(&cloud.positions, &params)?;
+    let rec = a.record.recorder()?;
+    rec.set_stage(0, "input")?;
+    rec.log_cloud(paths::INPUT, &cloud, &ColorBy::Rgb)?;
+    rec.set_stage(1, "viewpoint")?;
+    rec.log_camera(paths::VIEWPOINT, &vp.camera(params.intrinsics))?;
+    let visible: Vec<[f32; 3]> = vp.visible.iter().map(|&i| cloud.positions[i]).collect();
+    rec.log_positions(paths::INPUT_VISIBLE, &visible, MASK_SELECTED, None)?;
+    finish_recording(rec);
     let out = ViewpointOut {
         camera: vp.camera_pos,
         target: vp.target,

@@ -10,11 +10,13 @@ use clap::Args;
 use serde::Serialize;
 
 use super::GlobalArgs;
-use super::common::{emit, load_mesh, progress};
+use super::common::{RecordArgs, emit, finish_recording, load_mesh, progress};
 use crate::cloud::Attribute;
 use crate::cloud::io::{self, atomic_write};
 use crate::geom::depth::write_depth;
 use crate::geom::sampling::sample_mesh;
+use crate::record::{color_by_parts, paths};
+use crate::render::color::{ColorBy, MESH_DEFAULT};
 use crate::shapes::{self, Category, ScanParams, TaskParts, task_parts};
 
 /// Arguments of `tosc synth`.
@@ -165,6 +167,9 @@ pub struct ScanArgs {
     /// Output folder: one `view_NNN/` per view.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Rerun recording.
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 #[derive(Serialize)]
@@ -191,11 +196,29 @@ pub(super) fn run_scan(g: &GlobalArgs, a: &ScanArgs) -> anyhow::Result<()> {
     let bar = progress(g, a.views as u64, "scanning");
     let scans = shapes::scan(&mesh, &params)
         .with_context(|| format!("cannot scan {}", a.mesh.display()))?;
+    let rec = a.record.recorder()?;
+    rec.set_stage(0, "input")?;
+    rec.log_mesh(
+        paths::TRUTH,
+        &mesh,
+        &if mesh.face_parts.is_some() {
+            ColorBy::Attribute("part".to_owned())
+        } else {
+            ColorBy::Solid(MESH_DEFAULT)
+        },
+    )?;
     let mut views = Vec::with_capacity(scans.len());
     for s in &scans {
         let dir = a.output.join(format!("view_{:03}", s.view_index));
         shapes::write_scan(&dir, s)?;
         write_depth(&dir.join("depth.png"), &s.depth, &s.camera)?;
+        rec.log_cloud(
+            &paths::scan_points(s.view_index),
+            &s.partial,
+            &color_by_parts(&s.partial),
+        )?;
+        rec.log_camera(&paths::scan_camera(s.view_index), &s.camera)?;
+        rec.log_depth(&paths::scan_depth(s.view_index), &s.depth)?;
         views.push(ScanView {
             view: s.view_index,
             camera: s.camera.pose.position,
@@ -206,6 +229,7 @@ pub(super) fn run_scan(g: &GlobalArgs, a: &ScanArgs) -> anyhow::Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
+    finish_recording(rec);
     emit(g, &views, || {
         views
             .iter()

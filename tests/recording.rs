@@ -1,0 +1,434 @@
+//! Rerun recordings: written through the library and through `tosc demo --rrd`, read back
+//! with Rerun's own decoder (`re_log_encoding` 0.36.3, the crate the SDK encodes with) and
+//! checked entity by entity; an absent viewer must not fail a command.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use re_log_encoding::DecoderApp;
+use rerun::external::arrow::array::Array as _;
+use rerun::log::{Chunk, LogMsg};
+use tosc::cloud::PointCloud;
+use tosc::geom::camera::{Camera, Intrinsics};
+use tosc::geom::depth::render_mesh;
+use tosc::geom::icp::{IcpParams, icp};
+use tosc::geom::sampling::sample_mesh;
+use tosc::geom::umeyama::Similarity;
+use tosc::record::{APP_ID, Layout, Recorder, Sink, ViewerState, paths};
+use tosc::render::ColorBy;
+use tosc::shapes::{Category, generate};
+
+/// What a recording holds for one entity.
+#[derive(Debug, Default)]
+struct Entity {
+    /// Rows over all chunks.
+    rows: usize,
+    /// Archetypes of its components (short names, e.g. `Points3D`).
+    archetypes: BTreeSet<String>,
+    /// Timelines its rows carry.
+    timelines: BTreeSet<String>,
+    /// Instances per component (e.g. `Points3D:positions` → number of points, all rows).
+    instances: BTreeMap<String, usize>,
+}
+
+#[derive(Debug, Default)]
+struct Rrd {
+    app_ids: BTreeSet<String>,
+    /// The recording store, by entity path (without the leading `/`).
+    data: BTreeMap<String, Entity>,
+    /// Entities of the blueprint store.
+    blueprint: BTreeSet<String>,
+    blueprint_activations: usize,
+}
+
+impl Rrd {
+    fn entity(&self, path: &str) -> &Entity {
+        self.data.get(path).unwrap_or_else(|| {
+            panic!(
+                "no entity {path} in the recording; it has {:?}",
+                self.data.keys().collect::<Vec<_>>()
+            )
+        })
+    }
+}
+
+fn read_rrd(path: &Path) -> Rrd {
+    let file = std::fs::File::open(path).expect("the recording exists");
+    let mut rrd = Rrd::default();
+    for msg in DecoderApp::decode_lazy(std::io::BufReader::new(file)) {
+        let msg = msg.expect("every message decodes");
+        match msg {
+            LogMsg::SetStoreInfo(info) => {
+                rrd.app_ids
+                    .insert(info.info.store_id.application_id().to_string());
+            }
+            LogMsg::ArrowMsg(store, arrow) => {
+                let chunk = Chunk::from_arrow_msg(&arrow).expect("a valid chunk");
+                let path = chunk.entity_path().to_string();
+                let path = path.trim_start_matches('/').to_owned();
+                if store.kind() == rerun::StoreKind::Blueprint {
+                    rrd.blueprint.insert(path);
+                    continue;
+                }
+                let e = rrd.data.entry(path).or_default();
+                e.rows += chunk.num_rows();
+                e.timelines
+                    .extend(chunk.timelines().keys().map(ToString::to_string));
+                for column in chunk.components().0.values() {
+                    if let Some(a) = column.descriptor.archetype {
+                        e.archetypes.insert(a.short_name().to_owned());
+                    }
+                    *e.instances
+                        .entry(column.descriptor.component.to_string())
+                        .or_default() += column.list_array.values().len();
+                }
+            }
+            LogMsg::BlueprintActivationCommand(_) => rrd.blueprint_activations += 1,
+        }
+    }
+    rrd
+}
+
+fn mug_cloud(n: usize) -> (tosc::cloud::TriMesh, PointCloud) {
+    let mesh = generate(Category::Mug, 3).mesh;
+    let cloud = sample_mesh(&mesh, n, 7).expect("the mug samples");
+    (mesh, cloud)
+}
+
+#[test]
+fn library_recording_round_trips() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let file = dir.path().join("run.rrd");
+    let (mesh, cloud) = mug_cloud(1500);
+    let center = cloud.bounds().expect("points").center();
+    let camera = Camera::looking_at(
+        Intrinsics::default(),
+        [center[0] + 0.4, center[1] + 0.2, center[2] + 0.3],
+        center,
+    );
+    let depth = render_mesh(&mesh, &camera).expect("a depth image");
+    // A moved copy aligned back: the history gives the rows of `icp_iter`.
+    let moved = Similarity::from_parts(
+        1.2,
+        nalgebra::Rotation3::from_euler_angles(0.3, -0.2, 0.5).matrix(),
+        &nalgebra::Vector3::new(0.05, -0.02, 0.01),
+    )
+    .apply_all(&cloud.positions);
+    let result = icp(&moved, &cloud.positions, None, &IcpParams::default()).expect("icp");
+    assert!(result.history.len() >= 2);
+
+    let rec = Recorder::new(APP_ID, &Sink::file(&file)).expect("a file recorder");
+    assert_eq!(rec.file(), Some(file.as_path()));
+    rec.send_layout(&Layout {
+        candidates: 2,
+        candidate_images: true,
+    })
+    .expect("layout");
+    rec.set_stage(0, "input").expect("stage");
+    rec.log_cloud(paths::INPUT, &cloud, &ColorBy::Attribute("part".into()))
+        .expect("cloud by parts");
+    rec.log_mesh(paths::TRUTH, &mesh, &ColorBy::Attribute("part".into()))
+        .expect("mesh by parts");
+    rec.set_stage(1, "viewpoint").expect("stage");
+    rec.log_camera(paths::VIEWPOINT, &camera).expect("camera");
+    rec.set_stage(2, "depth").expect("stage");
+    rec.log_depth(paths::VIEWPOINT_DEPTH, &depth).expect("depth");
+    rec.log_image(&paths::candidate_image(0), 2, 2, 3, &[255; 12])
+        .expect("image");
+    rec.set_stage(5, "align").expect("stage");
+    rec.log_alignment(0, &moved, &result, [31, 119, 180])
+        .expect("alignment");
+    rec.set_stage(7, "score").expect("stage");
+    rec.log_scalar(&paths::candidate_plausibility(0), 0.75)
+        .expect("scalar");
+    let status = rec.finish();
+    assert!(status.problem().is_none());
+
+    let rrd = read_rrd(&file);
+    assert_eq!(rrd.app_ids, BTreeSet::from([APP_ID.to_owned()]));
+
+    let input = rrd.entity(paths::INPUT);
+    assert!(input.archetypes.contains("Points3D"));
+    assert_eq!(input.instances["Points3D:positions"], cloud.len());
+    assert_eq!(input.instances["Points3D:colors"], cloud.len());
+    for t in ["stage", "icp_iter", "ode_step"] {
+        assert!(input.timelines.contains(t), "{t} on {:?}", input.timelines);
+    }
+
+    // Parts colour faces: three unshared corners per face.
+    let truth = rrd.entity(paths::TRUTH);
+    assert_eq!(
+        truth.instances["Mesh3D:vertex_positions"],
+        3 * mesh.faces.len()
+    );
+    assert_eq!(truth.instances["Mesh3D:triangle_indices"], mesh.faces.len());
+
+    let vp = rrd.entity(paths::VIEWPOINT);
+    assert!(vp.archetypes.contains("Pinhole") && vp.archetypes.contains("Transform3D"));
+    let d = rrd.entity(paths::VIEWPOINT_DEPTH);
+    assert!(d.archetypes.contains("DepthImage"));
+    assert!(rrd.entity(&paths::candidate_image(0)).archetypes.contains("Image"));
+
+    // One aligned cloud and one residual per ICP transform.
+    let aligned = rrd.entity(&paths::candidate_aligned(0));
+    assert_eq!(aligned.rows, result.history.len());
+    assert_eq!(
+        aligned.instances["Points3D:positions"],
+        result.history.len() * moved.len()
+    );
+    assert_eq!(
+        rrd.entity(&paths::candidate_icp_residual(0)).rows,
+        result.residuals.len()
+    );
+    assert_eq!(rrd.entity(&paths::candidate_plausibility(0)).rows, 1);
+
+    // Six stages: six state changes and six log lines.
+    assert_eq!(rrd.entity(paths::STAGE).rows, 6);
+    assert!(rrd.entity(paths::STAGE).archetypes.contains("StateChange"));
+    assert_eq!(rrd.entity(paths::LOG).rows, 6);
+
+    // The layout travels with the data: two blueprints (the default and the 2-candidate
+    // one), each activated.
+    assert!(rrd.blueprint.contains("viewport"), "{:?}", rrd.blueprint);
+    assert!(rrd.blueprint.iter().any(|p| p.starts_with("view/")));
+    assert!(rrd.blueprint.iter().any(|p| p.starts_with("container/")));
+    assert_eq!(rrd.blueprint_activations, 2);
+}
+
+#[test]
+fn finished_stages_are_on_disk_before_the_end() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let file = dir.path().join("partial.rrd");
+    let (_, cloud) = mug_cloud(500);
+    let rec = Recorder::new(APP_ID, &Sink::file(&file)).expect("a file recorder");
+    rec.set_stage(0, "input").expect("stage");
+    rec.log_cloud(paths::INPUT, &cloud, &ColorBy::Rgb)
+        .expect("cloud");
+    // Moving on flushes stage 0: what a crash from here on would leave behind.
+    rec.set_stage(1, "viewpoint").expect("stage");
+    let midway = read_rrd(&file);
+    assert_eq!(
+        midway.entity(paths::INPUT).instances["Points3D:positions"],
+        500
+    );
+    drop(rec);
+    let done = read_rrd(&file);
+    assert_eq!(done.entity(paths::STAGE).rows, 2);
+}
+
+fn tosc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_tosc"))
+}
+
+fn asset(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/objects").join(name)
+}
+
+/// The `rerun` CLI, when installed (`pip install rerun-sdk==0.36.3`) or named by `RERUN_BIN`.
+fn rerun_cli() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("RERUN_BIN") {
+        return Some(PathBuf::from(p));
+    }
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|d| d.join("rerun"))
+        .find(|p| p.is_file())
+}
+
+#[test]
+fn demo_records_every_stage() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let file = dir.path().join("demo.rrd");
+    let out = tosc()
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["--json", "demo", "-o"])
+        .arg(dir.path().join("out"))
+        .arg("--rrd")
+        .arg(&file)
+        .output()
+        .expect("tosc runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let rrd = read_rrd(&file);
+
+    let partial = report["partial_points"].as_u64().expect("a count") as usize;
+    let visible = report["viewpoint_visible"].as_u64().expect("a count") as usize;
+    let iterations = report["icp_iterations"].as_u64().expect("a count") as usize;
+    assert_eq!(
+        rrd.entity(paths::INPUT).instances["Points3D:positions"],
+        partial
+    );
+    assert_eq!(
+        rrd.entity(paths::INPUT_VISIBLE).instances["Points3D:positions"],
+        visible
+    );
+    assert!(rrd.entity(paths::TRUTH).archetypes.contains("Mesh3D"));
+    assert!(rrd.entity(paths::VIEWPOINT).archetypes.contains("Pinhole"));
+    assert!(
+        rrd.entity(paths::VIEWPOINT_DEPTH)
+            .archetypes
+            .contains("DepthImage")
+    );
+    assert!(rrd.entity(&paths::scan_camera(0)).archetypes.contains("Pinhole"));
+    assert_eq!(rrd.entity(&paths::candidate_generated(0)).rows, 1);
+    // The ICP history: the start plus one row per iteration.
+    assert_eq!(
+        rrd.entity(&paths::candidate_aligned(0)).rows,
+        iterations + 1
+    );
+    assert!(
+        rrd.entity(&paths::candidate_aligned(0))
+            .timelines
+            .contains("icp_iter")
+    );
+    for m in ["aligned/cd_l2", "aligned/fscore", "partial/cd_l2", "rotation_error_deg"] {
+        assert_eq!(rrd.entity(&paths::metric(m)).rows, 1, "{m}");
+    }
+    // input, viewpoint, depth, generate, align, evaluate.
+    assert_eq!(rrd.entity(paths::STAGE).rows, 6);
+    assert!(rrd.blueprint.contains("viewport"));
+
+    // Cross-check with the viewer's own reader where it is installed.
+    if let Some(rerun) = rerun_cli() {
+        let verify = Command::new(&rerun)
+            .args(["rrd", "verify"])
+            .arg(&file)
+            .env("RERUN_ANALYTICS", "0")
+            .output()
+            .expect("rerun runs");
+        assert!(
+            verify.status.success(),
+            "rerun rrd verify: {}",
+            String::from_utf8_lossy(&verify.stderr)
+        );
+    }
+}
+
+/// A port with no listener: bound, then released.
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("a free port");
+    l.local_addr().expect("an address").port()
+}
+
+#[test]
+fn absent_viewer_is_a_warning_not_an_error() {
+    let url = format!("rerun+http://127.0.0.1:{}/proxy", free_port());
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let file = dir.path().join("also.rrd");
+    let out = tosc()
+        .args(["--json", "viewpoint"])
+        .arg(asset("pybullet_mug.obj"))
+        .args(["--mesh-samples", "2000", "--connect", &url, "--rrd"])
+        .arg(&file)
+        .output()
+        .expect("tosc runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert!(v["visible"].as_u64().expect("a count") > 0);
+    assert!(stderr.contains("no Rerun viewer answered"), "{stderr}");
+    assert!(stderr.contains(&url), "{stderr}");
+    // The file got everything the viewer did not.
+    let rrd = read_rrd(&file);
+    assert!(rrd.entity(paths::VIEWPOINT).archetypes.contains("Pinhole"));
+}
+
+#[test]
+fn absent_viewer_status_is_polled_and_logging_goes_on() {
+    let url = format!("rerun+http://127.0.0.1:{}/proxy", free_port());
+    let rec = Recorder::new(APP_ID, &Sink::connect(&url)).expect("connecting never fails");
+    let (_, cloud) = mug_cloud(300);
+    rec.log_cloud(paths::INPUT, &cloud, &ColorBy::Rgb)
+        .expect("held for the viewer");
+    let first = rec.status();
+    let viewer = first.viewer.as_ref().expect("a viewer link");
+    assert_eq!(viewer.url, url);
+    assert!(
+        matches!(viewer.state, ViewerState::Connecting | ViewerState::Unreachable),
+        "{:?}",
+        viewer.state
+    );
+    // Wait out the grace period (polling, as the app would).
+    while rec.status().viewer.expect("a link").state == ViewerState::Connecting {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let status = rec.status();
+    assert_eq!(
+        status.viewer.as_ref().expect("a link").state,
+        ViewerState::Unreachable
+    );
+    assert!(status.problem().expect("a problem to show").contains(&url));
+    // Logging and flushing still work (and do not wait for the viewer).
+    for stage in 1..4 {
+        rec.set_stage(stage, "more").expect("stage");
+        rec.log_cloud(paths::INPUT, &cloud, &ColorBy::Rgb)
+            .expect("dropped quietly");
+    }
+    rec.flush().expect("nothing to wait for");
+    let end = rec.finish();
+    assert!(end.viewer.expect("a link").dropped_messages > 0);
+}
+
+/// Needs the `rerun` binary (skipped without it, so CI's required checks are the tests
+/// above): a gRPC server that goes away mid-stream is reported and logging goes on.
+#[test]
+fn viewer_that_goes_away_is_reported() {
+    let Some(bin) = rerun_cli() else {
+        eprintln!("skipped: no `rerun` on PATH (pip install rerun-sdk==0.36.3)");
+        return;
+    };
+    let port = free_port();
+    let mut server = Command::new(bin)
+        .args(["--serve-grpc", "--bind", "127.0.0.1", "--port"])
+        .arg(port.to_string())
+        .env("RERUN_ANALYTICS", "0")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("rerun starts");
+    // Wait (bounded) for the server to listen.
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    let listening = (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        std::net::TcpStream::connect(addr).is_ok()
+    });
+    assert!(listening, "rerun --serve-grpc did not listen on {port}");
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let rec = Recorder::new(APP_ID, &Sink::connect(&url)).expect("a recorder");
+    let (_, cloud) = mug_cloud(300);
+    let state = || rec.status().viewer.expect("a link").state;
+    rec.log_cloud(paths::INPUT, &cloud, &ColorBy::Rgb)
+        .expect("logged");
+    let connected = (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        state() == ViewerState::Connected
+    });
+    assert!(connected, "{:?}", state());
+    rec.flush().expect("flushed");
+    server.kill().expect("the server stops");
+    server.wait().expect("the server is gone");
+    // Keep logging until the client notices (bounded: 100 rounds).
+    for i in 0..100 {
+        if matches!(state(), ViewerState::Disconnected { .. }) {
+            break;
+        }
+        rec.set_stage(i, "more").expect("stage");
+        rec.log_cloud(paths::INPUT, &cloud, &ColorBy::Rgb)
+            .expect("logging goes on");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let status = rec.status();
+    assert!(
+        matches!(
+            status.viewer.as_ref().expect("a link").state,
+            ViewerState::Disconnected { .. }
+        ),
+        "{status:?}"
+    );
+    assert!(status.problem().expect("a problem").contains("went away"));
+}
