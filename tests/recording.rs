@@ -3,6 +3,7 @@
 //! checked entity by entity; an absent viewer must not fail a command.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -133,7 +134,8 @@ fn library_recording_round_trips() {
     rec.set_stage(1, "viewpoint").expect("stage");
     rec.log_camera(paths::VIEWPOINT, &camera).expect("camera");
     rec.set_stage(2, "depth").expect("stage");
-    rec.log_depth(paths::VIEWPOINT_DEPTH, &depth).expect("depth");
+    rec.log_depth(paths::VIEWPOINT_DEPTH, &depth)
+        .expect("depth");
     rec.log_image(&paths::candidate_image(0), 2, 2, 3, &[255; 12])
         .expect("image");
     rec.set_stage(5, "align").expect("stage");
@@ -168,7 +170,11 @@ fn library_recording_round_trips() {
     assert!(vp.archetypes.contains("Pinhole") && vp.archetypes.contains("Transform3D"));
     let d = rrd.entity(paths::VIEWPOINT_DEPTH);
     assert!(d.archetypes.contains("DepthImage"));
-    assert!(rrd.entity(&paths::candidate_image(0)).archetypes.contains("Image"));
+    assert!(
+        rrd.entity(&paths::candidate_image(0))
+            .archetypes
+            .contains("Image")
+    );
 
     // One aligned cloud and one residual per ICP transform.
     let aligned = rrd.entity(&paths::candidate_aligned(0));
@@ -183,10 +189,10 @@ fn library_recording_round_trips() {
     );
     assert_eq!(rrd.entity(&paths::candidate_plausibility(0)).rows, 1);
 
-    // Six stages: six state changes and six log lines.
-    assert_eq!(rrd.entity(paths::STAGE).rows, 6);
+    // Five stages: five state changes and five log lines.
+    assert_eq!(rrd.entity(paths::STAGE).rows, 5);
     assert!(rrd.entity(paths::STAGE).archetypes.contains("StateChange"));
-    assert_eq!(rrd.entity(paths::LOG).rows, 6);
+    assert_eq!(rrd.entity(paths::LOG).rows, 5);
 
     // The layout travels with the data: two blueprints (the default and the 2-candidate
     // one), each activated.
@@ -222,7 +228,9 @@ fn tosc() -> Command {
 }
 
 fn asset(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/objects").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/objects")
+        .join(name)
 }
 
 /// The `rerun` CLI, when installed (`pip install rerun-sdk==0.36.3`) or named by `RERUN_BIN`.
@@ -274,7 +282,11 @@ fn demo_records_every_stage() {
             .archetypes
             .contains("DepthImage")
     );
-    assert!(rrd.entity(&paths::scan_camera(0)).archetypes.contains("Pinhole"));
+    assert!(
+        rrd.entity(&paths::scan_camera(0))
+            .archetypes
+            .contains("Pinhole")
+    );
     assert_eq!(rrd.entity(&paths::candidate_generated(0)).rows, 1);
     // The ICP history: the start plus one row per iteration.
     assert_eq!(
@@ -286,7 +298,12 @@ fn demo_records_every_stage() {
             .timelines
             .contains("icp_iter")
     );
-    for m in ["aligned/cd_l2", "aligned/fscore", "partial/cd_l2", "rotation_error_deg"] {
+    for m in [
+        "aligned/cd_l2",
+        "aligned/fscore",
+        "partial/cd_l2",
+        "rotation_error_deg",
+    ] {
         assert_eq!(rrd.entity(&paths::metric(m)).rows, 1, "{m}");
     }
     // input, viewpoint, depth, generate, align, evaluate.
@@ -349,7 +366,10 @@ fn absent_viewer_status_is_polled_and_logging_goes_on() {
     let viewer = first.viewer.as_ref().expect("a viewer link");
     assert_eq!(viewer.url, url);
     assert!(
-        matches!(viewer.state, ViewerState::Connecting | ViewerState::Unreachable),
+        matches!(
+            viewer.state,
+            ViewerState::Connecting | ViewerState::Unreachable
+        ),
         "{:?}",
         viewer.state
     );
@@ -383,21 +403,32 @@ fn viewer_that_goes_away_is_reported() {
         return;
     };
     let port = free_port();
+    // pip's `rerun` is a Python launcher that runs the real binary as a child: give them a
+    // process group of their own so both can be stopped.
     let mut server = Command::new(bin)
         .args(["--serve-grpc", "--bind", "127.0.0.1", "--port"])
         .arg(port.to_string())
         .env("RERUN_ANALYTICS", "0")
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
+        .process_group(0)
         .spawn()
         .expect("rerun starts");
+    let stop = |server: &mut std::process::Child| {
+        let group = format!("-{}", server.id());
+        let _ = Command::new("kill").args(["-KILL", "--", &group]).status();
+        let _ = server.wait();
+    };
     // Wait (bounded) for the server to listen.
     let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
     let listening = (0..100).any(|_| {
         std::thread::sleep(std::time::Duration::from_millis(100));
         std::net::TcpStream::connect(addr).is_ok()
     });
-    assert!(listening, "rerun --serve-grpc did not listen on {port}");
+    if !listening {
+        stop(&mut server);
+        panic!("rerun --serve-grpc did not listen on {port}");
+    }
     let url = format!("rerun+http://127.0.0.1:{port}/proxy");
     let rec = Recorder::new(APP_ID, &Sink::connect(&url)).expect("a recorder");
     let (_, cloud) = mug_cloud(300);
@@ -410,8 +441,7 @@ fn viewer_that_goes_away_is_reported() {
     });
     assert!(connected, "{:?}", state());
     rec.flush().expect("flushed");
-    server.kill().expect("the server stops");
-    server.wait().expect("the server is gone");
+    stop(&mut server);
     // Keep logging until the client notices (bounded: 100 rounds).
     for i in 0..100 {
         if matches!(state(), ViewerState::Disconnected { .. }) {

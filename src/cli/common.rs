@@ -21,7 +21,11 @@ pub fn init_logging(g: &GlobalArgs) {
         (false, _) => "debug",
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+        // The Rerun SDK's gRPC client reports a missing viewer again at shutdown, as an
+        // error; `record` already says so as a warning (and `RUST_LOG` can bring it back).
+        .unwrap_or_else(|_| {
+            tracing_subscriber::EnvFilter::new(format!("{level},re_grpc_client=off"))
+        });
     // A second init (tests calling run() twice) is harmless: keep the first subscriber.
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)

@@ -139,7 +139,11 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
         candidates: 1,
         candidate_images: false,
     })?;
-    rec.log_cloud(&paths::candidate_generated(0), &moved, &ColorBy::Solid(label_color(1)))?;
+    rec.log_cloud(
+        &paths::candidate_generated(0),
+        &moved,
+        &ColorBy::Solid(label_color(1)),
+    )?;
 
     let result = icp(
         &moved.positions,
@@ -159,7 +163,10 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
     let aligned_vs_truth = completion_metrics(&aligned.positions, &truth.positions, &metrics)?;
     let partial_vs_truth = completion_metrics(&s.partial.positions, &truth.positions, &metrics)?;
     rec.set_stage(10, "evaluate")?;
-    for (name, m) in [("aligned", &aligned_vs_truth), ("partial", &partial_vs_truth)] {
+    for (name, m) in [
+        ("aligned", &aligned_vs_truth),
+        ("partial", &partial_vs_truth),
+    ] {
         rec.log_scalar(&paths::metric(&format!("{name}/cd_l1")), m.cd_l1)?;
         rec.log_scalar(&paths::metric(&format!("{name}/cd_l2")), m.cd_l2)?;
         rec.log_scalar(&paths::metric(&format!("{name}/fscore")), m.fscore)?;
@@ -254,4 +261,3 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
         )
     })
 }
-

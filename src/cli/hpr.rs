@@ -10,12 +10,12 @@ use super::GlobalArgs;
 use super::common::{RecordArgs, emit, finish_recording, load_points, parse_vec3};
 use crate::cloud::io;
 use crate::geom::camera::Intrinsics;
-use crate::record::paths;
-use crate::render::color::{ColorBy, MASK_SELECTED};
 use crate::geom::hpr::{DEFAULT_GAMMA, HprRadius, hpr};
 use crate::geom::viewpoint::{
     DEFAULT_DIRECTIONS, DEFAULT_VIEWPOINT_GAMMA, ViewpointParams, best_viewpoint,
 };
+use crate::record::paths;
+use crate::render::color::{ColorBy, MASK_SELECTED};
 
 /// The flipping radius, as on the command line.
 #[derive(Debug, Args)]

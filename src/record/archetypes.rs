@@ -77,7 +77,10 @@ fn channel_colors(channel: &Channel, n: usize, map: ColorMap) -> Vec<rerun::Colo
 ///
 /// # Errors
 /// [`RecordError::Color`] when the style reads an attribute the cloud lacks.
-pub(super) fn points(cloud: &PointCloud, style: &CloudStyle) -> Result<rerun::Points3D, RecordError> {
+pub(super) fn points(
+    cloud: &PointCloud,
+    style: &CloudStyle,
+) -> Result<rerun::Points3D, RecordError> {
     let channel = Channel::of_points(cloud, &style.color_by)?;
     let colors = channel_colors(&channel, cloud.len(), style.color_map);
     let radius = style.radius.unwrap_or_else(|| auto_radius(cloud));
@@ -174,14 +177,12 @@ pub(super) fn depth(d: &DepthImage) -> Result<rerun::DepthImage, RecordError> {
         )));
     }
     let bytes: Vec<u8> = bytemuck::cast_slice(&d.depth).to_vec();
-    Ok(
-        rerun::DepthImage::from_data_type_and_bytes(
-            bytes,
-            [d.width, d.height],
-            ChannelDatatype::F32,
-        )
-        .with_meter(1.0),
+    Ok(rerun::DepthImage::from_data_type_and_bytes(
+        bytes,
+        [d.width, d.height],
+        ChannelDatatype::F32,
     )
+    .with_meter(1.0))
 }
 
 /// An 8-bit RGB or RGBA image (`channels` 3 or 4), rows top to bottom.

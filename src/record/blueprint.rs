@@ -39,13 +39,11 @@ const GRID_COLUMNS: usize = 4;
 
 /// The blueprint of `layout`, starting on the `stage` timeline.
 pub(super) fn blueprint(layout: &Layout) -> Blueprint {
-    let world = Spatial3DView::new("world")
-        .with_origin("/")
-        .with_contents([
-            format!("+ /{}/**", paths::WORLD),
-            format!("+ /{}/**", paths::RESTORED),
-            format!("+ /{}/**", paths::GRASPS),
-        ]);
+    let world = Spatial3DView::new("world").with_origin("/").with_contents([
+        format!("+ /{}/**", paths::WORLD),
+        format!("+ /{}/**", paths::RESTORED),
+        format!("+ /{}/**", paths::GRASPS),
+    ]);
     let depth = Spatial2DView::new("viewpoint depth").with_origin(format!("/{}", paths::VIEWPOINT));
     let metrics = TimeSeriesView::new("metrics").with_origin(format!("/{}", paths::METRICS));
     let scores = TimeSeriesView::new("ICP residual, plausibility")
@@ -83,10 +81,8 @@ pub(super) fn blueprint(layout: &Layout) -> Blueprint {
 /// Candidate `i`: its 3D view (generated, aligned, fused, task), with its image above when
 /// the generator makes one.
 fn candidate_view(i: usize, with_image: bool) -> ContainerLike {
-    let shape = Spatial3DView::new(format!("candidate {i}")).with_origin(format!(
-        "/{}",
-        paths::candidate(i)
-    ));
+    let shape = Spatial3DView::new(format!("candidate {i}"))
+        .with_origin(format!("/{}", paths::candidate(i)));
     if with_image {
         let image = Spatial2DView::new(format!("candidate {i} image"))
             .with_origin(format!("/{}", paths::candidate_image(i)));

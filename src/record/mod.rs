@@ -123,9 +123,7 @@ impl Sink {
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     /// The viewer address is not a Rerun gRPC proxy URL.
-    #[error(
-        "not a Rerun viewer address ({reason}); expected e.g. {DEFAULT_URL}, got {url:?}"
-    )]
+    #[error("not a Rerun viewer address ({reason}); expected e.g. {DEFAULT_URL}, got {url:?}")]
     InvalidUrl {
         /// The address given.
         url: String,
@@ -616,13 +614,25 @@ impl Recorder {
     /// Flushes, closes the file (writing its footer) and the viewer link, and returns the
     /// final status. Dropping the recorder does the same, silently.
     #[must_use]
-    pub fn finish(self) -> RecorderStatus {
+    pub fn finish(mut self) -> RecorderStatus {
         if let Err(err) = self.flush() {
             tracing::warn!("{err}");
         }
-        let status = self.status();
-        drop(self);
-        status
+        let Some(Inner { rec, viewer, file }) = self.inner.take() else {
+            return RecorderStatus::default();
+        };
+        // Closing the stream drops its sinks: the file gets its footer, and the viewer link
+        // waits out its grace period, so the state below is final.
+        drop(rec);
+        RecorderStatus {
+            enabled: true,
+            viewer: viewer.as_ref().map(|(url, link)| ViewerStatus {
+                url: url.clone(),
+                state: link.state(),
+                dropped_messages: link.dropped(),
+            }),
+            file,
+        }
     }
 }
 

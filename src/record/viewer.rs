@@ -8,8 +8,8 @@
 //! connected, and drops them — counting — when no viewer answered within the grace period
 //! or the viewer went away. The status is polled from the recorder (`Recorder::status`).
 
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use rerun::log::{ChunkBatcherConfig, LogMsg};
