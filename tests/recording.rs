@@ -2,6 +2,9 @@
 //! with Rerun's own decoder (`re_log_encoding` 0.36.3, the crate the SDK encodes with) and
 //! checked entity by entity; an absent viewer must not fail a command.
 
+// The helpers below panic like the tests that call them.
+#![allow(clippy::expect_used)]
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};

@@ -278,7 +278,7 @@ fn read_npy_flags(file: &Path) -> anyhow::Result<Vec<bool>> {
 /// to Rerun (see `docs/recording.md`).
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct RecordArgs {
-    /// Stream to a running Rerun viewer (default address rerun+http://127.0.0.1:9876/proxy).
+    /// Stream to a running Rerun viewer (default address `rerun+http://127.0.0.1:9876/proxy`).
     /// A missing viewer is a warning, not an error.
     #[arg(long, value_name = "URL", num_args = 0..=1,
           default_missing_value = crate::record::DEFAULT_URL)]

@@ -634,11 +634,29 @@ impl Recorder {
             file,
         }
     }
+
+    /// [`Self::finish`] on a named background thread, for a UI: closing the link to a
+    /// missing viewer takes a few seconds (its grace period, then the SDK's own shutdown).
+    /// `None` when no thread could be started; the recorder was then finished here.
+    #[must_use]
+    pub fn finish_in_background(self) -> Option<std::thread::JoinHandle<RecorderStatus>> {
+        std::thread::Builder::new()
+            .name("tosc-record-finish".to_owned())
+            .spawn(move || self.finish())
+            .ok()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn recorder_can_live_in_app_state_and_workers() {
+        fn shared<T: Send + Sync>() {}
+        shared::<Recorder>();
+        shared::<RecorderStatus>();
+    }
 
     #[test]
     fn disabled_recorder_accepts_everything() {

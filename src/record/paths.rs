@@ -140,7 +140,7 @@ pub enum Timeline {
     Stage,
     /// The ICP iteration of an alignment (0 = the start).
     IcpIter,
-    /// The ODE step of the grasp flow (0 = the noise sample x_0).
+    /// The ODE step of the grasp flow (0 = the noise sample `x_0`).
     OdeStep,
 }
 
