@@ -250,6 +250,21 @@ impl Default for Recorder {
     }
 }
 
+/// How long a spawned viewer may take to listen.
+const SPAWN_TIMEOUT: Duration = Duration::from_secs(15);
+
+/// Polls `addr` until something accepts connections there, at most [`SPAWN_TIMEOUT`].
+fn wait_for_listener(addr: std::net::SocketAddr) -> bool {
+    let start = std::time::Instant::now();
+    while start.elapsed() < SPAWN_TIMEOUT {
+        if std::net::TcpStream::connect_timeout(&addr, Duration::from_millis(200)).is_ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    false
+}
+
 /// Parses a viewer address.
 fn proxy_uri(url: &str) -> Result<rerun::external::re_uri::ProxyUri, RecordError> {
     rerun::external::re_uri::ProxyUri::from_str(url).map_err(|e| RecordError::InvalidUrl {
@@ -288,13 +303,23 @@ impl Recorder {
         }
         let url = if sink.spawn {
             let opts = rerun::SpawnOptions {
-                wait_for_bind: true,
+                // We wait ourselves: the SDK's wait ends in a debug assertion (a panic in
+                // our dev builds) when the viewer cannot start, e.g. without a display.
+                wait_for_bind: false,
                 // DESIGN §4: viewers listen on the loopback only.
                 extra_args: vec!["--bind".to_owned(), "127.0.0.1".to_owned()],
                 ..rerun::SpawnOptions::default()
             };
             rerun::spawn(&opts).map_err(|e| RecordError::Spawn(e.to_string()))?;
-            Some(format!("rerun+http://{}/proxy", opts.connect_addr()))
+            let addr = opts.connect_addr();
+            if !wait_for_listener(addr) {
+                return Err(RecordError::Spawn(format!(
+                    "the viewer did not listen on {addr} within {} s (its own output above \
+                     says why)",
+                    SPAWN_TIMEOUT.as_secs()
+                )));
+            }
+            Some(format!("rerun+http://{addr}/proxy"))
         } else {
             sink.connect.clone()
         };
