@@ -2,7 +2,8 @@
 //! (the TOSC paper), built so that every stage can be inspected.
 //!
 //! Modules follow the data flow; imports only point down this list:
-//! `cli` → `render` → `shapes` → `geom` → `cloud`.
+//! `cli`, `app` → `record`, `render` → `session` → `pipeline` → `generate`, `regions`,
+//! `models`, `hand`, `grasp` → `shapes` → `geom` → `cloud`.
 
 pub mod cli;
 pub mod cloud;
@@ -11,6 +12,7 @@ pub mod geom;
 pub mod grasp;
 pub mod hand;
 pub mod pipeline;
+pub mod record;
 pub mod regions;
 pub mod render;
 pub mod session;

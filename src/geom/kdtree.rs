@@ -78,6 +78,9 @@ impl KdTree {
             })
             .collect();
         out.sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
+        // kiddo 5.3.1's unsorted path can hand back more than `k` (5.3.3 does not, but
+        // pins a `fixed` that rerun's dependency tree cannot take): keep the nearest `k`.
+        out.truncate(k.get());
         out
     }
 
