@@ -4,6 +4,7 @@
 //! Modules follow the data flow; imports only point down this list:
 //! `cli` → `render` → `shapes` → `geom` → `cloud`.
 
+pub mod app;
 pub mod cli;
 pub mod cloud;
 pub mod geom;

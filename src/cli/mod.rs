@@ -16,6 +16,7 @@ mod metrics;
 mod render;
 mod sample;
 mod synth;
+mod view;
 
 use clap::{Args, Parser, Subcommand};
 
@@ -28,9 +29,9 @@ pub struct Cli {
     /// Options every command takes.
     #[command(flatten)]
     pub global: GlobalArgs,
-    /// What to do.
+    /// What to do (the inspector window when none is given).
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 /// Options every command takes.
@@ -77,6 +78,8 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Render clouds and meshes into one PNG, offscreen (no window or display needed).
     Render(render::RenderArgs),
+    /// Open the inspector window (the default when no command is given).
+    View(view::ViewArgs),
 }
 
 /// Runs a parsed command line.
@@ -85,7 +88,7 @@ pub enum Command {
 /// Whatever the command met, with context naming the file or step.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     let g = &cli.global;
-    match cli.command {
+    match cli.command.unwrap_or_else(|| Command::View(view::ViewArgs::default())) {
         Command::Info(a) => info::run(g, &a),
         Command::Sample(a) => sample::run(g, &a),
         Command::Convert(a) => convert::run(g, &a),
@@ -98,5 +101,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scan(a) => synth::run_scan(g, &a),
         Command::Demo(a) => demo::run(g, &a),
         Command::Render(a) => render::run(g, &a),
+        Command::View(a) => view::run(g, &a),
     }
 }

@@ -1,0 +1,73 @@
+//! The inspector app (`tosc view`): an eframe window with a menu, a layer panel, the 3D
+//! viewport drawn by [`crate::render`] through an `egui_wgpu` paint callback, selection
+//! tools, a log and a status bar.
+//!
+//! - [`state`]: what persists between runs (recent files, panel and tool settings).
+//! - [`command`]: what the UI asks for; applied after each frame is drawn, so the logic
+//!   runs and is tested without a window.
+//! - [`inspector`]: the app: runtime data (layers, GPU items, jobs, log) and the command
+//!   loop.
+//! - [`layer`]: one layer per loaded cloud or mesh, its colouring and selection.
+//! - [`selection`]: brush, lasso, box and pick through a `geom::camera::Camera`,
+//!   front-only tests (rendered depth or HPR), undo and redo; no UI type.
+//! - [`jobs`]: loading, sampling, screenshots and file dialogs on worker threads.
+//! - `panels`, `viewport`: drawing (egui), input and shortcuts.
+//!
+//! egui and wgpu types stay inside this module and `render`.
+
+pub mod command;
+pub mod inspector;
+pub mod jobs;
+pub mod layer;
+mod panels;
+pub mod selection;
+pub mod state;
+mod viewport;
+
+use std::path::PathBuf;
+
+pub use command::Command;
+pub use inspector::{InspectorApp, Level, LogEntry, Picked};
+pub use layer::{ColorMode, Layer};
+pub use panels::{Action, shortcut};
+pub use state::{AppState, Reach, Tool};
+pub use viewport::ViewportResources;
+
+/// Why the window could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum AppError {
+    /// eframe could not open a window or a wgpu surface.
+    #[error("cannot open the inspector window: {0}")]
+    Window(String),
+}
+
+/// Opens the inspector window, loading `files` into layers, and returns when it closes.
+///
+/// # Errors
+/// [`AppError::Window`] when no window or GPU surface can be had (no display, no GPU
+/// adapter: `tosc render` works without either).
+pub fn run(files: Vec<PathBuf>) -> Result<(), AppError> {
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("TOSC Inspector")
+            .with_inner_size([1280.0, 800.0])
+            .with_drag_and_drop(true),
+        renderer: eframe::Renderer::Wgpu,
+        // The renderer composites into egui's pass with no depth buffer and one sample.
+        depth_buffer: 0,
+        multisampling: 1,
+        ..eframe::NativeOptions::default()
+    };
+    eframe::run_native(
+        "tosc-inspector",
+        options,
+        Box::new(move |cc| {
+            let mut app = InspectorApp::from_creation(cc);
+            if !files.is_empty() {
+                app.push(Command::Open(files));
+            }
+            Ok(Box::new(app))
+        }),
+    )
+    .map_err(|e| AppError::Window(e.to_string()))
+}
