@@ -18,8 +18,8 @@ pub enum Command {
     Dialog(DialogPurpose),
     /// Load files, each into a new layer.
     Open(Vec<PathBuf>),
-    /// Load a file's bytes (a drop without a path); `name` gives the format and names
-    /// the file in messages.
+    /// Load a file's bytes already in memory (tests, pasted or downloaded data); `name`
+    /// gives the format and names the file in messages.
     OpenBytes {
         /// File name, with extension.
         name: String,

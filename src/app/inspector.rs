@@ -10,8 +10,8 @@ use std::sync::Arc;
 use super::command::Command;
 use super::jobs::{Captured, DialogPurpose, Jobs, Outcome};
 use super::layer::{ColorMode, Layer};
-use super::selection::{self, Depth, Region, SELECTION_ATTRIBUTE};
-use super::state::{AppState, Tool};
+use super::selection::{self, Depth, Region};
+use super::state::AppState;
 use super::viewport::{self, Gesture, ViewportResources};
 use crate::cloud::io::{Format, Geometry};
 use crate::cloud::{Attribute, Bounds};
@@ -929,12 +929,6 @@ fn attribute_value(a: &Attribute, i: usize) -> Option<String> {
         }
         Attribute::Mask(m) => m.get(i)?.to_string(),
     })
-}
-
-/// Whether `name` is the selection attribute (the layer panel marks it).
-#[must_use]
-pub fn is_selection_attribute(name: &str) -> bool {
-    name == SELECTION_ATTRIBUTE
 }
 
 /// A shared byte buffer for [`Command::OpenBytes`].

@@ -132,17 +132,11 @@ pub fn shortcuts(ui: &egui::Ui, _state: &AppState) -> Vec<Command> {
 pub fn dropped_files(ui: &egui::Ui, commands: &mut Vec<Command>) {
     let dropped = ui.ctx().input(|i| i.raw.dropped_files.clone());
     for f in dropped {
-        if let Some(path) = f.path {
-            commands.push(Command::Open(vec![path]));
-        } else if let Some(bytes) = f.bytes {
-            commands.push(Command::OpenBytes {
-                name: f.name,
-                bytes,
-            });
-        }
+        commands.push(Command::Open(vec![f.path().to_path_buf()]));
     }
 }
 
+/// The shortcut of `action` as this platform writes it ("Ctrl+Z", "⌘Z").
 fn keys(ui: &egui::Ui, action: Action) -> String {
     ui.ctx().format_shortcut(&shortcut(action))
 }
@@ -464,12 +458,13 @@ fn selection_tools(app: &mut InspectorApp, ui: &mut egui::Ui) {
     });
     let sel = app.active_layer().and_then(|l| l.selection.as_ref());
     let (undo, redo) = sel.map_or((false, false), |s| (s.can_undo(), s.can_redo()));
+    let cloud = sel.is_some();
     ui.horizontal_wrapped(|ui| {
         for (label, action, command, enabled) in [
             ("Undo", Action::Undo, Command::Undo, undo),
             ("Redo", Action::Redo, Command::Redo, redo),
-            ("Invert", Action::Invert, Command::InvertSelection, sel.is_some()),
-            ("Clear", Action::Clear, Command::ClearSelection, sel.is_some()),
+            ("Invert", Action::Invert, Command::InvertSelection, cloud),
+            ("Clear", Action::Clear, Command::ClearSelection, cloud),
         ] {
             let keys = keys(ui, action);
             if ui

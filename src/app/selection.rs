@@ -117,7 +117,9 @@ pub enum Depth {
     Through,
     /// Only points on the front surface as drawn: the cloud is z-buffered with splats of
     /// `splat_px` radius (what the viewport draws), and a point counts when its depth is
-    /// within `tolerance` (relative) of the nearest depth at its pixel.
+    /// within `tolerance` (relative) plus one splat radius in metres (`splat_px · z / f`)
+    /// of the nearest depth at its pixel. The splat term is the depth a neighbour's disc
+    /// covering the point can differ by on a surface sloped up to 45°.
     FrontDepth {
         /// Splat radius, pixels (half the drawn point size).
         splat_px: f32,
@@ -173,7 +175,7 @@ pub fn visible(
             );
             Ok(positions
                 .iter()
-                .map(|&p| on_front(&image, camera, p, tolerance))
+                .map(|&p| on_front(&image, camera, p, splat_px.max(0.0), tolerance))
                 .collect())
         }
         Depth::FrontHpr { gamma } => {
@@ -188,7 +190,13 @@ pub fn visible(
 }
 
 /// Whether `p` is within `tolerance` of the z-buffer at its pixel.
-fn on_front(image: &DepthImage, camera: &Camera, p: [f32; 3], tolerance: f32) -> bool {
+fn on_front(
+    image: &DepthImage,
+    camera: &Camera,
+    p: [f32; 3],
+    splat_px: f32,
+    tolerance: f32,
+) -> bool {
     let Some((u, v, z)) = camera.project(Vec3::from(p)) else {
         return false;
     };
@@ -200,7 +208,8 @@ fn on_front(image: &DepthImage, camera: &Camera, p: [f32; 3], tolerance: f32) ->
         return false;
     }
     let front = image.at(x, y);
-    front > 0.0 && z <= front * (1.0 + tolerance.max(0.0))
+    let splat_m = splat_px * z / camera.intrinsics.fx.abs().max(1e-6);
+    front > 0.0 && z <= front * (1.0 + tolerance.max(0.0)) + splat_m
 }
 
 /// Indices (ascending) of the points in front of the camera that project into `region`
@@ -507,11 +516,11 @@ mod tests {
         );
     }
 
-    /// Two parallel 11×11 grids facing the camera, 0.05 m apart in depth: the front one at
-    /// z = 0.5 hides the back one at z = 0.45 pixel for pixel.
+    /// Two parallel 11×11 grids facing the camera, 0.15 m apart in depth: the front one at
+    /// z = 0.5 hides the back one at z = 0.35 pixel for pixel.
     fn two_layers() -> Vec<[f32; 3]> {
         let mut pts = Vec::new();
-        for z in [0.5f32, 0.45] {
+        for z in [0.5f32, 0.35] {
             for i in 0..11 {
                 for j in 0..11 {
                     pts.push([-0.5 + 0.1 * i as f32, -0.5 + 0.1 * j as f32, z]);
@@ -531,18 +540,15 @@ mod tests {
         };
         let through = select(&pts, &cam, &all, Depth::Through).unwrap();
         assert_eq!(through.len(), 242);
-        // Each back point projects at most 2.7 px from its front twin (1.5 m against
-        // 1.55 m deep), so 9 px splats of the front grid cover every back point.
+        // Each back point projects at most 7.6 px along each axis from its front twin
+        // (1.5 m against 1.65 m deep), so 12 px splats of the front grid cover every back
+        // point.
         let depth = Depth::FrontDepth {
-            splat_px: 9.0,
+            splat_px: 12.0,
             tolerance: 0.01,
         };
         let front = select(&pts, &cam, &all, depth).unwrap();
         assert_eq!(front, (0..121).collect::<Vec<_>>());
-        // HPR from the eye agrees: the back grid is hidden behind the front one.
-        let hpr_front = select(&pts, &cam, &all, Depth::FrontHpr { gamma: 2.0 }).unwrap();
-        assert!(hpr_front.iter().all(|&i| i < 121), "{hpr_front:?}");
-        assert!(hpr_front.len() > 100);
         // Picking at the centre: the front centre point, not the one behind it.
         let centre = pick(&pts, &cam, [200.0, 150.0], 5.0, depth).unwrap();
         assert_eq!(centre, Some(60));
@@ -553,6 +559,47 @@ mod tests {
             pick(&pts, &cam, [5.0, 5.0], 3.0, Depth::Through).unwrap(),
             None
         );
+    }
+
+    #[test]
+    fn front_only_by_hpr_keeps_the_near_cap_of_a_sphere() {
+        // 600 Fibonacci points on a sphere of radius 0.3 at the origin, eye at z = 2: the
+        // eye sees the cap z > r²/d = 0.045.
+        let n = 600;
+        let pts: Vec<[f32; 3]> = (0..n)
+            .map(|i| {
+                let y = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+                let r = (1.0 - y * y).sqrt();
+                let phi = i as f32 * std::f32::consts::PI * (3.0 - 5f32.sqrt());
+                [0.3 * r * phi.cos(), 0.3 * y, 0.3 * r * phi.sin()]
+            })
+            .collect();
+        let cam = front_camera();
+        let all = Region::Rect {
+            a: [0.0, 0.0],
+            b: [400.0, 300.0],
+        };
+        let through = select(&pts, &cam, &all, Depth::Through).unwrap();
+        assert_eq!(through.len(), n);
+        for depth in [
+            Depth::FrontHpr {
+                gamma: crate::geom::hpr::DEFAULT_GAMMA,
+            },
+            Depth::FrontDepth {
+                splat_px: 4.0,
+                tolerance: 0.01,
+            },
+        ] {
+            let front = select(&pts, &cam, &all, depth).unwrap();
+            assert!(
+                front.iter().all(|&i| pts[i][2] > 0.0),
+                "{depth:?}: a point of the far side"
+            );
+            // Within 60° of the view axis.
+            let cap = pts.iter().filter(|p| p[2] > 0.15).count();
+            let got = front.iter().filter(|&&i| pts[i][2] > 0.15).count();
+            assert!(got * 10 >= cap * 9, "{depth:?}: {got} of {cap} near points");
+        }
     }
 
     #[test]

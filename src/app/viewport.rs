@@ -183,13 +183,12 @@ fn gestures(
                 app.push(brush(vec![at]));
                 app.gesture = Gesture::Stroke(at);
             } else if response.dragged_by(PointerButton::Primary)
-                && let (Some(at), Gesture::Stroke(last)) = (pos, &app.gesture)
+                && let Some(at) = pos
+                && let Gesture::Stroke(last) = app.gesture.clone()
+                && at != last
             {
-                if at != *last {
-                    let last = *last;
-                    app.push(brush(vec![last, at]));
-                    app.gesture = Gesture::Stroke(at);
-                }
+                app.push(brush(vec![last, at]));
+                app.gesture = Gesture::Stroke(at);
             }
             if response.drag_stopped_by(PointerButton::Primary) {
                 app.push(Command::EndStroke);
