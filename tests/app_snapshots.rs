@@ -7,7 +7,7 @@ use egui::{Event, Modifiers, PointerButton, Pos2};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::wgpu::{WgpuTestRenderer, create_render_state, default_wgpu_setup};
 use egui_kittest::{Harness, SnapshotOptions};
-use tosc::app::{AppState, Command, InspectorApp, Level, Tool};
+use tosc::app::{AppState, Command, InspectorApp, Level, Reach, Tool};
 use tosc::cloud::io::Geometry;
 
 const BOTTLE: &str = concat!(
@@ -28,7 +28,7 @@ const MAX_FAILED_PIXELS: usize = 400;
 fn options() -> SnapshotOptions {
     SnapshotOptions::new()
         .threshold(THRESHOLD)
-        .failed_pixel_count_threshold(MAX_FAILED_PIXELS)
+        .max_failed_pixels(MAX_FAILED_PIXELS)
 }
 
 /// The app on a fresh wgpu device, its renderer in egui's callback resources, in a
@@ -73,9 +73,18 @@ fn cloud_loaded() {
     bottle_cloud(&mut h);
     let app = h.state();
     let layers: Vec<_> = app.layers().map(|l| l.name.clone()).collect();
-    assert_eq!(layers, ["robosuite_bottle.stl", "robosuite_bottle (8000 pts)"]);
+    assert_eq!(
+        layers,
+        ["robosuite_bottle.stl", "robosuite_bottle (8000 pts)"]
+    );
     assert_eq!(app.active_layer().unwrap().point_count(), 8000);
-    assert!(app.log().iter().all(|e| e.level == Level::Info), "{:?}", app.log());
+    assert!(
+        app.log().iter().all(|e| e.level == Level::Info),
+        "{:?}",
+        app.log()
+    );
+    h.remove_cursor();
+    h.run_steps(1);
     h.snapshot_options("cloud_loaded", &options());
 }
 
@@ -122,18 +131,13 @@ fn brush_selection() {
     let Geometry::Cloud(cloud) = &layer.geometry else {
         panic!("the active layer is the cloud")
     };
-    let mask = cloud.mask(tosc::app::selection::SELECTION_ATTRIBUTE).unwrap();
+    let mask = cloud
+        .mask(tosc::app::selection::SELECTION_ATTRIBUTE)
+        .unwrap();
     assert_eq!(mask.iter().filter(|&&m| m).count(), n);
-    // Front points only (the default): the stroke reached the near side of the bottle,
-    // so every selected point faces the eye more than the far side does.
-    let eye = app.camera().eye();
-    let centre = glam::Vec3::from(layer.bounds().unwrap().center());
-    let selected: Vec<usize> = (0..mask.len()).filter(|&i| mask[i]).collect();
-    let nearer = selected
-        .iter()
-        .filter(|&&i| (glam::Vec3::from(cloud.positions[i]) - eye).length() < (centre - eye).length())
-        .count();
-    assert!(nearer * 10 >= selected.len() * 9, "{nearer} of {} on the near side", selected.len());
+    let front: Vec<bool> = mask.to_vec();
+    h.remove_cursor();
+    h.run_steps(1);
     h.snapshot_options("brush_selection", &options());
 
     // One undo removes the whole stroke; redo brings it back.
@@ -143,6 +147,22 @@ fn brush_selection() {
     h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
     h.run_steps(2);
     assert_eq!(h.state().selected_count(), n);
+
+    // The same stroke reaching through the cloud takes the far side too: a superset, and
+    // clearly larger (the front-only default kept only what the eye sees).
+    h.state_mut().push(Command::SetReach(Reach::Through));
+    h.state_mut().push(Command::ClearSelection);
+    h.run_steps(1);
+    brush_stroke(&mut h, Pos2::new(520.0, 300.0), Pos2::new(700.0, 300.0));
+    let through = h.state().selected_count();
+    let Geometry::Cloud(cloud) = &h.state().active_layer().unwrap().geometry else {
+        panic!("the active layer is the cloud")
+    };
+    let all = cloud
+        .mask(tosc::app::selection::SELECTION_ATTRIBUTE)
+        .unwrap();
+    assert!(front.iter().zip(all).all(|(&f, &a)| !f || a));
+    assert!(through * 10 > n * 13, "through {through}, front {n}");
 }
 
 #[test]
@@ -151,7 +171,8 @@ fn layer_panel() {
     // A procedural mug with part labels, as a cloud coloured by part, and the bottle mesh.
     let mug = tosc::shapes::generate(tosc::shapes::Category::Mug, 0).mesh;
     let cloud = tosc::geom::sampling::sample_mesh(&mug, 6000, 0).unwrap();
-    h.state_mut().add_geometry("mug (6000 pts)".to_owned(), Geometry::Cloud(cloud));
+    h.state_mut()
+        .add_geometry("mug (6000 pts)".to_owned(), Geometry::Cloud(cloud));
     h.state_mut().push(Command::Open(vec![BOTTLE.into()]));
     settle(&mut h);
     h.state_mut().push(Command::SetActive(0));
@@ -163,6 +184,8 @@ fn layer_panel() {
         app.layers().next().unwrap().color,
         tosc::app::ColorMode::Attribute("part".to_owned())
     );
+    h.remove_cursor();
+    h.run_steps(1);
     h.snapshot_options("layer_panel", &options());
 }
 
@@ -177,7 +200,8 @@ fn bad_file_is_reported() {
     });
     settle(&mut h);
     // One after the other, so the log's order (and the picture) is fixed.
-    h.state_mut().push(Command::Open(vec!["/nonexistent/missing.stl".into()]));
+    h.state_mut()
+        .push(Command::Open(vec!["/nonexistent/missing.stl".into()]));
     settle(&mut h);
     let app = h.state();
     assert_eq!(app.layers().count(), 0);
@@ -188,7 +212,15 @@ fn bad_file_is_reported() {
         .map(|e| e.text.as_str())
         .collect();
     assert_eq!(errors.len(), 2, "{errors:?}");
-    assert!(errors.iter().any(|e| e.contains("broken.ply")), "{errors:?}");
-    assert!(errors.iter().any(|e| e.contains("missing.stl")), "{errors:?}");
+    assert!(
+        errors.iter().any(|e| e.contains("broken.ply")),
+        "{errors:?}"
+    );
+    assert!(
+        errors.iter().any(|e| e.contains("missing.stl")),
+        "{errors:?}"
+    );
+    h.remove_cursor();
+    h.run_steps(1);
     h.snapshot_options("bad_file", &options());
 }

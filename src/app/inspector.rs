@@ -117,8 +117,10 @@ impl InspectorApp {
     #[must_use]
     pub fn new(state: AppState, render_state: Option<eframe::egui_wgpu::RenderState>) -> Self {
         if let Some(rs) = &render_state {
-            let renderer =
-                crate::render::Renderer::new(&rs.device, crate::render::Target::color(rs.target_format));
+            let renderer = crate::render::Renderer::new(
+                &rs.device,
+                crate::render::Target::color(rs.target_format),
+            );
             rs.renderer
                 .write()
                 .callback_resources
@@ -249,7 +251,8 @@ impl InspectorApp {
         for (outcome, captured) in self.jobs.drain() {
             self.finish(outcome, captured);
         }
-        self.commands.extend(super::panels::shortcuts(ui, &self.state));
+        self.commands
+            .extend(super::panels::shortcuts(ui, &self.state));
         super::panels::dropped_files(ui, &mut self.commands);
         super::panels::menu_bar(self, ui);
         super::panels::status_bar(self, ui);
@@ -267,7 +270,8 @@ impl InspectorApp {
         self.sync_gpu();
         if self.busy() {
             // Keep the spinner turning; finished jobs also wake the UI themselves.
-            ui.ctx().request_repaint_after(std::time::Duration::from_millis(100));
+            ui.ctx()
+                .request_repaint_after(std::time::Duration::from_millis(100));
         }
         if !self.deterministic {
             let ms = 1e3 * started.elapsed().as_secs_f32();
@@ -357,12 +361,18 @@ impl InspectorApp {
                     let slot = self.slots.remove(i);
                     self.removed.extend(slot.item);
                     self.active = match self.active {
-                        Some(a) if a == i => (!self.slots.is_empty()).then(|| i.min(self.slots.len() - 1)),
+                        Some(a) if a == i => {
+                            (!self.slots.is_empty()).then(|| i.min(self.slots.len() - 1))
+                        }
                         Some(a) if a > i => Some(a - 1),
                         a => a,
                     };
                     self.visible_cache = None;
-                    if self.picked.as_ref().is_some_and(|p| p.layer == slot.layer.name) {
+                    if self
+                        .picked
+                        .as_ref()
+                        .is_some_and(|p| p.layer == slot.layer.name)
+                    {
                         self.picked = None;
                     }
                 }
@@ -458,7 +468,10 @@ impl InspectorApp {
                 DialogPurpose::Open => d
                     .add_filter(
                         "clouds and meshes",
-                        &["ply", "pcd", "xyz", "txt", "pts", "npy", "npz", "obj", "stl", "gltf", "glb"],
+                        &[
+                            "ply", "pcd", "xyz", "txt", "pts", "npy", "npz", "obj", "stl", "gltf",
+                            "glb",
+                        ],
                     )
                     .pick_files()
                     .unwrap_or_default(),
@@ -554,7 +567,10 @@ impl InspectorApp {
                 Err(e) => self.note(Level::Error, format!("cannot sample {about}: {e}")),
             },
             Outcome::Saved { what, path, result } => match result {
-                Ok(()) => self.note(Level::Info, format!("saved the {what} to {}", path.display())),
+                Ok(()) => self.note(
+                    Level::Info,
+                    format!("saved the {what} to {}", path.display()),
+                ),
                 Err(e) => self.note(Level::Error, format!("cannot save the {what}: {e}")),
             },
             Outcome::Picked { purpose, paths } => {
@@ -604,18 +620,24 @@ impl InspectorApp {
     }
 
     fn sample(&mut self, i: usize) {
-        let Some(slot) = self.slots.get(i) else { return };
+        let Some(slot) = self.slots.get(i) else {
+            return;
+        };
         let Geometry::Mesh(mesh) = &slot.layer.geometry else {
-            self.note(Level::Warn, format!("{} is already a cloud", slot.layer.name));
+            self.note(
+                Level::Warn,
+                format!("{} is already a cloud", slot.layer.name),
+            );
             return;
         };
         let mesh = mesh.clone();
         let n = self.state.sample_points.max(1);
         let name = format!("{} ({n} pts)", stem(&slot.layer.name));
-        self.jobs.spawn(format!("sampling {name}"), move || Outcome::Sampled {
-            name,
-            result: crate::geom::sampling::sample_mesh(&mesh, n, 0).map_err(|e| e.to_string()),
-        });
+        self.jobs
+            .spawn(format!("sampling {name}"), move || Outcome::Sampled {
+                name,
+                result: crate::geom::sampling::sample_mesh(&mesh, n, 0).map_err(|e| e.to_string()),
+            });
     }
 
     fn load_view(&mut self, path: &Path) {
@@ -623,7 +645,10 @@ impl InspectorApp {
         let text = match std::fs::read_to_string(path) {
             Ok(t) => t,
             Err(e) => {
-                self.note(Level::Error, format!("cannot read the view {}: {e}", path.display()));
+                self.note(
+                    Level::Error,
+                    format!("cannot read the view {}: {e}", path.display()),
+                );
                 return;
             }
         };
@@ -632,9 +657,9 @@ impl InspectorApp {
             Ok(CameraSpec::Preset(p)) => self.apply(Command::Preset(p)),
             Ok(CameraSpec::Pinhole(cam)) => {
                 let eye = glam::Vec3::from(cam.pose.position);
-                let d = self
-                    .scene_bounds()
-                    .map_or(1.0, |b| (glam::Vec3::from(b.center()) - eye).length().max(1e-3));
+                let d = self.scene_bounds().map_or(1.0, |b| {
+                    (glam::Vec3::from(b.center()) - eye).length().max(1e-3)
+                });
                 self.camera = OrbitCamera::from_camera(&cam, d);
             }
             Err(e) => {
@@ -654,18 +679,23 @@ impl InspectorApp {
         slot.layer.store_selection();
         let Geometry::Cloud(cloud) = &slot.layer.geometry else {
             let name = slot.layer.name.clone();
-            self.note(Level::Warn, format!("{name} is a mesh; sample it into a cloud to save a selection"));
+            self.note(
+                Level::Warn,
+                format!("{name} is a mesh; sample it into a cloud to save a selection"),
+            );
             return;
         };
         let cloud = cloud.clone();
-        self.jobs.spawn(format!("saving {}", file_name(&path)), move || {
-            let result = crate::cloud::io::write_cloud(&path, &cloud).map_err(|e| e.to_string());
-            Outcome::Saved {
-                what: "cloud",
-                path,
-                result,
-            }
-        });
+        self.jobs
+            .spawn(format!("saving {}", file_name(&path)), move || {
+                let result =
+                    crate::cloud::io::write_cloud(&path, &cloud).map_err(|e| e.to_string());
+                Outcome::Saved {
+                    what: "cloud",
+                    path,
+                    result,
+                }
+            });
     }
 
     fn screenshot(&mut self, path: PathBuf) {
@@ -682,23 +712,24 @@ impl InspectorApp {
         let (w, h) = self.viewport_px;
         let camera = self.camera.to_camera(w.max(1), h.max(1));
         let edl = self.state.edl.then(Edl::default);
-        self.jobs.spawn(format!("screenshot {}", file_name(&path)), move || {
-            let result = (|| -> Result<(), String> {
-                let mut off = crate::render::Offscreen::new().map_err(|e| e.to_string())?;
-                for item in &items {
-                    off.add(item);
+        self.jobs
+            .spawn(format!("screenshot {}", file_name(&path)), move || {
+                let result = (|| -> Result<(), String> {
+                    let mut off = crate::render::Offscreen::new().map_err(|e| e.to_string())?;
+                    for item in &items {
+                        off.add(item);
+                    }
+                    let mut view = crate::render::View::new(camera);
+                    view.edl = edl;
+                    let image = off.render(&view).map_err(|e| e.to_string())?;
+                    image.write_png(&path).map_err(|e| e.to_string())
+                })();
+                Outcome::Saved {
+                    what: "screenshot",
+                    path,
+                    result,
                 }
-                let mut view = crate::render::View::new(camera);
-                view.edl = edl;
-                let image = off.render(&view).map_err(|e| e.to_string())?;
-                image.write_png(&path).map_err(|e| e.to_string())
-            })();
-            Outcome::Saved {
-                what: "screenshot",
-                path,
-                result,
-            }
-        });
+            });
     }
 
     fn active_selection(&mut self) -> Option<&mut selection::Selection> {
@@ -708,8 +739,12 @@ impl InspectorApp {
 
     fn edit_selection(&mut self, edit: impl FnOnce(&mut selection::Selection)) {
         let Some(i) = self.active else { return };
-        let Some(slot) = self.slots.get_mut(i) else { return };
-        let Some(sel) = slot.layer.selection.as_mut() else { return };
+        let Some(slot) = self.slots.get_mut(i) else {
+            return;
+        };
+        let Some(sel) = slot.layer.selection.as_mut() else {
+            return;
+        };
         edit(sel);
         slot.layer.store_selection();
         if slot.dirty == Dirty::Clean {
@@ -786,7 +821,8 @@ impl InspectorApp {
             self.picked = None;
             return;
         };
-        let max_px = (6.0 * self.pixels_per_point).max(0.5 * layer.point_size * self.pixels_per_point);
+        let max_px =
+            (6.0 * self.pixels_per_point).max(0.5 * layer.point_size * self.pixels_per_point);
         match selection::pick(&cloud.positions, camera, at, max_px, depth) {
             Ok(Some(index)) => {
                 let attributes = cloud
@@ -837,7 +873,9 @@ impl InspectorApp {
                 Dirty::Clean => {}
                 Dirty::Colors => {
                     let ok = match (s.item, s.layer.point_colors()) {
-                        (Some(id), Ok(Some(colors))) => renderer.set_point_colors(&rs.queue, id, &colors),
+                        (Some(id), Ok(Some(colors))) => {
+                            renderer.set_point_colors(&rs.queue, id, &colors)
+                        }
                         _ => false,
                     };
                     if !ok {
@@ -906,8 +944,10 @@ impl eframe::App for InspectorApp {
 
 /// The file name of `path` (the whole path when it has none).
 fn file_name(path: &Path) -> String {
-    path.file_name()
-        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }
 
 /// A file name without its extension.

@@ -71,15 +71,15 @@ impl Layer {
     /// `index` picks the solid colour. A cloud's existing selection mask is kept.
     #[must_use]
     pub fn new(name: String, geometry: Geometry, index: usize, point_size: f32) -> Self {
-        let solid = crate::render::color::label_color(index as u32);
+        // Palette colour 1 (orange) is skipped: it is close to the selection colour.
+        let k = if index == 0 { 0 } else { index + 1 };
+        let solid = crate::render::color::label_color(k as u32);
         let color = match &geometry {
             Geometry::Cloud(c) if c.attributes.contains_key("part") => {
                 ColorMode::Attribute("part".to_owned())
             }
             Geometry::Cloud(c) if c.colors.is_some() => ColorMode::Rgb,
-            Geometry::Mesh(m) if m.face_parts.is_some() => {
-                ColorMode::Attribute("part".to_owned())
-            }
+            Geometry::Mesh(m) if m.face_parts.is_some() => ColorMode::Attribute("part".to_owned()),
             Geometry::Mesh(_) => ColorMode::Solid(crate::render::color::MESH_DEFAULT),
             Geometry::Cloud(_) => ColorMode::Solid(solid),
         };

@@ -136,7 +136,7 @@ pub fn dropped_files(ui: &egui::Ui, commands: &mut Vec<Command>) {
     }
 }
 
-/// The shortcut of `action` as this platform writes it ("Ctrl+Z", "⌘Z").
+/// The shortcut of `action` as this platform writes it ("Ctrl+Z" or Cmd+Z).
 fn keys(ui: &egui::Ui, action: Action) -> String {
     ui.ctx().format_shortcut(&shortcut(action))
 }
@@ -144,9 +144,12 @@ fn keys(ui: &egui::Ui, action: Action) -> String {
 /// A menu entry with its shortcut shown beside it and in its tooltip.
 fn item(ui: &mut egui::Ui, label: &str, action: Action, enabled: bool) -> bool {
     let keys = keys(ui, action);
-    ui.add_enabled(enabled, egui::Button::new(label).shortcut_text(keys.clone()))
-        .on_hover_text(format!("{label} ({keys})"))
-        .clicked()
+    ui.add_enabled(
+        enabled,
+        egui::Button::new(label).shortcut_text(keys.clone()),
+    )
+    .on_hover_text(format!("{label} ({keys})"))
+    .clicked()
 }
 
 /// The menu bar and the toolbar.
@@ -322,7 +325,7 @@ pub fn layer_panel(app: &mut InspectorApp, ui: &mut egui::Ui) {
             egui::ScrollArea::vertical().show(ui, |ui| {
                 ui.heading("Layers");
                 if app.slots.is_empty() {
-                    ui.label(RichText::new("No layers: File ▸ Open or drop files").weak());
+                    ui.label(RichText::new("No layers: File > Open, or drop files").weak());
                 }
                 for i in 0..app.slots.len() {
                     layer_row(app, ui, i);
@@ -363,7 +366,10 @@ fn layer_row(app: &mut InspectorApp, ui: &mut egui::Ui, i: usize) {
     let modes = layer.color_modes();
     let current = layer.color.clone();
     let mut size = layer.point_size;
-    let selected = layer.selection.as_ref().map(super::selection::Selection::count);
+    let selected = layer
+        .selection
+        .as_ref()
+        .map(super::selection::Selection::count);
     let count = layer.point_count();
     ui.push_id(i, |ui| {
         ui.horizontal(|ui| {
@@ -381,7 +387,11 @@ fn layer_row(app: &mut InspectorApp, ui: &mut egui::Ui, i: usize) {
             {
                 app.queue(Command::SetActive(i));
             }
-            if ui.small_button("✕").on_hover_text("Remove the layer").clicked() {
+            if ui
+                .small_button("x")
+                .on_hover_text("Remove the layer")
+                .clicked()
+            {
                 app.queue(Command::RemoveLayer(i));
             }
         });
@@ -424,7 +434,10 @@ fn layer_row(app: &mut InspectorApp, ui: &mut egui::Ui, i: usize) {
 fn selection_tools(app: &mut InspectorApp, ui: &mut egui::Ui) {
     ui.strong("Selection");
     ui.horizontal_wrapped(|ui| {
-        for t in Tool::ALL.into_iter().filter(|t| t.selects() || *t == Tool::Pick) {
+        for t in Tool::ALL
+            .into_iter()
+            .filter(|t| t.selects() || *t == Tool::Pick)
+        {
             let keys = keys(ui, Action::Tool(t));
             if ui
                 .selectable_label(app.state.tool == t, t.label())
@@ -440,7 +453,10 @@ fn selection_tools(app: &mut InspectorApp, ui: &mut egui::Ui) {
         .selected_text(app.state.reach.label())
         .show_ui(ui, |ui| {
             for r in Reach::ALL {
-                if ui.selectable_label(app.state.reach == r, r.label()).clicked() {
+                if ui
+                    .selectable_label(app.state.reach == r, r.label())
+                    .clicked()
+                {
                     app.queue(Command::SetReach(r));
                 }
             }
@@ -452,7 +468,11 @@ fn selection_tools(app: &mut InspectorApp, ui: &mut egui::Ui) {
         );
     ui.horizontal(|ui| {
         ui.label("lasso/box:");
-        for (op, label) in [(Op::Add, "add"), (Op::Remove, "remove"), (Op::Replace, "replace")] {
+        for (op, label) in [
+            (Op::Add, "add"),
+            (Op::Remove, "remove"),
+            (Op::Replace, "replace"),
+        ] {
             ui.selectable_value(&mut app.state.region_op, op, label);
         }
     });

@@ -665,7 +665,9 @@ mod tests {
         assert!(s.undo()); // invert
         assert_eq!(
             s.mask(),
-            [false, false, true, true, true, true, true, false, false, false]
+            [
+                false, false, true, true, true, true, true, false, false, false
+            ]
         );
         assert!(s.undo()); // the whole stroke at once
         assert_eq!(s.count(), 3);

@@ -185,7 +185,10 @@ mod tests {
         assert_eq!(s.recent.len(), RECENT_LIMIT);
         assert_eq!(s.recent[0], Path::new("f10.ply"));
         assert_eq!(s.recent[1], Path::new("f14.ply"));
-        assert_eq!(s.recent.iter().filter(|p| p.ends_with("f10.ply")).count(), 1);
+        assert_eq!(
+            s.recent.iter().filter(|p| p.ends_with("f10.ply")).count(),
+            1
+        );
     }
 
     #[test]

@@ -148,9 +148,7 @@ fn gestures(
     camera: &Camera,
 ) {
     let tool = app.state.tool;
-    let pos = response
-        .interact_pointer_pos()
-        .map(|p| to_px(rect, p, ppp));
+    let pos = response.interact_pointer_pos().map(|p| to_px(rect, p, ppp));
     let radius_px = app.state.brush_radius * ppp;
     match tool {
         Tool::Navigate => {}
@@ -165,7 +163,11 @@ fn gestures(
             }
         }
         Tool::Brush | Tool::Erase => {
-            let op = if tool == Tool::Brush { Op::Add } else { Op::Remove };
+            let op = if tool == Tool::Brush {
+                Op::Add
+            } else {
+                Op::Remove
+            };
             let brush = |path| Command::Select {
                 region: Region::Brush { path, radius_px },
                 op,
@@ -202,7 +204,9 @@ fn gestures(
                 app.gesture = Gesture::Lasso(vec![at]);
             } else if response.dragged_by(PointerButton::Primary)
                 && let (Some(at), Gesture::Lasso(path)) = (pos, &mut app.gesture)
-                && path.last().is_none_or(|l| (l[0] - at[0]).hypot(l[1] - at[1]) >= 2.0)
+                && path
+                    .last()
+                    .is_none_or(|l| (l[0] - at[0]).hypot(l[1] - at[1]) >= 2.0)
             {
                 path.push(at);
             }
@@ -308,8 +312,16 @@ fn draw_legend(ui: &egui::Ui, painter: &egui::Painter, rect: Rect, legend: &Lege
             }
         }
         Legend::Mask => {
-            swatch(y, crate::render::color::MASK_SELECTED, "selected".to_owned());
-            swatch(y + 16.0, crate::render::color::MASK_OTHER, "other".to_owned());
+            swatch(
+                y,
+                crate::render::color::MASK_SELECTED,
+                "selected".to_owned(),
+            );
+            swatch(
+                y + 16.0,
+                crate::render::color::MASK_OTHER,
+                "other".to_owned(),
+            );
         }
         Legend::Scalar { map, min, max } => {
             for (k, t) in [1.0f32, 0.75, 0.5, 0.25, 0.0].into_iter().enumerate() {

@@ -88,7 +88,10 @@ pub enum Command {
 /// Whatever the command met, with context naming the file or step.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     let g = &cli.global;
-    match cli.command.unwrap_or_else(|| Command::View(view::ViewArgs::default())) {
+    match cli
+        .command
+        .unwrap_or_else(|| Command::View(view::ViewArgs::default()))
+    {
         Command::Info(a) => info::run(g, &a),
         Command::Sample(a) => sample::run(g, &a),
         Command::Convert(a) => convert::run(g, &a),
