@@ -1,4 +1,4 @@
-//! Snapshot tests of the inspector app, rendered by egui_kittest with wgpu on whatever
+//! Snapshot tests of the inspector app, rendered by `egui_kittest` with wgpu on whatever
 //! adapter the machine has (lavapipe/llvmpipe on CI, see scripts/test.sh), the custom 3D
 //! paint callback included. `UPDATE_SNAPSHOTS=1 cargo test --test app_snapshots` rewrites
 //! the PNGs in tests/snapshots/.
@@ -19,7 +19,7 @@ const BOTTLE: &str = concat!(
 const SIZE: [f32; 2] = [960.0, 640.0];
 
 /// The tolerance of every snapshot, in one place: a pixel fails when its colour differs
-/// by more than `THRESHOLD` (egui_kittest's perceptual difference), and a snapshot fails
+/// by more than `THRESHOLD` (`egui_kittest`'s perceptual difference), and a snapshot fails
 /// when more than `MAX_FAILED_PIXELS` pixels do. Small: software rasterisers differ a
 /// little between versions at splat and glyph edges, nothing else should change.
 const THRESHOLD: f32 = 1.0;
@@ -223,4 +223,61 @@ fn bad_file_is_reported() {
     h.remove_cursor();
     h.run_steps(1);
     h.snapshot_options("bad_file", &options());
+}
+
+#[test]
+fn screenshot_view_and_selection_files() {
+    let mut h = harness();
+    bottle_cloud(&mut h);
+    let dir = tempfile::tempdir().unwrap();
+    // A box selection through the command interface, then saved with the cloud.
+    let (w, hgt) = (400, 300);
+    let camera = h.state().camera().to_camera(w, hgt);
+    h.state_mut().push(Command::Select {
+        region: tosc::app::selection::Region::Rect {
+            a: [150.0, 100.0],
+            b: [250.0, 200.0],
+        },
+        op: tosc::app::selection::Op::Add,
+        camera,
+    });
+    let cloud_path = dir.path().join("bottle.selection.ply");
+    let shot = dir.path().join("shot.png");
+    let view = dir.path().join("bottle.view.json");
+    h.state_mut().push(Command::SaveCloud(cloud_path.clone()));
+    h.state_mut().push(Command::SaveScreenshot(shot.clone()));
+    h.state_mut().push(Command::SaveView(view.clone()));
+    settle(&mut h);
+    let n = h.state().selected_count();
+    assert!(n > 0);
+    let errors: Vec<_> = h
+        .state()
+        .log()
+        .iter()
+        .filter(|e| e.level != Level::Info)
+        .collect();
+    assert!(errors.is_empty(), "{errors:?}");
+
+    let saved = tosc::cloud::io::read_cloud(&cloud_path).unwrap();
+    let mask = saved
+        .mask(tosc::app::selection::SELECTION_ATTRIBUTE)
+        .unwrap();
+    assert_eq!(mask.iter().filter(|&&m| m).count(), n);
+
+    let img = tosc::render::Image::read_png(&shot).unwrap();
+    let (vw, vh) = (img.width, img.height);
+    assert!(vw > 400 && vh > 300, "{vw}x{vh}");
+    // Something was drawn: not every pixel is the background.
+    let first = img.pixel(0, 0).unwrap();
+    assert!((0..vw).any(|x| img.pixel(x, vh / 2) != Some(first)));
+
+    // The view round-trips: move the camera, load the file, it is back.
+    let before = *h.state().camera();
+    h.state_mut()
+        .push(Command::Preset(tosc::render::Preset::Top));
+    settle(&mut h);
+    assert_ne!(*h.state().camera(), before);
+    h.state_mut().push(Command::LoadView(view));
+    settle(&mut h);
+    assert_eq!(*h.state().camera(), before);
 }

@@ -611,11 +611,11 @@ impl InspectorApp {
         if is_cloud || self.active.is_none() {
             self.active = Some(self.slots.len() - 1);
         }
-        if self.fit_pending {
-            if let Some(b) = self.scene_bounds() {
-                self.camera = OrbitCamera::preset(Preset::Iso, &b, self.aspect());
-                self.fit_pending = false;
-            }
+        if self.fit_pending
+            && let Some(b) = self.scene_bounds()
+        {
+            self.camera = OrbitCamera::preset(Preset::Iso, &b, self.aspect());
+            self.fit_pending = false;
         }
     }
 
@@ -869,20 +869,16 @@ impl InspectorApp {
             if ppp_changed && s.layer.selection.is_some() {
                 s.dirty = Dirty::Upload;
             }
-            match s.dirty {
-                Dirty::Clean => {}
-                Dirty::Colors => {
-                    let ok = match (s.item, s.layer.point_colors()) {
-                        (Some(id), Ok(Some(colors))) => {
-                            renderer.set_point_colors(&rs.queue, id, &colors)
-                        }
-                        _ => false,
-                    };
-                    if !ok {
-                        s.dirty = Dirty::Upload;
+            if s.dirty == Dirty::Colors {
+                let ok = match (s.item, s.layer.point_colors()) {
+                    (Some(id), Ok(Some(colors))) => {
+                        renderer.set_point_colors(&rs.queue, id, &colors)
                     }
+                    _ => false,
+                };
+                if !ok {
+                    s.dirty = Dirty::Upload;
                 }
-                Dirty::Upload => {}
             }
             if s.dirty == Dirty::Upload {
                 if let Some(id) = s.item.take() {

@@ -210,15 +210,15 @@ fn gestures(
             {
                 path.push(at);
             }
-            if response.drag_stopped_by(PointerButton::Primary) {
-                if let Gesture::Lasso(path) = std::mem::take(&mut app.gesture) {
-                    let op = app.state.region_op;
-                    app.push(Command::Select {
-                        region: Region::Lasso(path),
-                        op,
-                        camera: *camera,
-                    });
-                }
+            if response.drag_stopped_by(PointerButton::Primary)
+                && let Gesture::Lasso(path) = std::mem::take(&mut app.gesture)
+            {
+                let op = app.state.region_op;
+                app.push(Command::Select {
+                    region: Region::Lasso(path),
+                    op,
+                    camera: *camera,
+                });
             }
         }
         Tool::Box => {
@@ -227,15 +227,15 @@ fn gestures(
             {
                 app.gesture = Gesture::Box(at);
             }
-            if response.drag_stopped_by(PointerButton::Primary) {
-                if let (Gesture::Box(a), Some(b)) = (std::mem::take(&mut app.gesture), pos) {
-                    let op = app.state.region_op;
-                    app.push(Command::Select {
-                        region: Region::Rect { a, b },
-                        op,
-                        camera: *camera,
-                    });
-                }
+            if response.drag_stopped_by(PointerButton::Primary)
+                && let (Gesture::Box(a), Some(b)) = (std::mem::take(&mut app.gesture), pos)
+            {
+                let op = app.state.region_op;
+                app.push(Command::Select {
+                    region: Region::Rect { a, b },
+                    op,
+                    camera: *camera,
+                });
             }
         }
     }
