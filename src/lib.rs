@@ -5,6 +5,7 @@
 //! `cli`, `app` → `record`, `render` → `session` → `pipeline` → `generate`, `regions`,
 //! `models`, `hand`, `grasp` → `shapes` → `geom` → `cloud`.
 
+pub mod app;
 pub mod cli;
 pub mod cloud;
 pub mod generate;

@@ -19,6 +19,7 @@ mod render;
 mod run;
 mod sample;
 mod synth;
+mod view;
 
 use clap::{Args, Parser, Subcommand};
 
@@ -31,9 +32,9 @@ pub struct Cli {
     /// Options every command takes.
     #[command(flatten)]
     pub global: GlobalArgs,
-    /// What to do.
+    /// What to do (the inspector window when none is given).
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 /// Options every command takes.
@@ -89,6 +90,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Run a saved session again and check every stage result is bit-identical.
     Replay(run::ReplayArgs),
+    /// Open the inspector window (the default when no command is given).
+    View(view::ViewArgs),
 }
 
 /// Runs a parsed command line.
@@ -97,7 +100,10 @@ pub enum Command {
 /// Whatever the command met, with context naming the file or step.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     let g = &cli.global;
-    match cli.command {
+    match cli
+        .command
+        .unwrap_or_else(|| Command::View(view::ViewArgs::default()))
+    {
         Command::Info(a) => info::run(g, &a),
         Command::Sample(a) => sample::run(g, &a),
         Command::Convert(a) => convert::run(g, &a),
@@ -114,5 +120,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::GraspMetrics(a) => grasp_metrics::run(g, &a),
         Command::Run(a) => run::run(g, &a),
         Command::Replay(a) => run::replay(g, &a),
+        Command::View(a) => view::run(g, &a),
     }
 }
