@@ -14,5 +14,16 @@ fi
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp/tosc-xdg-$(id -u)}"
 mkdir -p "$XDG_RUNTIME_DIR" && chmod 0700 "$XDG_RUNTIME_DIR"
 
+echo "== ONNX Runtime 1.31 (PyPI wheel) for the backend-equivalence test (tests/dae_ort.rs)"
+if [ -z "${TOSC_ONNXRUNTIME_LIB:-}" ]; then
+  ORT_VENV="${XDG_CACHE_HOME:-$HOME/.cache}/tosc-inspector/ort-venv"
+  if ! ls "$ORT_VENV"/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.* >/dev/null 2>&1; then
+    python3 -m venv "$ORT_VENV"
+    "$ORT_VENV/bin/pip" install -q onnxruntime==1.31.1
+  fi
+  TOSC_ONNXRUNTIME_LIB="$(ls "$ORT_VENV"/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.* | head -n1)"
+  export TOSC_ONNXRUNTIME_LIB
+fi
+echo "TOSC_ONNXRUNTIME_LIB=$TOSC_ONNXRUNTIME_LIB"
 
 exec cargo test --locked "$@"

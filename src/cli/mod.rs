@@ -8,6 +8,7 @@
 mod align;
 mod common;
 mod convert;
+mod dataset;
 mod demo;
 mod depth;
 mod hpr;
@@ -15,6 +16,7 @@ mod info;
 mod metrics;
 mod render;
 mod sample;
+mod score;
 mod synth;
 
 use clap::{Args, Parser, Subcommand};
@@ -77,6 +79,10 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Render clouds and meshes into one PNG, offscreen (no window or display needed).
     Render(render::RenderArgs),
+    /// Make a training or test data set (`tosc dataset dae`: DAE candidates and targets).
+    Dataset(dataset::DatasetArgs),
+    /// DAE plausibility of candidate clouds (Eq. 7), the terms behind it, the restored cloud.
+    Score(score::ScoreArgs),
 }
 
 /// Runs a parsed command line.
@@ -98,5 +104,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scan(a) => synth::run_scan(g, &a),
         Command::Demo(a) => demo::run(g, &a),
         Command::Render(a) => render::run(g, &a),
+        Command::Dataset(a) => dataset::run(g, &a),
+        Command::Score(a) => score::run(g, &a),
     }
 }

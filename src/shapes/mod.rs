@@ -14,6 +14,7 @@
 //! bounding box centred at the origin (the reference's object frame).
 
 pub mod build;
+pub mod dae_data;
 pub mod lexicon;
 pub mod objects;
 pub mod scanner;

@@ -1,0 +1,421 @@
+//! The 3D discriminative autoencoder (paper §TOSC Selection and Restoration): it scores a
+//! candidate's plausibility (Eq. 7) and restores its shape (Eq. 6), as stages 7 and 8.
+//!
+//! A cloud goes through the model as follows (the contract of `docs/models.md`):
+//! 1. resampled to the model's `tosc.n_points` (2048) points when it has another count
+//!    (`geom::sampling::resample_indices`, seed 0: a subset, or all points plus
+//!    duplicates);
+//! 2. normalised: minus the centre `c` of its axis-aligned bounding box, divided by
+//!    `r = max_i ‖p_i − c‖` (the cloud then fits the unit ball);
+//! 3. split into `tosc.n_groups` patches of `tosc.group_size` points ([`patchify`]);
+//! 4. run: `centres [B, G, 3]`, `neighbourhoods [B, G, K, 3]` → `mu [B, L]`,
+//!    `sigma [B, L]`, `restored [B, R, 3]`;
+//! 5. the restored cloud is de-normalised with the same `c` and `r`: `p = r · p̂ + c`.
+//!
+//! The plausibility is computed here from μ: for a diagonal posterior
+//! d = N(μ, diag σ²), KL(d‖N(1, I)) − KL(d‖N(0, I)) = Σ_j (½ − μ_j), so
+//! s = sigmoid(Σ_j (½ − μ_j)) and σ does not enter.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use ort::session::Session;
+use ort::value::TensorRef;
+
+use super::ModelError;
+use super::patch::patchify;
+use super::runtime::{self, Backend, Dim, Dtype, ModelFile, TensorSpec};
+use crate::geom::sampling::resample_indices;
+
+/// The contract version this code runs (`tosc.version`).
+pub const DAE_VERSION: &str = "1";
+/// The normalisation this code applies (`tosc.normalisation`).
+pub const DAE_NORMALISATION: &str = "bbox_centre_max_radius";
+/// Where the shipped model lives, relative to the crate root.
+pub const DEFAULT_MODEL: &str = "assets/models/dae.onnx";
+
+/// What the DAE says about one cloud.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaeOutput {
+    /// Posterior mean, one value per latent dimension.
+    pub mu: Vec<f32>,
+    /// Posterior standard deviation, one value per latent dimension.
+    pub sigma: Vec<f32>,
+    /// s = sigmoid(KL(d‖N(1,1)) − KL(d‖N(0,1))) in [0, 1]: high is plausible (Eq. 7).
+    pub plausibility: f32,
+    /// The restored cloud, metres, the input's frame.
+    pub restored: Vec<[f32; 3]>,
+}
+
+impl DaeOutput {
+    /// Per-dimension terms ½ − μ_j whose sum goes through the sigmoid.
+    #[must_use]
+    pub fn terms(&self) -> Vec<f32> {
+        self.mu.iter().map(|m| 0.5 - m).collect()
+    }
+
+    /// Σ_j (½ − μ_j), the plausibility before the sigmoid (the log-odds): use it to rank
+    /// candidates, since the sigmoid rounds to 1 in `f32` once the sum passes ≈ 17.
+    #[must_use]
+    pub fn logit(&self) -> f32 {
+        self.terms().iter().sum()
+    }
+}
+
+/// The logistic sigmoid, stable for large |x|.
+#[must_use]
+pub fn sigmoid(x: f32) -> f32 {
+    if x >= 0.0 {
+        1.0 / (1.0 + (-x).exp())
+    } else {
+        let e = x.exp();
+        e / (1.0 + e)
+    }
+}
+
+/// KL(N(μ, diag σ²) ‖ N(m, I)) for a diagonal Gaussian: ½ Σ_j (σ_j² + (μ_j − m)² − 1 − ln σ_j²).
+#[must_use]
+pub fn kl_diag_to_unit(mu: &[f32], sigma: &[f32], m: f32) -> f64 {
+    mu.iter()
+        .zip(sigma)
+        .map(|(&u, &s)| {
+            let (u, s, m) = (f64::from(u), f64::from(s), f64::from(m));
+            0.5 * (s * s + (u - m) * (u - m) - 1.0 - (s * s).ln())
+        })
+        .sum()
+}
+
+/// A loaded DAE: the session and the sizes its metadata declares.
+pub struct Dae {
+    session: Mutex<Session>,
+    path: PathBuf,
+    n_points: usize,
+    n_groups: usize,
+    group_size: usize,
+    latent_dim: usize,
+    restored_points: usize,
+}
+
+// The pipeline shares one model between threads.
+const _: () = {
+    const fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<Dae>();
+};
+
+impl std::fmt::Debug for Dae {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Dae")
+            .field("path", &self.path)
+            .field("n_points", &self.n_points)
+            .field("n_groups", &self.n_groups)
+            .field("group_size", &self.group_size)
+            .field("latent_dim", &self.latent_dim)
+            .field("restored_points", &self.restored_points)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Bounding-box centre and the largest distance from it (at least 1e-9, so a cloud of one
+/// repeated point normalises to the origin instead of dividing by zero).
+fn normalisation(points: &[[f32; 3]]) -> ([f32; 3], f32) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let c = [
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        0.5 * (lo[2] + hi[2]),
+    ];
+    let r = points
+        .iter()
+        .map(|p| ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt())
+        .fold(0.0f32, f32::max);
+    (c, r.max(1e-9))
+}
+
+impl Dae {
+    /// Loads a DAE from an ONNX file on `backend`, checking its contract (metadata
+    /// `tosc.model = dae`, `tosc.version`, sizes, normalisation; input and output names,
+    /// dtypes and shapes).
+    ///
+    /// # Errors
+    /// [`ModelError`] naming the file and what differs; [`ModelError::BackendConflict`]
+    /// when this process already runs the other backend.
+    pub fn load(path: &Path, backend: &Backend) -> Result<Self, ModelError> {
+        let file = ModelFile::read(path)?;
+        let kind = file.require("tosc.model")?;
+        if kind != "dae" {
+            return Err(ModelError::Metadata {
+                path: path.to_owned(),
+                key: "tosc.model",
+                found: kind.to_owned(),
+                expected: "`dae`".into(),
+            });
+        }
+        let version = file.require("tosc.version")?;
+        if version != DAE_VERSION {
+            return Err(ModelError::Metadata {
+                path: path.to_owned(),
+                key: "tosc.version",
+                found: version.to_owned(),
+                expected: format!("`{DAE_VERSION}`"),
+            });
+        }
+        let norm = file.require("tosc.normalisation")?;
+        if norm != DAE_NORMALISATION {
+            return Err(ModelError::Metadata {
+                path: path.to_owned(),
+                key: "tosc.normalisation",
+                found: norm.to_owned(),
+                expected: format!("`{DAE_NORMALISATION}`"),
+            });
+        }
+        let n_points = file.require_count("tosc.n_points")?;
+        let n_groups = file.require_count("tosc.n_groups")?;
+        let group_size = file.require_count("tosc.group_size")?;
+        let latent_dim = file.require_count("tosc.latent_dim")?;
+        let restored_points = file.require_count("tosc.restored_points")?;
+        if n_groups.max(group_size) > n_points {
+            return Err(ModelError::Metadata {
+                path: path.to_owned(),
+                key: "tosc.n_points",
+                found: n_points.to_string(),
+                expected: format!("at least n_groups ({n_groups}) and group_size ({group_size})"),
+            });
+        }
+        let (g, k, l, r) = (
+            n_groups as i64,
+            group_size as i64,
+            latent_dim as i64,
+            restored_points as i64,
+        );
+        let f32s = |name, shape| TensorSpec {
+            name,
+            dtype: Dtype::F32,
+            shape,
+        };
+        file.check_signature(
+            &[
+                f32s("centres", vec![Dim::Any, Dim::Fixed(g), Dim::Fixed(3)]),
+                f32s(
+                    "neighbourhoods",
+                    vec![Dim::Any, Dim::Fixed(g), Dim::Fixed(k), Dim::Fixed(3)],
+                ),
+            ],
+            &[
+                f32s("mu", vec![Dim::Any, Dim::Fixed(l)]),
+                f32s("sigma", vec![Dim::Any, Dim::Fixed(l)]),
+                f32s("restored", vec![Dim::Any, Dim::Fixed(r), Dim::Fixed(3)]),
+            ],
+        )?;
+        runtime::install(backend)?;
+        let session = file.session()?;
+        tracing::debug!(path = %path.display(), %backend, n_groups, group_size, latent_dim, "DAE loaded");
+        Ok(Self {
+            session: Mutex::new(session),
+            path: path.to_owned(),
+            n_points,
+            n_groups,
+            group_size,
+            latent_dim,
+            restored_points,
+        })
+    }
+
+    /// The shipped model (`assets/models/dae.onnx` under the crate root) on tract.
+    ///
+    /// # Errors
+    /// As [`Dae::load`].
+    pub fn load_default() -> Result<Self, ModelError> {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_MODEL);
+        Self::load(&path, &Backend::Tract)
+    }
+
+    /// The model file.
+    #[must_use]
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Points per cloud the model expects (`tosc.n_points`).
+    #[must_use]
+    pub fn n_points(&self) -> usize {
+        self.n_points
+    }
+
+    /// Patches per cloud (`tosc.n_groups`).
+    #[must_use]
+    pub fn n_groups(&self) -> usize {
+        self.n_groups
+    }
+
+    /// Points per patch (`tosc.group_size`).
+    #[must_use]
+    pub fn group_size(&self) -> usize {
+        self.group_size
+    }
+
+    /// Dimensions of μ and σ (`tosc.latent_dim`).
+    #[must_use]
+    pub fn latent_dim(&self) -> usize {
+        self.latent_dim
+    }
+
+    /// Points of the restored cloud (`tosc.restored_points`).
+    #[must_use]
+    pub fn restored_points(&self) -> usize {
+        self.restored_points
+    }
+
+    /// Scores and restores one cloud (metres, any frame).
+    ///
+    /// # Errors
+    /// [`ModelError::Input`] for an empty cloud or non-finite coordinates;
+    /// [`ModelError::Runtime`] when the backend fails.
+    pub fn run(&self, points: &[[f32; 3]]) -> Result<DaeOutput, ModelError> {
+        let mut out = self.run_batch(std::slice::from_ref(&points.to_vec()))?;
+        out.pop()
+            .ok_or_else(|| ModelError::Input("the model returned no result".into()))
+    }
+
+    /// Scores and restores several clouds in one model call (one batch).
+    ///
+    /// # Errors
+    /// As [`Dae::run`], naming the cloud that cannot be used.
+    pub fn run_batch(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<DaeOutput>, ModelError> {
+        if clouds.is_empty() {
+            return Ok(Vec::new());
+        }
+        let (g, k) = (self.n_groups, self.group_size);
+        let mut centres: Vec<f32> = Vec::with_capacity(clouds.len() * g * 3);
+        let mut neigh: Vec<f32> = Vec::with_capacity(clouds.len() * g * k * 3);
+        let mut frames = Vec::with_capacity(clouds.len());
+        for (i, cloud) in clouds.iter().enumerate() {
+            if cloud.is_empty() {
+                return Err(ModelError::Input(format!("cloud {i} has no points")));
+            }
+            if cloud.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(ModelError::Input(format!(
+                    "cloud {i} has non-finite coordinates"
+                )));
+            }
+            let resampled: Vec<[f32; 3]> = if cloud.len() == self.n_points {
+                cloud.clone()
+            } else {
+                resample_indices(cloud.len(), self.n_points, 0)
+                    .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?
+                    .into_iter()
+                    .map(|j| cloud[j])
+                    .collect()
+            };
+            let (c, r) = normalisation(&resampled);
+            let normalised: Vec<[f32; 3]> = resampled
+                .iter()
+                .map(|p| [(p[0] - c[0]) / r, (p[1] - c[1]) / r, (p[2] - c[2]) / r])
+                .collect();
+            let patches = patchify(&normalised, g, k)
+                .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?;
+            centres.extend(patches.centres.iter().flatten());
+            neigh.extend(patches.neighbourhoods.iter().flatten());
+            frames.push((c, r));
+        }
+        let b = clouds.len();
+        let rt = |what: &'static str| {
+            move |e: ort::Error| ModelError::Runtime {
+                what,
+                detail: e.to_string(),
+            }
+        };
+        let centres_t = TensorRef::from_array_view(([b, g, 3], centres.as_slice()))
+            .map_err(rt("cannot make the centres tensor"))?;
+        let neigh_t = TensorRef::from_array_view(([b, g, k, 3], neigh.as_slice()))
+            .map_err(rt("cannot make the neighbourhoods tensor"))?;
+        let mut session = self
+            .session
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let outputs = session
+            .run(ort::inputs!["centres" => centres_t, "neighbourhoods" => neigh_t])
+            .map_err(rt("the DAE failed to run"))?;
+        let take = |name: &'static str, per: usize| -> Result<Vec<f32>, ModelError> {
+            let (_, data) = outputs[name]
+                .try_extract_tensor::<f32>()
+                .map_err(rt("cannot read a DAE output"))?;
+            if data.len() != b * per {
+                return Err(ModelError::Runtime {
+                    what: "the DAE returned a wrong-sized output",
+                    detail: format!("`{name}` has {} values, expected {}", data.len(), b * per),
+                });
+            }
+            Ok(data.to_vec())
+        };
+        let l = self.latent_dim;
+        let rp = self.restored_points;
+        let mu = take("mu", l)?;
+        let sigma = take("sigma", l)?;
+        let restored = take("restored", rp * 3)?;
+        drop(outputs);
+        drop(session);
+        Ok(frames
+            .iter()
+            .enumerate()
+            .map(|(i, &(c, r))| {
+                let mu = mu[i * l..(i + 1) * l].to_vec();
+                let logit: f32 = mu.iter().map(|m| 0.5 - m).sum();
+                DaeOutput {
+                    sigma: sigma[i * l..(i + 1) * l].to_vec(),
+                    plausibility: sigmoid(logit),
+                    mu,
+                    restored: restored[i * rp * 3..(i + 1) * rp * 3]
+                        .chunks_exact(3)
+                        .map(|p| [p[0] * r + c[0], p[1] * r + c[1], p[2] * r + c[2]])
+                        .collect(),
+                }
+            })
+            .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn score_is_the_kl_difference() {
+        // Eq. 7 with the full KL formula against the closed form Σ (½ − μ_j): σ cancels.
+        let cases: [(&[f32], &[f32]); 3] = [
+            (&[0.0, 0.0, 0.0], &[1.0, 1.0, 1.0]),
+            (&[0.9, 1.2, -0.3, 0.5], &[0.2, 3.0, 0.7, 1.1]),
+            (&[0.02, -0.01], &[0.05, 0.01]),
+        ];
+        for (mu, sigma) in cases {
+            let full = kl_diag_to_unit(mu, sigma, 1.0) - kl_diag_to_unit(mu, sigma, 0.0);
+            let out = DaeOutput {
+                mu: mu.to_vec(),
+                sigma: sigma.to_vec(),
+                plausibility: 0.0,
+                restored: Vec::new(),
+            };
+            approx::assert_relative_eq!(f64::from(out.logit()), full, epsilon = 1e-5);
+            let s = sigmoid(full as f32);
+            approx::assert_relative_eq!(s, sigmoid(out.logit()), epsilon = 1e-6);
+        }
+        // Plausible posteriors (μ ≈ 0) score high, implausible ones (μ ≈ 1) low.
+        assert!(sigmoid(8.0 * 0.5) > 0.98 && sigmoid(8.0 * -0.5) < 0.02);
+        assert_eq!(sigmoid(-200.0), 0.0);
+        assert_eq!(sigmoid(200.0), 1.0);
+    }
+
+    #[test]
+    fn normalisation_fits_the_unit_ball() {
+        let pts = [[1.0, 2.0, 3.0], [3.0, 2.0, 3.0], [2.0, 4.0, 3.0]];
+        let (c, r) = normalisation(&pts);
+        assert_eq!(c, [2.0, 3.0, 3.0]);
+        approx::assert_relative_eq!(r, 2.0f32.sqrt(), epsilon = 1e-6);
+    }
+}

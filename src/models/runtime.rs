@@ -1,0 +1,456 @@
+//! The ONNX runtime behind every model: `ort`'s API served either by tract (`ort-tract`,
+//! pure Rust, the default) or by ONNX Runtime loaded at run time from a
+//! `libonnxruntime.so` (for example the one in the PyPI `onnxruntime` 1.31 wheel).
+//!
+//! `ort` holds one API table per process (`ort::set_api`), so a process runs one backend:
+//! the first model loaded installs it, and a later request for the other one is a
+//! [`ModelError::BackendConflict`]. ONNX Runtime is not linked: the library is opened with
+//! `libloading`, `OrtGetApiBase()->GetApi(ORT_API_VERSION)` gives the API table, and the
+//! library stays loaded for the life of the process (`ort` calls into it until exit).
+//!
+//! Contract checks read the model's protobuf (through tract-onnx's parser, whichever
+//! backend runs it) so the checks and their messages are the same for both backends.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::sync::{Mutex, OnceLock};
+
+use ort::session::Session;
+use tract_onnx::pb;
+use tract_onnx::prelude::Framework;
+
+use super::ModelError;
+
+/// Which implementation of the ONNX operators runs the models.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum Backend {
+    /// tract, pure Rust, compiled in (the default).
+    #[default]
+    Tract,
+    /// ONNX Runtime from this shared library (`libonnxruntime.so`).
+    OnnxRuntime(PathBuf),
+}
+
+impl fmt::Display for Backend {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Tract => f.write_str("tract"),
+            Self::OnnxRuntime(p) => write!(f, "ort:{}", p.display()),
+        }
+    }
+}
+
+impl FromStr for Backend {
+    type Err = ModelError;
+
+    /// `tract`, or `ort:PATH` / `onnxruntime:PATH` with the path of `libonnxruntime.so`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let s = s.trim();
+        if s.eq_ignore_ascii_case("tract") {
+            return Ok(Self::Tract);
+        }
+        for prefix in ["ort:", "onnxruntime:"] {
+            if let Some(path) = s.strip_prefix(prefix)
+                && !path.is_empty()
+            {
+                return Ok(Self::OnnxRuntime(PathBuf::from(path)));
+            }
+        }
+        Err(ModelError::UnknownBackend(s.to_owned()))
+    }
+}
+
+/// The backend installed in this process, with the library it keeps loaded.
+struct Active {
+    backend: Backend,
+    environment: ort::environment::Environment,
+    _library: Option<libloading::Library>,
+}
+
+static ACTIVE: OnceLock<Active> = OnceLock::new();
+/// Serialises installation, so two threads loading models at once agree on one backend.
+static INSTALL: Mutex<()> = Mutex::new(());
+
+/// The backend this process runs, if a model was loaded already.
+#[must_use]
+pub fn active_backend() -> Option<Backend> {
+    ACTIVE.get().map(|a| a.backend.clone())
+}
+
+/// Installs `backend` as this process's `ort` API (idempotent for the same backend).
+///
+/// # Errors
+/// [`ModelError::BackendConflict`] when another backend is installed already;
+/// [`ModelError::Library`] when the ONNX Runtime library cannot be opened or lacks the
+/// API version `ort` needs.
+pub fn install(backend: &Backend) -> Result<(), ModelError> {
+    let conflict = |active: &Backend| ModelError::BackendConflict {
+        active: active.to_string(),
+        requested: backend.to_string(),
+    };
+    if let Some(a) = ACTIVE.get() {
+        return if a.backend == *backend {
+            Ok(())
+        } else {
+            Err(conflict(&a.backend))
+        };
+    }
+    let _guard = INSTALL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(a) = ACTIVE.get() {
+        return if a.backend == *backend {
+            Ok(())
+        } else {
+            Err(conflict(&a.backend))
+        };
+    }
+    let (api, library) = match backend {
+        Backend::Tract => (ort_tract::api(), None),
+        Backend::OnnxRuntime(path) => {
+            let (api, lib) = load_onnxruntime(path)?;
+            (api, Some(lib))
+        }
+    };
+    if !ort::set_api(api) {
+        // Someone called `ort::set_api` outside this module.
+        return Err(ModelError::BackendConflict {
+            active: "another (set outside tosc::models)".into(),
+            requested: backend.to_string(),
+        });
+    }
+    let environment = ort::init()
+        .with_name("tosc")
+        .build()
+        .map_err(|e| ModelError::Runtime {
+            what: "cannot create the ONNX environment",
+            detail: e.to_string(),
+        })?;
+    let _ = ACTIVE.set(Active {
+        backend: backend.clone(),
+        environment,
+        _library: library,
+    });
+    Ok(())
+}
+
+/// Opens `libonnxruntime.so` and takes its API table.
+#[allow(
+    unsafe_code,
+    reason = "calling into a C library loaded at run time has no safe form"
+)]
+fn load_onnxruntime(path: &Path) -> Result<(ort::sys::OrtApi, libloading::Library), ModelError> {
+    let err = |detail: String| ModelError::Library {
+        path: path.to_owned(),
+        detail,
+    };
+    if !path.is_file() {
+        return Err(err("no such file".into()));
+    }
+    // SAFETY: loading runs the library's initialisers; libonnxruntime's are sound to run
+    // once per process, and the library is never unloaded (kept in `ACTIVE`).
+    let library = unsafe { libloading::Library::new(path) }.map_err(|e| err(e.to_string()))?;
+    // SAFETY: `OrtGetApiBase` has this signature in every ONNX Runtime release
+    // (onnxruntime_c_api.h: `const OrtApiBase* ORT_API_CALL OrtGetApiBase(void)`).
+    let get_base: libloading::Symbol<
+        '_,
+        unsafe extern "system" fn() -> *const ort::sys::OrtApiBase,
+    > = unsafe { library.get(b"OrtGetApiBase\0") }
+        .map_err(|e| err(format!("no OrtGetApiBase symbol: {e}")))?;
+    // SAFETY: the function takes no arguments and returns a pointer to a static table.
+    let base = unsafe { get_base() };
+    if base.is_null() {
+        return Err(err("OrtGetApiBase returned null".into()));
+    }
+    // SAFETY: `base` is non-null and points to the library's static OrtApiBase.
+    let api = unsafe { ((*base).GetApi)(ort::sys::ORT_API_VERSION) };
+    if api.is_null() {
+        // SAFETY: as above; the version string is a static NUL-terminated string.
+        let version = unsafe { std::ffi::CStr::from_ptr(((*base).GetVersionString)()) }
+            .to_string_lossy()
+            .into_owned();
+        return Err(err(format!(
+            "ONNX Runtime {version} does not provide C API version {} (1.{} or newer is needed)",
+            ort::sys::ORT_API_VERSION,
+            ort::sys::ORT_API_VERSION
+        )));
+    }
+    // SAFETY: `api` is non-null and points to the library's static OrtApi of the version
+    // asked for, whose layout `ort-sys` mirrors; the table is copied, the library stays.
+    let table = unsafe { (*api).clone() };
+    Ok((table, library))
+}
+
+/// An element type of the ONNX contract.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dtype {
+    /// 32-bit float (`tensor(float)`, ONNX elem type 1).
+    F32,
+}
+
+impl Dtype {
+    fn onnx_code(self) -> i32 {
+        match self {
+            Self::F32 => 1,
+        }
+    }
+}
+
+/// One dimension of a contract shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dim {
+    /// Any size (a symbolic dimension such as `batch`).
+    Any,
+    /// Exactly this size.
+    Fixed(i64),
+}
+
+/// An input or output the contract requires.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TensorSpec {
+    /// Its name in the graph.
+    pub name: &'static str,
+    /// Element type.
+    pub dtype: Dtype,
+    /// Shape.
+    pub shape: Vec<Dim>,
+}
+
+/// The parsed model: its bytes and the parts of the protobuf the contract checks.
+pub struct ModelFile {
+    /// Where it came from.
+    pub path: PathBuf,
+    bytes: Vec<u8>,
+    proto: pb::ModelProto,
+}
+
+fn describe_shape(dims: &[Option<pb::tensor_shape_proto::dimension::Value>]) -> String {
+    let parts: Vec<String> = dims
+        .iter()
+        .map(|d| match d {
+            Some(pb::tensor_shape_proto::dimension::Value::DimValue(v)) => v.to_string(),
+            Some(pb::tensor_shape_proto::dimension::Value::DimParam(p)) => p.clone(),
+            None => "?".into(),
+        })
+        .collect();
+    format!("[{}]", parts.join(", "))
+}
+
+fn describe_spec(shape: &[Dim]) -> String {
+    let parts: Vec<String> = shape
+        .iter()
+        .map(|d| match d {
+            Dim::Any => "batch".into(),
+            Dim::Fixed(v) => v.to_string(),
+        })
+        .collect();
+    format!("[{}]", parts.join(", "))
+}
+
+impl ModelFile {
+    /// Reads and parses an ONNX file.
+    ///
+    /// # Errors
+    /// [`ModelError::Read`] or [`ModelError::Parse`].
+    pub fn read(path: &Path) -> Result<Self, ModelError> {
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        let proto = tract_onnx::onnx()
+            .proto_model_for_read(&mut bytes.as_slice())
+            .map_err(|e| ModelError::Parse {
+                path: path.to_owned(),
+                detail: e.to_string(),
+            })?;
+        if proto.graph.is_none() {
+            return Err(ModelError::Parse {
+                path: path.to_owned(),
+                detail: "no graph".into(),
+            });
+        }
+        Ok(Self {
+            path: path.to_owned(),
+            bytes,
+            proto,
+        })
+    }
+
+    /// A metadata value (`metadata_props`).
+    #[must_use]
+    pub fn metadata(&self, key: &str) -> Option<&str> {
+        self.proto
+            .metadata_props
+            .iter()
+            .find(|p| p.key == key)
+            .map(|p| p.value.as_str())
+    }
+
+    /// A required metadata value.
+    ///
+    /// # Errors
+    /// [`ModelError::MissingMetadata`].
+    pub fn require(&self, key: &'static str) -> Result<&str, ModelError> {
+        self.metadata(key)
+            .ok_or_else(|| ModelError::MissingMetadata {
+                path: self.path.clone(),
+                key,
+            })
+    }
+
+    /// A required metadata value that must parse as a positive integer.
+    ///
+    /// # Errors
+    /// [`ModelError::MissingMetadata`] or [`ModelError::Metadata`].
+    pub fn require_count(&self, key: &'static str) -> Result<usize, ModelError> {
+        let v = self.require(key)?;
+        v.trim()
+            .parse::<usize>()
+            .ok()
+            .filter(|&n| n > 0)
+            .ok_or_else(|| ModelError::Metadata {
+                path: self.path.clone(),
+                key,
+                found: v.to_owned(),
+                expected: "a positive integer".into(),
+            })
+    }
+
+    /// Checks the graph's inputs and outputs against the contract: the same names in the
+    /// same order, `f32`, and shapes that agree dimension by dimension.
+    ///
+    /// # Errors
+    /// [`ModelError::Signature`] naming the first input or output that differs.
+    pub fn check_signature(
+        &self,
+        inputs: &[TensorSpec],
+        outputs: &[TensorSpec],
+    ) -> Result<(), ModelError> {
+        let Some(graph) = self.proto.graph.as_ref() else {
+            return Err(ModelError::Parse {
+                path: self.path.clone(),
+                detail: "no graph".into(),
+            });
+        };
+        // Initialisers may be listed as inputs by old exporters; they are not inputs.
+        let inits: Vec<&str> = graph.initializer.iter().map(|t| t.name.as_str()).collect();
+        let real_inputs: Vec<&pb::ValueInfoProto> = graph
+            .input
+            .iter()
+            .filter(|i| !inits.contains(&i.name.as_str()))
+            .collect();
+        let real_outputs: Vec<&pb::ValueInfoProto> = graph.output.iter().collect();
+        self.check_side("input", &real_inputs, inputs)?;
+        self.check_side("output", &real_outputs, outputs)
+    }
+
+    fn check_side(
+        &self,
+        side: &str,
+        found: &[&pb::ValueInfoProto],
+        expected: &[TensorSpec],
+    ) -> Result<(), ModelError> {
+        let fail = |detail: String| ModelError::Signature {
+            path: self.path.clone(),
+            detail,
+        };
+        let names: Vec<&str> = found.iter().map(|v| v.name.as_str()).collect();
+        let wanted: Vec<&str> = expected.iter().map(|s| s.name).collect();
+        if names != wanted {
+            return Err(fail(format!("{side}s are {names:?}, expected {wanted:?}")));
+        }
+        for (v, spec) in found.iter().zip(expected) {
+            let Some(pb::type_proto::Value::TensorType(t)) =
+                v.r#type.as_ref().and_then(|t| t.value.as_ref())
+            else {
+                return Err(fail(format!("{side} `{}` is not a tensor", spec.name)));
+            };
+            if t.elem_type != spec.dtype.onnx_code() {
+                return Err(fail(format!(
+                    "{side} `{}` has ONNX element type {}, expected {} (float32)",
+                    spec.name,
+                    t.elem_type,
+                    spec.dtype.onnx_code()
+                )));
+            }
+            let dims: Vec<Option<pb::tensor_shape_proto::dimension::Value>> = t
+                .shape
+                .as_ref()
+                .map(|s| s.dim.iter().map(|d| d.value.clone()).collect())
+                .unwrap_or_default();
+            let ok = dims.len() == spec.shape.len()
+                && dims.iter().zip(&spec.shape).all(|(d, s)| match (d, s) {
+                    (_, Dim::Any) => true,
+                    (
+                        Some(pb::tensor_shape_proto::dimension::Value::DimValue(v)),
+                        Dim::Fixed(w),
+                    ) => v == w,
+                    _ => false,
+                });
+            if !ok {
+                return Err(fail(format!(
+                    "{side} `{}` has shape {}, expected {}",
+                    spec.name,
+                    describe_shape(&dims),
+                    describe_spec(&spec.shape)
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Builds a session on the installed backend.
+    ///
+    /// # Errors
+    /// [`ModelError::Runtime`] when the backend rejects the model.
+    pub fn session(&self) -> Result<Session, ModelError> {
+        let rt = |what: &'static str| {
+            move |e: ort::Error| ModelError::Runtime {
+                what,
+                detail: e.to_string(),
+            }
+        };
+        let Some(active) = ACTIVE.get() else {
+            return Err(ModelError::Runtime {
+                what: "cannot create an ONNX session",
+                detail: "no backend installed (call runtime::install first)".into(),
+            });
+        };
+        Session::builder(&active.environment)
+            .map_err(rt("cannot create an ONNX session builder"))?
+            .commit_from_memory(&self.bytes)
+            .map_err(rt("the backend cannot load the model"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backend_strings_parse() {
+        assert_eq!("tract".parse::<Backend>().unwrap(), Backend::Tract);
+        assert_eq!(
+            "ort:/x/libonnxruntime.so".parse::<Backend>().unwrap(),
+            Backend::OnnxRuntime(PathBuf::from("/x/libonnxruntime.so"))
+        );
+        assert!(matches!(
+            "cuda".parse::<Backend>(),
+            Err(ModelError::UnknownBackend(_))
+        ));
+        assert_eq!(
+            Backend::OnnxRuntime("/l.so".into()).to_string(),
+            "ort:/l.so"
+        );
+    }
+
+    #[test]
+    fn a_missing_library_is_named() {
+        let e = load_onnxruntime(Path::new("/nonexistent/libonnxruntime.so")).unwrap_err();
+        assert!(
+            e.to_string().contains("/nonexistent/libonnxruntime.so"),
+            "{e}"
+        );
+    }
+}

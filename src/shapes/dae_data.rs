@@ -1,0 +1,410 @@
+//! Training and test samples for the 3D discriminative autoencoder (paper §TOSC Selection
+//! and Restoration, "Training data generation"), made from the procedural library.
+//!
+//! A sample is a candidate cloud of [`N_POINTS`] points, whether it is plausible, the clean
+//! complete shape it should be restored to, and a mask of its task-relevant points.
+//!
+//! - **Plausible** candidates have every part a task needs: either a generated shape
+//!   alone — the complete surface slightly misplaced and noisy ([`SampleKind::Complete`]) —
+//!   or a realistic fused candidate
+//!   ([`SampleKind::Fused`]): one virtual scan's observed points (depth noise, occluder)
+//!   plus the unobserved rest of the surface as a generator would supply it — slightly
+//!   misplaced (small similarity transform) and noisy, the imperfection stage 6 hands on.
+//! - **Implausible** candidates ([`SampleKind::Sabotaged`]) sabotage one of those as the
+//!   paper does: the task-relevant segment of a random intent (parts from
+//!   [`intent_parts`]) is removed — for a category whose task segment is (nearly) the whole
+//!   object, a contiguous chunk of it — then, each with probability ½, noise is added and
+//!   local patches are perturbed (displaced or scattered).
+//!
+//! The restore target of every sample is the clean complete surface
+//! ([`sample_outer_surface`], another sampling seed than the candidate's), so restoration
+//! learns to denoise and fill. Everything is a function of `(seed, index)`.
+
+use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::geom::kdtree::KdTree;
+use crate::shapes::lexicon::intent_parts;
+use crate::shapes::surface::sample_outer_surface;
+use crate::shapes::{Category, Intent, ScanParams, Viewpoints, generate, scan};
+
+/// Points per candidate and per target (the paper's N_can = 2048).
+pub const N_POINTS: usize = 2048;
+
+/// How a sample was made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SampleKind {
+    /// The complete surface, slightly misplaced and noisy as a generated shape (plausible).
+    Complete,
+    /// Observed scan points plus the imperfect rest of the surface (plausible).
+    Fused,
+    /// A complete or fused candidate with its task segment removed, noise and perturbed
+    /// patches (implausible).
+    Sabotaged,
+}
+
+impl SampleKind {
+    /// A small integer code (0 complete, 1 fused, 2 sabotaged) for array files.
+    #[must_use]
+    pub fn code(self) -> u8 {
+        match self {
+            Self::Complete => 0,
+            Self::Fused => 1,
+            Self::Sabotaged => 2,
+        }
+    }
+}
+
+/// One DAE sample, metres, object frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaeSample {
+    /// Category of the object.
+    pub category: Category,
+    /// Seed of the object's shape parameters.
+    pub shape_seed: u64,
+    /// How it was made.
+    pub kind: SampleKind,
+    /// The candidate, [`N_POINTS`] points.
+    pub input: Vec<[f32; 3]>,
+    /// Per input point: in the task-relevant segment (of the intent drawn for the sample;
+    /// token masking spares these patches on plausible samples).
+    pub task: Vec<bool>,
+    /// The clean complete shape, [`N_POINTS`] points.
+    pub target: Vec<[f32; 3]>,
+}
+
+impl DaeSample {
+    /// Plausible (complete or fused) rather than sabotaged.
+    #[must_use]
+    pub fn plausible(&self) -> bool {
+        self.kind != SampleKind::Sabotaged
+    }
+}
+
+/// Why a sample could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum DaeDataError {
+    /// Sampling or scanning failed (a degenerate mesh or view).
+    #[error("sample {index}: {detail}")]
+    Sample {
+        /// The sample index.
+        index: u64,
+        /// What failed.
+        detail: String,
+    },
+}
+
+/// Mixes a seed and an index into one stream seed (`SplitMix64` finaliser), so nearby
+/// indices get unrelated streams.
+fn mix(seed: u64, index: u64) -> u64 {
+    let mut z = seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f32 {
+    StandardNormal.sample(rng)
+}
+
+/// Bounding-box centre and radius (largest distance from that centre).
+fn frame(points: &[[f32; 3]]) -> ([f32; 3], f32) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let c = [
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        0.5 * (lo[2] + hi[2]),
+    ];
+    let r = points
+        .iter()
+        .map(|p| ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt())
+        .fold(0.0f32, f32::max);
+    (c, r.max(1e-6))
+}
+
+fn jitter(points: &mut [[f32; 3]], sigma: f32, rng: &mut ChaCha8Rng) {
+    for p in points {
+        for v in p.iter_mut() {
+            *v += sigma * gaussian(rng);
+        }
+    }
+}
+
+/// Exactly `n` of `(point, task)` pairs: a random subset, or all plus random duplicates.
+fn resize(
+    points: Vec<[f32; 3]>,
+    task: Vec<bool>,
+    n: usize,
+    rng: &mut ChaCha8Rng,
+) -> (Vec<[f32; 3]>, Vec<bool>) {
+    let len = points.len();
+    let mut idx: Vec<usize> = (0..len).collect();
+    idx.shuffle(rng);
+    if len >= n {
+        idx.truncate(n);
+    } else {
+        idx.extend((len..n).map(|_| rng.random_range(0..len)));
+    }
+    (
+        idx.iter().map(|&i| points[i]).collect(),
+        idx.iter().map(|&i| task[i]).collect(),
+    )
+}
+
+/// The DAE sample `index` of the stream `seed`. Categories cycle through
+/// [`Category::ALL`]; half the samples (odd indices) are sabotaged; of the plausible ones
+/// one in four is complete, the rest fused.
+///
+/// # Errors
+/// [`DaeDataError::Sample`] when sampling or scanning the object fails.
+pub fn dae_sample(seed: u64, index: u64) -> Result<DaeSample, DaeDataError> {
+    let fail = |detail: String| DaeDataError::Sample { index, detail };
+    let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, index));
+    let category = Category::ALL[((index / 2) % Category::ALL.len() as u64) as usize];
+    let shape_seed = mix(seed ^ 0x5EED, index / 2);
+    let object = generate(category, shape_seed);
+    let mesh = &object.mesh;
+
+    let intent = Intent::ALL[rng.random_range(0..Intent::ALL.len())];
+    let wanted = intent_parts(category, intent);
+    let task_labels: Vec<u32> = mesh
+        .part_names
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| wanted.contains(&n.as_str()))
+        .map(|(i, _)| i as u32)
+        .collect();
+
+    let target = sample_outer_surface(mesh, N_POINTS, rng.random())
+        .map_err(|e| fail(e.to_string()))?
+        .positions;
+    let (_, radius) = frame(&target);
+
+    let sabotage = index % 2 == 1;
+    let fused = rng.random::<f32>() >= 0.25;
+    let (points, labels) = if fused {
+        fused_candidate(mesh, radius, &mut rng).map_err(fail)?
+    } else {
+        let cloud =
+            sample_outer_surface(mesh, N_POINTS, rng.random()).map_err(|e| fail(e.to_string()))?;
+        let labels = cloud
+            .labels("part")
+            .map_or_else(|| vec![0; cloud.len()], |(v, _)| v.to_vec());
+        let mut pts = cloud.positions;
+        let imperfection = Imperfection::draw(radius, &mut rng);
+        for p in &mut pts {
+            *p = imperfection.apply(*p, &mut rng);
+        }
+        (pts, labels)
+    };
+    let task: Vec<bool> = labels.iter().map(|l| task_labels.contains(l)).collect();
+
+    let (input, task, kind) = if sabotage {
+        let (p, t) = sabotaged(points, task, radius, &mut rng);
+        (p, t, SampleKind::Sabotaged)
+    } else {
+        let (p, t) = resize(points, task, N_POINTS, &mut rng);
+        let kind = if fused {
+            SampleKind::Fused
+        } else {
+            SampleKind::Complete
+        };
+        (p, t, kind)
+    };
+    Ok(DaeSample {
+        category,
+        shape_seed,
+        kind,
+        input,
+        task,
+        target,
+    })
+}
+
+/// How a generated shape differs from the true one: slightly misplaced (rotation ≤ 3°,
+/// scale ±3 %, shift ≈ 1 % of the radius) and noisy (σ 0.3–1.5 % of the radius).
+struct Imperfection {
+    rot: glam::Quat,
+    scale: f32,
+    shift: glam::Vec3,
+    sigma: f32,
+}
+
+impl Imperfection {
+    fn draw(radius: f32, rng: &mut ChaCha8Rng) -> Self {
+        let angle = rng.random_range(-3.0f32..3.0).to_radians();
+        let axis = glam::Vec3::new(gaussian(rng), gaussian(rng), gaussian(rng))
+            .normalize_or(glam::Vec3::Y);
+        Self {
+            rot: glam::Quat::from_axis_angle(axis, angle),
+            scale: rng.random_range(0.97f32..1.03),
+            shift: glam::Vec3::new(gaussian(rng), gaussian(rng), gaussian(rng)) * 0.01 * radius,
+            sigma: radius * rng.random_range(0.003..0.015),
+        }
+    }
+
+    fn apply(&self, p: [f32; 3], rng: &mut ChaCha8Rng) -> [f32; 3] {
+        let q = self.rot * glam::Vec3::from(p) * self.scale + self.shift;
+        (q + glam::Vec3::new(gaussian(rng), gaussian(rng), gaussian(rng)) * self.sigma).to_array()
+    }
+}
+
+/// Observed points of one scan plus the unobserved rest of the surface, misplaced and noisy
+/// as a generated shape would be. Returns points and part labels (not yet resized).
+fn fused_candidate(
+    mesh: &crate::cloud::TriMesh,
+    radius: f32,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Vec<[f32; 3]>, Vec<u32>), String> {
+    let params = ScanParams {
+        views: 1,
+        seed: rng.random(),
+        viewpoints: Viewpoints::Sphere,
+        distance: 0.5,
+        noise_std: rng.random_range(0.0005..0.002),
+        occlusion: rng.random_range(0.0..0.3),
+        n_points: N_POINTS,
+        complete_points: N_POINTS,
+        ..ScanParams::default()
+    };
+    let scans = scan(mesh, &params).map_err(|e| e.to_string())?;
+    let Some(view) = scans.into_iter().next() else {
+        return Err("the scan returned no view".into());
+    };
+    let labels_of = |c: &crate::cloud::PointCloud| {
+        c.labels("part")
+            .map_or_else(|| vec![0; c.len()], |(v, _)| v.to_vec())
+    };
+    let observed = view.partial.positions.clone();
+    let observed_labels = labels_of(&view.partial);
+    let complete = &view.complete;
+    let imperfection = Imperfection::draw(radius, rng);
+    let tree = KdTree::new(&observed);
+    // A generated point is kept only where the scan saw nothing within 4 % of the radius.
+    let gap2 = (0.04 * radius).powi(2);
+    let mut points = observed;
+    let mut labels = observed_labels;
+    for (p, l) in complete.positions.iter().zip(labels_of(complete)) {
+        if tree.nearest(p).is_some_and(|n| n.dist2 < gap2) {
+            continue;
+        }
+        points.push(imperfection.apply(*p, rng));
+        labels.push(l);
+    }
+    Ok((points, labels))
+}
+
+/// Removes the task segment (or a contiguous chunk of it when it is nearly everything),
+/// then adds noise and perturbs local patches, each with probability ½; resized to
+/// [`N_POINTS`].
+fn sabotaged(
+    points: Vec<[f32; 3]>,
+    task: Vec<bool>,
+    radius: f32,
+    rng: &mut ChaCha8Rng,
+) -> (Vec<[f32; 3]>, Vec<bool>) {
+    let n = points.len();
+    let n_task = task.iter().filter(|&&t| t).count();
+    let mut remove = vec![false; n];
+    if n_task > 0 && n - n_task >= n / 4 {
+        remove.clone_from(&task);
+    } else {
+        // The segment is (nearly) the whole object, or absent: cut a ball of 30–50 % of
+        // the points around a random point (of the segment when there is one).
+        let candidates: Vec<usize> = (0..n).filter(|&i| n_task == 0 || task[i]).collect();
+        let centre = points[candidates[rng.random_range(0..candidates.len())]];
+        let tree = KdTree::new(&points);
+        let k = (n as f32 * rng.random_range(0.3..0.5)) as usize;
+        for nb in tree.knn(&centre, k) {
+            remove[nb.index] = true;
+        }
+    }
+    let (mut kept, kept_task): (Vec<[f32; 3]>, Vec<bool>) = points
+        .into_iter()
+        .zip(task)
+        .zip(&remove)
+        .filter(|(_, r)| !**r)
+        .map(|(pt, _)| pt)
+        .unzip();
+    if rng.random::<f32>() < 0.5 {
+        let sigma = radius * rng.random_range(0.01..0.03);
+        jitter(&mut kept, sigma, rng);
+    }
+    if rng.random::<f32>() < 0.5 && kept.len() > 64 {
+        let tree = KdTree::new(&kept);
+        for _ in 0..rng.random_range(1..=3) {
+            let centre = kept[rng.random_range(0..kept.len())];
+            let k = rng.random_range(48..160).min(kept.len());
+            let patch = tree.knn(&centre, k);
+            if rng.random::<f32>() < 0.5 {
+                // Displace the patch as a whole.
+                let d = glam::Vec3::new(gaussian(rng), gaussian(rng), gaussian(rng))
+                    .normalize_or(glam::Vec3::X)
+                    * radius
+                    * rng.random_range(0.08..0.2);
+                for nb in patch {
+                    kept[nb.index] = (glam::Vec3::from(kept[nb.index]) + d).to_array();
+                }
+            } else {
+                // Scatter it.
+                let s = radius * rng.random_range(0.04..0.1);
+                for nb in patch {
+                    for v in &mut kept[nb.index] {
+                        *v += s * gaussian(rng);
+                    }
+                }
+            }
+        }
+    }
+    resize(kept, kept_task, N_POINTS, rng)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_are_deterministic_and_sized() {
+        for index in 0..4 {
+            let a = dae_sample(3, index).unwrap();
+            let b = dae_sample(3, index).unwrap();
+            assert_eq!(a, b);
+            assert_eq!(a.input.len(), N_POINTS);
+            assert_eq!(a.target.len(), N_POINTS);
+            assert_eq!(a.task.len(), N_POINTS);
+            assert_eq!(a.plausible(), index % 2 == 0);
+        }
+    }
+
+    #[test]
+    fn sabotage_removes_the_task_segment() {
+        // Index 1: a sabotaged mug.
+        let s = dae_sample(11, 1).unwrap();
+        assert_eq!(s.kind, SampleKind::Sabotaged);
+        // The sabotaged candidate lost points: its nearest-to-target coverage is worse.
+        let tree = KdTree::new(&s.input);
+        let (_, r) = frame(&s.target);
+        let far = s
+            .target
+            .iter()
+            .filter(|p| {
+                tree.nearest(p)
+                    .is_some_and(|n| n.dist2 > (0.08 * r).powi(2))
+            })
+            .count();
+        assert!(
+            far > N_POINTS / 50,
+            "only {far} target points are far from the input"
+        );
+    }
+}

@@ -1,0 +1,139 @@
+//! The shipped DAE (`assets/models/dae.onnx`) on a held-out procedural set, through tract.
+//!
+//! The set is made by the same recipe as the training data (`shapes::dae_data`) from a
+//! stream seed training never used (training: seed 1, validation: seed 2), so every object
+//! is a new draw of the shape parameters.
+//!
+//! - Plausibility: AUROC of plausible (complete or fused candidates) against sabotaged ones
+//!   (task segment removed, noise, perturbed patches) must reach 0.95. The ranking uses
+//!   Σ_j(½ − μ_j), which the sigmoid maps monotonically to s (the sigmoid itself ties at 1.0
+//!   in f32 for confident candidates).
+//! - Restoration: on ≥ 80 % of the plausible samples the restored cloud must be closer
+//!   (CD-ℓ2, metres) to the ground truth than the candidate itself. The ground truth is a
+//!   dense (8192-point) sample of the clean surface; the candidates are what the pipeline
+//!   hands to stage 8 — a generated shape slightly misplaced and noisy, or observed scan
+//!   points fused with such a shape — so restoring means denoising and evening out density.
+
+use tosc::geom::metrics::chamfer_l2;
+use tosc::models::Dae;
+use tosc::shapes::dae_data::{DaeSample, dae_sample};
+use tosc::shapes::generate;
+use tosc::shapes::surface::sample_outer_surface;
+
+/// Never used by training (1) or validation (2).
+const TEST_SEED: u64 = 20_261_213;
+/// 6 pairs (plausible, sabotaged) per category.
+const SAMPLES: u64 = 132;
+
+fn auroc(scores: &[(f32, bool)]) -> f64 {
+    // Mann–Whitney U with ties counted half.
+    let pos: Vec<f32> = scores.iter().filter(|s| s.1).map(|s| s.0).collect();
+    let neg: Vec<f32> = scores.iter().filter(|s| !s.1).map(|s| s.0).collect();
+    let mut u = 0.0;
+    for &p in &pos {
+        for &n in &neg {
+            u += if p > n {
+                1.0
+            } else if p == n {
+                0.5
+            } else {
+                0.0
+            };
+        }
+    }
+    u / (pos.len() * neg.len()) as f64
+}
+
+#[test]
+fn shipped_dae_separates_and_restores_held_out_shapes() {
+    let dae = Dae::load_default().expect("the shipped model loads on tract");
+    let samples: Vec<DaeSample> = (0..SAMPLES)
+        .map(|i| dae_sample(TEST_SEED, i).expect("held-out sample"))
+        .collect();
+    let clouds: Vec<Vec<[f32; 3]>> = samples.iter().map(|s| s.input.clone()).collect();
+    let mut outputs = Vec::new();
+    for chunk in clouds.chunks(16) {
+        outputs.extend(dae.run_batch(chunk).expect("the DAE runs"));
+    }
+
+    let scores: Vec<(f32, bool)> = outputs
+        .iter()
+        .zip(&samples)
+        .map(|(o, s)| (o.logit(), s.plausible()))
+        .collect();
+    let auc = auroc(&scores);
+
+    let mut better = 0;
+    let mut plausible = 0;
+    let mut ratio_sum = 0.0;
+    for (o, s) in outputs.iter().zip(&samples) {
+        if !s.plausible() {
+            continue;
+        }
+        plausible += 1;
+        let mesh = generate(s.category, s.shape_seed).mesh;
+        let gt = sample_outer_surface(&mesh, 8192, 7)
+            .expect("ground truth")
+            .positions;
+        let cd_candidate = chamfer_l2(&s.input, &gt).expect("cd");
+        let cd_restored = chamfer_l2(&o.restored, &gt).expect("cd");
+        if cd_restored < cd_candidate {
+            better += 1;
+        }
+        ratio_sum += cd_restored / cd_candidate;
+    }
+    let share = f64::from(better) / f64::from(plausible);
+    eprintln!(
+        "held-out DAE: AUROC {auc:.4} on {SAMPLES} samples; restored closer than the candidate \
+         on {better}/{plausible} plausible samples ({:.1} %), mean CD ratio restored/candidate {:.3}",
+        share * 100.0,
+        ratio_sum / f64::from(plausible)
+    );
+    assert!(auc >= 0.95, "plausibility AUROC {auc:.4} < 0.95");
+    assert!(
+        share >= 0.8,
+        "restored closer on only {:.1} % of plausible samples (< 80 %)",
+        share * 100.0
+    );
+}
+
+#[test]
+fn batch_and_single_runs_agree() {
+    let dae = Dae::load_default().expect("the shipped model loads on tract");
+    let clouds: Vec<Vec<[f32; 3]>> = (0..3)
+        .map(|i| dae_sample(TEST_SEED + 1, i).expect("sample").input)
+        .collect();
+    let batch = dae.run_batch(&clouds).expect("batch");
+    for (cloud, b) in clouds.iter().zip(&batch) {
+        let one = dae.run(cloud).expect("single");
+        for (x, y) in one.mu.iter().zip(&b.mu) {
+            assert!((x - y).abs() < 1e-4, "mu {x} vs {y}");
+        }
+        assert_eq!(one.restored.len(), dae.restored_points());
+        let max_diff = one
+            .restored
+            .iter()
+            .zip(&b.restored)
+            .flat_map(|(p, q)| (0..3).map(move |k| (p[k] - q[k]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(max_diff < 1e-4, "restored differs by {max_diff}");
+        // The plausibility is the sigmoid of the summed terms.
+        let s = 1.0 / (1.0 + (-b.logit()).exp());
+        assert!((s - b.plausibility).abs() < 1e-6);
+        assert_eq!(b.terms().len(), dae.latent_dim());
+    }
+}
+
+#[test]
+fn contract_violations_name_what_differs() {
+    use tosc::models::{Backend, ModelError};
+    let dir = tempfile::tempdir().expect("tempdir");
+    // Not an ONNX file.
+    let junk = dir.path().join("junk.onnx");
+    std::fs::write(&junk, b"definitely not protobuf").expect("write");
+    let e = Dae::load(&junk, &Backend::Tract).expect_err("junk is rejected");
+    assert!(e.to_string().contains("junk.onnx"), "{e}");
+    // A missing file names itself.
+    let e = Dae::load(&dir.path().join("absent.onnx"), &Backend::Tract).expect_err("absent");
+    assert!(matches!(e, ModelError::Read { .. }), "{e}");
+}

@@ -1,0 +1,144 @@
+"""The 3D discriminative autoencoder (paper §TOSC Selection and Restoration).
+
+Patches come in already grouped (FPS + KNN, centred; the Rust side does this at run time,
+`patchify` below at training time). A mini-PointNet turns each patch into a token, a
+Transformer encoder reads the tokens plus a learned [CLS] token, MLP heads map the [CLS]
+output l_can to mu and sigma (Eq. 5), and a Transformer decoder turns the patch tokens plus a
+token made from mu into the restored cloud: each patch token emits `group_size` points as
+offsets from its centre, so the restored cloud has n_groups * group_size points.
+
+Attention, LayerNorm and GELU are written out so the ONNX graph holds only MatMul, Softmax,
+LayerNormalization, Erf and elementwise ops (all of which tract runs).
+"""
+
+import math
+
+import torch
+from torch import nn
+
+
+def patchify(points: torch.Tensor, n_groups: int, group_size: int):
+    """FPS (start at index 0) + KNN (the centre included), as src/models/patch.rs.
+
+    points: (B, N, 3) -> centres (B, G, 3), neighbourhoods (B, G, K, 3) centred.
+    """
+    b, n, _ = points.shape
+    idx = torch.zeros(b, n_groups, dtype=torch.long)
+    dist = torch.full((b, n), float("inf"))
+    far = torch.zeros(b, dtype=torch.long)
+    ar = torch.arange(b)
+    for i in range(n_groups):
+        idx[:, i] = far
+        c = points[ar, far].unsqueeze(1)
+        d = ((points - c) ** 2).sum(-1)
+        dist = torch.minimum(dist, d)
+        far = dist.argmax(-1)
+    centres = points[ar.unsqueeze(1), idx]
+    d = torch.cdist(centres, points)
+    knn = d.topk(group_size, dim=-1, largest=False).indices
+    neigh = points[ar.view(b, 1, 1), knn] - centres.unsqueeze(2)
+    return centres, neigh, knn
+
+
+class Attention(nn.Module):
+    def __init__(self, dim: int, heads: int):
+        super().__init__()
+        self.heads = heads
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.proj = nn.Linear(dim, dim)
+
+    def forward(self, x, key_bias=None):
+        b, t, d = x.shape
+        h = self.heads
+        qkv = self.qkv(x).reshape(b, t, 3, h, d // h).permute(2, 0, 3, 1, 4)
+        q, k, v = qkv[0], qkv[1], qkv[2]
+        att = torch.matmul(q, k.transpose(-1, -2)) * (1.0 / math.sqrt(d // h))
+        if key_bias is not None:
+            att = att + key_bias[:, None, None, :]
+        att = att.softmax(-1)
+        y = torch.matmul(att, v).transpose(1, 2).reshape(b, t, d)
+        return self.proj(y)
+
+
+class Block(nn.Module):
+    """Pre-LN Transformer block."""
+
+    def __init__(self, dim: int, heads: int, mlp: int = 2):
+        super().__init__()
+        self.n1 = nn.LayerNorm(dim)
+        self.att = Attention(dim, heads)
+        self.n2 = nn.LayerNorm(dim)
+        self.mlp = nn.Sequential(nn.Linear(dim, mlp * dim), nn.GELU(), nn.Linear(mlp * dim, dim))
+
+    def forward(self, x, key_bias=None):
+        x = x + self.att(self.n1(x), key_bias)
+        return x + self.mlp(self.n2(x))
+
+
+class MiniPointNet(nn.Module):
+    """Point-MAE's patch encoder, smaller: shared MLP, max-pool, concat, MLP, max-pool."""
+
+    def __init__(self, dim: int):
+        super().__init__()
+        self.first = nn.Sequential(nn.Linear(3, 32), nn.GELU(), nn.Linear(32, 64))
+        self.second = nn.Linear(128, dim)
+
+    def forward(self, neigh):  # (B, G, K, 3)
+        f = self.first(neigh)
+        g = f.max(dim=2, keepdim=True).values.expand_as(f)
+        f = self.second(torch.cat([g, f], -1))
+        return f.max(dim=2).values  # (B, G, D)
+
+
+class Dae(nn.Module):
+    def __init__(self, n_groups=64, group_size=32, dim=128, heads=4, enc_depth=3, dec_depth=2, latent=16):
+        super().__init__()
+        self.n_groups, self.group_size, self.latent = n_groups, group_size, latent
+        self.tokenizer = MiniPointNet(dim)
+        self.pos = nn.Sequential(nn.Linear(3, 128), nn.GELU(), nn.Linear(128, dim))
+        self.cls = nn.Parameter(torch.zeros(1, 1, dim))
+        self.cls_pos = nn.Parameter(torch.randn(1, 1, dim) * 0.02)
+        self.encoder = nn.ModuleList([Block(dim, heads) for _ in range(enc_depth)])
+        self.enc_norm = nn.LayerNorm(dim)
+        self.mu = nn.Sequential(nn.Linear(dim, dim), nn.GELU(), nn.Linear(dim, latent))
+        self.log_sigma = nn.Sequential(nn.Linear(dim, dim), nn.GELU(), nn.Linear(dim, latent))
+        self.from_latent = nn.Linear(latent, dim)
+        self.dec_pos = nn.Sequential(nn.Linear(3, 128), nn.GELU(), nn.Linear(128, dim))
+        self.decoder = nn.ModuleList([Block(dim, heads) for _ in range(dec_depth)])
+        self.dec_norm = nn.LayerNorm(dim)
+        self.head = nn.Linear(dim, group_size * 3)
+
+    def embed(self, centres, neigh):
+        """Patch tokens plus positional embeddings (B, G, D)."""
+        return self.tokenizer(neigh) + self.pos(centres)
+
+    def encode(self, x, key_bias=None):
+        """Token features (B, G, D) and l_can (B, D) from embedded tokens."""
+        b = x.shape[0]
+        cls = (self.cls + self.cls_pos).expand(b, -1, -1)
+        x = torch.cat([cls, x], 1)
+        if key_bias is not None:
+            key_bias = torch.cat([torch.zeros(b, 1), key_bias], 1)
+        for blk in self.encoder:
+            x = blk(x, key_bias)
+        x = self.enc_norm(x)
+        return x[:, 1:], x[:, 0]
+
+    def heads(self, l_can):
+        return self.mu(l_can), self.log_sigma(l_can).clamp(-6.0, 3.0)
+
+    def decode(self, tokens, centres, mu):
+        b, g, _ = tokens.shape
+        z = self.from_latent(mu).unsqueeze(1)
+        x = torch.cat([z, tokens + self.dec_pos(centres)], 1)
+        for blk in self.decoder:
+            x = blk(x)
+        x = self.dec_norm(x)[:, 1:]
+        off = self.head(x).reshape(b, g, self.group_size, 3)
+        return (centres.unsqueeze(2) + off).reshape(b, g * self.group_size, 3)
+
+    def forward(self, centres, neigh):
+        tokens, l_can = self.encode(self.embed(centres, neigh))
+        mu, log_sigma = self.heads(l_can)
+        restored = self.decode(tokens, centres, mu)
+        return mu, log_sigma.exp(), restored

@@ -1,0 +1,243 @@
+"""Trains the DAE on data from `tosc dataset dae` and exports assets/models/dae.onnx.
+
+    python training/dae/train.py --train DATA/train --val DATA/val --out assets/models/dae.onnx
+
+Losses (paper §TOSC Selection and Restoration): L = L_KL(pos) + L_KL(neg) + w_r L_restore
++ w_m L_mask. Plausible posteriors are pulled to N(0, 1), implausible ones to N(1, 1), so
+the score s = sigmoid(KL(d||N(1,1)) - KL(d||N(0,1))) = sigmoid(sum_j (1/2 - mu_j)) is high
+for plausible shapes (Eq. 7). L_restore is the chamfer distance (l1 form, in normalised
+units) to the clean shape; sabotaged samples count with weight `--neg-restore`. L_mask is
+the MSE between the features of the visible tokens with ~40 % of the tokens masked (never
+the task-segment ones) and their features on the full input (stop-gradient), plausible
+samples only.
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(__file__))
+from model import Dae, patchify  # noqa: E402
+
+MODEL_VERSION = "1"
+
+
+def normalise(inp, tgt):
+    """Bounding-box centre and largest radius of the candidate (as src/models/dae.rs)."""
+    lo, hi = inp.min(1, keepdims=True), inp.max(1, keepdims=True)
+    c = 0.5 * (lo + hi)
+    r = np.linalg.norm(inp - c, axis=-1).max(1)[:, None, None]
+    r = np.maximum(r, 1e-6)
+    return (inp - c) / r, (tgt - c) / r
+
+
+def load(d, n_groups, group_size, limit=None):
+    inp = np.load(os.path.join(d, "input.npy"))
+    tgt = np.load(os.path.join(d, "target.npy"))
+    task = np.load(os.path.join(d, "task.npy"))
+    pl = np.load(os.path.join(d, "plausible.npy"))
+    if limit:
+        inp, tgt, task, pl = inp[:limit], tgt[:limit], task[:limit], pl[:limit]
+    inp, tgt = normalise(inp.astype(np.float32), tgt.astype(np.float32))
+    inp, tgt = torch.from_numpy(inp), torch.from_numpy(tgt)
+    cs, ns, ts = [], [], []
+    task_t = torch.from_numpy(task.astype(np.float32))
+    for i in range(0, len(inp), 256):
+        c, n, knn = patchify(inp[i : i + 256], n_groups, group_size)
+        t = task_t[i : i + 256]
+        b = t.shape[0]
+        pt = t[torch.arange(b).view(b, 1, 1), knn].mean(-1)  # task share per patch
+        cs.append(c), ns.append(n), ts.append(pt > 0.25)
+    return dict(
+        centres=torch.cat(cs), neigh=torch.cat(ns), task=torch.cat(ts),
+        target=tgt, plausible=torch.from_numpy(pl.astype(np.float32)),
+    )
+
+
+def chamfer_l1(a, b):
+    """Symmetric mean nearest distance per sample; pairs found without gradient."""
+    with torch.no_grad():
+        d = torch.cdist(a, b)
+        i_ab, i_ba = d.argmin(2), d.argmin(1)
+    bb = torch.arange(a.shape[0])[:, None]
+    d1 = (a - b[bb, i_ab]).norm(dim=-1)
+    d2 = (b - a[bb, i_ba]).norm(dim=-1)
+    return 0.5 * (d1.mean(1) + d2.mean(1))
+
+
+def kl_to(mu, log_sigma, m):
+    """KL(N(mu, sigma) || N(m, 1)) per sample, averaged over the latent dimensions."""
+    return 0.5 * (torch.exp(2 * log_sigma) + (mu - m) ** 2 - 1 - 2 * log_sigma).mean(1)
+
+
+def auroc(scores, labels):
+    order = np.argsort(scores)
+    ranks = np.empty(len(scores))
+    ranks[order] = np.arange(1, len(scores) + 1)
+    pos = labels == 1
+    n_pos, n_neg = pos.sum(), (~pos).sum()
+    return (ranks[pos].sum() - n_pos * (n_pos + 1) / 2) / max(n_pos * n_neg, 1)
+
+
+def evaluate(model, data, bs=64):
+    model.eval()
+    logits, cds = [], []
+    with torch.no_grad():
+        for i in range(0, len(data["centres"]), bs):
+            c, n = data["centres"][i : i + bs], data["neigh"][i : i + bs]
+            mu, _, rest = model(c, n)
+            logits.append((0.5 - mu).sum(1))
+            cds.append(chamfer_l1(rest, data["target"][i : i + bs]))
+    model.train()
+    logit = torch.cat(logits).numpy()
+    cd = torch.cat(cds).numpy()
+    lab = data["plausible"].numpy()
+    return dict(auroc=float(auroc(logit, lab)), cd_pos=float(cd[lab == 1].mean()), cd_neg=float(cd[lab == 0].mean()))
+
+
+def export(model, path, args, card):
+    model.eval()
+    g, k = args.n_groups, args.group_size
+    c = torch.zeros(2, g, 3)
+    n = torch.zeros(2, g, k, 3)
+    torch.onnx.export(
+        model, (c, n), path, input_names=["centres", "neighbourhoods"],
+        output_names=["mu", "sigma", "restored"], opset_version=17, dynamo=False,
+        dynamic_axes={"centres": {0: "batch"}, "neighbourhoods": {0: "batch"}, "mu": {0: "batch"},
+                      "sigma": {0: "batch"}, "restored": {0: "batch"}},
+    )
+    import onnx
+
+    m = onnx.load(path)
+    meta = {
+        "tosc.model": "dae", "tosc.version": MODEL_VERSION, "tosc.n_groups": str(g),
+        "tosc.group_size": str(k), "tosc.latent_dim": str(args.latent),
+        "tosc.n_points": "2048", "tosc.restored_points": str(g * k),
+        "tosc.normalisation": "bbox_centre_max_radius",
+        "tosc.training": json.dumps(card, sort_keys=True),
+    }
+    # The tracer leaves the restored cloud's size symbolic; the contract fixes it.
+    out = {o.name: o for o in m.graph.output}["restored"]
+    dims = out.type.tensor_type.shape.dim
+    dims[1].Clear()
+    dims[1].dim_value = g * k
+    dims[2].Clear()
+    dims[2].dim_value = 3
+    del m.metadata_props[:]
+    for key, v in meta.items():
+        p = m.metadata_props.add()
+        p.key, p.value = key, v
+    onnx.save(m, path)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--train", required=True)
+    ap.add_argument("--val", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--epochs", type=int, default=12)
+    ap.add_argument("--minutes", type=float, default=35.0, help="stop training after this wall time")
+    ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--lr", type=float, default=5e-4)
+    ap.add_argument("--wd", type=float, default=0.05)
+    ap.add_argument("--n-groups", type=int, default=64)
+    ap.add_argument("--group-size", type=int, default=32)
+    ap.add_argument("--latent", type=int, default=16)
+    ap.add_argument("--mask-ratio", type=float, default=0.4)
+    ap.add_argument("--w-restore", type=float, default=20.0)
+    ap.add_argument("--w-mask", type=float, default=1.0)
+    ap.add_argument("--neg-restore", type=float, default=0.3)
+    ap.add_argument("--chamfer-points", type=int, default=1024)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    t0 = time.time()
+    train = load(args.train, args.n_groups, args.group_size)
+    val = load(args.val, args.n_groups, args.group_size)
+    print(f"data: {len(train['centres'])} train, {len(val['centres'])} val, {time.time() - t0:.0f} s", flush=True)
+    model = Dae(args.n_groups, args.group_size, latent=args.latent)
+    n_params = sum(p.numel() for p in model.parameters())
+    print(f"parameters: {n_params}", flush=True)
+    opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.wd)
+    n = len(train["centres"])
+    steps_per_epoch = n // args.batch
+    total = steps_per_epoch * args.epochs
+    step, epoch, t_train = 0, 0, time.time()
+
+    def progress(s):
+        # Cosine decay over whichever budget runs out first: the epochs or the wall time.
+        return min(max(s / total, (time.time() - t_train) / (args.minutes * 60)), 1.0)
+
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: min(1.0, (s + 1) / 200) * (0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * progress(s)))))
+    gen = torch.Generator().manual_seed(args.seed)
+    history = []
+    best = None
+    while epoch < args.epochs and (time.time() - t_train) < args.minutes * 60:
+        perm = torch.randperm(n, generator=gen)
+        acc = np.zeros(4)
+        for bi in range(steps_per_epoch):
+            if (time.time() - t_train) > args.minutes * 60:
+                break
+            idx = perm[bi * args.batch : (bi + 1) * args.batch]
+            c, nb = train["centres"][idx], train["neigh"][idx]
+            pl = train["plausible"][idx]
+            emb = model.embed(c, nb)
+            tokens, l_can = model.encode(emb)
+            mu, log_sigma = model.heads(l_can)
+            restored = model.decode(tokens, c, mu)
+            l_pos = (kl_to(mu, log_sigma, 0.0) * pl).sum() / pl.sum().clamp(min=1)
+            l_neg = (kl_to(mu, log_sigma, 1.0) * (1 - pl)).sum() / (1 - pl).sum().clamp(min=1)
+            w = pl + args.neg_restore * (1 - pl)
+            # Chamfer on random halves of both clouds: a quarter of the cost, unbiased for
+            # the mean nearest distance up to the density change.
+            sub_a = torch.randperm(restored.shape[1], generator=gen)[: args.chamfer_points]
+            sub_b = torch.randperm(restored.shape[1], generator=gen)[: args.chamfer_points]
+            l_rest = (chamfer_l1(restored[:, sub_a], train["target"][idx][:, sub_b]) * w).sum() / w.sum()
+            # Token masking on plausible samples, sparing task-segment patches.
+            task = train["task"][idx]
+            r = torch.rand(task.shape, generator=gen)
+            masked = (r < args.mask_ratio) & ~task & (pl[:, None] > 0.5)
+            key_bias = masked.float() * -1e4
+            vis_tokens, _ = model.encode(emb, key_bias)
+            vis = (~masked).float() * pl[:, None]
+            l_mask = (((vis_tokens - tokens.detach()) ** 2).mean(-1) * vis).sum() / vis.sum().clamp(min=1)
+            loss = l_pos + l_neg + args.w_restore * l_rest + args.w_mask * l_mask
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
+            sched.step()
+            step += 1
+            acc += [l_pos.item(), l_neg.item(), l_rest.item(), l_mask.item()]
+            if step % 50 == 0:
+                a = acc / 50
+                acc[:] = 0
+                print(f"step {step} ep {epoch} kl+ {a[0]:.3f} kl- {a[1]:.3f} cd {a[2]:.4f} mask {a[3]:.4f} "
+                      f"lr {sched.get_last_lr()[0]:.2e} {time.time() - t_train:.0f}s", flush=True)
+        epoch += 1
+        ev = evaluate(model, val)
+        ev.update(epoch=epoch, step=step, minutes=(time.time() - t_train) / 60)
+        history.append(ev)
+        print("val", json.dumps(ev), flush=True)
+        if best is None or ev["auroc"] - 10 * ev["cd_pos"] > best[0]:
+            best = (ev["auroc"] - 10 * ev["cd_pos"], {k: v.clone() for k, v in model.state_dict().items()})
+    model.load_state_dict(best[1])
+    card = dict(args=vars(args), parameters=n_params, history=history, train_samples=n)
+    torch.save(model.state_dict(), os.path.splitext(args.out)[0] + ".pt")
+    export(model, args.out, args, card)
+    with open(os.path.splitext(args.out)[0] + ".train.json", "w") as f:
+        json.dump(card, f, indent=1)
+    print("exported", args.out, os.path.getsize(args.out), "bytes", flush=True)
+
+
+if __name__ == "__main__":
+    main()
