@@ -2,7 +2,7 @@
 //!
 //! `ort` holds one backend per process, so tract runs here and ONNX Runtime runs in the
 //! `tosc score --backend ort:LIB` child process, on the same PLY files. The library comes
-//! from `TOSC_ONNXRUNTIME_LIB` (scripts/test.sh installs the PyPI `onnxruntime` 1.31 wheel
+//! from `TOSC_ONNXRUNTIME_LIB` (scripts/test.sh installs the `PyPI` `onnxruntime` 1.31 wheel
 //! and sets it); without it the test fails on CI (`CI` set) and is skipped, loudly,
 //! elsewhere.
 

@@ -6,7 +6,7 @@
 //!
 //! - Plausibility: AUROC of plausible (complete or fused candidates) against sabotaged ones
 //!   (task segment removed, noise, perturbed patches) must reach 0.95. The ranking uses
-//!   Σ_j(½ − μ_j), which the sigmoid maps monotonically to s (the sigmoid itself ties at 1.0
+//!   `Σ_j(½ − μ_j)`, which the sigmoid maps monotonically to s (the sigmoid itself ties at 1.0
 //!   in f32 for confident candidates).
 //! - Restoration: on ≥ 80 % of the plausible samples the restored cloud must be closer
 //!   (CD-ℓ2, metres) to the ground truth than the candidate itself. The ground truth is a

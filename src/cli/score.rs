@@ -30,7 +30,7 @@ pub struct ScoreArgs {
     /// `<stem>.restored.ply` per cloud.
     #[arg(long, value_name = "OUT")]
     pub restored: Option<PathBuf>,
-    /// Print every μ_j and σ_j, not only a summary of the terms.
+    /// Print every `μ_j` and `σ_j`, not only a summary of the terms.
     #[arg(long)]
     pub full: bool,
 }

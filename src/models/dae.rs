@@ -13,8 +13,8 @@
 //! 5. the restored cloud is de-normalised with the same `c` and `r`: `p = r · p̂ + c`.
 //!
 //! The plausibility is computed here from μ: for a diagonal posterior
-//! d = N(μ, diag σ²), KL(d‖N(1, I)) − KL(d‖N(0, I)) = Σ_j (½ − μ_j), so
-//! s = sigmoid(Σ_j (½ − μ_j)) and σ does not enter.
+//! d = N(μ, diag σ²), KL(d‖N(1, I)) − KL(d‖N(0, I)) = `Σ_j (½ − μ_j)`, so
+//! `s = sigmoid(Σ_j (½ − μ_j))` and σ does not enter.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -48,13 +48,13 @@ pub struct DaeOutput {
 }
 
 impl DaeOutput {
-    /// Per-dimension terms ½ − μ_j whose sum goes through the sigmoid.
+    /// Per-dimension terms `½ − μ_j` whose sum goes through the sigmoid.
     #[must_use]
     pub fn terms(&self) -> Vec<f32> {
         self.mu.iter().map(|m| 0.5 - m).collect()
     }
 
-    /// Σ_j (½ − μ_j), the plausibility before the sigmoid (the log-odds): use it to rank
+    /// `Σ_j (½ − μ_j)`, the plausibility before the sigmoid (the log-odds): use it to rank
     /// candidates, since the sigmoid rounds to 1 in `f32` once the sum passes ≈ 17.
     #[must_use]
     pub fn logit(&self) -> f32 {
@@ -73,7 +73,7 @@ pub fn sigmoid(x: f32) -> f32 {
     }
 }
 
-/// KL(N(μ, diag σ²) ‖ N(m, I)) for a diagonal Gaussian: ½ Σ_j (σ_j² + (μ_j − m)² − 1 − ln σ_j²).
+/// KL(N(μ, diag σ²) ‖ N(m, I)) for a diagonal Gaussian: `½ Σ_j (σ_j² + (μ_j − m)² − 1 − ln σ_j²)`.
 #[must_use]
 pub fn kl_diag_to_unit(mu: &[f32], sigma: &[f32], m: f32) -> f64 {
     mu.iter()

@@ -1,6 +1,6 @@
 //! The ONNX runtime behind every model: `ort`'s API served either by tract (`ort-tract`,
 //! pure Rust, the default) or by ONNX Runtime loaded at run time from a
-//! `libonnxruntime.so` (for example the one in the PyPI `onnxruntime` 1.31 wheel).
+//! `libonnxruntime.so` (for example the one in the `PyPI` `onnxruntime` 1.31 wheel).
 //!
 //! `ort` holds one API table per process (`ort::set_api`), so a process runs one backend:
 //! the first model loaded installs it, and a later request for the other one is a

@@ -30,7 +30,7 @@ use crate::shapes::lexicon::intent_parts;
 use crate::shapes::surface::sample_outer_surface;
 use crate::shapes::{Category, Intent, ScanParams, Viewpoints, generate, scan};
 
-/// Points per candidate and per target (the paper's N_can = 2048).
+/// Points per candidate and per target (the paper's `N_can` = 2048).
 pub const N_POINTS: usize = 2048;
 
 /// How a sample was made.
@@ -142,8 +142,8 @@ fn jitter(points: &mut [[f32; 3]], sigma: f32, rng: &mut ChaCha8Rng) {
 
 /// Exactly `n` of `(point, task)` pairs: a random subset, or all plus random duplicates.
 fn resize(
-    points: Vec<[f32; 3]>,
-    task: Vec<bool>,
+    points: &[[f32; 3]],
+    task: &[bool],
     n: usize,
     rng: &mut ChaCha8Rng,
 ) -> (Vec<[f32; 3]>, Vec<bool>) {
@@ -213,7 +213,7 @@ pub fn dae_sample(seed: u64, index: u64) -> Result<DaeSample, DaeDataError> {
         let (p, t) = sabotaged(points, task, radius, &mut rng);
         (p, t, SampleKind::Sabotaged)
     } else {
-        let (p, t) = resize(points, task, N_POINTS, &mut rng);
+        let (p, t) = resize(&points, &task, N_POINTS, &mut rng);
         let kind = if fused {
             SampleKind::Fused
         } else {
@@ -366,7 +366,7 @@ fn sabotaged(
             }
         }
     }
-    resize(kept, kept_task, N_POINTS, rng)
+    resize(&kept, &kept_task, N_POINTS, rng)
 }
 
 #[cfg(test)]

@@ -60,6 +60,17 @@ def load(d, n_groups, group_size, limit=None):
     )
 
 
+def chamfer_l2(a, b):
+    """Symmetric mean squared nearest distance per sample (CD-l2, as the tests measure)."""
+    with torch.no_grad():
+        d = torch.cdist(a, b)
+        i_ab, i_ba = d.argmin(2), d.argmin(1)
+    bb = torch.arange(a.shape[0])[:, None]
+    d1 = ((a - b[bb, i_ab]) ** 2).sum(-1)
+    d2 = ((b - a[bb, i_ba]) ** 2).sum(-1)
+    return d1.mean(1) + d2.mean(1)
+
+
 def chamfer_l1(a, b):
     """Symmetric mean nearest distance per sample; pairs found without gradient."""
     with torch.no_grad():
@@ -153,6 +164,8 @@ def main():
     ap.add_argument("--w-restore", type=float, default=20.0)
     ap.add_argument("--w-mask", type=float, default=1.0)
     ap.add_argument("--neg-restore", type=float, default=0.3)
+    ap.add_argument("--init", help="start from this state dict (.pt), e.g. to fine-tune")
+    ap.add_argument("--w-l2", type=float, default=0.0, help="weight of CD-l2 added to CD-l1 in L_restore")
     ap.add_argument("--chamfer-points", type=int, default=1024)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
@@ -164,6 +177,8 @@ def main():
     val = load(args.val, args.n_groups, args.group_size)
     print(f"data: {len(train['centres'])} train, {len(val['centres'])} val, {time.time() - t0:.0f} s", flush=True)
     model = Dae(args.n_groups, args.group_size, latent=args.latent)
+    if args.init:
+        model.load_state_dict(torch.load(args.init))
     n_params = sum(p.numel() for p in model.parameters())
     print(f"parameters: {n_params}", flush=True)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.wd)
@@ -201,7 +216,9 @@ def main():
             # the mean nearest distance up to the density change.
             sub_a = torch.randperm(restored.shape[1], generator=gen)[: args.chamfer_points]
             sub_b = torch.randperm(restored.shape[1], generator=gen)[: args.chamfer_points]
-            l_rest = (chamfer_l1(restored[:, sub_a], train["target"][idx][:, sub_b]) * w).sum() / w.sum()
+            ra, tb = restored[:, sub_a], train["target"][idx][:, sub_b]
+            cd = chamfer_l1(ra, tb) + args.w_l2 * chamfer_l2(ra, tb)
+            l_rest = (cd * w).sum() / w.sum()
             # Token masking on plausible samples, sparing task-segment patches.
             task = train["task"][idx]
             r = torch.rand(task.shape, generator=gen)
