@@ -104,6 +104,20 @@ fn batch_and_single_runs_agree() {
         .map(|i| dae_sample(TEST_SEED + 1, i).expect("sample").input)
         .collect();
     let batch = dae.run_batch(&clouds).expect("batch");
+    // Informational only (no timed assertion; benches/dae.rs is the measurement): wall time
+    // of score + restore of 5 candidates in one batch, median of 9.
+    let five: Vec<Vec<[f32; 3]>> = (0..5)
+        .map(|i| dae_sample(TEST_SEED + 2, i).expect("sample").input)
+        .collect();
+    let mut times: Vec<f64> = (0..9)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            dae.run_batch(&five).expect("batch of 5");
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    eprintln!("score + restore, 5 candidates, tract: median {:.1} ms", times[4]);
     for (cloud, b) in clouds.iter().zip(&batch) {
         let one = dae.run(cloud).expect("single");
         for (x, y) in one.mu.iter().zip(&b.mu) {
