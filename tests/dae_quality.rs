@@ -117,7 +117,10 @@ fn batch_and_single_runs_agree() {
         })
         .collect();
     times.sort_by(f64::total_cmp);
-    eprintln!("score + restore, 5 candidates, tract: median {:.1} ms", times[4]);
+    eprintln!(
+        "score + restore, 5 candidates, tract: median {:.1} ms",
+        times[4]
+    );
     for (cloud, b) in clouds.iter().zip(&batch) {
         let one = dae.run(cloud).expect("single");
         for (x, y) in one.mu.iter().zip(&b.mu) {
