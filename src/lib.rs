@@ -12,6 +12,7 @@ pub mod generate;
 pub mod geom;
 pub mod grasp;
 pub mod hand;
+pub mod models;
 pub mod pipeline;
 pub mod record;
 pub mod regions;

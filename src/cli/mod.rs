@@ -8,6 +8,7 @@
 mod align;
 mod common;
 mod convert;
+mod dataset;
 mod demo;
 mod depth;
 mod grasp_metrics;
@@ -18,6 +19,7 @@ mod metrics;
 mod render;
 mod run;
 mod sample;
+mod score;
 mod synth;
 mod view;
 
@@ -92,6 +94,10 @@ pub enum Command {
     Replay(run::ReplayArgs),
     /// Open the inspector window (the default when no command is given).
     View(view::ViewArgs),
+    /// Make a training or test data set (`tosc dataset dae`: DAE candidates and targets).
+    Dataset(dataset::DatasetArgs),
+    /// DAE plausibility of candidate clouds (Eq. 7), the terms behind it, the restored cloud.
+    Score(score::ScoreArgs),
 }
 
 /// Runs a parsed command line.
@@ -121,5 +127,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Run(a) => run::run(g, &a),
         Command::Replay(a) => run::replay(g, &a),
         Command::View(a) => view::run(g, &a),
+        Command::Dataset(a) => dataset::run(g, &a),
+        Command::Score(a) => score::run(g, &a),
     }
 }

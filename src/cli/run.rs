@@ -76,8 +76,16 @@ pub struct ReplayArgs {
 
 /// The plausibility model for `run` and `replay`. The DAE (`models::dae`) is wired here at
 /// merge; until then the score and restore stages report "no plausibility model".
+/// The shipped DAE on tract; without it (a checkout missing `assets/models/dae.onnx`) the
+/// score stage fails with its own error and stages 0–6 stand.
 fn shape_model() -> Option<Arc<dyn ShapeModel>> {
-    None
+    match crate::models::dae::Dae::load_default() {
+        Ok(dae) => Some(Arc::new(dae)),
+        Err(e) => {
+            tracing::warn!("no plausibility model: {e}");
+            None
+        }
+    }
 }
 
 #[derive(Serialize)]

@@ -77,13 +77,13 @@ pub fn run(model: Option<&dyn ShapeModel>, fused: &FuseOutput) -> Result<ScoreOu
             model.name()
         )));
     }
-    let best = evaluations.iter().enumerate().fold(0, |b, (i, e)| {
-        if e.plausibility > evaluations[b].plausibility {
-            i
-        } else {
-            b
-        }
-    });
+    // Ranked by the logit Σ(½ − μ_j), which orders exactly as the plausibility does but
+    // does not saturate: in f32 the sigmoid is 1.0 for every logit above ≈ 17.
+    let logits: Vec<f64> = evaluations
+        .iter()
+        .map(|e| e.mu.iter().map(|&m| 0.5 - f64::from(m)).sum())
+        .collect();
+    let best = (0..logits.len()).fold(0, |b, i| if logits[i] > logits[b] { i } else { b });
     let kl_terms = evaluations
         .iter()
         .map(|e| e.mu.iter().map(|m| 0.5 - m).collect())
@@ -101,4 +101,26 @@ pub fn run(model: Option<&dyn ShapeModel>, fused: &FuseOutput) -> Result<ScoreOu
 pub fn plausibility_from_mu(mu: &[f32]) -> f32 {
     let logit: f64 = mu.iter().map(|&m| 0.5 - f64::from(m)).sum();
     (1.0 / (1.0 + (-logit).exp())) as f32
+}
+
+/// The shipped DAE (or a user's ONNX export) as the pipeline's shape model.
+impl ShapeModel for crate::models::dae::Dae {
+    fn name(&self) -> String {
+        format!("dae:{}", self.path().display())
+    }
+
+    fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError> {
+        self.run_batch(clouds)
+            .map(|v| {
+                v.into_iter()
+                    .map(|o| Evaluation {
+                        mu: o.mu,
+                        sigma: o.sigma,
+                        plausibility: o.plausibility,
+                        restored: o.restored,
+                    })
+                    .collect()
+            })
+            .map_err(|e| StageError::Model(e.to_string()))
+    }
 }
