@@ -609,14 +609,16 @@ fn cli_run_and_replay_on_the_bundled_sample() {
     let c = v["candidates"].as_array().unwrap();
     assert_eq!(c.len(), 2);
     assert_eq!(c[1]["scale"].as_f64().unwrap() as f32, 0.9);
-    assert!(
-        v["chosen"].is_null()
-            && v["stopped"]
-                .as_str()
-                .unwrap()
-                .contains("no plausibility model")
-    );
+    // The shipped DAE scores every candidate, so the run goes through to the restoration.
+    assert!(v["stopped"].is_null(), "{}", v["stopped"]);
+    let chosen = v["chosen"].as_u64().unwrap() as usize;
+    assert!(chosen < c.len());
+    for cand in c {
+        let p = cand["plausibility"].as_f64().unwrap();
+        assert!(p.is_finite() && p >= 0.0, "{p}");
+    }
     for f in [
+        "restored.ply",
         "input.ply",
         "candidate_1_fused.ply",
         "candidate_0_aligned.ply",

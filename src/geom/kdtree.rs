@@ -66,11 +66,13 @@ impl KdTree {
         let Some(k) = NonZero::new(k.min(self.len)) else {
             return Vec::new();
         };
-        // Unsorted (a binary heap inside kiddo), then sorted here: for small k kiddo's
-        // sorted path keeps a sorted vector with an insertion per candidate, ≈ 2× slower.
+        // kiddo's bounded, sorted path (a sorted vector or a heap of `k`). Its unsorted path
+        // collects *every* point within the radius — with an infinite radius, the whole
+        // tree (kiddo 5.3.1, which rerun's dependency tree forces) — which made each query
+        // O(N). Re-sorted here so equal distances come in index order.
         let mut out: Vec<Neighbour> = self
             .tree
-            .nearest_n_within::<SquaredEuclidean>(q, f32::INFINITY, k, false)
+            .nearest_n::<SquaredEuclidean>(q, k)
             .into_iter()
             .map(|n| Neighbour {
                 index: n.item as usize,
@@ -78,9 +80,6 @@ impl KdTree {
             })
             .collect();
         out.sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
-        // kiddo 5.3.1's unsorted path can hand back more than `k` (5.3.3 does not, but
-        // pins a `fixed` that rerun's dependency tree cannot take): keep the nearest `k`.
-        out.truncate(k.get());
         out
     }
 
