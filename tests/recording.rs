@@ -120,7 +120,13 @@ fn library_recording_round_trips() {
     )
     .apply_all(&cloud.positions);
     let result = icp(&moved, &cloud.positions, None, &IcpParams::default()).expect("icp");
-    assert!(result.history.len() >= 2);
+    // Rows of `icp_iter`: the point-to-point transforms, then the refinement's steps.
+    let refine_steps = result
+        .refinement
+        .as_ref()
+        .map_or(0, |r| r.history.len().saturating_sub(1));
+    let steps = result.history.len() + refine_steps;
+    assert!(steps >= 2, "{steps}");
 
     let rec = Recorder::new(APP_ID, &Sink::file(&file)).expect("a file recorder");
     assert_eq!(rec.file(), Some(file.as_path()));
@@ -181,15 +187,18 @@ fn library_recording_round_trips() {
 
     // One aligned cloud and one residual per ICP transform.
     let aligned = rrd.entity(&paths::candidate_aligned(0));
-    assert_eq!(aligned.rows, result.history.len());
-    assert_eq!(
-        aligned.instances["Points3D:positions"],
-        result.history.len() * moved.len()
-    );
+    assert_eq!(aligned.rows, steps);
+    assert_eq!(aligned.instances["Points3D:positions"], steps * moved.len());
     assert_eq!(
         rrd.entity(&paths::candidate_icp_residual(0)).rows,
         result.residuals.len()
     );
+    if refine_steps > 0 {
+        assert_eq!(
+            rrd.entity(&paths::candidate_icp_refine_residual(0)).rows,
+            refine_steps
+        );
+    }
     assert_eq!(rrd.entity(&paths::candidate_plausibility(0)).rows, 1);
 
     // Five stages: five state changes and five log lines.
@@ -291,10 +300,12 @@ fn demo_records_every_stage() {
             .contains("Pinhole")
     );
     assert_eq!(rrd.entity(&paths::candidate_generated(0)).rows, 1);
-    // The ICP history: the start plus one row per iteration.
-    assert_eq!(
-        rrd.entity(&paths::candidate_aligned(0)).rows,
-        iterations + 1
+    // The ICP history: the start plus one row per full-resolution iteration and
+    // refinement step (the report's count also has the probe's iterations, not logged).
+    let rows = rrd.entity(&paths::candidate_aligned(0)).rows;
+    assert!(
+        rows >= 2 && rows <= iterations + 1,
+        "{rows} rows, {iterations} iterations"
     );
     assert!(
         rrd.entity(&paths::candidate_aligned(0))
@@ -464,4 +475,157 @@ fn viewer_that_goes_away_is_reported() {
         "{status:?}"
     );
     assert!(status.problem().expect("a problem").contains("went away"));
+}
+
+#[test]
+fn run_records_every_stage() {
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let file = dir.path().join("run.rrd");
+    let out = tosc()
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "--json",
+            "run",
+            "assets/samples/pybullet_mug_partial.ply",
+            "--category",
+            "mug",
+            "--task",
+            "pour water from the mug",
+            "--scales",
+            "0.3,0.9",
+            "--rrd",
+        ])
+        .arg(&file)
+        .output()
+        .expect("tosc runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let rrd = read_rrd(&file);
+    assert!(rrd.app_ids.contains(APP_ID));
+    let points = |e: &str| rrd.entity(e).instances["Points3D:positions"];
+    let input = report["input_points"].as_u64().expect("a count") as usize;
+    assert_eq!(points(paths::INPUT), input);
+    let task = report["task_points_input"].as_u64().expect("a count") as usize;
+    assert_eq!(points(paths::INPUT_TASK), task);
+    assert!(points(paths::INPUT_VISIBLE) > 0 && points(paths::INPUT_VISIBLE) < input);
+    assert!(rrd.entity(paths::VIEWPOINT).archetypes.contains("Pinhole"));
+    assert!(
+        rrd.entity(paths::VIEWPOINT_DEPTH)
+            .archetypes
+            .contains("DepthImage")
+    );
+    let candidates = report["candidates"].as_array().expect("candidates");
+    assert_eq!(candidates.len(), 2);
+    for (i, c) in candidates.iter().enumerate() {
+        let generated = c["generated_points"].as_u64().expect("a count") as usize;
+        assert_eq!(points(&paths::candidate_generated(i)), generated);
+        // One aligned cloud per ICP step, all of the generated shape's points.
+        let aligned = rrd.entity(&paths::candidate_aligned(i));
+        assert!(aligned.rows >= 2, "{}", aligned.rows);
+        assert!(aligned.timelines.contains("icp_iter"));
+        assert_eq!(
+            aligned.instances["Points3D:positions"],
+            aligned.rows * generated
+        );
+        assert_eq!(
+            points(&paths::candidate_task(i)),
+            c["task_points_generated"].as_u64().expect("a count") as usize
+        );
+        assert_eq!(points(&paths::candidate_fused(i)), 2048);
+        assert_eq!(rrd.entity(&paths::candidate_plausibility(i)).rows, 1);
+    }
+    assert_eq!(points(paths::RESTORED), 2048);
+    // Stages 0–8: one state change each, on the `stage` timeline.
+    assert_eq!(rrd.entity(paths::STAGE).rows, 9);
+    assert!(rrd.entity(paths::STAGE).timelines.contains("stage"));
+    // The layout was sent again with the two candidates.
+    assert_eq!(rrd.blueprint_activations, 2);
+}
+
+#[test]
+fn app_records_its_layers_and_selection() {
+    use tosc::app::{AppState, Command, InspectorApp};
+    use tosc::cloud::io::Geometry;
+
+    let dir = tempfile::tempdir().expect("a temp dir");
+    let file = dir.path().join("app.rrd");
+    let (mesh, cloud) = mug_cloud(600);
+    // No GPU: the app's logic without a window.
+    let mut app = InspectorApp::new(AppState::default(), None);
+    app.add_geometry("mug cloud.ply".into(), Geometry::Cloud(cloud));
+    app.add_geometry("mug.obj".into(), Geometry::Mesh(mesh));
+    app.push(Command::RecordTo(file.clone()));
+    app.apply_commands(true);
+    assert_eq!(app.recording().1, Some(file.as_path()));
+    // Select every point (the active layer is the cloud), then drop the mesh.
+    app.push(Command::InvertSelection);
+    app.push(Command::RemoveLayer(1));
+    app.apply_commands(true);
+    app.push(Command::StopRecording);
+    app.apply_commands(true);
+    assert_eq!(app.recording().1, None);
+    app.close_recordings();
+
+    let rrd = read_rrd(&file);
+    let cloud_entity = paths::layer(0, "mug cloud.ply");
+    assert_eq!(cloud_entity, "world/layers/0_mug_cloud.ply");
+    assert_eq!(
+        rrd.entity(&cloud_entity).instances["Points3D:positions"],
+        600
+    );
+    // The selection: empty when the recording started, then every point.
+    let sel = rrd.entity(&paths::layer_selection(0, "mug cloud.ply"));
+    assert_eq!(sel.rows, 2);
+    assert_eq!(sel.instances["Points3D:positions"], 600);
+    // The mesh was logged, then cleared when its layer was removed.
+    let mesh_entity = rrd.entity(&paths::layer(1, "mug.obj"));
+    assert!(mesh_entity.archetypes.contains("Mesh3D"));
+    assert!(
+        mesh_entity.archetypes.contains("Clear"),
+        "{:?}",
+        mesh_entity.archetypes
+    );
+}
+
+#[test]
+fn app_streaming_to_an_absent_viewer_is_reported_and_the_app_goes_on() {
+    use tosc::app::{AppState, Command, InspectorApp, Level};
+    use tosc::cloud::io::Geometry;
+
+    let mut state = AppState::default();
+    state.rerun_url = format!("rerun+http://127.0.0.1:{}/proxy", free_port());
+    let mut app = InspectorApp::new(state, None);
+    app.add_geometry("a.ply".into(), Geometry::Cloud(mug_cloud(200).1));
+    app.push(Command::SetStreaming(true));
+    app.apply_commands(true);
+    assert!(app.recording().0.is_some());
+    // The link gives up on an absent viewer after its grace period; the app keeps
+    // working meanwhile and says so once.
+    let start = std::time::Instant::now();
+    while start.elapsed() < std::time::Duration::from_secs(20)
+        && !app.log().iter().any(|e| e.level == Level::Warn)
+    {
+        app.push(Command::InvertSelection);
+        app.apply_commands(true);
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    let warnings: Vec<_> = app
+        .log()
+        .iter()
+        .filter(|e| e.level == Level::Warn)
+        .collect();
+    assert_eq!(warnings.len(), 1, "{:?}", app.log());
+    assert!(
+        warnings[0].text.contains("no Rerun viewer"),
+        "{}",
+        warnings[0].text
+    );
+    app.push(Command::SetStreaming(false));
+    app.apply_commands(true);
+    assert!(app.recording().0.is_none());
+    app.close_recordings();
 }

@@ -82,6 +82,12 @@ pub enum Command {
     Undo,
     /// Redo it.
     Redo,
+    /// Stream the scene to the Rerun viewer at the state's address (or stop).
+    SetStreaming(bool),
+    /// Record the scene to an `.rrd` file from now on (a new file).
+    RecordTo(PathBuf),
+    /// Stop recording and finish the file.
+    StopRecording,
     /// Empty the log.
     ClearLog,
     /// Forget the recent files.

@@ -12,6 +12,7 @@ use super::jobs::{Captured, DialogPurpose, Jobs, Outcome};
 use super::layer::{ColorMode, Layer};
 use super::selection::{self, Depth, Region};
 use super::state::AppState;
+use super::stream::Stream;
 use super::viewport::{self, Gesture, ViewportResources};
 use crate::cloud::io::{Format, Geometry};
 use crate::cloud::{Attribute, Bounds};
@@ -59,13 +60,24 @@ enum Dirty {
     Upload,
 }
 
-/// A layer and its GPU state.
+/// What the Rerun copy of a layer needs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Streamed {
+    Clean,
+    Selection,
+    All,
+}
+
+/// A layer and its GPU and Rerun state.
 #[derive(Debug)]
 pub(super) struct Slot {
     pub(super) layer: Layer,
     item: Option<ItemId>,
     dirty: Dirty,
     pub(super) legend: Option<Legend>,
+    /// Its Rerun entity number ([`crate::record::paths::layer`]), unique in this app.
+    id: u64,
+    streamed: Streamed,
 }
 
 /// Visibility of one layer's points through one camera, kept for the length of a brush
@@ -100,6 +112,11 @@ pub struct InspectorApp {
     pixels_per_point: f32,
     fit_pending: bool,
     visible_cache: Option<VisibleCache>,
+    /// The Rerun viewer and `.rrd` file the scene goes to.
+    pub(super) stream: Stream,
+    next_id: u64,
+    /// Removed layers whose Rerun entities still need a clear.
+    unstreamed: Vec<(u64, String)>,
 }
 
 impl std::fmt::Debug for InspectorApp {
@@ -147,6 +164,9 @@ impl InspectorApp {
             pixels_per_point: 1.0,
             fit_pending: true,
             visible_cache: None,
+            stream: Stream::default(),
+            next_id: 0,
+            unstreamed: Vec::new(),
         }
     }
 
@@ -197,6 +217,7 @@ impl InspectorApp {
                 break;
             }
         }
+        self.sync_stream();
     }
 
     /// Layers, in drawing order.
@@ -251,8 +272,8 @@ impl InspectorApp {
         for (outcome, captured) in self.jobs.drain() {
             self.finish(outcome, captured);
         }
-        self.commands
-            .extend(super::panels::shortcuts(ui, &self.state));
+        let pressed = super::panels::shortcuts(ui, self);
+        self.commands.extend(pressed);
         super::panels::dropped_files(ui, &mut self.commands);
         super::panels::menu_bar(self, ui);
         super::panels::status_bar(self, ui);
@@ -268,6 +289,7 @@ impl InspectorApp {
             self.apply(c);
         }
         self.sync_gpu();
+        self.sync_stream();
         if self.busy() {
             // Keep the spinner turning; finished jobs also wake the UI themselves.
             ui.ctx()
@@ -360,6 +382,7 @@ impl InspectorApp {
                 if i < self.slots.len() {
                     let slot = self.slots.remove(i);
                     self.removed.extend(slot.item);
+                    self.unstreamed.push((slot.id, slot.layer.name.clone()));
                     self.active = match self.active {
                         Some(a) if a == i => {
                             (!self.slots.is_empty()).then(|| i.min(self.slots.len() - 1))
@@ -385,6 +408,7 @@ impl InspectorApp {
             Command::SetVisible(i, v) => {
                 if let Some(s) = self.slots.get_mut(i) {
                     s.layer.visible = v;
+                    s.streamed = Streamed::All;
                 }
             }
             Command::SetColor(i, mode) => {
@@ -392,6 +416,7 @@ impl InspectorApp {
                     s.layer.color = mode;
                     // Legends and mesh colours come with a rebuild; clouds just recolour.
                     s.dirty = Dirty::Upload;
+                    s.streamed = Streamed::All;
                 }
             }
             Command::SetPointSize(i, px) => {
@@ -442,6 +467,38 @@ impl InspectorApp {
             Command::Redo => self.edit_selection(|s| {
                 s.redo();
             }),
+            Command::SetStreaming(on) => {
+                let url = on.then(|| self.state.rerun_url.clone());
+                match self.stream.set_viewer(url) {
+                    Ok(()) if on => {
+                        self.restream();
+                        self.note(
+                            Level::Info,
+                            format!("streaming to the Rerun viewer at {}", self.state.rerun_url),
+                        );
+                    }
+                    Ok(()) => self.note(Level::Info, "stopped streaming to Rerun".to_owned()),
+                    Err(e) => self.note(Level::Error, format!("cannot stream to Rerun: {e}")),
+                }
+            }
+            Command::RecordTo(path) => match self.stream.set_file(Some(path.clone())) {
+                Ok(()) => {
+                    self.restream();
+                    self.note(Level::Info, format!("recording to {}", path.display()));
+                }
+                Err(e) => self.note(Level::Error, format!("cannot record: {e}")),
+            },
+            Command::StopRecording => {
+                if let Some(path) = self.stream.recording().map(Path::to_path_buf) {
+                    match self.stream.set_file(None) {
+                        Ok(()) => self.note(
+                            Level::Info,
+                            format!("recording written to {}", path.display()),
+                        ),
+                        Err(e) => self.note(Level::Error, format!("cannot stop recording: {e}")),
+                    }
+                }
+            }
             Command::ClearLog => self.log.clear(),
             Command::ClearRecent => self.state.recent.clear(),
         }
@@ -495,6 +552,12 @@ impl InspectorApp {
                 DialogPurpose::SaveCloud => d
                     .add_filter("clouds", &["ply", "pcd", "npz"])
                     .set_file_name(format!("{stem}.selection.ply"))
+                    .save_file()
+                    .into_iter()
+                    .collect(),
+                DialogPurpose::Record => d
+                    .add_filter("Rerun recording", &["rrd"])
+                    .set_file_name(format!("{stem}.rrd"))
                     .save_file()
                     .into_iter()
                     .collect(),
@@ -583,6 +646,7 @@ impl InspectorApp {
                     DialogPurpose::SaveView => Command::SaveView(first),
                     DialogPurpose::LoadView => Command::LoadView(first),
                     DialogPurpose::SaveCloud => Command::SaveCloud(first),
+                    DialogPurpose::Record => Command::RecordTo(first),
                 });
             }
         }
@@ -606,7 +670,10 @@ impl InspectorApp {
             item: None,
             dirty: Dirty::Upload,
             legend: None,
+            id: self.next_id,
+            streamed: Streamed::All,
         });
+        self.next_id += 1;
         // Selection tools act on the newest cloud.
         if is_cloud || self.active.is_none() {
             self.active = Some(self.slots.len() - 1);
@@ -750,6 +817,7 @@ impl InspectorApp {
         if slot.dirty == Dirty::Clean {
             slot.dirty = Dirty::Colors;
         }
+        slot.streamed = slot.streamed.max(Streamed::Selection);
     }
 
     fn depth_for(&self, i: usize) -> Depth {
@@ -843,6 +911,64 @@ impl InspectorApp {
     }
 
     /// Uploads new and changed layers, removes dropped ones, applies visibility.
+    /// Stops streaming and recording, waiting until every `.rrd` file is complete (the
+    /// app's exit; tests). Problems with the viewer go to the log.
+    pub fn close_recordings(&mut self) {
+        for problem in self.stream.close() {
+            self.note(Level::Warn, problem);
+        }
+    }
+
+    /// Where the scene goes: the viewer address and the `.rrd` file, when on.
+    #[must_use]
+    pub fn recording(&self) -> (Option<&str>, Option<&Path>) {
+        (self.stream.streaming(), self.stream.recording())
+    }
+
+    /// A new viewer link or file starts empty: every layer goes again.
+    fn restream(&mut self) {
+        for s in &mut self.slots {
+            s.streamed = Streamed::All;
+        }
+    }
+
+    /// Logs changed layers to Rerun (when streaming or recording) and reports a viewer
+    /// that is missing or went away, once.
+    fn sync_stream(&mut self) {
+        if !self.stream.enabled() {
+            return;
+        }
+        let mut logged = false;
+        let mut errors = Vec::new();
+        for (id, name) in self.unstreamed.drain(..) {
+            if let Err(e) = self.stream.clear_layer(id, &name) {
+                errors.push(format!("Rerun: {name}: {e}"));
+            }
+            logged = true;
+        }
+        for s in &mut self.slots {
+            let result = match s.streamed {
+                Streamed::Clean => continue,
+                Streamed::Selection => self.stream.log_selection(s.id, &s.layer),
+                Streamed::All => self.stream.log_layer(s.id, &s.layer),
+            };
+            if let Err(e) = result {
+                errors.push(format!("Rerun: {}: {e}", s.layer.name));
+            }
+            s.streamed = Streamed::Clean;
+            logged = true;
+        }
+        if logged {
+            self.stream.flush_soon();
+        }
+        for e in errors {
+            self.note(Level::Error, e);
+        }
+        if let Some(problem) = self.stream.new_problem() {
+            self.note(Level::Warn, problem);
+        }
+    }
+
     fn sync_gpu(&mut self) {
         let ppp = self.pixels_per_point;
         let Some(rs) = &self.render_state else {
@@ -935,6 +1061,10 @@ impl eframe::App for InspectorApp {
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, super::state::STORAGE_KEY, &self.state);
+    }
+
+    fn on_exit(&mut self) {
+        self.close_recordings();
     }
 }
 

@@ -65,6 +65,8 @@ pub enum DialogPurpose {
     LoadView,
     /// Save the active cloud (with its selection).
     SaveCloud,
+    /// Choose the `.rrd` file to record to.
+    Record,
 }
 
 /// A message a job logged.

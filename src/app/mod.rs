@@ -22,6 +22,7 @@ pub mod layer;
 mod panels;
 pub mod selection;
 pub mod state;
+pub mod stream;
 mod viewport;
 
 use std::path::PathBuf;

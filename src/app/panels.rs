@@ -8,7 +8,7 @@ use super::command::Command;
 use super::inspector::{InspectorApp, Level};
 use super::jobs::DialogPurpose;
 use super::selection::Op;
-use super::state::{AppState, Reach, Tool};
+use super::state::{Reach, Tool};
 use crate::cloud::io::Geometry;
 use crate::render::Preset;
 
@@ -37,6 +37,10 @@ pub enum Action {
     Preset(Preset),
     /// A tool.
     Tool(Tool),
+    /// Start or stop streaming to Rerun.
+    Stream,
+    /// Start recording to an `.rrd` file, or stop.
+    Record,
 }
 
 /// The shortcut of `action`.
@@ -53,6 +57,8 @@ pub fn shortcut(action: Action) -> KeyboardShortcut {
         Action::Invert => (cmd, Key::I),
         Action::Clear => (cmd, Key::D),
         Action::Fit => (Modifiers::NONE, Key::F),
+        Action::Stream => (cmd | Modifiers::SHIFT, Key::R),
+        Action::Record => (cmd, Key::R),
         Action::Preset(p) => (
             Modifiers::NONE,
             match p {
@@ -86,6 +92,8 @@ fn actions() -> Vec<Action> {
     let mut v = vec![
         Action::Screenshot,
         Action::Redo,
+        Action::Stream,
+        Action::Record,
         Action::Open,
         Action::SaveCloud,
         Action::RedoY,
@@ -99,8 +107,13 @@ fn actions() -> Vec<Action> {
     v
 }
 
-fn command_of(action: Action) -> Command {
+fn command_of(action: Action, app: &InspectorApp) -> Command {
     match action {
+        Action::Stream => Command::SetStreaming(app.stream.streaming().is_none()),
+        Action::Record => match app.stream.recording() {
+            Some(_) => Command::StopRecording,
+            None => Command::Dialog(DialogPurpose::Record),
+        },
         Action::Open => Command::Dialog(DialogPurpose::Open),
         Action::SaveCloud => Command::Dialog(DialogPurpose::SaveCloud),
         Action::Screenshot => Command::Dialog(DialogPurpose::Screenshot),
@@ -115,7 +128,7 @@ fn command_of(action: Action) -> Command {
 }
 
 /// Commands of the shortcuts pressed this frame (none while a text field has focus).
-pub fn shortcuts(ui: &egui::Ui, _state: &AppState) -> Vec<Command> {
+pub fn shortcuts(ui: &egui::Ui, app: &InspectorApp) -> Vec<Command> {
     if ui.ctx().egui_wants_keyboard_input() {
         return Vec::new();
     }
@@ -123,7 +136,7 @@ pub fn shortcuts(ui: &egui::Ui, _state: &AppState) -> Vec<Command> {
         actions()
             .into_iter()
             .filter(|&a| i.consume_shortcut(&shortcut(a)))
-            .map(command_of)
+            .map(|a| command_of(a, app))
             .collect()
     })
 }
@@ -159,6 +172,7 @@ pub fn menu_bar(app: &mut InspectorApp, ui: &mut egui::Ui) {
             file_menu(app, ui);
             view_menu(app, ui);
             selection_menu(app, ui);
+            rerun_menu(app, ui);
             ui.separator();
             for t in Tool::ALL {
                 let keys = keys(ui, Action::Tool(t));
@@ -207,6 +221,47 @@ fn file_menu(app: &mut InspectorApp, ui: &mut egui::Ui) {
         }
         if ui.button("Load view…").clicked() {
             app.queue(Command::Dialog(DialogPurpose::LoadView));
+        }
+    });
+}
+
+fn rerun_menu(app: &mut InspectorApp, ui: &mut egui::Ui) {
+    ui.menu_button("Rerun", |ui| {
+        let streaming = app.stream.streaming().is_some();
+        let keys = keys(ui, Action::Stream);
+        let mut on = streaming;
+        if ui
+            .checkbox(&mut on, "Stream to Rerun")
+            .on_hover_text(format!(
+                "Send the scene to a running Rerun viewer (start one with `rerun`; \
+                 `pip install rerun-sdk=={}` ships it) ({keys})",
+                crate::record::SDK_VERSION
+            ))
+            .changed()
+        {
+            app.queue(Command::SetStreaming(on));
+        }
+        ui.horizontal(|ui| {
+            ui.label("Viewer");
+            ui.add_enabled(
+                !streaming,
+                egui::TextEdit::singleline(&mut app.state.rerun_url).desired_width(260.0),
+            )
+            .on_hover_text("The viewer's gRPC address (rerun+http://HOST:PORT/proxy)");
+        });
+        ui.separator();
+        match app.stream.recording().map(std::path::Path::to_path_buf) {
+            Some(path) => {
+                if item(ui, "Stop recording", Action::Record, true) {
+                    app.queue(Command::StopRecording);
+                }
+                ui.label(RichText::new(format!("to {}", path.display())).weak());
+            }
+            None => {
+                if item(ui, "Record to file…", Action::Record, true) {
+                    app.queue(Command::Dialog(DialogPurpose::Record));
+                }
+            }
         }
     });
 }
@@ -269,6 +324,10 @@ pub fn status_bar(app: &InspectorApp, ui: &mut egui::Ui) {
             ui.label(format!("{} selected", app.selected_count()));
             ui.separator();
             ui.label(format!("tool: {}", app.state.tool.label()));
+            if let Some(text) = rerun_status(app) {
+                ui.separator();
+                ui.label(text);
+            }
             if let Some(job) = app.jobs.running().first() {
                 ui.separator();
                 ui.spinner();
@@ -286,6 +345,37 @@ pub fn status_bar(app: &InspectorApp, ui: &mut egui::Ui) {
             }
         });
     });
+}
+
+/// The status bar's Rerun part: where the scene goes and whether it gets there.
+fn rerun_status(app: &InspectorApp) -> Option<String> {
+    use crate::record::ViewerState;
+    let viewer = app.stream.streaming().map(|url| {
+        let state = app
+            .stream
+            .status()
+            .viewer
+            .map_or(ViewerState::Connecting, |v| v.state);
+        match state {
+            ViewerState::Connecting => format!("Rerun: connecting to {url}"),
+            ViewerState::Connected => "Rerun: streaming".to_owned(),
+            ViewerState::Unreachable => "Rerun: no viewer".to_owned(),
+            ViewerState::Disconnected { .. } => "Rerun: viewer gone".to_owned(),
+        }
+    });
+    let file = app.stream.recording().map(|p| {
+        format!(
+            "● recording {}",
+            p.file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+        )
+    });
+    match (viewer, file) {
+        (None, None) => None,
+        (Some(v), None) => Some(v),
+        (None, Some(f)) => Some(f),
+        (Some(v), Some(f)) => Some(format!("{v} · {f}")),
+    }
 }
 
 /// Warnings and errors from loading and computing.

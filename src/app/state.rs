@@ -38,6 +38,8 @@ pub struct AppState {
     pub edl: bool,
     /// Points sampled when a mesh is turned into a cloud.
     pub sample_points: usize,
+    /// The Rerun viewer address "Stream to Rerun" connects to.
+    pub rerun_url: String,
 }
 
 impl Default for AppState {
@@ -53,6 +55,7 @@ impl Default for AppState {
             point_size: 3.0,
             edl: true,
             sample_points: 20_000,
+            rerun_url: crate::record::DEFAULT_URL.to_owned(),
         }
     }
 }

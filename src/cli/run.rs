@@ -8,7 +8,7 @@ use anyhow::Context;
 use serde::Serialize;
 
 use super::GlobalArgs;
-use super::common::{emit, load};
+use super::common::{RecordArgs, emit, finish_recording, load};
 use crate::cloud::io::{Geometry, write_cloud};
 use crate::cloud::{Attribute, PointCloud};
 use crate::generate::command::CommandParams;
@@ -18,6 +18,7 @@ use crate::geom::depth::write_depth;
 use crate::pipeline::{
     Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
 };
+use crate::record::{Recorder, StageLogger};
 use crate::regions::RegionMethod;
 use crate::session::Session;
 use crate::shapes::Category;
@@ -60,8 +61,9 @@ pub struct RunArgs {
     /// Save the session (inputs by path and hash, every parameter) to this JSON file.
     #[arg(long)]
     pub session: Option<PathBuf>,
-    // ---- Rerun recording: `--rrd OUT.rrd` / `--connect` are added here by the record
-    // ---- branch (cli/common.rs RerunArgs, flattened); nothing else in this file needs them.
+    /// Rerun: every stage as it finishes (docs/recording.md).
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 /// Arguments of `tosc replay`.
@@ -185,7 +187,9 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
         category,
         task: a.task.clone(),
     });
-    let (stages, error) = execute(&mut pipeline);
+    let rec = a.record.recorder()?;
+    let (stages, error) = execute(&mut pipeline, &rec);
+    finish_recording(rec);
     let stopped = check_stop(error)?;
     let session = match &a.session {
         Some(path) => {
@@ -240,18 +244,23 @@ pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
     )
 }
 
-/// Runs to the end; a missing model is not an error for the CLI (stages 0–6 stand).
-fn execute(pipeline: &mut Pipeline) -> (Vec<StageTime>, Option<PipelineError>) {
+/// Runs to the end, logging each stage to `rec`; a missing model is not an error for the
+/// CLI (stages 0–6 stand), nor is a recording that fails (a warning).
+fn execute(pipeline: &mut Pipeline, rec: &Recorder) -> (Vec<StageTime>, Option<PipelineError>) {
     let mut stages = Vec::new();
+    let mut logger = StageLogger::new();
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let r = pipeline.run(Stage::Restore, &cancel, &mut |e| {
         if let crate::pipeline::Event::Finished {
             stage,
             cached,
             seconds,
-            ..
+            result,
         } = e
         {
+            if let Err(err) = logger.log(rec, &result) {
+                tracing::warn!("recording stage {stage}: {err}");
+            }
             tracing::info!(
                 "stage {stage}: {seconds:.3} s{}",
                 if cached { " (cached)" } else { "" }

@@ -28,6 +28,7 @@
 pub mod archetypes;
 pub mod blueprint;
 pub mod paths;
+pub mod stages;
 mod viewer;
 
 use std::path::{Path, PathBuf};
@@ -40,6 +41,7 @@ use rerun::sink::{FileSink, GrpcSink, LogSink};
 pub use archetypes::{CloudStyle, color_by_parts};
 pub use blueprint::Layout;
 pub use paths::Timeline;
+pub use stages::StageLogger;
 pub use viewer::ViewerState;
 
 use crate::cloud::{PointCloud, TriMesh};
@@ -52,6 +54,10 @@ use crate::render::color::ColorBy;
 /// The application id of our recordings: the viewer groups recordings and keeps one
 /// blueprint per application.
 pub const APP_ID: &str = "tosc_inspector";
+
+/// The Rerun SDK version we write with; open recordings with the viewer of the same
+/// version (`pip install rerun-sdk==0.36.3`).
+pub const SDK_VERSION: &str = "0.36.3";
 
 /// Rerun's default viewer address (`rerun` listens there; `rerun --connect` proxies it).
 pub const DEFAULT_URL: &str = rerun::DEFAULT_CONNECT_URL;
@@ -596,8 +602,9 @@ impl Recorder {
 
     /// Logs an ICP run of candidate `candidate` on the `icp_iter` timeline: the source moved
     /// by each transform of `result.history` on [`paths::candidate_aligned`] and the objective
-    /// on [`paths::candidate_icp_residual`], one row per iteration; then sets `icp_iter` back
-    /// to 0 so later stages show from the start of that timeline.
+    /// on [`paths::candidate_icp_residual`], one row per iteration, then by each step of the
+    /// refinement (its objective on [`paths::candidate_icp_refine_residual`]); then sets
+    /// `icp_iter` back to 0 so later stages show from the start of that timeline.
     ///
     /// # Errors
     /// [`RecordError::Log`] when the SDK refuses a row.
@@ -613,10 +620,23 @@ impl Recorder {
         }
         let aligned = paths::candidate_aligned(candidate);
         let residual = paths::candidate_icp_residual(candidate);
-        for (i, (transform, value)) in result.history.iter().zip(&result.residuals).enumerate() {
-            self.set_time(Timeline::IcpIter, i as i64);
+        let mut step = 0_i64;
+        for (transform, value) in result.history.iter().zip(&result.residuals) {
+            self.set_time(Timeline::IcpIter, step);
             self.log_positions(&aligned, &transform.apply_all(source), color, None)?;
             self.log_scalar(&residual, *value)?;
+            step += 1;
+        }
+        // The point-to-surface refinement goes on from the last point-to-point transform
+        // (its first entry); its objective is another quantity, so another series.
+        if let Some(refine) = &result.refinement {
+            let refine_residual = paths::candidate_icp_refine_residual(candidate);
+            for (transform, value) in refine.history.iter().zip(&refine.residuals).skip(1) {
+                self.set_time(Timeline::IcpIter, step);
+                self.log_positions(&aligned, &transform.apply_all(source), color, None)?;
+                self.log_scalar(&refine_residual, *value)?;
+                step += 1;
+            }
         }
         self.set_time(Timeline::IcpIter, 0);
         Ok(())
@@ -634,6 +654,25 @@ impl Recorder {
             .rec
             .flush_with_timeout(FLUSH_TIMEOUT)
             .map_err(|e| RecordError::Flush(e.to_string()))
+    }
+
+    /// Starts writing what was logged so far without waiting (for a UI thread; the file
+    /// and a connected viewer get it moments later). Errors show up in [`Self::status`]
+    /// or at the next blocking [`Self::flush`].
+    pub fn flush_soon(&self) {
+        if let Some(inner) = &self.inner
+            && let Err(e) = inner.rec.flush_async()
+        {
+            tracing::debug!("recording flush: {e}");
+        }
+    }
+
+    /// Removes `entity` and everything under it from the views, from now on (a `Clear`).
+    ///
+    /// # Errors
+    /// [`RecordError::Log`] when the SDK refuses the row.
+    pub fn clear(&self, entity: &str) -> Result<(), RecordError> {
+        self.log(entity, &rerun::Clear::recursive())
     }
 
     /// Flushes, closes the file (writing its footer) and the viewer link, and returns the

@@ -6,7 +6,10 @@
 //! ```text
 //! world/input                 the partial input cloud P_in (object frame, metres)
 //! world/input/visible         its points visible from the viewpoint under HPR
+//! world/input/task            its task region (the regions stage)
 //! world/truth                 the ground truth, when known (demo, evaluation)
+//! world/layers/{id}_{name}    a layer of the app's scene (`tosc view`)
+//! world/layers/{id}_{name}/selection  its selected points
 //! world/viewpoint             Transform3D + Pinhole of the chosen viewpoint (OpenCV = RDF)
 //! world/viewpoint/depth       its depth image (metres)
 //! world/scans/{v}/points      view v of a virtual scan (`tosc scan`, the demo's input)
@@ -18,6 +21,7 @@
 //! candidates/{i}/fused        the fused candidate P_can^i
 //! candidates/{i}/task         the task region of candidate i
 //! candidates/{i}/icp_residual the ICP objective per iteration (scalar)
+//! candidates/{i}/icp_refine_residual  the refinement's objective per step (scalar)
 //! candidates/{i}/plausibility the DAE plausibility score s (scalar, Eq. 7)
 //! restored                    the DAE-restored shape
 //! grasps/{k}/hand             grasp k's hand mesh
@@ -32,6 +36,8 @@ pub const WORLD: &str = "world";
 pub const INPUT: &str = "world/input";
 /// The input points visible from the viewpoint (HPR).
 pub const INPUT_VISIBLE: &str = "world/input/visible";
+/// The input points in the task region.
+pub const INPUT_TASK: &str = "world/input/task";
 /// The ground-truth complete shape, when known.
 pub const TRUTH: &str = "world/truth";
 /// The viewpoint camera: `Transform3D` (camera to object frame) and `Pinhole`.
@@ -69,6 +75,33 @@ pub fn scan_camera(v: usize) -> String {
 #[must_use]
 pub fn scan_depth(v: usize) -> String {
     format!("{SCANS}/{v}/camera/depth")
+}
+
+/// Parent of the app's layers.
+pub const LAYERS: &str = "world/layers";
+
+/// `world/layers/{id}_{name}`: the app's layer `id` (a number that stays with the layer
+/// while others come and go), named after its file; characters outside `[A-Za-z0-9_.-]`
+/// become `_` so the name is one path part.
+#[must_use]
+pub fn layer(id: u64, name: &str) -> String {
+    let clean: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    format!("{LAYERS}/{id}_{clean}")
+}
+
+/// `world/layers/{id}_{name}/selection`: the selected points of that layer.
+#[must_use]
+pub fn layer_selection(id: u64, name: &str) -> String {
+    format!("{}/selection", layer(id, name))
 }
 
 /// `candidates/{i}`: the root of candidate `i`.
@@ -111,6 +144,13 @@ pub fn candidate_task(i: usize) -> String {
 #[must_use]
 pub fn candidate_icp_residual(i: usize) -> String {
     format!("{CANDIDATES}/{i}/icp_residual")
+}
+
+/// `candidates/{i}/icp_refine_residual`: the point-to-surface refinement's objective per
+/// step (after the point-to-point iterations on `icp_iter`).
+#[must_use]
+pub fn candidate_icp_refine_residual(i: usize) -> String {
+    format!("{CANDIDATES}/{i}/icp_refine_residual")
 }
 
 /// `candidates/{i}/plausibility`: the DAE plausibility score.
@@ -193,6 +233,11 @@ mod tests {
         assert_eq!(candidate_plausibility(0), "candidates/0/plausibility");
         assert_eq!(grasp_hand(12), "grasps/12/hand");
         assert_eq!(metric("cd_l2"), "metrics/cd_l2");
+        assert_eq!(layer(3, "my mug/v2.ply"), "world/layers/3_my_mug_v2.ply");
+        assert_eq!(
+            layer_selection(0, "a.ply"),
+            "world/layers/0_a.ply/selection"
+        );
         assert!(VIEWPOINT_DEPTH.starts_with(VIEWPOINT));
         assert!(INPUT.starts_with(WORLD) && TRUTH.starts_with(WORLD));
     }
