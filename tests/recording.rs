@@ -596,8 +596,10 @@ fn app_streaming_to_an_absent_viewer_is_reported_and_the_app_goes_on() {
     use tosc::app::{AppState, Command, InspectorApp, Level};
     use tosc::cloud::io::Geometry;
 
-    let mut state = AppState::default();
-    state.rerun_url = format!("rerun+http://127.0.0.1:{}/proxy", free_port());
+    let state = AppState {
+        rerun_url: format!("rerun+http://127.0.0.1:{}/proxy", free_port()),
+        ..AppState::default()
+    };
     let mut app = InspectorApp::new(state, None);
     app.add_geometry("a.ply".into(), Geometry::Cloud(mug_cloud(200).1));
     app.push(Command::SetStreaming(true));

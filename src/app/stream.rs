@@ -92,9 +92,10 @@ impl Stream {
             return;
         }
         self.finishing.retain(|h| !h.is_finished());
-        match old.finish_in_background() {
-            Some(handle) => self.finishing.push(handle),
-            None => tracing::warn!("could not finish the previous recording in the background"),
+        if let Some(handle) = old.finish_in_background() {
+            self.finishing.push(handle);
+        } else {
+            tracing::warn!("could not finish the previous recording in the background");
         }
     }
 
@@ -112,9 +113,10 @@ impl Stream {
             }
         }
         for handle in self.finishing.drain(..) {
-            match handle.join() {
-                Ok(status) => statuses.push(status),
-                Err(_) => tracing::warn!("a recording's finishing thread panicked"),
+            if let Ok(status) = handle.join() {
+                statuses.push(status);
+            } else {
+                tracing::warn!("a recording's finishing thread panicked");
             }
         }
         self.url = None;
