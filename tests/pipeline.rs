@@ -511,6 +511,61 @@ fn manual_and_imported_regions() {
 }
 
 #[test]
+fn regions_command_protocol_end_to_end() {
+    let mesh = read_mesh(Path::new(MUG)).unwrap();
+    let (partial, _) = scan_mesh(&mesh, 3);
+    let mut params = fast_params();
+    params.generate.scales = vec![0.3, 0.9];
+    let job_dir = tempfile::tempdir().unwrap();
+    params.regions.method = RegionMethod::Command(CommandParams {
+        program: PathBuf::from(EXAMPLE),
+        args: vec!["--mode".into(), "regions".into()],
+        timeout_s: 60.0,
+        job_dir: Some(job_dir.path().to_path_buf()),
+        images: false,
+    });
+    let mut p = pipeline(partial, Category::Mug, "pour water", params);
+    p.run_quiet(Stage::Regions).unwrap();
+    // The job it saw, and the mask it drew in the depth camera, projected onto the input.
+    let job: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(job_dir.path().join("job.json")).unwrap()).unwrap();
+    assert_eq!(job["format"], "tosc-regions-job");
+    assert_eq!(job["candidates"].as_array().unwrap().len(), 2);
+    assert!(job_dir.path().join("input_mask.png").is_file());
+    let r = p.regions_output().unwrap();
+    let input = &p.input_output().unwrap().cloud;
+    let marked: Vec<usize> = (0..input.len()).filter(|&i| r.input[i]).collect();
+    assert!(
+        !marked.is_empty() && marked.len() < input.len() / 2,
+        "{} of {} marked",
+        marked.len(),
+        input.len()
+    );
+    // The nearest third of the depth range: marked points are nearer the camera.
+    let eye = p.depth_output().unwrap().camera.pose.position;
+    let dist = |i: usize| {
+        let q = input.positions[i];
+        ((q[0] - eye[0]).powi(2) + (q[1] - eye[1]).powi(2) + (q[2] - eye[2]).powi(2)).sqrt()
+    };
+    let mean = |idx: &[usize]| idx.iter().map(|&i| dist(i)).sum::<f32>() / idx.len() as f32;
+    let rest: Vec<usize> = (0..input.len()).filter(|&i| !r.input[i]).collect();
+    assert!(mean(&marked) < mean(&rest));
+    // A failing program names itself and leaves the earlier stages standing.
+    if let RegionMethod::Command(c) = &mut p.params.regions.method {
+        c.args = vec!["--mode".into(), "regions-fail".into()];
+        c.job_dir = None;
+    }
+    let e = p.run_quiet(Stage::Regions).unwrap_err();
+    assert_eq!(e.stage, Stage::Regions);
+    let text = e.to_string();
+    assert!(
+        text.contains("regions program") && text.contains("status"),
+        "{text}"
+    );
+    assert!(p.generate_output().is_some() && p.regions_output().is_none());
+}
+
+#[test]
 fn worker_reports_each_stage_and_cancels() {
     let mesh = read_mesh(Path::new(BOTTLE)).unwrap();
     let (partial, _) = scan_mesh(&mesh, 7);

@@ -8,6 +8,11 @@
 //! misbehave on purpose: `hang` sleeps for an hour, `fail` exits with status 3, `garbage`
 //! writes a `result.json` that is not JSON, `partial` lists only the first scale, `missing`
 //! lists a shape file it never writes.
+//!
+//! Mode `regions` answers the regions stage's protocol (`regions::command`): it marks the
+//! nearest third of the depth image's depth range (the side facing the camera) as the task
+//! region and writes it as the image-space mask `input_mask.png`, which the inspector
+//! projects onto the input. `regions-fail` exits with status 3.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -26,7 +31,7 @@ fn main() -> ExitCode {
         [flag, mode, dir] if flag == "--mode" => (mode.as_str(), dir),
         _ => {
             eprintln!(
-                "usage: tosc-example-generator [--mode ok|hang|fail|garbage|partial|missing] JOB_DIR"
+                "usage: tosc-example-generator [--mode ok|hang|fail|garbage|partial|missing|regions|regions-fail] JOB_DIR"
             );
             return ExitCode::from(2);
         }
@@ -46,7 +51,8 @@ fn run(mode: &str, dir: &Path) -> Result<(), String> {
             std::thread::sleep(std::time::Duration::from_hours(1));
             return Ok(());
         }
-        "fail" => return Err("failing on purpose (mode fail)".into()),
+        "fail" | "regions-fail" => return Err(format!("failing on purpose (mode {mode})")),
+        "regions" => return regions(dir),
         "garbage" => {
             return std::fs::write(dir.join("result.json"), b"this is not JSON {")
                 .map_err(|e| e.to_string());
@@ -133,6 +139,39 @@ fn write_grey(path: &PathBuf, depth: &[f32], w: u32, h: u32) -> Result<(), Strin
     let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
     enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc.write_header().map_err(|e| e.to_string())?;
+    writer.write_image_data(&data).map_err(|e| e.to_string())
+}
+
+/// Mode `regions`: the nearest third of the depth range as `input_mask.png`.
+fn regions(dir: &Path) -> Result<(), String> {
+    use tosc::regions::command::{JOB_FORMAT, RegionsJob};
+    let job_path = dir.join("job.json");
+    let text = std::fs::read(&job_path).map_err(|e| format!("{}: {e}", job_path.display()))?;
+    let job: RegionsJob =
+        serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", job_path.display()))?;
+    if job.format != JOB_FORMAT {
+        return Err(format!("{}: not a {JOB_FORMAT}", job_path.display()));
+    }
+    let (depth, _) = read_depth(&dir.join(&job.depth_png)).map_err(|e| e.to_string())?;
+    let valid = depth.depth.iter().copied().filter(|&d| d > 0.0);
+    let (lo, hi) = valid.fold((f32::INFINITY, 0.0_f32), |(lo, hi), d| {
+        (lo.min(d), hi.max(d))
+    });
+    if !lo.is_finite() {
+        return Err("the depth image is empty".into());
+    }
+    let cut = lo + (hi - lo) / 3.0;
+    let data: Vec<u8> = depth
+        .depth
+        .iter()
+        .map(|&d| if d > 0.0 && d <= cut { 255 } else { 0 })
+        .collect();
+    let path = dir.join("input_mask.png");
+    let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), depth.width, depth.height);
+    enc.set_color(png::ColorType::Grayscale);
     enc.set_depth(png::BitDepth::Eight);
     let mut writer = enc.write_header().map_err(|e| e.to_string())?;
     writer.write_image_data(&data).map_err(|e| e.to_string())

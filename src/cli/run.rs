@@ -42,11 +42,12 @@ pub struct RunArgs {
     /// docs/plugins.md) or `import:DIR`.
     #[arg(long, default_value = "prior")]
     pub generator: String,
-    /// Time limit of a `command:` generator, seconds.
+    /// Time limit of a `command:` generator or regions program, seconds.
     #[arg(long, default_value_t = 600.0)]
     pub timeout: f64,
     /// Task regions: `parts` (prior part labels + task lexicon), `manual` (the input's
-    /// "selection" mask) or `import:DIR`.
+    /// "selection" mask), `import:DIR` or `command:PROG` (the external protocol,
+    /// docs/plugins.md).
     #[arg(long, default_value = "parts")]
     pub regions: String,
     /// `w_task` of Eq. 1.
@@ -153,16 +154,31 @@ fn parse_generator(spec: &str, timeout: f64) -> anyhow::Result<GeneratorSpec> {
     anyhow::bail!("--generator must be prior, command:PROG or import:DIR, got {spec:?}")
 }
 
-fn parse_regions(spec: &str) -> anyhow::Result<RegionMethod> {
+fn parse_regions(spec: &str, timeout: f64) -> anyhow::Result<RegionMethod> {
     match spec {
         "parts" => Ok(RegionMethod::Parts),
         "manual" => Ok(RegionMethod::Manual),
-        _ => match spec.strip_prefix("import:") {
-            Some(dir) => Ok(RegionMethod::Import {
-                dir: PathBuf::from(dir),
-            }),
-            None => anyhow::bail!("--regions must be parts, manual or import:DIR, got {spec:?}"),
-        },
+        _ => {
+            if let Some(dir) = spec.strip_prefix("import:") {
+                return Ok(RegionMethod::Import {
+                    dir: PathBuf::from(dir),
+                });
+            }
+            if let Some(prog) = spec.strip_prefix("command:") {
+                let mut words = prog.split_whitespace();
+                let program = words.next().context("command: needs a program")?;
+                return Ok(RegionMethod::Command(CommandParams {
+                    program: PathBuf::from(program),
+                    args: words.map(str::to_owned).collect(),
+                    timeout_s: timeout,
+                    images: false,
+                    ..CommandParams::default()
+                }));
+            }
+            anyhow::bail!(
+                "--regions must be parts, manual, import:DIR or command:PROG, got {spec:?}"
+            )
+        }
     }
 }
 
@@ -179,7 +195,7 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
     };
     params.generate.generator = parse_generator(&a.generator, a.timeout)?;
     params.generate.scales.clone_from(&a.scales);
-    params.regions.method = parse_regions(&a.regions)?;
+    params.regions.method = parse_regions(&a.regions, a.timeout)?;
     params.align.icp.w_task = a.w_task;
     let mut pipeline = Pipeline::new(params, shape_model());
     pipeline.set_input(PipelineInput {

@@ -219,8 +219,18 @@ fn write_job(dir: &Path, req: &GenerateRequest<'_>, images: bool) -> Result<(), 
     Ok(())
 }
 
-/// Runs the program on `dir` (no shell), polling for exit, cancellation and the time limit.
-fn run_program(p: &CommandParams, dir: &Path, cancel: &AtomicBool) -> Result<(), GenerateError> {
+/// Runs the program on `dir` (no shell), polling for exit, cancellation and the time limit;
+/// its output goes to `stdout.txt` and `stderr.txt` there. Shared with the regions stage's
+/// command protocol (`regions::command`).
+///
+/// # Errors
+/// [`GenerateError::Spawn`], [`GenerateError::Timeout`], [`GenerateError::Failed`] (with
+/// the tail of its stderr), [`GenerateError::Cancelled`].
+pub fn run_program(
+    p: &CommandParams,
+    dir: &Path,
+    cancel: &AtomicBool,
+) -> Result<(), GenerateError> {
     let out_path = dir.join("stdout.txt");
     let err_path = dir.join("stderr.txt");
     let stdout = std::fs::File::create(&out_path).map_err(|e| IoError::new(&out_path, e))?;

@@ -25,6 +25,7 @@ pub fn run(
         category: inp.category,
         task: &inp.task,
         camera: &depth.camera,
+        depth: &depth.image,
         seed,
     };
     let r = detect(params, &req, cancel)?;

@@ -12,6 +12,7 @@
 //! A candidate without a mask (`None`) gets one at alignment, transferred from the input
 //! at the initial pose (`pipeline::align`).
 
+pub mod command;
 pub mod import;
 pub mod manual;
 pub mod parts;
@@ -42,6 +43,8 @@ pub enum RegionMethod {
         /// The directory.
         dir: PathBuf,
     },
+    /// Masks from an external program (the command protocol, `docs/plugins.md`).
+    Command(crate::generate::command::CommandParams),
 }
 
 impl RegionMethod {
@@ -51,6 +54,8 @@ impl RegionMethod {
     pub fn external_fingerprint(&self) -> Vec<u8> {
         match self {
             Self::Import { dir } => crate::pipeline::files_fingerprint(dir),
+            // The program itself: replacing it re-runs the stage.
+            Self::Command(p) => crate::pipeline::files_fingerprint(&p.program),
             _ => Vec::new(),
         }
     }
@@ -126,6 +131,9 @@ pub enum RegionsError {
     /// The prior fit failed.
     #[error("fitting the prior for the part regions: {0}")]
     Prior(#[from] GenerateError),
+    /// The regions program failed.
+    #[error("the regions program: {0}")]
+    Command(#[source] GenerateError),
 }
 
 /// What the detectors see.
@@ -141,6 +149,8 @@ pub struct RegionsRequest<'a> {
     pub task: &'a str,
     /// The depth stage's camera.
     pub camera: &'a Camera,
+    /// The depth stage's image (what a `command` detector's program segments).
+    pub depth: &'a crate::geom::depth::DepthImage,
     /// Seed.
     pub seed: u64,
 }
@@ -158,6 +168,7 @@ pub fn detect(
         RegionMethod::Parts => parts::detect(params, req, cancel),
         RegionMethod::Manual => manual::detect(params, req),
         RegionMethod::Import { dir } => import::detect(dir, req),
+        RegionMethod::Command(p) => command::detect(p, req, cancel),
     }
 }
 
