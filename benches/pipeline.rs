@@ -1,6 +1,7 @@
 //! Criterion bench of the pipeline's interactive path: after a change of `w_task`, re-run
-//! align → fuse for 5 candidates of 2048 points (the target: < 100 ms in all). The global
-//! ICP search comes from the cache; each candidate's Eq. 1 refinement warm-starts from it.
+//! align → fuse (→ score → restore with the shipped DAE) for 5 candidates of 2048 points
+//! (the target: < 100 ms in all). The global ICP search comes from the cache; each
+//! candidate's Eq. 1 refinement warm-starts from it.
 //!
 //! # Input
 //! `../shared/data/objects/pybullet_mug.obj`, one view of `tosc::shapes::scan` (seed 3,
@@ -9,19 +10,23 @@
 //! pipeline runs to fusion once; every iteration then alternates `w_task` between 1 and 2,
 //! so each one re-runs exactly align (refinement only) and fuse.
 //!
-//! The score and restore stages join the measured path once the DAE is wired (the bench
-//! `rerun/align_fuse_score_restore` is added then).
+//! `rerun/align_fuse_score_restore_tract` adds stages 7–8 with the DAE on tract (the
+//! default backend); `…_ort` the same on ONNX Runtime when `TOSC_ONNXRUNTIME_LIB` names the
+//! library (`scripts/test.sh` shows where the `PyPI` wheel puts it), so both run in one go.
 #![allow(missing_docs, clippy::expect_used)]
 
 use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use std::sync::Arc;
 use tosc::cloud::io::read_mesh;
-use tosc::pipeline::{Pipeline, PipelineInput, PipelineParams, Stage};
+
+use tosc::models::{Backend, Dae};
+use tosc::pipeline::{Pipeline, PipelineInput, PipelineParams, ShapeModel, Stage};
 use tosc::shapes::{Category, ScanParams, scan};
 
-fn setup() -> Pipeline {
+fn setup(model: Option<Arc<dyn ShapeModel>>, until: Stage) -> Pipeline {
     let mesh = read_mesh(Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../shared/data/objects/pybullet_mug.obj"
@@ -39,29 +44,60 @@ fn setup() -> Pipeline {
         .expect("one view");
     let mut p = PipelineParams::default();
     p.generate.scales = vec![0.1, 0.3, 0.5, 0.7, 0.9];
-    let mut pipeline = Pipeline::new(p, None);
+    let mut pipeline = Pipeline::new(p, model);
     pipeline.set_input(PipelineInput {
         cloud: s.partial,
         category: Category::Mug,
         task: "pour water from the mug".into(),
     });
-    pipeline.run_quiet(Stage::Fuse).expect("the first run");
+    pipeline.run_quiet(until).expect("the first run");
     pipeline
 }
 
+/// Re-runs `pipeline` up to `until` with `w_task` flipped, checking what recomputed.
+fn rerun(pipeline: &mut Pipeline, flip: &mut bool, until: Stage, expect: &[Stage]) {
+    *flip = !*flip;
+    pipeline.params.align.icp.w_task = if *flip { 2.0 } else { 1.0 };
+    pipeline.run_quiet(until).expect("re-run");
+    assert_eq!(pipeline.recomputed(), expect);
+}
+
 fn bench(c: &mut Criterion) {
-    let mut pipeline = setup();
-    let mut flip = false;
     let mut g = c.benchmark_group("rerun");
     g.sample_size(20).measurement_time(Duration::from_secs(10));
+    let mut flip = false;
+    let mut pipeline = setup(None, Stage::Fuse);
     g.bench_function("align_fuse_after_w_task", |b| {
         b.iter(|| {
-            flip = !flip;
-            pipeline.params.align.icp.w_task = if flip { 2.0 } else { 1.0 };
-            pipeline.run_quiet(Stage::Fuse).expect("re-run");
-            assert_eq!(pipeline.recomputed(), &[Stage::Align, Stage::Fuse]);
+            rerun(
+                &mut pipeline,
+                &mut flip,
+                Stage::Fuse,
+                &[Stage::Align, Stage::Fuse],
+            );
         });
     });
+    let all = [Stage::Align, Stage::Fuse, Stage::Score, Stage::Restore];
+    let mut backends = vec![("tract", Backend::Tract)];
+    if let Some(lib) = std::env::var_os("TOSC_ONNXRUNTIME_LIB") {
+        backends.push(("ort", Backend::OnnxRuntime(lib.into())));
+    }
+    for (name, backend) in backends {
+        let model = Dae::load(
+            Path::new(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/assets/models/dae.onnx"
+            )),
+            &backend,
+        )
+        .expect("the shipped DAE");
+        let mut pipeline = setup(Some(Arc::new(model)), Stage::Restore);
+        g.bench_function(format!("align_fuse_score_restore_{name}"), |b| {
+            b.iter(|| {
+                rerun(&mut pipeline, &mut flip, Stage::Restore, &all);
+            });
+        });
+    }
     g.finish();
 }
 

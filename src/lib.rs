@@ -2,12 +2,13 @@
 //! (the TOSC paper), built so that every stage can be inspected.
 //!
 //! Modules follow the data flow; imports only point down this list:
-//! `cli`, `app` → `record`, `render` → `session` → `pipeline` → `generate`, `regions`,
+//! `cli`, `app` → `record`, `render` → `eval`, `session` → `pipeline` → `generate`, `regions`,
 //! `models`, `hand`, `grasp` → `shapes` → `geom` → `cloud`.
 
 pub mod app;
 pub mod cli;
 pub mod cloud;
+pub mod eval;
 pub mod generate;
 pub mod geom;
 pub mod grasp;

@@ -11,6 +11,7 @@ mod convert;
 mod dataset;
 mod demo;
 mod depth;
+mod eval;
 mod grasp_metrics;
 mod hand;
 mod hpr;
@@ -98,6 +99,9 @@ pub enum Command {
     Dataset(dataset::DatasetArgs),
     /// DAE plausibility of candidate clouds (Eq. 7), the terms behind it, the restored cloud.
     Score(score::ScoreArgs),
+    /// Completion quality of the full method and its ablations on a procedural benchmark
+    /// (CD-ℓ2, F@1%, DCD, overall and on the task region; a markdown table).
+    Eval(eval::EvalArgs),
 }
 
 /// Runs a parsed command line.
@@ -129,5 +133,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::View(a) => view::run(g, &a),
         Command::Dataset(a) => dataset::run(g, &a),
         Command::Score(a) => score::run(g, &a),
+        Command::Eval(a) => eval::run(g, &a),
     }
 }
