@@ -90,6 +90,27 @@ class MiniPointNet(nn.Module):
         return f.max(dim=2).values  # (B, G, D)
 
 
+class PointHead(nn.Module):
+    """Per-point correction: MLP(token, local coordinates, KNN rank) -> offset (zero at init)."""
+
+    def __init__(self, dim: int, group_size: int, hidden: int = 64):
+        super().__init__()
+        self.tok = nn.Linear(dim, hidden)
+        self.pt = nn.Linear(3, hidden)
+        self.rank = nn.Parameter(torch.zeros(1, 1, group_size, hidden))
+        self.mlp = nn.Sequential(nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, 3))
+        nn.init.zeros_(self.mlp[-1].weight)
+        nn.init.zeros_(self.mlp[-1].bias)
+
+    def forward(self, x, neigh):  # (B, G, D), (B, G, K, 3) -> (B, G, K, 3)
+        # Patch radii are ~0.1 normalised units: scale the local coordinates to ~1. The
+        # output is scaled down as much (corrections are ~0.01-0.05): Adam moves the last
+        # layer by ~lr per weight whatever the gradient, which would otherwise jolt the
+        # points by far more than the noise the head should remove.
+        h = self.tok(x).unsqueeze(2) + self.pt(neigh * 10.0) + self.rank
+        return self.mlp(h) * 0.05
+
+
 class Dae(nn.Module):
     def __init__(self, n_groups=64, group_size=32, dim=128, heads=4, enc_depth=3, dec_depth=2, latent=16):
         super().__init__()
@@ -106,7 +127,7 @@ class Dae(nn.Module):
         self.dec_pos = nn.Sequential(nn.Linear(3, 128), nn.GELU(), nn.Linear(128, dim))
         self.decoder = nn.ModuleList([Block(dim, heads) for _ in range(dec_depth)])
         self.dec_norm = nn.LayerNorm(dim)
-        self.head = nn.Linear(dim, group_size * 3)
+        self.head = PointHead(dim, group_size)
 
     def embed(self, centres, neigh):
         """Patch tokens plus positional embeddings (B, G, D)."""
@@ -127,18 +148,19 @@ class Dae(nn.Module):
     def heads(self, l_can):
         return self.mu(l_can), self.log_sigma(l_can).clamp(-6.0, 3.0)
 
-    def decode(self, tokens, centres, mu):
+    def decode(self, tokens, centres, neigh, mu):
         b, g, _ = tokens.shape
         z = self.from_latent(mu).unsqueeze(1)
         x = torch.cat([z, tokens + self.dec_pos(centres)], 1)
         for blk in self.decoder:
             x = blk(x)
         x = self.dec_norm(x)[:, 1:]
-        off = self.head(x).reshape(b, g, self.group_size, 3)
-        return (centres.unsqueeze(2) + off).reshape(b, g * self.group_size, 3)
+        # Residual: the candidate's own patch points plus a learned correction.
+        off = self.head(x, neigh)
+        return (centres.unsqueeze(2) + neigh + off).reshape(b, g * self.group_size, 3)
 
     def forward(self, centres, neigh):
         tokens, l_can = self.encode(self.embed(centres, neigh))
         mu, log_sigma = self.heads(l_can)
-        restored = self.decode(tokens, centres, mu)
+        restored = self.decode(tokens, centres, neigh, mu)
         return mu, log_sigma.exp(), restored

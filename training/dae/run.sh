@@ -21,4 +21,4 @@ fi
 [ -f "$DATA/val/input.npy" ] || "$TOSC" dataset dae --count 1000 --seed 2 -o "$DATA/val"
 mkdir -p assets/models
 training/.venv/bin/python training/dae/train.py --train "$DATA/train" --val "$DATA/val" \
-  --out assets/models/dae.onnx --epochs 3 --minutes "$MINUTES" --threads 2
+  --out assets/models/dae.onnx --epochs 8 --minutes "$MINUTES" --threads 2 --eval-every 150

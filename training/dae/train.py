@@ -5,11 +5,19 @@
 Losses (paper §TOSC Selection and Restoration): L = L_KL(pos) + L_KL(neg) + w_r L_restore
 + w_m L_mask. Plausible posteriors are pulled to N(0, 1), implausible ones to N(1, 1), so
 the score s = sigmoid(KL(d||N(1,1)) - KL(d||N(0,1))) = sigmoid(sum_j (1/2 - mu_j)) is high
-for plausible shapes (Eq. 7). L_restore is the chamfer distance (l1 form, in normalised
-units) to the clean shape; sabotaged samples count with weight `--neg-restore`. L_mask is
+for plausible shapes (Eq. 7). L_restore is the chamfer distance (l1 form plus `--w-l2` times
+the squared l2 form that tests/dae_quality.rs measures, full clouds, normalised units) to the
+clean shape; sabotaged samples count with weight `--neg-restore`. The decoder is residual
+(model.py): it corrects the candidate's own patch points. L_mask is
 the MSE between the features of the visible tokens with ~40 % of the tokens masked (never
 the task-segment ones) and their features on the full input (stop-gradient), plausible
 samples only.
+
+Validation (every `--eval-every` steps and at the end) logs the AUROC, the mean CD-l1, and
+for plausible samples the share whose restored cloud is closer (CD-l2) to the clean shape
+than the candidate itself, and the mean ratio CD-l2(restored) / CD-l2(candidate): the two
+bars of tests/dae_quality.rs. The exported model is the best validated state by AUROC +
+share.
 """
 
 import argparse
@@ -38,6 +46,19 @@ def normalise(inp, tgt):
 
 
 def load(d, n_groups, group_size, limit=None):
+    """The set in folder d, normalised and patchified (cached beside it as .pt)."""
+    cache = os.path.join(d, f"patches-{n_groups}x{group_size}-{limit or 'all'}.pt")
+    if os.path.exists(cache):
+        return torch.load(cache)
+    data = _load(d, n_groups, group_size, limit)
+    try:
+        torch.save(data, cache)
+    except OSError:
+        pass  # a read-only data folder: patchify again next time
+    return data
+
+
+def _load(d, n_groups, group_size, limit=None):
     inp = np.load(os.path.join(d, "input.npy"))
     tgt = np.load(os.path.join(d, "target.npy"))
     task = np.load(os.path.join(d, "task.npy"))
@@ -56,30 +77,56 @@ def load(d, n_groups, group_size, limit=None):
         cs.append(c), ns.append(n), ts.append(pt > 0.25)
     return dict(
         centres=torch.cat(cs), neigh=torch.cat(ns), task=torch.cat(ts),
-        target=tgt, plausible=torch.from_numpy(pl.astype(np.float32)),
+        input=inp, target=tgt, plausible=torch.from_numpy(pl.astype(np.float32)),
     )
 
 
-def chamfer_l2(a, b):
+def nearest(q, db, chunk=4):
+    """Index in db (B, M, 3) of each query's (B, N, 3) nearest point, without gradient.
+
+    |y|^2 - 2 x.y by batched matmul, a few samples at a time so the (N, M) block stays in
+    cache (the argmin dominates a training step)."""
+    out = []
+    with torch.no_grad():
+        for i in range(0, q.shape[0], chunk):
+            x, y = q[i : i + chunk], db[i : i + chunk]
+            d = torch.baddbmm((y * y).sum(-1).unsqueeze(1), x, y.transpose(1, 2), alpha=-2)
+            out.append(d.argmin(2))
+    return torch.cat(out)
+
+
+def nearest_pairs(a, b, queries=None, gen=None):
+    """Differences a->B and b->A to the nearest points (pairs found without gradient).
+
+    With `queries` < N each direction uses a random subset of its query points against the
+    whole other cloud: the means stay unbiased and the neighbours exact, at a fraction of
+    the cost."""
+    qa, qb = a, b
+    if queries is not None and queries < a.shape[1]:
+        qa = a[:, torch.randperm(a.shape[1], generator=gen)[:queries]]
+    if queries is not None and queries < b.shape[1]:
+        qb = b[:, torch.randperm(b.shape[1], generator=gen)[:queries]]
+    bb = torch.arange(a.shape[0])[:, None]
+    return qa - b[bb, nearest(qa, b)], qb - a[bb, nearest(qb, a)]
+
+
+def chamfer_l2(a, b, queries=None, gen=None):
     """Symmetric mean squared nearest distance per sample (CD-l2, as the tests measure)."""
-    with torch.no_grad():
-        d = torch.cdist(a, b)
-        i_ab, i_ba = d.argmin(2), d.argmin(1)
-    bb = torch.arange(a.shape[0])[:, None]
-    d1 = ((a - b[bb, i_ab]) ** 2).sum(-1)
-    d2 = ((b - a[bb, i_ba]) ** 2).sum(-1)
-    return d1.mean(1) + d2.mean(1)
+    d1, d2 = nearest_pairs(a, b, queries, gen)
+    return (d1**2).sum(-1).mean(1) + (d2**2).sum(-1).mean(1)
 
 
-def chamfer_l1(a, b):
-    """Symmetric mean nearest distance per sample; pairs found without gradient."""
-    with torch.no_grad():
-        d = torch.cdist(a, b)
-        i_ab, i_ba = d.argmin(2), d.argmin(1)
-    bb = torch.arange(a.shape[0])[:, None]
-    d1 = (a - b[bb, i_ab]).norm(dim=-1)
-    d2 = (b - a[bb, i_ba]).norm(dim=-1)
-    return 0.5 * (d1.mean(1) + d2.mean(1))
+def chamfer_l1(a, b, queries=None, gen=None):
+    """Symmetric mean nearest distance per sample."""
+    d1, d2 = nearest_pairs(a, b, queries, gen)
+    return 0.5 * (d1.norm(dim=-1).mean(1) + d2.norm(dim=-1).mean(1))
+
+
+def chamfer_l1_l2(a, b, queries=None, gen=None):
+    """(CD-l1, CD-l2) per sample from one neighbour search."""
+    d1, d2 = nearest_pairs(a, b, queries, gen)
+    l1 = 0.5 * (d1.norm(dim=-1).mean(1) + d2.norm(dim=-1).mean(1))
+    return l1, (d1**2).sum(-1).mean(1) + (d2**2).sum(-1).mean(1)
 
 
 def kl_to(mu, log_sigma, m):
@@ -98,18 +145,42 @@ def auroc(scores, labels):
 
 def evaluate(model, data, bs=64):
     model.eval()
-    logits, cds = [], []
+    logits, cds, l2_rest = [], [], []
+    if "cd_candidate" not in data:  # a constant of the set: computed once
+        data["cd_candidate"] = torch.cat([
+            chamfer_l2(data["input"][i : i + bs], data["target"][i : i + bs])
+            for i in range(0, len(data["input"]), bs)])
     with torch.no_grad():
         for i in range(0, len(data["centres"]), bs):
             c, n = data["centres"][i : i + bs], data["neigh"][i : i + bs]
+            tgt = data["target"][i : i + bs]
             mu, _, rest = model(c, n)
             logits.append((0.5 - mu).sum(1))
-            cds.append(chamfer_l1(rest, data["target"][i : i + bs]))
+            l1, l2 = chamfer_l1_l2(rest, tgt)
+            cds.append(l1)
+            l2_rest.append(l2)
     model.train()
     logit = torch.cat(logits).numpy()
     cd = torch.cat(cds).numpy()
+    ratio = (torch.cat(l2_rest) / data["cd_candidate"]).numpy()
     lab = data["plausible"].numpy()
-    return dict(auroc=float(auroc(logit, lab)), cd_pos=float(cd[lab == 1].mean()), cd_neg=float(cd[lab == 0].mean()))
+    pos = lab == 1
+    return dict(
+        auroc=float(auroc(logit, lab)), cd_pos=float(cd[pos].mean()), cd_neg=float(cd[~pos].mean()),
+        closer=float((ratio[pos] < 1).mean()), ratio=float(ratio[pos].mean()),
+    )
+
+
+def validate(model, val, epoch, step, t_train, history, best):
+    """Logs one validation; returns the best (score, state) so far, score = AUROC + share."""
+    ev = evaluate(model, val)
+    ev.update(epoch=round(epoch, 3), step=step, minutes=(time.time() - t_train) / 60)
+    history.append(ev)
+    print("val", json.dumps(ev), flush=True)
+    score = ev["auroc"] + ev["closer"]
+    if best is None or score > best[0]:
+        best = (score, {k: v.clone() for k, v in model.state_dict().items()})
+    return best
 
 
 def export(model, path, args, card):
@@ -163,10 +234,12 @@ def main():
     ap.add_argument("--mask-ratio", type=float, default=0.4)
     ap.add_argument("--w-restore", type=float, default=20.0)
     ap.add_argument("--w-mask", type=float, default=1.0)
-    ap.add_argument("--neg-restore", type=float, default=0.3)
+    ap.add_argument("--neg-restore", type=float, default=0.1)
     ap.add_argument("--init", help="start from this state dict (.pt), e.g. to fine-tune")
-    ap.add_argument("--w-l2", type=float, default=0.0, help="weight of CD-l2 added to CD-l1 in L_restore")
-    ap.add_argument("--chamfer-points", type=int, default=1024)
+    ap.add_argument("--w-l2", type=float, default=20.0, help="weight of CD-l2 added to CD-l1 in L_restore")
+    ap.add_argument("--chamfer-points", type=int, default=1024,
+                    help="query points per direction in the training chamfer (random subset; neighbours among all points)")
+    ap.add_argument("--eval-every", type=int, default=250, help="validate every this many steps")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
@@ -208,16 +281,17 @@ def main():
             emb = model.embed(c, nb)
             tokens, l_can = model.encode(emb)
             mu, log_sigma = model.heads(l_can)
-            restored = model.decode(tokens, c, mu)
+            restored = model.decode(tokens, c, nb, mu)
             l_pos = (kl_to(mu, log_sigma, 0.0) * pl).sum() / pl.sum().clamp(min=1)
             l_neg = (kl_to(mu, log_sigma, 1.0) * (1 - pl)).sum() / (1 - pl).sum().clamp(min=1)
             w = pl + args.neg_restore * (1 - pl)
-            # Chamfer on random halves of both clouds: a quarter of the cost, unbiased for
-            # the mean nearest distance up to the density change.
-            sub_a = torch.randperm(restored.shape[1], generator=gen)[: args.chamfer_points]
-            sub_b = torch.randperm(restored.shape[1], generator=gen)[: args.chamfer_points]
-            ra, tb = restored[:, sub_a], train["target"][idx][:, sub_b]
-            cd = chamfer_l1(ra, tb) + args.w_l2 * chamfer_l2(ra, tb)
+            # Random query subsets, neighbours among all points of the other cloud: exact
+            # nearest distances (evening out the density needs them), half the cost.
+            l1, l2 = chamfer_l1_l2(restored, train["target"][idx], args.chamfer_points, gen)
+            # CD-l2 (what the test measures) on plausible samples only: on sabotaged ones the
+            # removed segment and scattered patches are far away, and squared distances would
+            # let them dominate the shared decoder.
+            cd = l1 + args.w_l2 * l2 * pl
             l_rest = (cd * w).sum() / w.sum()
             # Token masking on plausible samples, sparing task-segment patches.
             task = train["task"][idx]
@@ -240,13 +314,11 @@ def main():
                 acc[:] = 0
                 print(f"step {step} ep {epoch} kl+ {a[0]:.3f} kl- {a[1]:.3f} cd {a[2]:.4f} mask {a[3]:.4f} "
                       f"lr {sched.get_last_lr()[0]:.2e} {time.time() - t_train:.0f}s", flush=True)
+            if step % args.eval_every == 0:
+                best = validate(model, val, epoch + bi / steps_per_epoch, step, t_train, history, best)
         epoch += 1
-        ev = evaluate(model, val)
-        ev.update(epoch=epoch, step=step, minutes=(time.time() - t_train) / 60)
-        history.append(ev)
-        print("val", json.dumps(ev), flush=True)
-        if best is None or ev["auroc"] - 10 * ev["cd_pos"] > best[0]:
-            best = (ev["auroc"] - 10 * ev["cd_pos"], {k: v.clone() for k, v in model.state_dict().items()})
+    if not history or history[-1]["step"] != step:
+        best = validate(model, val, epoch, step, t_train, history, best)
     model.load_state_dict(best[1])
     card = dict(args=vars(args), parameters=n_params, history=history, train_samples=n)
     torch.save(model.state_dict(), os.path.splitext(args.out)[0] + ".pt")
