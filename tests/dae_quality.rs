@@ -101,9 +101,10 @@ fn shipped_dae_separates_plausible_from_sabotaged() {
 }
 
 #[test]
-#[ignore = "known failure of the shipped model (restored closer on 2/66 = 3 % of plausible \
-            samples against the required 80 %): the completion issue stays open until a \
-            retrained model passes; run with --ignored to measure"]
+#[ignore = "known failure of the shipped model (residual decoder: restored closer on 8/66 = \
+            12 % of plausible samples against the required 80 %, mean CD ratio 1.075): the \
+            completion issue stays open until a retrained model passes; run with --ignored \
+            to measure"]
 fn shipped_dae_restores_closer_than_the_candidate() {
     let (_, share) = held_out_quality();
     assert!(

@@ -91,29 +91,55 @@ class MiniPointNet(nn.Module):
 
 
 class PointHead(nn.Module):
-    """Per-point correction: MLP(token, local coordinates, KNN rank) -> offset (zero at init)."""
+    """Per-point correction from the decoded patch token and where the point lies.
 
-    def __init__(self, dim: int, group_size: int, hidden: int = 64):
+    Overlapping patches return some input points twice and miss others, so besides the
+    point's local coordinates and KNN rank the head sees whether the point is "owned" by its
+    patch (its own centre is its nearest centre) or a duplicate owned by a neighbour, the
+    distance to the nearest other centre and the (soft) direction away from the other
+    centres: what it needs to move duplicates into the gaps. The last layer starts at zero
+    (identity)."""
+
+    def __init__(self, dim: int, n_groups: int, group_size: int, hidden: int = 64):
         super().__init__()
         self.tok = nn.Linear(dim, hidden)
-        self.pt = nn.Linear(3, hidden)
+        self.pt = nn.Linear(9, hidden)
         self.rank = nn.Parameter(torch.zeros(1, 1, group_size, hidden))
         self.mlp = nn.Sequential(nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, 3))
         nn.init.zeros_(self.mlp[-1].weight)
         nn.init.zeros_(self.mlp[-1].bias)
+        # Added to a point's squared distance to its own centre so "other centres" excludes it.
+        self.register_buffer("own", torch.eye(n_groups).view(1, n_groups, 1, n_groups) * 1e4, persistent=False)
 
-    def forward(self, x, neigh):  # (B, G, D), (B, G, K, 3) -> (B, G, K, 3)
-        # Patch radii are ~0.1 normalised units: scale the local coordinates to ~1. The
-        # output is scaled down as much (corrections are ~0.01-0.05): Adam moves the last
-        # layer by ~lr per weight whatever the gradient, which would otherwise jolt the
-        # points by far more than the noise the head should remove.
-        h = self.tok(x).unsqueeze(2) + self.pt(neigh * 10.0) + self.rank
+    def features(self, centres, neigh):
+        b, g, k, _ = neigh.shape
+        p = (centres.unsqueeze(2) + neigh).reshape(b, g * k, 3)
+        # Squared distances of every patch point to every centre, |p|^2 - 2 p.c + |c|^2.
+        d2 = (p * p).sum(-1, keepdim=True) - 2 * torch.matmul(p, centres.transpose(1, 2))
+        d2 = (d2 + (centres * centres).sum(-1).unsqueeze(1)).reshape(b, g, k, g).clamp(min=0)
+        d_own = (neigh * neigh).sum(-1, keepdim=True)
+        other = d2 + self.own
+        d_other = other.min(-1, keepdim=True).values
+        owned = torch.sigmoid((d_other - d_own) * 1e4)  # 1 when the own centre is nearest (no compare op: tract)
+        # Away from the other centres, weighted by closeness (patch spacing ~0.2 units).
+        w = torch.softmax(-other / 0.01, -1)
+        away = p.reshape(b, g, k, 3) - torch.matmul(w, centres.unsqueeze(1))
+        # Patch radii are ~0.1 normalised units: scale distances to ~1.
+        return torch.cat([neigh * 10.0, away * 10.0, d_other.sqrt() * 10.0, d_own.sqrt() * 10.0, owned], -1)
+
+    def forward(self, x, centres, neigh):  # (B, G, D), (B, G, 3), (B, G, K, 3) -> (B, G, K, 3)
+        h = self.tok(x).unsqueeze(2) + self.pt(self.features(centres, neigh)) + self.rank
+        # Scaled down to the size of the corrections (~0.01-0.05): Adam moves the last layer
+        # by ~lr per weight whatever the gradient, which would otherwise jolt the points by
+        # far more than the noise the head should remove.
         return self.mlp(h) * 0.05
 
 
 class Dae(nn.Module):
-    def __init__(self, n_groups=64, group_size=32, dim=128, heads=4, enc_depth=3, dec_depth=2, latent=16):
+    def __init__(self, n_groups=64, group_size=32, dim=128, heads=4, enc_depth=3, dec_depth=2, latent=16,
+                 head="residual"):
         super().__init__()
+        self.residual = head == "residual"
         self.n_groups, self.group_size, self.latent = n_groups, group_size, latent
         self.tokenizer = MiniPointNet(dim)
         self.pos = nn.Sequential(nn.Linear(3, 128), nn.GELU(), nn.Linear(128, dim))
@@ -127,7 +153,9 @@ class Dae(nn.Module):
         self.dec_pos = nn.Sequential(nn.Linear(3, 128), nn.GELU(), nn.Linear(128, dim))
         self.decoder = nn.ModuleList([Block(dim, heads) for _ in range(dec_depth)])
         self.dec_norm = nn.LayerNorm(dim)
-        self.head = PointHead(dim, group_size)
+        # "centre": the first release's head (group_size points per patch as offsets from its
+        # centre), kept to reproduce the first training stage (run.sh).
+        self.head = PointHead(dim, n_groups, group_size) if self.residual else nn.Linear(dim, group_size * 3)
 
     def embed(self, centres, neigh):
         """Patch tokens plus positional embeddings (B, G, D)."""
@@ -155,8 +183,11 @@ class Dae(nn.Module):
         for blk in self.decoder:
             x = blk(x)
         x = self.dec_norm(x)[:, 1:]
+        if not self.residual:
+            off = self.head(x).reshape(b, g, self.group_size, 3)
+            return (centres.unsqueeze(2) + off).reshape(b, g * self.group_size, 3)
         # Residual: the candidate's own patch points plus a learned correction.
-        off = self.head(x, neigh)
+        off = self.head(x, centres, neigh)
         return (centres.unsqueeze(2) + neigh + off).reshape(b, g * self.group_size, 3)
 
     def forward(self, centres, neigh):

@@ -1,11 +1,19 @@
 #!/usr/bin/env bash
-# The whole DAE recipe: venv, data from our own `tosc dataset dae`, training on CPU, ONNX
-# export to assets/models/dae.onnx (+ dae.train.json with the loss and validation history).
-#   bash training/dae/run.sh            # DATA=/tmp/dae-data MINUTES=38 by default
+# The whole DAE recipe: venv, data from our own `tosc dataset dae`, training on CPU in two
+# stages, ONNX export to assets/models/dae.onnx (+ dae.train.json with the loss and
+# validation history).
+#   bash training/dae/run.sh    # DATA=/tmp/dae-data MINUTES1=38 MINUTES=30 by default
+# Stage 1 is the first release's recipe (encoder, plausibility heads, decoder; restoration
+# head "centre": offsets from the patch centre) and is skipped when $STAGE1 exists (the
+# shipped model started from the first release's own stage-1 weights). Stage 2 replaces the
+# head by the residual one (corrections to the candidate's patch points, model.py) and
+# fine-tunes everything with CD-l2 on plausible samples.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 DATA="${DATA:-/tmp/dae-data}"
-MINUTES="${MINUTES:-38}"
+MINUTES1="${MINUTES1:-38}"
+MINUTES="${MINUTES:-30}"
+STAGE1="${STAGE1:-$DATA/stage1.pt}"
 TOSC="${TOSC:-}"
 
 if [ ! -x training/.venv/bin/python ]; then
@@ -20,5 +28,11 @@ fi
 [ -f "$DATA/train/input.npy" ] || "$TOSC" dataset dae --count 16000 --seed 1 -o "$DATA/train"
 [ -f "$DATA/val/input.npy" ] || "$TOSC" dataset dae --count 1000 --seed 2 -o "$DATA/val"
 mkdir -p assets/models
-training/.venv/bin/python training/dae/train.py --train "$DATA/train" --val "$DATA/val" \
-  --out assets/models/dae.onnx --epochs 8 --minutes "$MINUTES" --threads 2 --eval-every 150
+PY=training/.venv/bin/python
+if [ ! -f "$STAGE1" ]; then
+  "$PY" training/dae/train.py --train "$DATA/train" --val "$DATA/val" --out "${STAGE1%.pt}.onnx" \
+    --head centre --w-l2 0 --neg-restore 0.3 --epochs 3 --minutes "$MINUTES1" --threads 2
+fi
+"$PY" training/dae/train.py --train "$DATA/train" --val "$DATA/val" --out assets/models/dae.onnx \
+  --init "$STAGE1" --lr 3e-4 --warmup 50 --epochs 8 --minutes "$MINUTES" --threads 2 \
+  --eval-every 100 --val-limit 500

@@ -235,7 +235,11 @@ def main():
     ap.add_argument("--w-restore", type=float, default=20.0)
     ap.add_argument("--w-mask", type=float, default=1.0)
     ap.add_argument("--neg-restore", type=float, default=0.1)
-    ap.add_argument("--init", help="start from this state dict (.pt), e.g. to fine-tune")
+    ap.add_argument("--init", help="start from this state dict (.pt), e.g. to fine-tune; tensors that do not fit stay new")
+    ap.add_argument("--head", choices=["residual", "centre"], default="residual",
+                    help="restoration head: corrections to the patch points, or the first release's offsets from the centre")
+    ap.add_argument("--warmup", type=int, default=200, help="linear learning-rate warm-up steps")
+    ap.add_argument("--val-limit", type=int, help="validate on the first this many samples")
     ap.add_argument("--w-l2", type=float, default=20.0, help="weight of CD-l2 added to CD-l1 in L_restore")
     ap.add_argument("--chamfer-points", type=int, default=1024,
                     help="query points per direction in the training chamfer (random subset; neighbours among all points)")
@@ -247,11 +251,15 @@ def main():
     torch.manual_seed(args.seed)
     t0 = time.time()
     train = load(args.train, args.n_groups, args.group_size)
-    val = load(args.val, args.n_groups, args.group_size)
+    val = load(args.val, args.n_groups, args.group_size, args.val_limit)
     print(f"data: {len(train['centres'])} train, {len(val['centres'])} val, {time.time() - t0:.0f} s", flush=True)
-    model = Dae(args.n_groups, args.group_size, latent=args.latent)
+    model = Dae(args.n_groups, args.group_size, latent=args.latent, head=args.head)
     if args.init:
-        model.load_state_dict(torch.load(args.init))
+        # Everything that fits (a "centre"-head checkpoint gives all but the new head).
+        own = model.state_dict()
+        init = {k: v for k, v in torch.load(args.init).items() if k in own and own[k].shape == v.shape}
+        model.load_state_dict(init, strict=False)
+        print(f"init from {args.init}: {len(init)} of {len(own)} tensors", flush=True)
     n_params = sum(p.numel() for p in model.parameters())
     print(f"parameters: {n_params}", flush=True)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.wd)
@@ -265,7 +273,7 @@ def main():
         return min(max(s / total, (time.time() - t_train) / (args.minutes * 60)), 1.0)
 
     sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: min(1.0, (s + 1) / 200) * (0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * progress(s)))))
+        opt, lambda s: min(1.0, (s + 1) / args.warmup) * (0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * progress(s)))))
     gen = torch.Generator().manual_seed(args.seed)
     history = []
     best = None
