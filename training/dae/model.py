@@ -90,9 +90,56 @@ class MiniPointNet(nn.Module):
         return f.max(dim=2).values  # (B, G, D)
 
 
-class Dae(nn.Module):
-    def __init__(self, n_groups=64, group_size=32, dim=128, heads=4, enc_depth=3, dec_depth=2, latent=16):
+class PointHead(nn.Module):
+    """Per-point correction from the decoded patch token and where the point lies.
+
+    Overlapping patches return some input points twice and miss others, so besides the
+    point's local coordinates and KNN rank the head sees whether the point is "owned" by its
+    patch (its own centre is its nearest centre) or a duplicate owned by a neighbour, the
+    distance to the nearest other centre and the (soft) direction away from the other
+    centres: what it needs to move duplicates into the gaps. The last layer starts at zero
+    (identity)."""
+
+    def __init__(self, dim: int, n_groups: int, group_size: int, hidden: int = 64):
         super().__init__()
+        self.tok = nn.Linear(dim, hidden)
+        self.pt = nn.Linear(9, hidden)
+        self.rank = nn.Parameter(torch.zeros(1, 1, group_size, hidden))
+        self.mlp = nn.Sequential(nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, 3))
+        nn.init.zeros_(self.mlp[-1].weight)
+        nn.init.zeros_(self.mlp[-1].bias)
+        # Added to a point's squared distance to its own centre so "other centres" excludes it.
+        self.register_buffer("own", torch.eye(n_groups).view(1, n_groups, 1, n_groups) * 1e4, persistent=False)
+
+    def features(self, centres, neigh):
+        b, g, k, _ = neigh.shape
+        p = (centres.unsqueeze(2) + neigh).reshape(b, g * k, 3)
+        # Squared distances of every patch point to every centre, |p|^2 - 2 p.c + |c|^2.
+        d2 = (p * p).sum(-1, keepdim=True) - 2 * torch.matmul(p, centres.transpose(1, 2))
+        d2 = (d2 + (centres * centres).sum(-1).unsqueeze(1)).reshape(b, g, k, g).clamp(min=0)
+        d_own = (neigh * neigh).sum(-1, keepdim=True)
+        other = d2 + self.own
+        d_other = other.min(-1, keepdim=True).values
+        owned = torch.sigmoid((d_other - d_own) * 1e4)  # 1 when the own centre is nearest (no compare op: tract)
+        # Away from the other centres, weighted by closeness (patch spacing ~0.2 units).
+        w = torch.softmax(-other / 0.01, -1)
+        away = p.reshape(b, g, k, 3) - torch.matmul(w, centres.unsqueeze(1))
+        # Patch radii are ~0.1 normalised units: scale distances to ~1.
+        return torch.cat([neigh * 10.0, away * 10.0, d_other.sqrt() * 10.0, d_own.sqrt() * 10.0, owned], -1)
+
+    def forward(self, x, centres, neigh):  # (B, G, D), (B, G, 3), (B, G, K, 3) -> (B, G, K, 3)
+        h = self.tok(x).unsqueeze(2) + self.pt(self.features(centres, neigh)) + self.rank
+        # Scaled down to the size of the corrections (~0.01-0.05): Adam moves the last layer
+        # by ~lr per weight whatever the gradient, which would otherwise jolt the points by
+        # far more than the noise the head should remove.
+        return self.mlp(h) * 0.05
+
+
+class Dae(nn.Module):
+    def __init__(self, n_groups=64, group_size=32, dim=128, heads=4, enc_depth=3, dec_depth=2, latent=16,
+                 head="residual"):
+        super().__init__()
+        self.residual = head == "residual"
         self.n_groups, self.group_size, self.latent = n_groups, group_size, latent
         self.tokenizer = MiniPointNet(dim)
         self.pos = nn.Sequential(nn.Linear(3, 128), nn.GELU(), nn.Linear(128, dim))
@@ -106,7 +153,9 @@ class Dae(nn.Module):
         self.dec_pos = nn.Sequential(nn.Linear(3, 128), nn.GELU(), nn.Linear(128, dim))
         self.decoder = nn.ModuleList([Block(dim, heads) for _ in range(dec_depth)])
         self.dec_norm = nn.LayerNorm(dim)
-        self.head = nn.Linear(dim, group_size * 3)
+        # "centre": the first release's head (group_size points per patch as offsets from its
+        # centre), kept to reproduce the first training stage (run.sh).
+        self.head = PointHead(dim, n_groups, group_size) if self.residual else nn.Linear(dim, group_size * 3)
 
     def embed(self, centres, neigh):
         """Patch tokens plus positional embeddings (B, G, D)."""
@@ -127,18 +176,22 @@ class Dae(nn.Module):
     def heads(self, l_can):
         return self.mu(l_can), self.log_sigma(l_can).clamp(-6.0, 3.0)
 
-    def decode(self, tokens, centres, mu):
+    def decode(self, tokens, centres, neigh, mu):
         b, g, _ = tokens.shape
         z = self.from_latent(mu).unsqueeze(1)
         x = torch.cat([z, tokens + self.dec_pos(centres)], 1)
         for blk in self.decoder:
             x = blk(x)
         x = self.dec_norm(x)[:, 1:]
-        off = self.head(x).reshape(b, g, self.group_size, 3)
-        return (centres.unsqueeze(2) + off).reshape(b, g * self.group_size, 3)
+        if not self.residual:
+            off = self.head(x).reshape(b, g, self.group_size, 3)
+            return (centres.unsqueeze(2) + off).reshape(b, g * self.group_size, 3)
+        # Residual: the candidate's own patch points plus a learned correction.
+        off = self.head(x, centres, neigh)
+        return (centres.unsqueeze(2) + neigh + off).reshape(b, g * self.group_size, 3)
 
     def forward(self, centres, neigh):
         tokens, l_can = self.encode(self.embed(centres, neigh))
         mu, log_sigma = self.heads(l_can)
-        restored = self.decode(tokens, centres, mu)
+        restored = self.decode(tokens, centres, neigh, mu)
         return mu, log_sigma.exp(), restored
