@@ -11,8 +11,9 @@
 //! so each one re-runs exactly align (refinement only) and fuse.
 //!
 //! `rerun/align_fuse_score_restore_tract` adds stages 7–8 with the DAE on tract (the
-//! default backend); `…_ort` the same on ONNX Runtime when `TOSC_ONNXRUNTIME_LIB` names the
-//! library (`scripts/test.sh` shows where the `PyPI` wheel puts it), so both run in one go.
+//! default backend); with `TOSC_ONNXRUNTIME_LIB` naming the library (`scripts/test.sh`
+//! shows where the `PyPI` wheel puts it) the same runs on ONNX Runtime instead, as
+//! `…_ort` (one backend per process: run the bench once with and once without it).
 #![allow(missing_docs, clippy::expect_used)]
 
 use std::path::Path;
@@ -78,11 +79,11 @@ fn bench(c: &mut Criterion) {
         });
     });
     let all = [Stage::Align, Stage::Fuse, Stage::Score, Stage::Restore];
-    let mut backends = vec![("tract", Backend::Tract)];
-    if let Some(lib) = std::env::var_os("TOSC_ONNXRUNTIME_LIB") {
-        backends.push(("ort", Backend::OnnxRuntime(lib.into())));
-    }
-    for (name, backend) in backends {
+    let (name, backend) = match std::env::var_os("TOSC_ONNXRUNTIME_LIB") {
+        Some(lib) => ("ort", Backend::OnnxRuntime(lib.into())),
+        None => ("tract", Backend::Tract),
+    };
+    {
         let model = Dae::load(
             Path::new(concat!(
                 env!("CARGO_MANIFEST_DIR"),
@@ -92,6 +93,8 @@ fn bench(c: &mut Criterion) {
         )
         .expect("the shipped DAE");
         let mut pipeline = setup(Some(Arc::new(model)), Stage::Restore);
+        // The setup ran at w_task = 1: the first re-run must change it.
+        flip = false;
         g.bench_function(format!("align_fuse_score_restore_{name}"), |b| {
             b.iter(|| {
                 rerun(&mut pipeline, &mut flip, Stage::Restore, &all);
