@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use super::jobs::DialogPurpose;
 use super::layer::ColorMode;
+use super::pipeline_panel::PipelineCommand;
 use super::selection::{Op, Region};
 use super::state::{Reach, Tool};
 use crate::geom::camera::Camera;
@@ -92,4 +93,6 @@ pub enum Command {
     ClearLog,
     /// Forget the recent files.
     ClearRecent,
+    /// A Pipeline panel action (parameters, run, cancel, what the viewport shows).
+    Pipeline(PipelineCommand),
 }

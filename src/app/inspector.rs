@@ -117,6 +117,8 @@ pub struct InspectorApp {
     next_id: u64,
     /// Removed layers whose Rerun entities still need a clear.
     unstreamed: Vec<(u64, String)>,
+    /// The completion pipeline's runtime state (the Pipeline panel).
+    pub(super) pipe: super::pipeline_panel::PipelineRun,
 }
 
 impl std::fmt::Debug for InspectorApp {
@@ -167,6 +169,7 @@ impl InspectorApp {
             stream: Stream::default(),
             next_id: 0,
             unstreamed: Vec::new(),
+            pipe: super::pipeline_panel::PipelineRun::default(),
         }
     }
 
@@ -190,6 +193,11 @@ impl InspectorApp {
         self.deterministic = on;
     }
 
+    /// Whether time-dependent text is hidden ([`Self::set_deterministic`]).
+    pub(super) fn is_deterministic(&self) -> bool {
+        self.deterministic
+    }
+
     /// Queues a command, applied after the next frame's drawing (or by
     /// [`Self::apply_commands`]).
     pub fn push(&mut self, command: Command) {
@@ -197,13 +205,14 @@ impl InspectorApp {
     }
 
     /// Applies queued commands and finished jobs now; with `wait`, first waits for every
-    /// running job (tests and scripts; the UI never waits).
+    /// running job and pipeline run (tests and scripts; the UI never waits).
     pub fn apply_commands(&mut self, wait: bool) {
         loop {
             let commands = std::mem::take(&mut self.commands);
             for c in commands {
                 self.apply(c);
             }
+            self.auto_rerun();
             let done = if wait {
                 self.jobs.wait_all()
             } else {
@@ -213,7 +222,8 @@ impl InspectorApp {
             for (outcome, captured) in done {
                 self.finish(outcome, captured);
             }
-            if idle && self.commands.is_empty() {
+            let piped = self.poll_pipeline(wait);
+            if idle && !piped && self.commands.is_empty() {
                 break;
             }
         }
@@ -249,10 +259,10 @@ impl InspectorApp {
         self.picked.as_ref()
     }
 
-    /// Jobs still running.
+    /// Jobs or a pipeline run still running.
     #[must_use]
     pub fn busy(&self) -> bool {
-        !self.jobs.running().is_empty()
+        !self.jobs.running().is_empty() || self.pipe.running()
     }
 
     pub(super) fn note(&mut self, level: Level, text: String) {
@@ -272,6 +282,7 @@ impl InspectorApp {
         for (outcome, captured) in self.jobs.drain() {
             self.finish(outcome, captured);
         }
+        self.poll_pipeline(false);
         let pressed = super::panels::shortcuts(ui, self);
         self.commands.extend(pressed);
         super::panels::dropped_files(ui, &mut self.commands);
@@ -283,11 +294,15 @@ impl InspectorApp {
         if self.state.show_layers {
             super::panels::layer_panel(self, ui);
         }
+        if self.state.show_pipeline {
+            super::pipeline_panel::panel(self, ui);
+        }
         egui::CentralPanel::no_frame().show(ui, |ui| viewport::show(self, ui));
         let commands = std::mem::take(&mut self.commands);
         for c in commands {
             self.apply(c);
         }
+        self.auto_rerun();
         self.sync_gpu();
         self.sync_stream();
         if self.busy() {
@@ -501,6 +516,7 @@ impl InspectorApp {
             }
             Command::ClearLog => self.log.clear(),
             Command::ClearRecent => self.state.recent.clear(),
+            Command::Pipeline(c) => self.apply_pipeline(c),
         }
     }
 
@@ -561,6 +577,12 @@ impl InspectorApp {
                     .save_file()
                     .into_iter()
                     .collect(),
+                DialogPurpose::SaveSession => d
+                    .add_filter("session JSON", &["json"])
+                    .set_file_name(format!("{stem}.session.json"))
+                    .save_file()
+                    .into_iter()
+                    .collect(),
             };
             Outcome::Picked { purpose, paths }
         });
@@ -584,6 +606,8 @@ impl InspectorApp {
             Outcome::Loaded { path, .. } | Outcome::Saved { path, .. } => file_name(path),
             Outcome::Sampled { name, .. } => name.clone(),
             Outcome::Picked { .. } => "file dialog".to_owned(),
+            Outcome::Model(_) => "the DAE".to_owned(),
+            Outcome::Thumbnails { .. } => "thumbnails".to_owned(),
         };
         for c in captured {
             let level = if c.level == tracing::Level::ERROR {
@@ -647,9 +671,91 @@ impl InspectorApp {
                     DialogPurpose::LoadView => Command::LoadView(first),
                     DialogPurpose::SaveCloud => Command::SaveCloud(first),
                     DialogPurpose::Record => Command::RecordTo(first),
+                    DialogPurpose::SaveSession => Command::Pipeline(
+                        super::pipeline_panel::PipelineCommand::SaveSession(first),
+                    ),
                 });
             }
+            Outcome::Model(result) => self.model_loaded(result),
+            Outcome::Thumbnails { of, result } => self.thumbnails_done(&of, result),
         }
+    }
+
+    /// The Rerun/slot id of layer `i`.
+    pub(super) fn slot_id(&self, i: usize) -> u64 {
+        self.slots[i].id
+    }
+
+    /// Multiplies the point size of the layer with slot id `id` by `factor`.
+    pub(super) fn scale_point_size(&mut self, id: u64, factor: f32) {
+        if let Some(s) = self.slots.iter_mut().find(|s| s.id == id) {
+            s.layer.point_size = (s.layer.point_size * factor).clamp(0.5, 64.0);
+            s.dirty = Dirty::Upload;
+        }
+    }
+
+    /// Shows or hides the layer with slot id `id`.
+    pub(super) fn set_slot_visible(&mut self, id: u64, visible: bool) {
+        if let Some(s) = self.slots.iter_mut().find(|s| s.id == id)
+            && s.layer.visible != visible
+        {
+            s.layer.visible = visible;
+            s.streamed = Streamed::All;
+        }
+    }
+
+    /// Replaces the cloud of the layer with slot id `id` (keeping its colouring when the
+    /// new cloud has the attribute it reads), or adds a layer named `name`; the active
+    /// layer stays. Returns the layer's slot id. (The pipeline panel's result layers.)
+    pub(super) fn put_layer(
+        &mut self,
+        id: Option<u64>,
+        name: &str,
+        cloud: crate::cloud::PointCloud,
+        color: ColorMode,
+        visible: bool,
+    ) -> u64 {
+        if let Some(k) = id.and_then(|id| self.slots.iter().position(|s| s.id == id)) {
+            if self.visible_cache.as_ref().is_some_and(|c| c.layer == k) {
+                self.visible_cache = None;
+            }
+            let s = &mut self.slots[k];
+            let keep = match &s.layer.color {
+                ColorMode::Attribute(a) => cloud.attributes.contains_key(a),
+                _ => false,
+            };
+            if !keep {
+                s.layer.color = color;
+            }
+            s.layer.selection = Some(selection::Selection::new(cloud.len()));
+            s.layer.geometry = Geometry::Cloud(cloud);
+            s.layer.visible = visible;
+            s.dirty = Dirty::Upload;
+            s.streamed = Streamed::All;
+            return s.id;
+        }
+        let mut layer = Layer::new(
+            name.to_owned(),
+            Geometry::Cloud(cloud),
+            self.slots.len(),
+            self.state.point_size,
+        );
+        layer.color = color;
+        layer.visible = visible;
+        let id = self.next_id;
+        self.next_id += 1;
+        self.slots.push(Slot {
+            layer,
+            item: None,
+            dirty: Dirty::Upload,
+            legend: None,
+            id,
+            streamed: Streamed::All,
+        });
+        if self.active.is_none() {
+            self.active = Some(self.slots.len() - 1);
+        }
+        id
     }
 
     /// Adds a layer for `geometry` made in code rather than read from a file.
@@ -818,6 +924,8 @@ impl InspectorApp {
             slot.dirty = Dirty::Colors;
         }
         slot.streamed = slot.streamed.max(Streamed::Selection);
+        let id = slot.id;
+        self.pipeline_selection_edited(id);
     }
 
     fn depth_for(&self, i: usize) -> Depth {
@@ -1030,6 +1138,7 @@ impl InspectorApp {
                 renderer.set_visible(id, s.layer.visible);
             }
         }
+        super::pipeline_panel::sync_camera(&mut self.pipe.camera, renderer, &rs.device);
         res.pixels_per_point = ppp;
         // Keep draw order = layer order: items are drawn in insertion order, and a
         // re-upload appends, so order follows the last upload (good enough for opaque

@@ -43,6 +43,15 @@ pub enum Outcome {
         /// Success, or why not.
         result: Result<(), String>,
     },
+    /// The plausibility model (the DAE) was loaded, or not.
+    Model(Result<super::pipeline_panel::LoadedModel, String>),
+    /// Gallery thumbnails of fused candidates were rendered.
+    Thumbnails {
+        /// The fusion result they show.
+        of: std::sync::Arc<crate::pipeline::FuseOutput>,
+        /// One image per candidate, or why not.
+        result: Result<Vec<crate::render::Image>, String>,
+    },
     /// A file dialog closed.
     Picked {
         /// What the files are for.
@@ -67,6 +76,8 @@ pub enum DialogPurpose {
     SaveCloud,
     /// Choose the `.rrd` file to record to.
     Record,
+    /// Save the pipeline's session JSON.
+    SaveSession,
 }
 
 /// A message a job logged.

@@ -11,6 +11,8 @@
 //! - [`selection`]: brush, lasso, box and pick through a `geom::camera::Camera`,
 //!   front-only tests (rendered depth or HPR), undo and redo; no UI type.
 //! - [`jobs`]: loading, sampling, screenshots and file dialogs on worker threads.
+//! - [`pipeline_panel`]: the completion pipeline on the active cloud (a worker thread,
+//!   the stepper, stage results as layers, the candidate gallery and plots).
 //! - `panels`, `viewport`: drawing (egui), input and shortcuts.
 //!
 //! egui and wgpu types stay inside this module and `render`.
@@ -20,6 +22,7 @@ pub mod inspector;
 pub mod jobs;
 pub mod layer;
 mod panels;
+pub mod pipeline_panel;
 pub mod selection;
 pub mod state;
 pub mod stream;
@@ -31,6 +34,7 @@ pub use command::Command;
 pub use inspector::{InspectorApp, Level, LogEntry, Picked};
 pub use layer::{ColorMode, Layer};
 pub use panels::{Action, shortcut};
+pub use pipeline_panel::{PipelineCommand, PipelineRun, PipelineSettings, StepStatus};
 pub use state::{AppState, Reach, Tool};
 pub use viewport::ViewportResources;
 

@@ -41,6 +41,8 @@ pub enum Action {
     Stream,
     /// Start recording to an `.rrd` file, or stop.
     Record,
+    /// Show or hide the Pipeline panel.
+    Pipeline,
 }
 
 /// The shortcut of `action`.
@@ -59,6 +61,7 @@ pub fn shortcut(action: Action) -> KeyboardShortcut {
         Action::Fit => (Modifiers::NONE, Key::F),
         Action::Stream => (cmd | Modifiers::SHIFT, Key::R),
         Action::Record => (cmd, Key::R),
+        Action::Pipeline => (cmd, Key::P),
         Action::Preset(p) => (
             Modifiers::NONE,
             match p {
@@ -94,6 +97,7 @@ fn actions() -> Vec<Action> {
         Action::Redo,
         Action::Stream,
         Action::Record,
+        Action::Pipeline,
         Action::Open,
         Action::SaveCloud,
         Action::RedoY,
@@ -114,6 +118,9 @@ fn command_of(action: Action, app: &InspectorApp) -> Command {
             Some(_) => Command::StopRecording,
             None => Command::Dialog(DialogPurpose::Record),
         },
+        Action::Pipeline => Command::Pipeline(super::pipeline_panel::PipelineCommand::Show(
+            !app.state.show_pipeline,
+        )),
         Action::Open => Command::Dialog(DialogPurpose::Open),
         Action::SaveCloud => Command::Dialog(DialogPurpose::SaveCloud),
         Action::Screenshot => Command::Dialog(DialogPurpose::Screenshot),
@@ -283,6 +290,19 @@ fn view_menu(app: &mut InspectorApp, ui: &mut egui::Ui) {
             .on_hover_text("Darkens depth edges so dense clouds read as surfaces");
         ui.checkbox(&mut app.state.show_layers, "Layer panel");
         ui.checkbox(&mut app.state.show_log, "Log panel");
+        let keys = keys(ui, Action::Pipeline);
+        let mut on = app.state.show_pipeline;
+        if ui
+            .checkbox(&mut on, "Pipeline panel")
+            .on_hover_text(format!(
+                "Run the completion pipeline on the active cloud and inspect each stage ({keys})"
+            ))
+            .changed()
+        {
+            app.queue(Command::Pipeline(
+                super::pipeline_panel::PipelineCommand::Show(on),
+            ));
+        }
     });
 }
 

@@ -17,6 +17,7 @@ pub const RECENT_LIMIT: usize = 10;
 /// The persisted state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
+#[allow(clippy::struct_excessive_bools)] // independent panel and view toggles
 pub struct AppState {
     /// Recently opened files, most recent first.
     pub recent: Vec<PathBuf>,
@@ -40,6 +41,10 @@ pub struct AppState {
     pub sample_points: usize,
     /// The Rerun viewer address "Stream to Rerun" connects to.
     pub rerun_url: String,
+    /// Whether the Pipeline panel is shown (hidden until opened).
+    pub show_pipeline: bool,
+    /// The Pipeline panel's parameters.
+    pub pipeline: super::pipeline_panel::PipelineSettings,
 }
 
 impl Default for AppState {
@@ -56,6 +61,8 @@ impl Default for AppState {
             edl: true,
             sample_points: 20_000,
             rerun_url: crate::record::DEFAULT_URL.to_owned(),
+            show_pipeline: false,
+            pipeline: super::pipeline_panel::PipelineSettings::default(),
         }
     }
 }

@@ -161,6 +161,25 @@ impl Stream {
         self.each(|rec| rec.clear(&paths::layer(id, name)))
     }
 
+    /// Logs a finished pipeline stage with `logger` to the viewer and the file (the
+    /// logger keeps its context even when neither is on). Returns the errors, as text.
+    pub fn log_stage(
+        &self,
+        logger: &mut crate::record::StageLogger,
+        result: &crate::pipeline::StageResult,
+    ) -> Vec<String> {
+        let mut errors = Vec::new();
+        for rec in [&self.viewer, &self.file] {
+            if let Err(e) = logger.log(rec, result) {
+                errors.push(e.to_string());
+            }
+        }
+        if self.enabled() {
+            self.flush_soon();
+        }
+        errors
+    }
+
     /// Hands what was logged to the file and the viewer, without waiting.
     pub fn flush_soon(&self) {
         self.viewer.flush_soon();
