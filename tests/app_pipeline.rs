@@ -216,6 +216,22 @@ fn run_in_the_app_then_rerun_only_what_w_task_changes() {
         entities.iter().any(|e| e.starts_with("world/layers/")),
         "{entities:?}"
     );
+    // A recording started after the run gets the finished stages too, not just the layers.
+    let late = dir.path().join("late.rrd");
+    app.push(Command::RecordTo(late.clone()));
+    app.apply_commands(true);
+    app.close_recordings();
+    let entities = rrd_entities(&late);
+    for e in [
+        paths::INPUT.to_owned(),
+        paths::candidate_fused(0),
+        paths::RESTORED.to_owned(),
+    ] {
+        assert!(
+            entities.contains(&e),
+            "{e} not in the late recording {entities:?}"
+        );
+    }
 
     // The session of the last run replays bit for bit (as `tosc replay` checks it).
     let session_path = dir.path().join("app.session.json");

@@ -1033,11 +1033,13 @@ impl InspectorApp {
         (self.stream.streaming(), self.stream.recording())
     }
 
-    /// A new viewer link or file starts empty: every layer goes again.
+    /// A new viewer link or file starts empty: every layer and every finished pipeline
+    /// stage goes again.
     fn restream(&mut self) {
         for s in &mut self.slots {
             s.streamed = Streamed::All;
         }
+        self.restream_stages();
     }
 
     /// Logs changed layers to Rerun (when streaming or recording) and reports a viewer

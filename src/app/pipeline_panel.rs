@@ -514,6 +514,21 @@ impl PipelineRun {
 }
 
 impl InspectorApp {
+    /// A new viewer link or file starts empty: the finished stages go to Rerun again, in
+    /// pipeline order.
+    pub(super) fn restream_stages(&mut self) {
+        let results: Vec<StageResult> = self.pipe.results.iter().flatten().cloned().collect();
+        let mut logger = StageLogger::new();
+        let mut errors = Vec::new();
+        for r in &results {
+            errors.extend(self.stream.log_stage(&mut logger, r));
+        }
+        self.pipe.logger = logger;
+        for e in errors {
+            self.note(Level::Warn, format!("Rerun: {e}"));
+        }
+    }
+
     /// The pipeline panel's runtime state (steps, results, the pipeline between runs).
     #[must_use]
     pub fn pipeline_run(&self) -> &PipelineRun {
