@@ -103,7 +103,8 @@ fn mug_cloud(n: usize) -> (tosc::cloud::TriMesh, PointCloud) {
 #[test]
 fn library_recording_round_trips() {
     let dir = tempfile::tempdir().expect("a temp dir");
-    let file = dir.path().join("run.rrd");
+    // In a folder that does not exist yet, as the README's `--rrd out/run.rrd`.
+    let file = dir.path().join("out/run.rrd");
     let (mesh, cloud) = mug_cloud(1500);
     let center = cloud.bounds().expect("points").center();
     let camera = Camera::looking_at(
@@ -480,7 +481,8 @@ fn viewer_that_goes_away_is_reported() {
 #[test]
 fn run_records_every_stage() {
     let dir = tempfile::tempdir().expect("a temp dir");
-    let file = dir.path().join("run.rrd");
+    // In a folder that does not exist yet, as the README's `--rrd out/run.rrd`.
+    let file = dir.path().join("out/run.rrd");
     let out = tosc()
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .args([

@@ -301,6 +301,13 @@ impl Recorder {
         let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
         // The file first: a gRPC client, once started, takes seconds to shut down.
         if let Some(path) = &sink.rrd {
+            // `--rrd out/run.rrd` on a fresh checkout: make the folder, as `-o` does.
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir).map_err(|e| RecordError::File {
+                    path: path.clone(),
+                    reason: e.to_string(),
+                })?;
+            }
             let file = FileSink::new(path.clone()).map_err(|e| RecordError::File {
                 path: path.clone(),
                 reason: e.to_string(),
@@ -744,7 +751,9 @@ mod tests {
 
     #[test]
     fn unwritable_file_is_an_error_that_names_it() {
-        let path = PathBuf::from("/nonexistent-dir/x/run.rrd");
+        // Under a plain file, so no folder can be made there (even as root).
+        let not_a_dir = tempfile::NamedTempFile::new().expect("a temp file");
+        let path = not_a_dir.path().join("x/run.rrd");
         let err = Recorder::new(APP_ID, &Sink::file(&path)).unwrap_err();
         assert!(matches!(err, RecordError::File { .. }), "{err}");
         assert!(err.to_string().contains("run.rrd"));
