@@ -104,6 +104,8 @@ struct CandidateReport {
     icp_iterations: usize,
     observed_in_fused: usize,
     plausibility: Option<f32>,
+    /// Eq. 7's logit `Σ_j(½ − μ_j)`, which ranks the candidates (the plausibility saturates).
+    logit: Option<f32>,
 }
 
 #[derive(Serialize)]
@@ -409,6 +411,9 @@ fn report(
                 plausibility: scores
                     .and_then(|s| s.evaluations.get(i))
                     .map(|e| e.plausibility),
+                logit: scores
+                    .and_then(|s| s.kl_terms.get(i))
+                    .map(|t| t.iter().sum()),
             });
         }
     }
@@ -463,7 +468,8 @@ fn report(
                 c.icp_iterations,
                 c.observed_in_fused,
                 c.plausibility
-                    .map(|p| format!(", plausibility {p:.3}"))
+                    .zip(c.logit)
+                    .map(|(p, l)| format!(", plausibility {p:.3} (logit {l:.2})"))
                     .unwrap_or_default()
             );
         }
