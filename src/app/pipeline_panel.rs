@@ -299,21 +299,6 @@ impl std::fmt::Debug for PipelineRun {
     }
 }
 
-/// The stage a result belongs to.
-fn stage_of(r: &StageResult) -> Stage {
-    match r {
-        StageResult::Input(_) => Stage::Input,
-        StageResult::Viewpoint(_) => Stage::Viewpoint,
-        StageResult::Depth(_) => Stage::Depth,
-        StageResult::Generate(_) => Stage::Generate,
-        StageResult::Regions(_) => Stage::Regions,
-        StageResult::Align(_) => Stage::Align,
-        StageResult::Fuse(_) => Stage::Fuse,
-        StageResult::Score(_) => Stage::Score,
-        StageResult::Restore(_) => Stage::Restore,
-    }
-}
-
 /// The stepper's label of a stage (the paper's words).
 #[must_use]
 pub fn step_label(stage: Stage) -> &'static str {
@@ -849,7 +834,7 @@ impl InspectorApp {
                 for e in self.stream.log_stage(&mut self.pipe.logger, &result) {
                     self.note(Level::Warn, format!("Rerun: stage {stage}: {e}"));
                 }
-                if stage_of(&result) == Stage::Depth && !cached {
+                if result.stage() == Stage::Depth && !cached {
                     self.pipe.depth_dirty = true;
                 }
                 if let StageResult::Fuse(f) = &result

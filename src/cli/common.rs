@@ -334,3 +334,25 @@ pub fn finish_recording(rec: crate::record::Recorder) {
         tracing::info!("recording written to {}", file.display());
     }
 }
+
+/// The DAE of `--model` (default: the shipped `assets/models/dae.onnx`) on `--backend`
+/// (`tract` or `ort:LIB`), for `score` and `eval`.
+///
+/// # Errors
+/// A bad backend spec, or a model that does not load or breaks the contract.
+pub fn load_dae(
+    model: Option<&std::path::Path>,
+    backend: &str,
+) -> anyhow::Result<crate::models::Dae> {
+    use crate::models::{Backend, Dae};
+    let backend: Backend = backend.parse()?;
+    Ok(match model {
+        Some(m) => Dae::load(m, &backend)?,
+        None if backend == Backend::Tract => Dae::load_default()?,
+        None => Dae::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join(crate::models::dae::DEFAULT_MODEL),
+            &backend,
+        )?,
+    })
+}

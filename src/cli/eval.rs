@@ -1,16 +1,15 @@
 //! `tosc eval --benchmark procedural [--count N] [--ablations]`: completion quality of the
 //! full method and its ablations on a procedural benchmark (stage 10; `eval`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Args;
 
 use super::GlobalArgs;
-use super::common::{emit, progress};
+use super::common::{emit, load_dae, progress};
 use crate::eval::{EvalParams, markdown};
-use crate::models::{Backend, Dae};
 use crate::pipeline::ShapeModel;
 
 /// Arguments of `tosc eval`.
@@ -50,15 +49,7 @@ pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
         "--benchmark must be procedural, got {:?}",
         a.benchmark
     );
-    let backend: Backend = a.backend.parse()?;
-    let dae = match &a.model {
-        Some(m) => Dae::load(m, &backend)?,
-        None if backend == Backend::Tract => Dae::load_default()?,
-        None => Dae::load(
-            &Path::new(env!("CARGO_MANIFEST_DIR")).join(crate::models::dae::DEFAULT_MODEL),
-            &backend,
-        )?,
-    };
+    let dae = load_dae(a.model.as_deref(), &a.backend)?;
     let model: Arc<dyn ShapeModel> = Arc::new(dae);
     let params = EvalParams {
         count: a.count,

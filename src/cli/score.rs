@@ -9,10 +9,9 @@ use clap::Args;
 use serde::Serialize;
 
 use super::GlobalArgs;
-use super::common::{emit, load_points};
+use super::common::{emit, load_dae, load_points};
 use crate::cloud::PointCloud;
 use crate::cloud::io;
-use crate::models::{Backend, Dae};
 
 /// Arguments of `tosc score`.
 #[derive(Debug, Args)]
@@ -80,15 +79,7 @@ fn restored_path(out: &Path, cloud: &Path, many: bool) -> PathBuf {
 }
 
 pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
-    let backend: Backend = a.backend.parse()?;
-    let dae = match &a.model {
-        Some(m) => Dae::load(m, &backend)?,
-        None if backend == Backend::Tract => Dae::load_default()?,
-        None => Dae::load(
-            &Path::new(env!("CARGO_MANIFEST_DIR")).join(crate::models::dae::DEFAULT_MODEL),
-            &backend,
-        )?,
-    };
+    let dae = load_dae(a.model.as_deref(), &a.backend)?;
     let clouds: Vec<Vec<[f32; 3]>> = a
         .clouds
         .iter()
@@ -140,7 +131,7 @@ pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
         .map_or(0, |(i, _)| i);
     let out = ScoreOut {
         model: dae.path().to_owned(),
-        backend: backend.to_string(),
+        backend: a.backend.clone(),
         best,
         candidates,
     };

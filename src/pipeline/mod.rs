@@ -230,6 +230,24 @@ pub enum StageResult {
     Restore(Arc<RestoreOutput>),
 }
 
+impl StageResult {
+    /// The stage this result belongs to.
+    #[must_use]
+    pub fn stage(&self) -> Stage {
+        match self {
+            Self::Input(_) => Stage::Input,
+            Self::Viewpoint(_) => Stage::Viewpoint,
+            Self::Depth(_) => Stage::Depth,
+            Self::Generate(_) => Stage::Generate,
+            Self::Regions(_) => Stage::Regions,
+            Self::Align(_) => Stage::Align,
+            Self::Fuse(_) => Stage::Fuse,
+            Self::Score(_) => Stage::Score,
+            Self::Restore(_) => Stage::Restore,
+        }
+    }
+}
+
 /// What a run reports, in order.
 #[derive(Debug, Clone)]
 pub enum Event {

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use super::{Layout, RecordError, Recorder, TextLevel, color_by_parts, paths};
 use crate::cloud::PointCloud;
 use crate::generate::GenerateOutput;
-use crate::pipeline::{InputOutput, Stage, StageResult};
+use crate::pipeline::{InputOutput, StageResult};
 use crate::render::color::{ColorBy, MASK_SELECTED, label_color};
 
 /// Logs stage results in pipeline order, remembering what later stages refer to (the
@@ -22,21 +22,6 @@ use crate::render::color::{ColorBy, MASK_SELECTED, label_color};
 pub struct StageLogger {
     input: Option<Arc<InputOutput>>,
     generated: Option<Arc<GenerateOutput>>,
-}
-
-/// The stage a result belongs to.
-fn stage_of(result: &StageResult) -> Stage {
-    match result {
-        StageResult::Input(_) => Stage::Input,
-        StageResult::Viewpoint(_) => Stage::Viewpoint,
-        StageResult::Depth(_) => Stage::Depth,
-        StageResult::Generate(_) => Stage::Generate,
-        StageResult::Regions(_) => Stage::Regions,
-        StageResult::Align(_) => Stage::Align,
-        StageResult::Fuse(_) => Stage::Fuse,
-        StageResult::Score(_) => Stage::Score,
-        StageResult::Restore(_) => Stage::Restore,
-    }
 }
 
 /// The colour of candidate `i` wherever it is drawn in one colour (the label palette,
@@ -86,7 +71,7 @@ impl StageLogger {
         if !rec.is_enabled() {
             return Ok(());
         }
-        let stage = stage_of(result);
+        let stage = result.stage();
         rec.set_stage(
             u32::try_from(stage.index()).unwrap_or(u32::MAX),
             stage.name(),
