@@ -81,6 +81,28 @@ impl Bounds {
         Some(b)
     }
 
+    /// Centre of the box.
+    #[must_use]
+    pub fn centre(&self) -> [f32; 3] {
+        [
+            0.5 * (self.min[0] + self.max[0]),
+            0.5 * (self.min[1] + self.max[1]),
+            0.5 * (self.min[2] + self.max[2]),
+        ]
+    }
+
+    /// The box's centre and the largest distance of `points` from it (`None` when there
+    /// are none): the frame the DAE and its training data normalise by.
+    #[must_use]
+    pub fn centre_radius(points: &[[f32; 3]]) -> Option<([f32; 3], f32)> {
+        let c = Self::of(points)?.centre();
+        let r = points
+            .iter()
+            .map(|p| ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt())
+            .fold(0.0f32, f32::max);
+        Some((c, r))
+    }
+
     /// Size along each axis.
     #[must_use]
     pub fn extent(&self) -> [f32; 3] {

@@ -112,23 +112,7 @@ fn gaussian(rng: &mut ChaCha8Rng) -> f32 {
 
 /// Bounding-box centre and radius (largest distance from that centre).
 fn frame(points: &[[f32; 3]]) -> ([f32; 3], f32) {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in points {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    let c = [
-        0.5 * (lo[0] + hi[0]),
-        0.5 * (lo[1] + hi[1]),
-        0.5 * (lo[2] + hi[2]),
-    ];
-    let r = points
-        .iter()
-        .map(|p| ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt())
-        .fold(0.0f32, f32::max);
+    let (c, r) = crate::cloud::Bounds::centre_radius(points).unwrap_or(([0.0; 3], 0.0));
     (c, r.max(1e-6))
 }
 
