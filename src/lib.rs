@@ -9,6 +9,7 @@ pub mod app;
 pub mod cli;
 pub mod cloud;
 pub mod eval;
+pub mod flowgrasp;
 pub mod generate;
 pub mod geom;
 pub mod grasp;
