@@ -290,6 +290,28 @@ fn score_needs_a_model_and_earlier_results_stand() {
         .0;
     assert_eq!(s.best, best_cd);
     assert_eq!(p.restore_output().unwrap().chosen, best_cd);
+    // The restored shape carries the chosen candidate's task region (nearest fused point).
+    let restored = &p.restore_output().unwrap().restored;
+    let Some(tosc::cloud::Attribute::Mask(task)) = restored.attributes.get("task") else {
+        panic!("restored cloud has no task mask");
+    };
+    let fused_task = match p.fuse_output().unwrap().candidates[best_cd]
+        .attributes
+        .get("task")
+    {
+        Some(tosc::cloud::Attribute::Mask(m)) => m.iter().filter(|&&t| t).count(),
+        _ => 0,
+    };
+    let n_task = task.iter().filter(|&&t| t).count();
+    assert_eq!(task.len(), restored.len());
+    // "hold" covers the whole mug here, so the share is compared, not a strict subset.
+    let fused_len = p.fuse_output().unwrap().candidates[best_cd].len();
+    #[allow(clippy::cast_precision_loss)]
+    let (a, b) = (
+        n_task as f64 / task.len() as f64,
+        fused_task as f64 / fused_len as f64,
+    );
+    assert!(fused_task > 0 && (a - b).abs() < 0.15, "{a} vs {b}");
     assert_eq!(s.kl_terms[0].len(), 4);
     // The user's choice re-runs the restore stage only.
     p.params.restore.choose = Some((best_cd + 1) % 4);
