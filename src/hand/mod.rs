@@ -15,6 +15,8 @@
 //! Layouts, bounds and npz keys: `docs/hands.md`.
 
 pub mod assets;
+pub mod contacts;
+pub mod export;
 pub mod layout;
 pub mod mano;
 pub mod rotation;

@@ -1,0 +1,1 @@
+//! Hand kinematics export (filled in below).
