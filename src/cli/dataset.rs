@@ -1,5 +1,7 @@
 //! `tosc dataset dae --count N --seed S -o DIR`: training or test data for the DAE
 //! (`shapes::dae_data`), written as `NumPy` arrays for `training/dae/train.py`.
+//! `tosc dataset grasps --objects N --grasps G --seed S -o DIR`: FlowGrasp training data
+//! (`grasp::dataset`: procedural objects, task masks and texts, synthesised grasps).
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +14,10 @@ use serde::Serialize;
 use super::GlobalArgs;
 use super::common::{emit, progress};
 use crate::cloud::io::atomic_write;
+use crate::flowgrasp::text::TEXT_DIM;
+use crate::grasp::dataset::{GraspDataParams, GraspObject, N_POINTS as GRASP_POINTS, grasp_object};
+use crate::hand::HandModel;
+use crate::hand::shadow::ShadowHand;
 use crate::shapes::Category;
 use crate::shapes::dae_data::{DaeSample, N_POINTS, dae_sample};
 
@@ -28,6 +34,33 @@ pub struct DatasetArgs {
 pub enum DatasetKind {
     /// Plausible and sabotaged candidates with clean restore targets (DAE training).
     Dae(DaeArgs),
+    /// Procedural objects with a task and synthesised grasps on it (FlowGrasp training).
+    Grasps(GraspArgs),
+}
+
+/// Arguments of `tosc dataset grasps`.
+#[derive(Debug, Args)]
+pub struct GraspArgs {
+    /// Number of objects (all 11 categories in turn).
+    #[arg(long, default_value_t = 300)]
+    pub objects: u64,
+    /// Grasps kept per object (the lowest-energy ones passing the filter).
+    #[arg(long, default_value_t = 12)]
+    pub grasps: usize,
+    /// Seed of the object stream (object seeds stay below 7,000,000, the held-out range).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Synthesiser starts per object (default: the data set's, 24).
+    #[arg(long)]
+    pub starts: Option<usize>,
+    /// Synthesiser iterations per start (default: the data set's, 200).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Output folder: points.npy (N,2048,3 f32, centred), mask.npy (N,2048 u8), text.npy
+    /// (N,64 f32), grasps.npy (M,31 f32, normalised), grasp_object.npy (M u32),
+    /// energy.npy (M f32), meta.json.
+    #[arg(short, long)]
+    pub output: PathBuf,
 }
 
 /// Arguments of `tosc dataset dae`.
@@ -58,6 +91,7 @@ struct Meta<'a> {
 pub(super) fn run(g: &GlobalArgs, a: &DatasetArgs) -> anyhow::Result<()> {
     match &a.which {
         DatasetKind::Dae(d) => run_dae(g, d),
+        DatasetKind::Grasps(d) => run_grasps(g, d),
     }
 }
 
@@ -147,5 +181,133 @@ fn run_dae(g: &GlobalArgs, a: &DaeArgs) -> anyhow::Result<()> {
     })?;
     emit(g, &meta, || {
         format!("{n} DAE samples (seed {}) -> {}", a.seed, dir.display())
+    })
+}
+
+#[derive(Serialize)]
+struct GraspMeta<'a> {
+    objects: u64,
+    grasps: usize,
+    seed: u64,
+    n_points: usize,
+    hand: &'static str,
+    categories: Vec<&'static str>,
+    intents: Vec<&'static str>,
+    sentences: Vec<&'a str>,
+    seeds: Vec<u64>,
+    /// Bounding-box centre subtracted per object (object frame, metres).
+    centres: Vec<[f32; 3]>,
+    /// Grasps kept per object.
+    grasps_per_object: Vec<usize>,
+    /// Grasps synthesised per object before the filter.
+    synthesised_per_object: Vec<usize>,
+    params: &'a GraspDataParams,
+    names: &'a [String],
+    lower: &'a [f32],
+    upper: &'a [f32],
+    seconds: f32,
+    output: &'a Path,
+}
+
+fn run_grasps(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
+    let dir = &a.output;
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let hand = ShadowHand::load_default()?;
+    let mut params = GraspDataParams {
+        grasps_per_object: a.grasps,
+        ..GraspDataParams::default()
+    };
+    if let Some(s) = a.starts {
+        params.synth.starts = s;
+    }
+    if let Some(i) = a.iterations {
+        params.synth.iterations = i;
+    }
+    let started = std::time::Instant::now();
+    let bar = progress(g, a.objects, "synthesising grasps");
+    let objects: Vec<GraspObject> = (0..a.objects)
+        .into_par_iter()
+        .map(|i| {
+            let o = grasp_object(&hand, a.seed, i, &params);
+            bar.inc(1);
+            o
+        })
+        .collect::<Result<_, _>>()?;
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f32();
+    let n = a.objects;
+    let p = GRASP_POINTS as u64;
+    let layout = hand.layout();
+    write_npy(
+        &dir.join("points.npy"),
+        &[n, p, 3],
+        objects.iter().flat_map(|o| o.points.iter().flatten().copied()),
+    )?;
+    write_npy(
+        &dir.join("mask.npy"),
+        &[n, p],
+        objects.iter().flat_map(|o| o.mask.iter().map(|&m| u8::from(m))),
+    )?;
+    write_npy(
+        &dir.join("text.npy"),
+        &[n, TEXT_DIM as u64],
+        objects.iter().flat_map(|o| o.text.iter().copied()),
+    )?;
+    let m: usize = objects.iter().map(|o| o.grasps.len()).sum();
+    let dims = layout.dims() as u64;
+    write_npy(
+        &dir.join("grasps.npy"),
+        &[m as u64, dims],
+        objects
+            .iter()
+            .flat_map(|o| o.grasps.iter().flat_map(|gr| layout.normalise(&gr.vector))),
+    )?;
+    write_npy(
+        &dir.join("grasp_object.npy"),
+        &[m as u64],
+        objects
+            .iter()
+            .enumerate()
+            .flat_map(|(i, o)| std::iter::repeat_n(i as u32, o.grasps.len())),
+    )?;
+    write_npy(
+        &dir.join("energy.npy"),
+        &[m as u64],
+        objects
+            .iter()
+            .flat_map(|o| o.grasps.iter().map(|gr| gr.energy)),
+    )?;
+    let meta = GraspMeta {
+        objects: n,
+        grasps: m,
+        seed: a.seed,
+        n_points: GRASP_POINTS,
+        hand: hand.name(),
+        categories: objects.iter().map(|o| o.category.name()).collect(),
+        intents: objects.iter().map(|o| o.intent.name()).collect(),
+        sentences: objects.iter().map(|o| o.sentence.as_str()).collect(),
+        seeds: objects.iter().map(|o| o.seed).collect(),
+        centres: objects.iter().map(|o| o.centre).collect(),
+        grasps_per_object: objects.iter().map(|o| o.grasps.len()).collect(),
+        synthesised_per_object: objects.iter().map(|o| o.synthesised).collect(),
+        params: &params,
+        names: &layout.names,
+        lower: &layout.lower,
+        upper: &layout.upper,
+        seconds,
+        output: dir,
+    };
+    atomic_write(&dir.join("meta.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &meta).map_err(std::io::Error::other)?;
+        w.write_all(b"\n")
+    })?;
+    let short = objects.iter().filter(|o| o.grasps.len() < a.grasps).count();
+    emit(g, &meta, || {
+        format!(
+            "{n} objects, {m} grasps (seed {}, {short} objects with fewer than {}) in {seconds:.1} s -> {}",
+            a.seed,
+            a.grasps,
+            dir.display()
+        )
     })
 }

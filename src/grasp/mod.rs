@@ -8,6 +8,7 @@
 pub mod metrics;
 pub mod object;
 pub mod physics;
+pub mod dataset;
 pub mod synth;
 
 pub use metrics::{

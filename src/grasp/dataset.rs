@@ -1,0 +1,254 @@
+//! FlowGrasp training data (`tosc dataset grasps`): procedural objects with a task, and the
+//! best synthesiser grasps ([`super::synth`]) touching the task region.
+//!
+//! Object `i` of a set with seed S: category `Category::ALL[i mod 11]`, object seed
+//! [`object_seed`]`(S, i)` (always below [`OBJECT_SEED_BASE`]: the held-out evaluation
+//! objects start there), intent drawn from the object seed. Its complete outer surface is
+//! 2048 area samples ([`sample_outer_surface`]) centred at the mesh's bounding-box centre
+//! (metres, not scaled); the task mask marks the samples on the lexicon's parts for the
+//! intent ([`intent_parts`]); the sentence is [`task_sentence`] and its embedding
+//! [`crate::flowgrasp::text::embed`]. The synthesiser runs in the object frame on the task
+//! samples; grasps deeper than `max_penetration` or with a contact point farther than
+//! `max_contact_distance` from the task region are dropped, and the `grasps_per_object`
+//! lowest-energy survivors are kept, moved into the centred frame (translation minus the
+//! centre; the rotation is unchanged).
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::GraspError;
+use super::object::ObjectShape;
+use super::synth::{SynthGrasp, SynthParams, synthesise};
+use crate::eval::{OBJECT_SEED_BASE, task_sentence};
+use crate::flowgrasp::text::{TEXT_DIM, embed};
+use crate::hand::shadow::ShadowHand;
+use crate::shapes::lexicon::{Intent, intent_parts};
+use crate::shapes::surface::sample_outer_surface;
+use crate::shapes::{Category, generate};
+
+/// Points per object (the paper's `N_can`).
+pub const N_POINTS: usize = 2048;
+
+/// Parameters of the data set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspDataParams {
+    /// Grasps kept per object (fewer when fewer pass the filter).
+    pub grasps_per_object: usize,
+    /// Grasps deeper inside the object are dropped, metres. Default 0.01.
+    pub max_penetration: f32,
+    /// Grasps with a contact point farther from the task region are dropped, metres.
+    /// Default 0.01.
+    pub max_contact_distance: f32,
+    /// The synthesiser ([`dataset_synth_params`] by default; its seed is replaced by the
+    /// object seed).
+    pub synth: SynthParams,
+}
+
+impl Default for GraspDataParams {
+    fn default() -> Self {
+        Self {
+            grasps_per_object: 12,
+            max_penetration: 0.01,
+            max_contact_distance: 0.01,
+            synth: dataset_synth_params(),
+        }
+    }
+}
+
+/// The synthesiser settings of the data set: fewer starts and iterations than
+/// [`SynthParams::default`], so ~300 objects fit in 20 minutes on 2 cores.
+#[must_use]
+pub fn dataset_synth_params() -> SynthParams {
+    SynthParams {
+        starts: 24,
+        iterations: 200,
+        ..SynthParams::default()
+    }
+}
+
+/// One object of the data set.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GraspObject {
+    /// Category.
+    pub category: Category,
+    /// Object seed ([`generate`]).
+    pub seed: u64,
+    /// The task intent.
+    pub intent: Intent,
+    /// The task sentence.
+    pub sentence: String,
+    /// Its embedding.
+    pub text: Vec<f32>,
+    /// The mesh's bounding-box centre in the object frame (subtracted from everything).
+    pub centre: [f32; 3],
+    /// Complete surface, centred, metres.
+    pub points: Vec<[f32; 3]>,
+    /// Task mask per point.
+    pub mask: Vec<bool>,
+    /// The kept grasps, lowest energy first, vectors in physical units in the centred frame.
+    pub grasps: Vec<SynthGrasp>,
+    /// Grasps synthesised before the filter.
+    pub synthesised: usize,
+}
+
+/// The seed of object `index` of set `seed`: a `SplitMix64` mix, reduced below
+/// [`OBJECT_SEED_BASE`] so training objects never meet the held-out ones.
+#[must_use]
+pub fn object_seed(seed: u64, index: u64) -> u64 {
+    let mut z = seed
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(index.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)) % OBJECT_SEED_BASE
+}
+
+/// Object `index` of the set `seed`, with its grasps.
+///
+/// # Errors
+/// The object cannot be sampled or built as a solid, or the synthesiser fails.
+pub fn grasp_object(
+    hand: &ShadowHand,
+    seed: u64,
+    index: u64,
+    params: &GraspDataParams,
+) -> Result<GraspObject, GraspError> {
+    let categories = Category::ALL;
+    let category = categories[(index % categories.len() as u64) as usize];
+    let oseed = object_seed(seed, index);
+    let mut rng = ChaCha8Rng::seed_from_u64(oseed);
+    let intent = Intent::ALL[rng.random_range(0..Intent::ALL.len())];
+    let object = generate(category, oseed);
+    let mesh = &object.mesh;
+    let cloud = sample_outer_surface(mesh, N_POINTS, rng.random())
+        .map_err(|e| GraspError::Mesh(e.to_string()))?;
+    let parts = intent_parts(category, intent);
+    let mask: Vec<bool> = match cloud.labels("part") {
+        Some((labels, names)) => labels
+            .iter()
+            .map(|&l| {
+                names
+                    .get(l as usize)
+                    .is_some_and(|n| parts.contains(&n.as_str()))
+            })
+            .collect(),
+        None => vec![true; cloud.len()],
+    };
+    let task: Vec<[f32; 3]> = cloud
+        .positions
+        .iter()
+        .zip(&mask)
+        .filter(|(_, m)| **m)
+        .map(|(p, _)| *p)
+        .collect();
+    let shape = ObjectShape::from_mesh(mesh)?;
+    let aabb = shape.aabb();
+    let centre = ((aabb.mins + aabb.maxs) * 0.5).to_array();
+    let synth = SynthParams {
+        seed: oseed,
+        ..params.synth.clone()
+    };
+    let all = synthesise(hand, &shape, &task, &synth)?;
+    let synthesised = all.len();
+    let grasps = all
+        .into_iter()
+        .filter(|g| {
+            g.penetration_depth <= params.max_penetration
+                && g.max_contact_distance <= params.max_contact_distance
+        })
+        .take(params.grasps_per_object)
+        .map(|mut g| {
+            for (v, c) in g.vector.iter_mut().zip(centre) {
+                *v -= c;
+            }
+            g
+        })
+        .collect();
+    let sentence = task_sentence(category, intent);
+    let text: [f32; TEXT_DIM] = embed(&sentence);
+    Ok(GraspObject {
+        category,
+        seed: oseed,
+        intent,
+        text: text.to_vec(),
+        sentence,
+        centre,
+        points: cloud
+            .positions
+            .iter()
+            .map(|p| [p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]])
+            .collect(),
+        mask,
+        grasps,
+        synthesised,
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use crate::grasp::metrics::{MetricParams, evaluate};
+    use crate::hand::HandModel;
+
+    #[test]
+    fn object_seeds_stay_below_the_held_out_range_and_differ() {
+        let seeds: Vec<u64> = (0..1000).map(|i| object_seed(0, i)).collect();
+        assert!(seeds.iter().all(|&s| s < OBJECT_SEED_BASE));
+        let mut sorted = seeds.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        assert_eq!(sorted.len(), seeds.len());
+        assert_ne!(object_seed(1, 0), object_seed(0, 0));
+    }
+
+    #[test]
+    fn a_cup_gets_centred_points_a_task_mask_and_grasps_on_it() {
+        let hand = ShadowHand::load_default().unwrap();
+        let params = GraspDataParams {
+            grasps_per_object: 4,
+            synth: SynthParams {
+                starts: 12,
+                ..dataset_synth_params()
+            },
+            ..GraspDataParams::default()
+        };
+        let o = grasp_object(&hand, 0, 1, &params).unwrap(); // index 1: a cup
+        assert_eq!(o.category, Category::Cup);
+        assert_eq!(o.points.len(), N_POINTS);
+        assert!(o.mask.iter().any(|&m| m));
+        assert_eq!(o.text.len(), TEXT_DIM);
+        let (lo, hi) = o.points.iter().fold(
+            ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
+            |(lo, hi), p| {
+                (
+                    [0, 1, 2].map(|a| lo[a].min(p[a])),
+                    [0, 1, 2].map(|a| hi[a].max(p[a])),
+                )
+            },
+        );
+        for a in 0..3 {
+            assert!((lo[a] + hi[a]).abs() < 0.01, "axis {a}: {lo:?} {hi:?}");
+        }
+        assert!(!o.grasps.is_empty(), "no grasp passed the filter");
+        // In the centred frame the grasps touch the centred object.
+        let mesh = generate(o.category, o.seed).mesh;
+        let centred = crate::cloud::TriMesh {
+            vertices: mesh
+                .vertices
+                .iter()
+                .map(|p| [0, 1, 2].map(|a| p[a] - o.centre[a]))
+                .collect(),
+            ..mesh
+        };
+        let shape = ObjectShape::from_mesh(&centred).unwrap();
+        for g in &o.grasps {
+            assert!(g.penetration_depth <= 0.01 && g.max_contact_distance <= 0.01);
+            let (m, _) = evaluate(&shape, &hand, &g.vector, &MetricParams::default()).unwrap();
+            assert!(m.contact && m.penetration_depth_cm <= 1.0 + 1e-3, "{m:?}");
+            let n = hand.layout().normalise(&g.vector);
+            assert!(n.iter().all(|v| v.is_finite()));
+        }
+    }
+}
