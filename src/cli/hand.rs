@@ -1,5 +1,7 @@
 //! `tosc hand [--hand shadow|mano:FILE] [--grasp VEC] [--pose rest|random --seed S] -o OUT`:
 //! writes a posed hand mesh (PLY, OBJ, STL, glTF, … by extension).
+//! `tosc hand --kinematics OUT.json`: the Shadow hand's kinematics for the Python trainer
+//! (`hand::export`, format in `docs/hands.md`).
 
 use std::path::{Path, PathBuf};
 
@@ -9,7 +11,9 @@ use serde::Serialize;
 
 use super::GlobalArgs;
 use super::common::emit;
-use crate::cloud::io::{read_arrays, write_mesh};
+use crate::cloud::io::{atomic_write, read_arrays, write_mesh};
+use crate::hand::export::kinematics;
+use crate::hand::shadow::ShadowHand;
 use crate::hand::{HandModel, load_hand, random_vector};
 
 /// Which pose when no `--grasp` is given.
@@ -43,8 +47,11 @@ pub struct HandArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Output mesh (extension picks the format).
-    #[arg(short, long)]
-    pub output: PathBuf,
+    #[arg(short, long, required_unless_present = "kinematics")]
+    pub output: Option<PathBuf>,
+    /// Also (or only) write the Shadow hand's kinematics as JSON (for the Python trainer).
+    #[arg(long, value_name = "OUT.json")]
+    pub kinematics: Option<PathBuf>,
 }
 
 #[derive(Serialize)]
@@ -130,7 +137,47 @@ pub(super) fn physical(
     })
 }
 
+fn write_kinematics(g: &GlobalArgs, a: &HandArgs, path: &Path) -> anyhow::Result<()> {
+    if a.hand != "shadow" {
+        bail!("--kinematics exports the Shadow hand only (got --hand {})", a.hand);
+    }
+    let hand = ShadowHand::load_default()?;
+    let k = kinematics(&hand);
+    atomic_write(path, |w| {
+        serde_json::to_writer(&mut *w, &k).map_err(std::io::Error::other)?;
+        w.write_all(b"\n")
+    })?;
+    if a.output.is_none() {
+        #[derive(Serialize)]
+        struct KinematicsReport<'a> {
+            kinematics: &'a Path,
+            links: usize,
+            joints: usize,
+        }
+        let report = KinematicsReport {
+            kinematics: path,
+            links: k.links.len(),
+            joints: k.joints.len(),
+        };
+        emit(g, &report, || {
+            format!(
+                "{}: shadow hand kinematics, {} links, {} joints",
+                path.display(),
+                report.links,
+                report.joints
+            )
+        })?;
+    }
+    Ok(())
+}
+
 pub(super) fn run(g: &GlobalArgs, a: &HandArgs) -> anyhow::Result<()> {
+    if let Some(path) = &a.kinematics {
+        write_kinematics(g, a, path)?;
+    }
+    let Some(output) = &a.output else {
+        return Ok(());
+    };
     let hand = load_hand(&a.hand)?;
     let x = if let Some(path) = &a.grasp {
         let (grasps, file_norm) = read_grasps(path)?;
@@ -147,9 +194,9 @@ pub(super) fn run(g: &GlobalArgs, a: &HandArgs) -> anyhow::Result<()> {
         }
     };
     let mesh = hand.posed_mesh(&x)?;
-    write_mesh(&a.output, &mesh)?;
+    write_mesh(output, &mesh)?;
     let report = HandReport {
-        output: &a.output,
+        output,
         hand: hand.name(),
         vertices: mesh.vertices.len(),
         faces: mesh.faces.len(),
@@ -160,7 +207,7 @@ pub(super) fn run(g: &GlobalArgs, a: &HandArgs) -> anyhow::Result<()> {
     emit(g, &report, || {
         format!(
             "{}: {} hand, {} vertices, {} faces, {} parts",
-            a.output.display(),
+            output.display(),
             hand.name(),
             report.vertices,
             report.faces,
