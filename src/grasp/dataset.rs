@@ -92,16 +92,19 @@ pub struct GraspObject {
     pub synthesised: usize,
 }
 
-/// The seed of object `index` of set `seed`: a `SplitMix64` mix, reduced below
-/// [`OBJECT_SEED_BASE`] so training objects never meet the held-out ones.
+/// The seed of object `index` of set `seed`: a `SplitMix64` mix of the set seed, stepped by
+/// a stride coprime with [`OBJECT_SEED_BASE`] per index, modulo that base: below it (the
+/// held-out objects start there) and distinct for the first 7,000,000 indices of a set.
 #[must_use]
 pub fn object_seed(seed: u64, index: u64) -> u64 {
-    let mut z = seed
-        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        .wrapping_add(index.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+    /// A prime, so coprime with 7,000,000 = 2⁶·5⁶·7.
+    const STRIDE: u128 = 1_000_003;
+    let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    (z ^ (z >> 31)) % OBJECT_SEED_BASE
+    z ^= z >> 31;
+    let base = u128::from(OBJECT_SEED_BASE);
+    ((u128::from(z) + u128::from(index) * STRIDE) % base) as u64
 }
 
 /// Object `index` of the set `seed`, with its grasps.
