@@ -1,6 +1,6 @@
 //! `tosc dataset dae --count N --seed S -o DIR`: training or test data for the DAE
 //! (`shapes::dae_data`), written as `NumPy` arrays for `training/dae/train.py`.
-//! `tosc dataset grasps --objects N --grasps G --seed S -o DIR`: FlowGrasp training data
+//! `tosc dataset grasps --objects N --grasps G --seed S -o DIR`: `FlowGrasp` training data
 //! (`grasp::dataset`: procedural objects, task masks and texts, synthesised grasps).
 
 use std::path::{Path, PathBuf};
@@ -34,7 +34,7 @@ pub struct DatasetArgs {
 pub enum DatasetKind {
     /// Plausible and sabotaged candidates with clean restore targets (DAE training).
     Dae(DaeArgs),
-    /// Procedural objects with a task and synthesised grasps on it (FlowGrasp training).
+    /// Procedural objects with a task and synthesised grasps on it (`FlowGrasp` training).
     Grasps(GraspArgs),
 }
 
@@ -57,7 +57,7 @@ pub struct GraspArgs {
     #[arg(long)]
     pub iterations: Option<usize>,
     /// Output folder: points.npy (N,2048,3 f32, centred), mask.npy (N,2048 u8), text.npy
-    /// (N,64 f32), grasps.npy (M,31 f32, normalised), grasp_object.npy (M u32),
+    /// (N,64 f32), grasps.npy (M,31 f32, normalised), `grasp_object.npy` (M u32),
     /// energy.npy (M f32), meta.json.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -209,6 +209,7 @@ struct GraspMeta<'a> {
     output: &'a Path,
 }
 
+#[allow(clippy::too_many_lines)] // one array per file, each a line or two
 fn run_grasps(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     let dir = &a.output;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -241,12 +242,16 @@ fn run_grasps(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     write_npy(
         &dir.join("points.npy"),
         &[n, p, 3],
-        objects.iter().flat_map(|o| o.points.iter().flatten().copied()),
+        objects
+            .iter()
+            .flat_map(|o| o.points.iter().flatten().copied()),
     )?;
     write_npy(
         &dir.join("mask.npy"),
         &[n, p],
-        objects.iter().flat_map(|o| o.mask.iter().map(|&m| u8::from(m))),
+        objects
+            .iter()
+            .flat_map(|o| o.mask.iter().map(|&m| u8::from(m))),
     )?;
     write_npy(
         &dir.join("text.npy"),

@@ -139,7 +139,10 @@ pub(super) fn physical(
 
 fn write_kinematics(g: &GlobalArgs, a: &HandArgs, path: &Path) -> anyhow::Result<()> {
     if a.hand != "shadow" {
-        bail!("--kinematics exports the Shadow hand only (got --hand {})", a.hand);
+        bail!(
+            "--kinematics exports the Shadow hand only (got --hand {})",
+            a.hand
+        );
     }
     let hand = ShadowHand::load_default()?;
     let k = kinematics(&hand);

@@ -1,4 +1,4 @@
-//! FlowGrasp training data (`tosc dataset grasps`): procedural objects with a task, and the
+//! `FlowGrasp` training data (`tosc dataset grasps`): procedural objects with a task, and the
 //! best synthesiser grasps ([`super::synth`]) touching the task region.
 //!
 //! Object `i` of a set with seed S: category `Category::ALL[i mod 11]`, object seed

@@ -5,10 +5,10 @@
 //!
 //! Every output states its unit in its name (`_cm`, `_cm3`, `_percent`); inputs are metres.
 
+pub mod dataset;
 pub mod metrics;
 pub mod object;
 pub mod physics;
-pub mod dataset;
 pub mod synth;
 
 pub use metrics::{

@@ -1,6 +1,6 @@
 //! An optimisation-based grasp synthesiser for the Shadow hand, after `DexGraspNet`
-//! (Wang et al., ICRA 2023): the baseline FlowGrasp is compared against and the generator of
-//! FlowGrasp's training data (`tosc dataset grasps`).
+//! (Wang et al., ICRA 2023): the baseline `FlowGrasp` is compared against and the generator
+//! of `FlowGrasp`'s training data (`tosc dataset grasps`).
 //!
 //! **Energy** (per grasp vector x, physical units):
 //! `E = E_dis + w_pen·E_pen + w_spen·E_spen + w_joint·E_joint`
@@ -33,6 +33,8 @@
 //! the 6D columns' induced angular velocities. Penetration uses a signed-distance grid of the
 //! object (`sdf_cell`, trilinear; built once per call with the exact inside test of
 //! [`ObjectShape::query`]); every returned grasp is re-scored with the exact test.
+
+use std::collections::BTreeMap;
 
 use glam::{Mat3, Quat, Vec3};
 use parry3d::math::Pose;
@@ -123,7 +125,7 @@ impl SynthParams {
         if !(self.step_size > 0.0 && self.final_step_size > 0.0) {
             return bad("synth: step sizes must be > 0");
         }
-        if !(self.sdf_cell > 0.0) {
+        if self.sdf_cell.is_nan() || self.sdf_cell <= 0.0 {
             return bad("synth: sdf_cell must be > 0");
         }
         let [a, b] = self.init_distance;
@@ -189,7 +191,11 @@ impl SdfGrid {
         let values = (0..n)
             .into_par_iter()
             .map(|i| {
-                let (x, y, z) = (i % dims[0], (i / dims[0]) % dims[1], i / (dims[0] * dims[1]));
+                let (x, y, z) = (
+                    i % dims[0],
+                    (i / dims[0]) % dims[1],
+                    i / (dims[0] * dims[1]),
+                );
                 let p = lo + Vec3::new(x as f32, y as f32, z as f32) * cell;
                 object.query(p.to_array()).signed()
             })
@@ -215,7 +221,8 @@ impl SdfGrid {
         }
         let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
         let f = g - Vec3::new(i as f32, j as f32, k as f32);
-        let at = |a: usize, b: usize, c: usize| self.values[(i + a) + nx * ((j + b) + ny * (k + c))];
+        let at =
+            |a: usize, b: usize, c: usize| self.values[(i + a) + nx * ((j + b) + ny * (k + c))];
         let c000 = at(0, 0, 0);
         let c100 = at(1, 0, 0);
         let c010 = at(0, 1, 0);
@@ -237,8 +244,16 @@ impl SdfGrid {
             lerp(c101 - c001, c111 - c011, f.y),
             f.z,
         );
-        let dy = lerp(lerp(c010 - c000, c110 - c100, f.x), lerp(c011 - c001, c111 - c101, f.x), f.z);
-        let dz = lerp(lerp(c001 - c000, c101 - c100, f.x), lerp(c011 - c010, c111 - c110, f.x), f.y);
+        let dy = lerp(
+            lerp(c010 - c000, c110 - c100, f.x),
+            lerp(c011 - c001, c111 - c101, f.x),
+            f.z,
+        );
+        let dz = lerp(
+            lerp(c001 - c000, c101 - c100, f.x),
+            lerp(c011 - c010, c111 - c110, f.x),
+            f.y,
+        );
         Some((v, Vec3::new(dx, dy, dz) / self.cell))
     }
 }
@@ -278,7 +293,7 @@ impl<'a> Prepared<'a> {
         let candidates = contact_candidates(urdf);
         let name = |i: usize| urdf.links[local.part[i] as usize].name.as_str();
         let finger_of = |n: &str| n.split('_').next().unwrap_or(n).to_owned();
-        let mut by_finger: std::collections::BTreeMap<String, Vec<usize>> = Default::default();
+        let mut by_finger: BTreeMap<String, Vec<usize>> = BTreeMap::default();
         for &i in &candidates {
             by_finger.entry(finger_of(name(i))).or_default().push(i);
         }
@@ -354,6 +369,7 @@ fn gs(r: &[f32]) -> Mat3 {
     Mat3::from_cols(b1, b2, b1.cross(b2))
 }
 
+#[allow(clippy::too_many_lines)] // the four terms, then the chain rule on their accumulators
 fn energy(
     prep: &Prepared,
     target: &Target,
@@ -374,7 +390,10 @@ fn energy(
     let mut terms = EnergyTerms::default();
     let point = |i: usize| {
         let l = prep.local.part[i] as usize;
-        (l, poses[l].transform_point(Vec3::from(prep.local.points[i])))
+        (
+            l,
+            poses[l].transform_point(Vec3::from(prep.local.points[i])),
+        )
     };
     for &i in &prep.pen {
         let (l, p) = point(i);
@@ -508,7 +527,10 @@ fn random_unit(rng: &mut ChaCha8Rng) -> Vec3 {
 
 /// The seed of start `i`'s stream (`SplitMix64` of seed and index, so streams differ).
 fn start_seed(seed: u64, i: usize) -> u64 {
-    let mut z = seed ^ (i as u64).wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut z = seed
+        ^ (i as u64)
+            .wrapping_add(1)
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
@@ -571,9 +593,12 @@ fn initial(
     // Move out while a hand point is inside.
     for _ in 0..30 {
         let x = hand.compose(&Pose::from_parts(t, rot), &q);
-        let Ok(poses) = hand.link_poses(&x) else { break };
+        let Ok(poses) = hand.link_poses(&x) else {
+            break;
+        };
         let inside = prep.pen.iter().any(|&i| {
-            let p = poses[prep.local.part[i] as usize].transform_point(Vec3::from(prep.local.points[i]));
+            let p = poses[prep.local.part[i] as usize]
+                .transform_point(Vec3::from(prep.local.points[i]));
             target.sdf.sample(p).is_some_and(|(d, _)| d < 0.0)
         });
         if !inside {
@@ -634,7 +659,10 @@ fn run_start(
         best = (e.energy, x);
     }
     let x = best.1;
-    Ok((score(prep, target, object, params, contacts, x, start)?, initial_energy))
+    Ok((
+        score(prep, target, object, params, &contacts, x, start)?,
+        initial_energy,
+    ))
 }
 
 /// The exact terms of a final vector.
@@ -643,12 +671,12 @@ fn score(
     target: &Target,
     object: &ObjectShape,
     params: &SynthParams,
-    contacts: Vec<usize>,
+    contacts: &[usize],
     x: Vec<f32>,
     start: usize,
 ) -> Result<SynthGrasp, GraspError> {
     let hand = prep.hand;
-    let e = energy(prep, target, params, &contacts, &x)?;
+    let e = energy(prep, target, params, contacts, &x)?;
     let poses = hand.link_poses(&x)?;
     let posed = hand.urdf.posed_samples(&poses);
     let all = point_contacts(object, &posed.points, 0.0);
@@ -688,7 +716,10 @@ fn score(
             + params.w_joint * terms.joint_limits,
         terms,
         max_contact_distance: dists.iter().copied().fold(0.0, f32::max),
-        touching: dists.iter().filter(|&&d| d <= params.contact_threshold).count(),
+        touching: dists
+            .iter()
+            .filter(|&&d| d <= params.contact_threshold)
+            .count(),
         penetration_depth: depth,
         contacts: points,
         vector: x,
@@ -703,9 +734,11 @@ fn target(
 ) -> Result<Target, GraspError> {
     let task_points = if task_points.is_empty() {
         match object.mesh() {
-            Some(mesh) => sample_mesh(mesh, 2048, params.seed)
-                .map_err(|e| GraspError::Mesh(e.to_string()))?
-                .positions,
+            Some(mesh) => {
+                sample_mesh(mesh, 2048, params.seed)
+                    .map_err(|e| GraspError::Mesh(e.to_string()))?
+                    .positions
+            }
             None => object.points().to_vec(),
         }
     } else {
@@ -759,7 +792,11 @@ pub fn synthesise_traced(
         .into_par_iter()
         .map(|s| run_start(&prep, &target, object, params, s))
         .collect::<Result<Vec<_>, _>>()?;
-    out.sort_by(|a, b| a.0.energy.total_cmp(&b.0.energy).then(a.0.start.cmp(&b.0.start)));
+    out.sort_by(|a, b| {
+        a.0.energy
+            .total_cmp(&b.0.energy)
+            .then(a.0.start.cmp(&b.0.start))
+    });
     Ok(out)
 }
 

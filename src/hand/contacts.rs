@@ -95,7 +95,10 @@ pub fn collision_spheres(urdf: &UrdfHand) -> Vec<LinkSphere> {
         if pts.len() < 4 {
             continue;
         }
-        let lo = pts.iter().copied().fold(Vec3::splat(f32::INFINITY), Vec3::min);
+        let lo = pts
+            .iter()
+            .copied()
+            .fold(Vec3::splat(f32::INFINITY), Vec3::min);
         let hi = pts
             .iter()
             .copied()
@@ -110,7 +113,11 @@ pub fn collision_spheres(urdf: &UrdfHand) -> Vec<LinkSphere> {
             let n = (span / step).ceil() as usize + 1;
             (0..n)
                 .map(|k| {
-                    let f = if n == 1 { 0.5 } else { k as f32 / (n - 1) as f32 };
+                    let f = if n == 1 {
+                        0.5
+                    } else {
+                        k as f32 / (n - 1) as f32
+                    };
                     lo[a] + r + f * span
                 })
                 .collect()
@@ -144,26 +151,29 @@ pub fn posed_spheres(spheres: &[LinkSphere], poses: &[Pose]) -> Vec<Vec3> {
 
 /// The link pairs `(a, b)`, `a < b`, that count as adjacent (see the module docs), sorted.
 #[must_use]
-pub fn adjacent_links(urdf: &UrdfHand, spheres: &[LinkSphere], rest: &[Pose]) -> Vec<(usize, usize)> {
+pub fn adjacent_links(
+    urdf: &UrdfHand,
+    spheres: &[LinkSphere],
+    rest: &[Pose],
+) -> Vec<(usize, usize)> {
     let n = urdf.links.len();
     let parent = |l: usize| urdf.links[l].parent_joint.map(|j| urdf.joints[j].parent);
     let mut adjacent = vec![vec![false; n]; n];
+    let mut link = |a: usize, b: usize| {
+        adjacent[a][b] = true;
+        adjacent[b][a] = true;
+    };
     for l in 0..n {
-        adjacent[l][l] = true;
         if let Some(p) = parent(l) {
-            adjacent[l][p] = true;
-            adjacent[p][l] = true;
+            link(l, p);
             if let Some(g) = parent(p) {
-                adjacent[l][g] = true;
-                adjacent[g][l] = true;
+                link(l, g);
             }
         }
-    }
-    // Siblings (two joints apart through their common parent).
-    for a in 0..n {
-        for b in 0..n {
-            if a != b && parent(a).is_some() && parent(a) == parent(b) {
-                adjacent[a][b] = true;
+        // Siblings: two joints apart through their common parent.
+        for b in 0..l {
+            if parent(l).is_some() && parent(l) == parent(b) {
+                link(l, b);
             }
         }
     }

@@ -132,13 +132,17 @@ fn rows(p: &Pose) -> [[f32; 4]; 4] {
 /// # Panics
 /// Never: the rest vector always fits the hand's own layout.
 #[must_use]
+#[allow(clippy::too_many_lines)] // one struct literal per level of the format
 pub fn kinematics(hand: &ShadowHand) -> Kinematics {
     let urdf = &hand.urdf;
     let layout = hand.layout();
     let local = local_samples(urdf);
     let candidates = contact_candidates(urdf);
     let spheres = collision_spheres(urdf);
-    #[expect(clippy::expect_used, reason = "the rest vector is built from the layout")]
+    #[expect(
+        clippy::expect_used,
+        reason = "the rest vector is built from the layout"
+    )]
     let rest = hand
         .link_poses(&hand.rest_vector())
         .expect("the rest vector fits the layout");
@@ -320,7 +324,14 @@ mod tests {
         assert_eq!(n_joints, 22);
         let contacts: usize = links
             .iter()
-            .map(|l| l["contact"].as_array().unwrap().iter().filter(|c| c == &&true).count())
+            .map(|l| {
+                l["contact"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .filter(|c| c.as_bool() == Some(true))
+                    .count()
+            })
             .sum();
         assert!(contacts > 50, "{contacts} contact candidates");
         for seed in 0..5 {

@@ -86,18 +86,29 @@ fn mug_grasps_touch_the_task_region_without_penetrating() {
         assert!(w[0].0.energy <= w[1].0.energy);
     }
     for (g, e0) in &out {
-        assert!(g.energy < *e0, "start {}: {} ≥ initial {e0}", g.start, g.energy);
+        assert!(
+            g.energy < *e0,
+            "start {}: {} ≥ initial {e0}",
+            g.start,
+            g.energy
+        );
     }
     let best: Vec<&SynthGrasp> = out.iter().map(|(g, _)| g).take(4).collect();
     let metrics: Vec<_> = best
         .iter()
-        .map(|g| evaluate(&object, &hand, &g.vector, &MetricParams::default()).unwrap().0)
+        .map(|g| {
+            evaluate(&object, &hand, &g.vector, &MetricParams::default())
+                .unwrap()
+                .0
+        })
         .collect();
     let s = summarise(&metrics);
     eprintln!(
         "mug body+handle: best energies {:?}, max contact distance {:?} mm, {s:?}",
         best.iter().map(|g| g.energy).collect::<Vec<_>>(),
-        best.iter().map(|g| g.max_contact_distance * 1e3).collect::<Vec<_>>()
+        best.iter()
+            .map(|g| g.max_contact_distance * 1e3)
+            .collect::<Vec<_>>()
     );
     for g in &best {
         assert!(g.max_contact_distance < 0.005, "{g:?}");
@@ -122,13 +133,19 @@ fn bottle_grasps_on_the_whole_surface() {
     let best: Vec<&SynthGrasp> = out.iter().map(|(g, _)| g).take(4).collect();
     let metrics: Vec<_> = best
         .iter()
-        .map(|g| evaluate(&object, &hand, &g.vector, &MetricParams::default()).unwrap().0)
+        .map(|g| {
+            evaluate(&object, &hand, &g.vector, &MetricParams::default())
+                .unwrap()
+                .0
+        })
         .collect();
     let s = summarise(&metrics);
     eprintln!(
         "bottle: best energies {:?}, max contact distance {:?} mm, {s:?}",
         best.iter().map(|g| g.energy).collect::<Vec<_>>(),
-        best.iter().map(|g| g.max_contact_distance * 1e3).collect::<Vec<_>>()
+        best.iter()
+            .map(|g| g.max_contact_distance * 1e3)
+            .collect::<Vec<_>>()
     );
     for g in &best {
         assert!(g.max_contact_distance < 0.005, "{g:?}");
@@ -178,17 +195,64 @@ fn study_parameters() {
     let (_, body) = mug(Intent::Hold);
     let variants: Vec<(&str, SynthParams)> = vec![
         ("default", SynthParams::default()),
-        ("lr0.05", SynthParams { step_size: 0.05, ..SynthParams::default() }),
-        ("it400", SynthParams { iterations: 400, ..SynthParams::default() }),
-        ("lr0.05 it400", SynthParams { step_size: 0.05, iterations: 400, ..SynthParams::default() }),
-        ("wpen5", SynthParams { w_pen: 5.0, ..SynthParams::default() }),
-        ("c3", SynthParams { contact_points: 3, ..SynthParams::default() }),
-        ("it100", SynthParams { iterations: 100, step_size: 0.05, ..SynthParams::default() }),
+        (
+            "lr0.05",
+            SynthParams {
+                step_size: 0.05,
+                ..SynthParams::default()
+            },
+        ),
+        (
+            "it400",
+            SynthParams {
+                iterations: 400,
+                ..SynthParams::default()
+            },
+        ),
+        (
+            "lr0.05 it400",
+            SynthParams {
+                step_size: 0.05,
+                iterations: 400,
+                ..SynthParams::default()
+            },
+        ),
+        (
+            "wpen5",
+            SynthParams {
+                w_pen: 5.0,
+                ..SynthParams::default()
+            },
+        ),
+        (
+            "c3",
+            SynthParams {
+                contact_points: 3,
+                ..SynthParams::default()
+            },
+        ),
+        (
+            "it100",
+            SynthParams {
+                iterations: 100,
+                step_size: 0.05,
+                ..SynthParams::default()
+            },
+        ),
     ];
     for (name, p) in variants {
         for (tname, task) in [("handle", &handle), ("body+handle", &body)] {
             let t0 = std::time::Instant::now();
-            let out = synthesise(&hand, &mug_obj, task, &SynthParams { starts: 16, ..p.clone() }).unwrap();
+            let out = synthesise(
+                &hand,
+                &mug_obj,
+                task,
+                &SynthParams {
+                    starts: 16,
+                    ..p.clone()
+                },
+            )
+            .unwrap();
             let dt = t0.elapsed().as_secs_f32();
             let ok = out
                 .iter()
@@ -201,9 +265,18 @@ fn study_parameters() {
             let best: Vec<String> = out
                 .iter()
                 .take(4)
-                .map(|g| format!("{:.1}/{:.1}", g.max_contact_distance * 1e3, g.penetration_depth * 1e3))
+                .map(|g| {
+                    format!(
+                        "{:.1}/{:.1}",
+                        g.max_contact_distance * 1e3,
+                        g.penetration_depth * 1e3
+                    )
+                })
                 .collect();
-            eprintln!("{name:14} {tname:12} {dt:.2}s ({:.0} ms/start) ok1cm {ok}/16 ok5mm {ok5}/16 best contact/depth mm {best:?}", dt * 1e3 / 16.0);
+            eprintln!(
+                "{name:14} {tname:12} {dt:.2}s ({:.0} ms/start) ok1cm {ok}/16 ok5mm {ok5}/16 best contact/depth mm {best:?}",
+                dt * 1e3 / 16.0
+            );
         }
     }
 }
