@@ -9,8 +9,9 @@
 //! intent ([`intent_parts`]); the sentence is [`task_sentence`] and its embedding
 //! [`crate::flowgrasp::text::embed`]. The synthesiser runs in the object frame on the task
 //! samples; grasps deeper than `max_penetration` or with a contact point farther than
-//! `max_contact_distance` from the task region are dropped, and the `grasps_per_object`
-//! lowest-energy survivors are kept, moved into the centred frame (translation minus the
+//! `max_contact_distance` from the task region are dropped (a second batch of starts runs
+//! when too few survive, up to `max_rounds`), and the `grasps_per_object` lowest-energy
+//! survivors are kept, moved into the centred frame (translation minus the
 //! centre; the rotation is unchanged).
 
 use rand::{RngExt, SeedableRng};
@@ -41,8 +42,11 @@ pub struct GraspDataParams {
     /// Default 0.01.
     pub max_contact_distance: f32,
     /// The synthesiser ([`dataset_synth_params`] by default; its seed is replaced by the
-    /// object seed).
+    /// object seed, plus the round).
     pub synth: SynthParams,
+    /// Batches of `synth.starts` starts run while fewer than `grasps_per_object` grasps
+    /// pass the filter (small task regions such as a mug's handle need more). Default 2.
+    pub max_rounds: usize,
 }
 
 impl Default for GraspDataParams {
@@ -52,6 +56,7 @@ impl Default for GraspDataParams {
             max_penetration: 0.01,
             max_contact_distance: 0.01,
             synth: dataset_synth_params(),
+            max_rounds: 2,
         }
     }
 }
@@ -148,18 +153,26 @@ pub fn grasp_object(
     let shape = ObjectShape::from_mesh(mesh)?;
     let aabb = shape.aabb();
     let centre = ((aabb.mins + aabb.maxs) * 0.5).to_array();
-    let synth = SynthParams {
-        seed: oseed,
-        ..params.synth.clone()
-    };
-    let all = synthesise(hand, &shape, &task, &synth)?;
-    let synthesised = all.len();
-    let grasps = all
-        .into_iter()
-        .filter(|g| {
+    let mut kept = Vec::new();
+    let mut synthesised = 0;
+    for round in 0..params.max_rounds.max(1) {
+        let synth = SynthParams {
+            seed: oseed.wrapping_add(round as u64),
+            ..params.synth.clone()
+        };
+        let all = synthesise(hand, &shape, &task, &synth)?;
+        synthesised += all.len();
+        kept.extend(all.into_iter().filter(|g| {
             g.penetration_depth <= params.max_penetration
                 && g.max_contact_distance <= params.max_contact_distance
-        })
+        }));
+        if kept.len() >= params.grasps_per_object {
+            break;
+        }
+    }
+    kept.sort_by(|a, b| a.energy.total_cmp(&b.energy));
+    let grasps = kept
+        .into_iter()
         .take(params.grasps_per_object)
         .map(|mut g| {
             for (v, c) in g.vector.iter_mut().zip(centre) {

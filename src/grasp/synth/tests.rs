@@ -193,50 +193,46 @@ fn study_parameters() {
     let hand = shadow();
     let (mug_obj, handle) = mug(Intent::Use);
     let (_, body) = mug(Intent::Hold);
+    let d = crate::grasp::dataset::dataset_synth_params();
+    let d = crate::grasp::dataset::dataset_synth_params();
     let variants: Vec<(&str, SynthParams)> = vec![
-        ("default", SynthParams::default()),
         (
-            "lr0.05",
+            "near",
             SynthParams {
-                step_size: 0.05,
-                ..SynthParams::default()
+                init_distance: [0.015, 0.05],
+                ..d.clone()
             },
         ),
         (
-            "it400",
+            "near wpen10",
             SynthParams {
-                iterations: 400,
-                ..SynthParams::default()
+                init_distance: [0.015, 0.05],
+                w_pen: 10.0,
+                ..d.clone()
             },
         ),
         (
-            "lr0.05 it400",
+            "near wpen5",
             SynthParams {
-                step_size: 0.05,
-                iterations: 400,
-                ..SynthParams::default()
-            },
-        ),
-        (
-            "wpen5",
-            SynthParams {
+                init_distance: [0.015, 0.05],
                 w_pen: 5.0,
-                ..SynthParams::default()
+                ..d.clone()
             },
         ),
         (
-            "c3",
+            "near wpen10 s1",
             SynthParams {
-                contact_points: 3,
-                ..SynthParams::default()
+                init_distance: [0.015, 0.05],
+                w_pen: 10.0,
+                seed: 1,
+                ..d.clone()
             },
         ),
         (
-            "it100",
+            "dataset s1",
             SynthParams {
-                iterations: 100,
-                step_size: 0.05,
-                ..SynthParams::default()
+                seed: 1,
+                ..d.clone()
             },
         ),
     ];
