@@ -267,4 +267,56 @@ mod tests {
             assert!(n.iter().all(|v| v.is_finite()));
         }
     }
+
+    /// Quality of the data set's grasps over one object per category (prints; run with
+    /// `--ignored --nocapture`).
+    #[test]
+    #[ignore = "study: prints the metrics of the data set's grasps"]
+    fn study_dataset_quality() {
+        let hand = ShadowHand::load_default().unwrap();
+        let params = GraspDataParams::default();
+        let mut all = Vec::new();
+        for i in 0..11 {
+            let t0 = std::time::Instant::now();
+            let o = grasp_object(&hand, 0, i, &params).unwrap();
+            let dt = t0.elapsed().as_secs_f32();
+            let mesh = generate(o.category, o.seed).mesh;
+            let centred = crate::cloud::TriMesh {
+                vertices: mesh
+                    .vertices
+                    .iter()
+                    .map(|p| [0, 1, 2].map(|a| p[a] - o.centre[a]))
+                    .collect(),
+                ..mesh
+            };
+            let shape = ObjectShape::from_mesh(&centred).unwrap();
+            let m: Vec<_> = o
+                .grasps
+                .iter()
+                .map(|g| {
+                    evaluate(&shape, &hand, &g.vector, &MetricParams::default())
+                        .unwrap()
+                        .0
+                })
+                .collect();
+            let s = crate::grasp::metrics::summarise(&m);
+            let within5 = o
+                .grasps
+                .iter()
+                .filter(|g| g.max_contact_distance <= 0.005)
+                .count();
+            eprintln!(
+                "{:16} {:9} {dt:5.1}s kept {:2}/{:2} contact {:5.1}% depth {:.2} cm vol {:.2} cm3 contacts<=5mm {within5}",
+                o.category.name(),
+                o.intent.name(),
+                o.grasps.len(),
+                o.synthesised,
+                s.contact_ratio_percent,
+                s.mean_penetration_depth_cm,
+                s.mean_penetration_volume_cm3
+            );
+            all.extend(m);
+        }
+        eprintln!("all: {:?}", crate::grasp::metrics::summarise(&all));
+    }
 }
