@@ -48,6 +48,7 @@ fn dataset_grasps_writes_consistent_arrays() {
             .clone()
     };
     assert_eq!(shape("points.npy"), [2, 2048, 3]);
+    assert_eq!(shape("normals.npy"), [2, 2048, 3]);
     assert_eq!(shape("mask.npy"), [2, 2048]);
     assert_eq!(shape("text.npy"), [2, 64]);
     let m = meta["grasps"].as_u64().unwrap() as usize;

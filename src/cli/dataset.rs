@@ -56,7 +56,8 @@ pub struct GraspArgs {
     /// Synthesiser iterations per start (default: the data set's, 200).
     #[arg(long)]
     pub iterations: Option<usize>,
-    /// Output folder: points.npy (N,2048,3 f32, centred), mask.npy (N,2048 u8), text.npy
+    /// Output folder: points.npy (N,2048,3 f32, centred), normals.npy (N,2048,3 f32),
+    /// mask.npy (N,2048 u8), text.npy
     /// (N,64 f32), grasps.npy (M,31 f32, normalised), `grasp_object.npy` (M u32),
     /// energy.npy (M f32), meta.json.
     #[arg(short, long)]
@@ -245,6 +246,13 @@ fn run_grasps(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
         objects
             .iter()
             .flat_map(|o| o.points.iter().flatten().copied()),
+    )?;
+    write_npy(
+        &dir.join("normals.npy"),
+        &[n, p, 3],
+        objects
+            .iter()
+            .flat_map(|o| o.normals.iter().flatten().copied()),
     )?;
     write_npy(
         &dir.join("mask.npy"),

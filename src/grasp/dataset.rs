@@ -89,6 +89,9 @@ pub struct GraspObject {
     pub centre: [f32; 3],
     /// Complete surface, centred, metres.
     pub points: Vec<[f32; 3]>,
+    /// Outward unit normal per point (the guidance of FlowGrasp's training needs oriented
+    /// points).
+    pub normals: Vec<[f32; 3]>,
     /// Task mask per point.
     pub mask: Vec<bool>,
     /// The kept grasps, lowest energy first, vectors in physical units in the centred frame.
@@ -131,6 +134,11 @@ pub fn grasp_object(
     let mesh = &object.mesh;
     let cloud = sample_outer_surface(mesh, N_POINTS, rng.random())
         .map_err(|e| GraspError::Mesh(e.to_string()))?;
+    let normals = cloud
+        .normals
+        .clone()
+        .filter(|n| n.len() == cloud.len())
+        .ok_or_else(|| GraspError::Mesh("the surface samples have no normals".into()))?;
     let parts = intent_parts(category, intent);
     let mask: Vec<bool> = match cloud.labels("part") {
         Some((labels, names)) => labels
@@ -195,6 +203,7 @@ pub fn grasp_object(
             .iter()
             .map(|p| [p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]])
             .collect(),
+        normals,
         mask,
         grasps,
         synthesised,

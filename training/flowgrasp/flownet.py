@@ -31,8 +31,8 @@ class PatchEncoder(nn.Module):
 
     def __init__(self, dim: int):
         super().__init__()
-        self.first = nn.Sequential(nn.Linear(4, 64), nn.GELU(), nn.Linear(64, 128))
-        self.second = nn.Linear(256, dim)
+        self.first = nn.Sequential(nn.Linear(4, 32), nn.GELU(), nn.Linear(32, 64))
+        self.second = nn.Linear(128, dim)
         self.centre = nn.Sequential(nn.Linear(4, dim), nn.GELU(), nn.Linear(dim, dim))
 
     def forward(self, centres, neigh, mask):  # (B,G,3) (B,G,K,3) (B,G,K)

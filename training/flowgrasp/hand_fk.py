@@ -34,30 +34,31 @@ class HandFk:
 
     def __init__(self, path):
         with open(path) as f:
-            k = json.load(f)
+                k = json.load(f)
         self.k = k
         links = k["links"]
         self.n_links = len(links)
-        self.root = k["root"]
+        self.root = k["root"]["link"]
         self.joints = []
         for j in k["joints"]:
             o = torch.tensor(j["origin"], dtype=torch.float32).reshape(4, 4)
-            self.joints.append((j["parent"], j["child"], o, torch.tensor(j["axis"], dtype=torch.float32),
-                                j.get("index"), j["type"]))
+            self.joints.append((j["parent_link"], j["child_link"], o, torch.tensor(j["axis"], dtype=torch.float32),
+                                j.get("vector_index"), j["type"], j.get("mimic")))
         pts, nrm, owner, contact = [], [], [], []
+        base = 0
         for li, l in enumerate(links):
             p = torch.tensor(l["points"], dtype=torch.float32).reshape(-1, 3)
             pts.append(p)
             nrm.append(torch.tensor(l["normals"], dtype=torch.float32).reshape(-1, 3))
             owner += [li] * p.shape[0]
-            base = sum(x.shape[0] for x in pts[:-1])
-            contact += [base + c for c in l.get("contact", [])]
+            contact += [base + i for i, c in enumerate(l.get("contact", [])) if c]
+            base += p.shape[0]
         self.points = torch.cat(pts)  # (P, 3) local
         self.normals = torch.cat(nrm)
         self.owner = torch.tensor(owner)
         self.contact = torch.tensor(contact, dtype=torch.long)
         adj = torch.eye(self.n_links, dtype=torch.bool)
-        for a, b in k["adjacent"]:
+        for a, b in k["adjacent_links"]:
             adj[a, b] = adj[b, a] = True
         # Point pairs that may not come closer than the margin: different, non-adjacent links.
         self.far_pairs = ~adj[self.owner][:, self.owner]
@@ -69,20 +70,28 @@ class HandFk:
         tra = [None] * self.n_links
         rot[self.root] = rot6d_to_matrix(x[:, 3:9])
         tra[self.root] = x[:, 0:3]
-        for parent, child, o, axis, index, kind in self.joints:
+        for parent, child, o, axis, index, kind, mimic in self.joints:
             r = o[:3, :3].expand(b, 3, 3)
             t = o[:3, 3].expand(b, 3)
-            if kind == "revolute" and index is not None:
-                r = r @ axis_angle(axis, x[:, index])
+            if kind == "revolute":
+                if mimic is not None:
+                    raise NotImplementedError("mimic joints (the Shadow hand has none)")
+                if index is not None:
+                    r = r @ axis_angle(axis, x[:, index])
+            elif kind != "fixed":
+                raise NotImplementedError(f"joint type {kind}")
             rot[child] = rot[parent] @ r
             tra[child] = tra[parent] + (rot[parent] @ t.unsqueeze(-1)).squeeze(-1)
         return rot, tra
 
-    def surface(self, x):
-        """Posed points and normals (B, P, 3) in the object frame."""
+    def surface(self, x, idx=None):
+        """Posed points and normals (B, P, 3) in the object frame (only the points `idx`)."""
         rot, tra = self.link_frames(x)
-        r = torch.stack(rot)[self.owner]  # (P, B, 3, 3)
-        t = torch.stack(tra)[self.owner]  # (P, B, 3)
-        p = (r @ self.points[:, None, :, None]).squeeze(-1) + t
-        n = (r @ self.normals[:, None, :, None]).squeeze(-1)
-        return p.transpose(0, 1), n.transpose(0, 1)
+        owner = self.owner if idx is None else self.owner[idx]
+        pts = self.points if idx is None else self.points[idx]
+        nrm = self.normals if idx is None else self.normals[idx]
+        r = torch.stack(rot)[owner]  # (P, B, 3, 3)
+        t = torch.stack(tra)[owner]  # (P, B, 3)
+        p = torch.einsum("pbij,pj->bpi", r, pts) + t.transpose(0, 1)
+        n = torch.einsum("pbij,pj->bpi", r, nrm)
+        return p, n

@@ -61,9 +61,8 @@ def load(d):
 
 class Layout:
     def __init__(self, meta):
-        lay = meta["layout"]
-        self.lo = torch.tensor(lay["lower"], dtype=torch.float32)
-        self.hi = torch.tensor(lay["upper"], dtype=torch.float32)
+        self.lo = torch.tensor(meta["lower"], dtype=torch.float32)
+        self.hi = torch.tensor(meta["upper"], dtype=torch.float32)
 
     def denorm(self, xn):
         return self.lo + (xn + 1) * 0.5 * (self.hi - self.lo)
@@ -90,17 +89,20 @@ def rotate_grasps(x, r, lay):
 class Energy:
     """The guidance terms g_i per sample (metres), on subsampled points."""
 
-    def __init__(self, fk, hand_points=256, obj_points=512, task_points=256, margin=0.01):
+    def __init__(self, fk, hand_points=128, obj_points=256, task_points=128, margin=0.01):
         self.fk = fk
         gen = torch.Generator().manual_seed(0)
         self.hidx = torch.randperm(fk.points.shape[0], generator=gen)[:hand_points]
         self.far = fk.far_pairs[self.hidx][:, self.hidx]
+        # One FK pass poses the penetration samples and the contact candidates together.
+        self.idx = torch.cat([self.hidx, fk.contact])
         self.obj_points, self.task_points, self.margin = obj_points, task_points, margin
 
     def terms(self, x, pts, nrm, mask):
         """x (B,31) physical; pts/nrm (B,N,3), mask (B,N) -> dict of (B,) energies."""
-        hp, _ = self.fk.surface(x)
-        hsub = hp[:, self.hidx]
+        hp, _ = self.fk.surface(x, self.idx)
+        nh = self.hidx.shape[0]
+        hsub, cp = hp[:, :nh], hp[:, nh:]
         b, n, _ = pts.shape
         sel = torch.randint(0, n, (self.obj_points,))
         o, on = pts[:, sel], nrm[:, sel]
@@ -116,7 +118,6 @@ class Energy:
         w = mask + 1e-3  # rows without a task region fall back to the whole shape
         tsel = torch.multinomial(w, self.task_points, replacement=True)
         tp = torch.gather(pts, 1, tsel.unsqueeze(-1).expand(-1, -1, 3))
-        cp = hp[:, self.fk.contact]
         task = torch.cdist(cp, tp).min(-1).values
         return {"pen": pen.sum(-1), "pen_max": pen.max(-1).values, "spen": spen, "task": task.mean(-1),
                 "contact": (signed < 0.005).any(-1).float()}
@@ -131,7 +132,7 @@ def main():
     ap.add_argument("--guidance", choices=["on", "off"], default="on")
     ap.add_argument("--minutes", type=float, default=25)
     ap.add_argument("--max-steps", type=int, default=100000)
-    ap.add_argument("--objects", type=int, default=32, help="objects per batch")
+    ap.add_argument("--objects", type=int, default=16, help="objects per batch")
     ap.add_argument("--per-object", type=int, default=8, help="grasps per object per batch")
     ap.add_argument("--lr", type=float, default=5e-4)
     ap.add_argument("--w-pen", type=float, default=1.0)
