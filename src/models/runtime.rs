@@ -187,12 +187,22 @@ fn load_onnxruntime(path: &Path) -> Result<(ort::sys::OrtApi, libloading::Librar
 pub enum Dtype {
     /// 32-bit float (`tensor(float)`, ONNX elem type 1).
     F32,
+    /// 64-bit signed integer (`tensor(int64)`, ONNX elem type 7): token ids.
+    I64,
 }
 
 impl Dtype {
     fn onnx_code(self) -> i32 {
         match self {
             Self::F32 => 1,
+            Self::I64 => 7,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Self::F32 => "float32",
+            Self::I64 => "int64",
         }
     }
 }
@@ -368,10 +378,11 @@ impl ModelFile {
             };
             if t.elem_type != spec.dtype.onnx_code() {
                 return Err(fail(format!(
-                    "{side} `{}` has ONNX element type {}, expected {} (float32)",
+                    "{side} `{}` has ONNX element type {}, expected {} ({})",
                     spec.name,
                     t.elem_type,
-                    spec.dtype.onnx_code()
+                    spec.dtype.onnx_code(),
+                    spec.dtype.name()
                 )));
             }
             let dims: Vec<Option<pb::tensor_shape_proto::dimension::Value>> = t

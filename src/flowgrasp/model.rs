@@ -1,0 +1,542 @@
+//! The `FlowGrasp` model: an encoder (shape patches, task mask, task text → condition) and
+//! a velocity net (x, t, condition → dx/dt), two ONNX files checked against the contract of
+//! `docs/models.md` ("`FlowGrasp`") when loaded, run on the DAE's backends
+//! ([`crate::models::runtime`]: tract by default, ONNX Runtime when asked for).
+//!
+//! Before the encoder (here, in Rust): the shape resampled to `tosc.n_points`
+//! (`resample_indices`, seed 0, like the DAE), centred at its bounding-box centre `c`
+//! (`tosc.normalisation = bbox_centre`: metres, **not** scaled, since the hand's size is
+//! absolute), split by [`patchify`]; the task mask follows each neighbourhood point.
+//! After the velocity net: the last state de-normalised by the hand's layout, `c` added to
+//! the translation ([`super::sampler::to_physical`]).
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use ort::session::Session;
+use ort::value::TensorRef;
+use serde::Serialize;
+
+use super::FlowGraspError;
+use super::sampler::{Flow, SampleParams, VelocityField, integrate, noise};
+use super::text::{BUILTIN_ENCODER, embed};
+use super::text_onnx::TextEncoder;
+use crate::geom::sampling::resample_indices;
+use crate::hand::{HandModel, VectorLayout};
+use crate::models::ModelError;
+use crate::models::patch::patchify;
+use crate::models::runtime::{self, Backend, Dim, Dtype, ModelFile, TensorSpec};
+
+/// The contract version this code runs (`tosc.version`).
+pub const FLOWGRASP_VERSION: &str = "1";
+/// The normalisation this code applies (`tosc.normalisation`).
+pub const FLOWGRASP_NORMALISATION: &str = "bbox_centre";
+/// The encoder's file name in a model folder.
+pub const ENCODER_FILE: &str = "flowgrasp_encoder.onnx";
+/// The velocity net's file name in a model folder.
+pub const VELOCITY_FILE: &str = "flowgrasp_velocity.onnx";
+/// Where the shipped model lives, below `assets/` ([`crate::hand::assets::find`]).
+pub const DEFAULT_MODEL_DIR: &str = "models";
+
+/// What a loaded model declares (its metadata, checked).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct FlowGraspInfo {
+    /// The encoder file.
+    pub encoder: PathBuf,
+    /// The velocity file.
+    pub velocity: PathBuf,
+    /// The hand it was trained for (`tosc.hand`).
+    pub hand: String,
+    /// Grasp-vector dimensions (`tosc.dims`).
+    pub dims: usize,
+    /// Points per shape (`tosc.n_points`).
+    pub n_points: usize,
+    /// Patches (`tosc.n_groups`).
+    pub n_groups: usize,
+    /// Points per patch (`tosc.group_size`).
+    pub group_size: usize,
+    /// Condition length (`tosc.cond_dim`).
+    pub cond_dim: usize,
+    /// Text-embedding length (`tosc.text_dim`).
+    pub text_dim: usize,
+    /// The text encoder it was trained on (`tosc.text_encoder`).
+    pub text_encoder: String,
+    /// Whether it was trained with classifier-free guidance dropout (`tosc.guidance`,
+    /// informational).
+    pub guidance: bool,
+}
+
+/// A shape encoded for sampling: the condition and the frame of the grasps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Condition {
+    /// The encoder's output, `cond_dim` values.
+    pub cond: Vec<f32>,
+    /// The shape's bounding-box centre (metres); translations are relative to it.
+    pub centre: [f32; 3],
+}
+
+/// A loaded `FlowGrasp` model.
+pub struct FlowGrasp {
+    encoder: Mutex<Session>,
+    velocity: Mutex<Session>,
+    info: FlowGraspInfo,
+    layout: VectorLayout,
+}
+
+// Shared between threads like the DAE.
+const _: () = {
+    const fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<FlowGrasp>();
+};
+
+impl std::fmt::Debug for FlowGrasp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FlowGrasp")
+            .field("info", &self.info)
+            .finish_non_exhaustive()
+    }
+}
+
+fn metadata_err(file: &ModelFile, key: &'static str, found: &str, expected: String) -> ModelError {
+    ModelError::Metadata {
+        path: file.path.clone(),
+        key,
+        found: found.to_owned(),
+        expected,
+    }
+}
+
+/// Requires `key` to be exactly `want`.
+fn require_eq(file: &ModelFile, key: &'static str, want: &str) -> Result<(), ModelError> {
+    let v = file.require(key)?;
+    if v == want {
+        Ok(())
+    } else {
+        Err(metadata_err(file, key, v, format!("`{want}`")))
+    }
+}
+
+/// The metadata both files carry, checked on its own (kind, version, hand, sizes).
+fn read_info(
+    file: &ModelFile,
+    kind: &str,
+    hand: &dyn HandModel,
+) -> Result<FlowGraspInfo, ModelError> {
+    require_eq(file, "tosc.model", kind)?;
+    require_eq(file, "tosc.version", FLOWGRASP_VERSION)?;
+    require_eq(file, "tosc.normalisation", FLOWGRASP_NORMALISATION)?;
+    require_eq(file, "tosc.hand", hand.name())?;
+    let dims = file.require_count("tosc.dims")?;
+    if dims != hand.layout().dims() {
+        return Err(metadata_err(
+            file,
+            "tosc.dims",
+            &dims.to_string(),
+            format!("{} (the {} hand's layout)", hand.layout().dims(), hand.name()),
+        ));
+    }
+    let n_points = file.require_count("tosc.n_points")?;
+    let n_groups = file.require_count("tosc.n_groups")?;
+    let group_size = file.require_count("tosc.group_size")?;
+    if n_groups.max(group_size) > n_points {
+        return Err(metadata_err(
+            file,
+            "tosc.n_points",
+            &n_points.to_string(),
+            format!("at least n_groups ({n_groups}) and group_size ({group_size})"),
+        ));
+    }
+    let cond_dim = file.require_count("tosc.cond_dim")?;
+    let text_dim = file.require_count("tosc.text_dim")?;
+    let text_encoder = file.require("tosc.text_encoder")?.trim().to_owned();
+    if text_encoder.is_empty() {
+        return Err(metadata_err(file, "tosc.text_encoder", "", "a name".into()));
+    }
+    if text_encoder == BUILTIN_ENCODER && text_dim != super::text::TEXT_DIM {
+        return Err(metadata_err(
+            file,
+            "tosc.text_dim",
+            &text_dim.to_string(),
+            format!("{} (the length of {BUILTIN_ENCODER})", super::text::TEXT_DIM),
+        ));
+    }
+    let guidance = match file.require("tosc.guidance")? {
+        "on" => true,
+        "off" => false,
+        other => return Err(metadata_err(file, "tosc.guidance", other, "`on` or `off`".into())),
+    };
+    Ok(FlowGraspInfo {
+        encoder: PathBuf::new(),
+        velocity: PathBuf::new(),
+        hand: hand.name().to_owned(),
+        dims,
+        n_points,
+        n_groups,
+        group_size,
+        cond_dim,
+        text_dim,
+        text_encoder,
+        guidance,
+    })
+}
+
+fn to_i64(n: usize) -> i64 {
+    i64::try_from(n).unwrap_or(i64::MAX)
+}
+
+fn rt(what: &'static str) -> impl Fn(ort::Error) -> ModelError {
+    move |e| ModelError::Runtime {
+        what,
+        detail: e.to_string(),
+    }
+}
+
+impl FlowGrasp {
+    /// The two files of a model named by `path`: a folder holding [`ENCODER_FILE`] and
+    /// [`VELOCITY_FILE`], or the encoder file itself, whose velocity file is beside it with
+    /// `encoder` in the name replaced by `velocity` (`x_encoder.onnx` → `x_velocity.onnx`).
+    ///
+    /// # Errors
+    /// [`ModelError::Read`] when a file is not there, or the encoder's name has no
+    /// `encoder` to replace.
+    pub fn resolve(path: &Path) -> Result<(PathBuf, PathBuf), ModelError> {
+        let missing = |p: &Path, why: &str| ModelError::Read {
+            path: p.to_owned(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, why.to_owned()),
+        };
+        let (enc, vel) = if path.is_dir() {
+            (path.join(ENCODER_FILE), path.join(VELOCITY_FILE))
+        } else {
+            let name = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default();
+            if !name.contains("encoder") {
+                return Err(missing(
+                    path,
+                    "a FlowGrasp model is a folder with flowgrasp_encoder.onnx and \
+                     flowgrasp_velocity.onnx, or the encoder file (its name containing `encoder`)",
+                ));
+            }
+            let vel_name = name.replacen("encoder", "velocity", 1);
+            (path.to_owned(), path.with_file_name(vel_name))
+        };
+        for p in [&enc, &vel] {
+            if !p.is_file() {
+                return Err(missing(p, "no such file (FlowGrasp needs the encoder and the velocity net)"));
+            }
+        }
+        Ok((enc, vel))
+    }
+
+    /// The shipped model's folder (`assets/models/`, looked up like the other assets).
+    ///
+    /// # Errors
+    /// [`ModelError::Read`] when no asset folder holds the encoder.
+    pub fn default_path() -> Result<PathBuf, ModelError> {
+        crate::hand::assets::find(&format!("{DEFAULT_MODEL_DIR}/{ENCODER_FILE}")).map_err(|e| {
+            ModelError::Read {
+                path: PathBuf::from(format!("assets/{DEFAULT_MODEL_DIR}/{ENCODER_FILE}")),
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, e.to_string()),
+            }
+        })
+    }
+
+    /// Loads a model (see [`Self::resolve`]) on `backend` for `hand`, checking both files'
+    /// metadata and signatures and that they agree with each other and with the hand.
+    ///
+    /// # Errors
+    /// [`ModelError`] naming the file and what differs.
+    pub fn load(path: &Path, backend: &Backend, hand: &dyn HandModel) -> Result<Self, ModelError> {
+        let (enc_path, vel_path) = Self::resolve(path)?;
+        let enc = ModelFile::read(&enc_path)?;
+        let vel = ModelFile::read(&vel_path)?;
+        let mut info = read_info(&enc, "flowgrasp_encoder", hand)?;
+        let vinfo = read_info(&vel, "flowgrasp_velocity", hand)?;
+        // The pair must describe one model: the velocity's sizes against the encoder's.
+        let pairs: [(&'static str, String, String); 6] = [
+            ("tosc.cond_dim", vinfo.cond_dim.to_string(), info.cond_dim.to_string()),
+            ("tosc.dims", vinfo.dims.to_string(), info.dims.to_string()),
+            ("tosc.text_dim", vinfo.text_dim.to_string(), info.text_dim.to_string()),
+            ("tosc.text_encoder", vinfo.text_encoder.clone(), info.text_encoder.clone()),
+            ("tosc.n_groups", vinfo.n_groups.to_string(), info.n_groups.to_string()),
+            ("tosc.group_size", vinfo.group_size.to_string(), info.group_size.to_string()),
+        ];
+        for (key, found, want) in pairs {
+            if found != want {
+                return Err(metadata_err(
+                    &vel,
+                    key,
+                    &found,
+                    format!("`{want}` as in the encoder {}", enc_path.display()),
+                ));
+            }
+        }
+        let (g, k, c, t, d) = (
+            to_i64(info.n_groups),
+            to_i64(info.group_size),
+            to_i64(info.cond_dim),
+            to_i64(info.text_dim),
+            to_i64(info.dims),
+        );
+        let f32s = |name, shape| TensorSpec {
+            name,
+            dtype: Dtype::F32,
+            shape,
+        };
+        enc.check_signature(
+            &[
+                f32s("centres", vec![Dim::Any, Dim::Fixed(g), Dim::Fixed(3)]),
+                f32s(
+                    "neighbourhoods",
+                    vec![Dim::Any, Dim::Fixed(g), Dim::Fixed(k), Dim::Fixed(3)],
+                ),
+                f32s("mask", vec![Dim::Any, Dim::Fixed(g), Dim::Fixed(k)]),
+                f32s("text", vec![Dim::Any, Dim::Fixed(t)]),
+            ],
+            &[f32s("cond", vec![Dim::Any, Dim::Fixed(c)])],
+        )?;
+        vel.check_signature(
+            &[
+                f32s("x", vec![Dim::Any, Dim::Fixed(d)]),
+                f32s("t", vec![Dim::Any, Dim::Fixed(1)]),
+                f32s("cond", vec![Dim::Any, Dim::Fixed(c)]),
+            ],
+            &[f32s("v", vec![Dim::Any, Dim::Fixed(d)])],
+        )?;
+        runtime::install(backend)?;
+        let encoder = enc.session()?;
+        let velocity = vel.session()?;
+        info.encoder = enc_path;
+        info.velocity = vel_path;
+        tracing::debug!(encoder = %info.encoder.display(), %backend, cond_dim = info.cond_dim, "FlowGrasp loaded");
+        Ok(Self {
+            encoder: Mutex::new(encoder),
+            velocity: Mutex::new(velocity),
+            info,
+            layout: hand.layout().clone(),
+        })
+    }
+
+    /// The shipped model on tract.
+    ///
+    /// # Errors
+    /// As [`Self::load`] and [`Self::default_path`].
+    pub fn load_default(hand: &dyn HandModel) -> Result<Self, ModelError> {
+        Self::load(&Self::default_path()?, &Backend::Tract, hand)
+    }
+
+    /// What the model declares.
+    #[must_use]
+    pub fn info(&self) -> &FlowGraspInfo {
+        &self.info
+    }
+
+    /// The hand layout its vectors are normalised by.
+    #[must_use]
+    pub fn layout(&self) -> &VectorLayout {
+        &self.layout
+    }
+
+    /// The task text's embedding: the built-in encoder, or `encoder` (a user ONNX text
+    /// encoder) — whichever the model was trained on (`tosc.text_encoder`).
+    ///
+    /// # Errors
+    /// [`FlowGraspError::TextEncoder`] when the encoder is not the one the model was trained
+    /// on; a failing user encoder.
+    pub fn embed_text(
+        &self,
+        sentence: &str,
+        encoder: Option<&TextEncoder>,
+    ) -> Result<Vec<f32>, FlowGraspError> {
+        let trained = &self.info.text_encoder;
+        let given = encoder.map_or(BUILTIN_ENCODER, TextEncoder::name);
+        if given != trained {
+            return Err(FlowGraspError::TextEncoder {
+                model: self.info.encoder.clone(),
+                trained: trained.clone(),
+                given: given.to_owned(),
+            });
+        }
+        let v = match encoder {
+            None => embed(sentence).to_vec(),
+            Some(e) => e.embed(sentence)?,
+        };
+        if v.len() != self.info.text_dim {
+            return Err(FlowGraspError::Input(format!(
+                "the text embedding has {} values, the model takes {}",
+                v.len(),
+                self.info.text_dim
+            )));
+        }
+        Ok(v)
+    }
+
+    /// Encodes a shape (metres, object frame; any count, resampled), its task mask (one
+    /// flag per point) and the task text's embedding (`text_dim` values).
+    ///
+    /// # Errors
+    /// [`FlowGraspError::Input`] for an empty or non-finite shape, a mask or text of the
+    /// wrong length; [`FlowGraspError::Model`] when the encoder fails.
+    pub fn encode(
+        &self,
+        shape: &[[f32; 3]],
+        mask: &[bool],
+        text: &[f32],
+    ) -> Result<Condition, FlowGraspError> {
+        let info = &self.info;
+        if shape.is_empty() {
+            return Err(FlowGraspError::Input("the shape has no points".into()));
+        }
+        if shape.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(FlowGraspError::Input("the shape has non-finite coordinates".into()));
+        }
+        if mask.len() != shape.len() {
+            return Err(FlowGraspError::Input(format!(
+                "the task mask has {} flags for {} points",
+                mask.len(),
+                shape.len()
+            )));
+        }
+        if text.len() != info.text_dim {
+            return Err(FlowGraspError::Input(format!(
+                "the text embedding has {} values, the model takes {}",
+                text.len(),
+                info.text_dim
+            )));
+        }
+        let idx: Vec<usize> = if shape.len() == info.n_points {
+            (0..shape.len()).collect()
+        } else {
+            resample_indices(shape.len(), info.n_points, 0)
+                .map_err(|e| FlowGraspError::Input(e.to_string()))?
+        };
+        let pts: Vec<[f32; 3]> = idx.iter().map(|&i| shape[i]).collect();
+        let msk: Vec<bool> = idx.iter().map(|&i| mask[i]).collect();
+        let c = crate::cloud::Bounds::centre_radius(&pts).map_or([0.0; 3], |(c, _)| c);
+        let centred: Vec<[f32; 3]> = pts
+            .iter()
+            .map(|p| [p[0] - c[0], p[1] - c[1], p[2] - c[2]])
+            .collect();
+        let patches = patchify(&centred, info.n_groups, info.group_size)
+            .map_err(|e| FlowGraspError::Input(e.to_string()))?;
+        let centres: Vec<f32> = patches.centres.iter().flatten().copied().collect();
+        let neigh: Vec<f32> = patches.neighbourhoods.iter().flatten().copied().collect();
+        let mask_f: Vec<f32> = patches
+            .indices
+            .iter()
+            .map(|&i| if msk.get(i).copied().unwrap_or(false) { 1.0 } else { 0.0 })
+            .collect();
+        let (g, k) = (info.n_groups, info.group_size);
+        let centres_t = TensorRef::from_array_view(([1, g, 3], centres.as_slice()))
+            .map_err(rt("cannot make the centres tensor"))?;
+        let neigh_t = TensorRef::from_array_view(([1, g, k, 3], neigh.as_slice()))
+            .map_err(rt("cannot make the neighbourhoods tensor"))?;
+        let mask_t = TensorRef::from_array_view(([1, g, k], mask_f.as_slice()))
+            .map_err(rt("cannot make the mask tensor"))?;
+        let text_t = TensorRef::from_array_view(([1, info.text_dim], text))
+            .map_err(rt("cannot make the text tensor"))?;
+        let mut session = self
+            .encoder
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let outputs = session
+            .run(ort::inputs![
+                "centres" => centres_t,
+                "neighbourhoods" => neigh_t,
+                "mask" => mask_t,
+                "text" => text_t
+            ])
+            .map_err(rt("the FlowGrasp encoder failed to run"))?;
+        let (_, data) = outputs["cond"]
+            .try_extract_tensor::<f32>()
+            .map_err(rt("cannot read the encoder's output"))?;
+        if data.len() != info.cond_dim {
+            return Err(ModelError::Runtime {
+                what: "the FlowGrasp encoder returned a wrong-sized output",
+                detail: format!("`cond` has {} values, expected {}", data.len(), info.cond_dim),
+            }
+            .into());
+        }
+        Ok(Condition {
+            cond: data.to_vec(),
+            centre: c,
+        })
+    }
+
+    /// Draws `params.k` grasps: noise x_0 (seeded), integrated by `params.solver` in
+    /// `params.steps` steps, all K in one batch per velocity call, every state kept.
+    ///
+    /// # Errors
+    /// [`FlowGraspError::Input`] for a condition of the wrong length or K = 0;
+    /// [`FlowGraspError::Model`] when the velocity net fails.
+    pub fn sample(&self, cond: &Condition, params: &SampleParams) -> Result<Flow, FlowGraspError> {
+        let (dims, cd) = (self.info.dims, self.info.cond_dim);
+        if cond.cond.len() != cd {
+            return Err(FlowGraspError::Input(format!(
+                "the condition has {} values, the model takes {cd}",
+                cond.cond.len()
+            )));
+        }
+        if params.k == 0 {
+            return Err(FlowGraspError::Input("k must be at least 1".into()));
+        }
+        let mut session = self
+            .velocity
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut field = OnnxField {
+            session: &mut session,
+            cond: cond.cond.repeat(params.k),
+            k: params.k,
+            dims,
+            cond_dim: cd,
+        };
+        let x0 = noise(params.k, dims, params.seed);
+        let flat = integrate(&mut field, x0, params.steps, params.solver)?;
+        Ok(Flow::new(&flat, dims, cond.centre, *params, self.layout.clone()))
+    }
+}
+
+/// The velocity net as a [`VelocityField`] over a batch of K grasps with one condition.
+struct OnnxField<'a> {
+    session: &'a mut Session,
+    cond: Vec<f32>,
+    k: usize,
+    dims: usize,
+    cond_dim: usize,
+}
+
+impl VelocityField for OnnxField<'_> {
+    type Error = FlowGraspError;
+
+    fn velocity(&mut self, x: &[f32], t: f32) -> Result<Vec<f32>, FlowGraspError> {
+        let ts = vec![t; self.k];
+        let x_t = TensorRef::from_array_view(([self.k, self.dims], x))
+            .map_err(rt("cannot make the x tensor"))?;
+        let t_t = TensorRef::from_array_view(([self.k, 1], ts.as_slice()))
+            .map_err(rt("cannot make the t tensor"))?;
+        let c_t = TensorRef::from_array_view(([self.k, self.cond_dim], self.cond.as_slice()))
+            .map_err(rt("cannot make the cond tensor"))?;
+        let outputs = self
+            .session
+            .run(ort::inputs!["x" => x_t, "t" => t_t, "cond" => c_t])
+            .map_err(rt("the FlowGrasp velocity net failed to run"))?;
+        let (_, v) = outputs["v"]
+            .try_extract_tensor::<f32>()
+            .map_err(rt("cannot read the velocity"))?;
+        if v.len() != x.len() {
+            return Err(ModelError::Runtime {
+                what: "the FlowGrasp velocity net returned a wrong-sized output",
+                detail: format!("`v` has {} values, expected {}", v.len(), x.len()),
+            }
+            .into());
+        }
+        if v.iter().any(|a| !a.is_finite()) {
+            return Err(FlowGraspError::Input(format!(
+                "the velocity net returned non-finite values at t = {t}"
+            )));
+        }
+        Ok(v.to_vec())
+    }
+}
