@@ -132,7 +132,11 @@ fn read_info(
             file,
             "tosc.dims",
             &dims.to_string(),
-            format!("{} (the {} hand's layout)", hand.layout().dims(), hand.name()),
+            format!(
+                "{} (the {} hand's layout)",
+                hand.layout().dims(),
+                hand.name()
+            ),
         ));
     }
     let n_points = file.require_count("tosc.n_points")?;
@@ -157,13 +161,23 @@ fn read_info(
             file,
             "tosc.text_dim",
             &text_dim.to_string(),
-            format!("{} (the length of {BUILTIN_ENCODER})", super::text::TEXT_DIM),
+            format!(
+                "{} (the length of {BUILTIN_ENCODER})",
+                super::text::TEXT_DIM
+            ),
         ));
     }
     let guidance = match file.require("tosc.guidance")? {
         "on" => true,
         "off" => false,
-        other => return Err(metadata_err(file, "tosc.guidance", other, "`on` or `off`".into())),
+        other => {
+            return Err(metadata_err(
+                file,
+                "tosc.guidance",
+                other,
+                "`on` or `off`".into(),
+            ));
+        }
     };
     Ok(FlowGraspInfo {
         encoder: PathBuf::new(),
@@ -223,7 +237,10 @@ impl FlowGrasp {
         };
         for p in [&enc, &vel] {
             if !p.is_file() {
-                return Err(missing(p, "no such file (FlowGrasp needs the encoder and the velocity net)"));
+                return Err(missing(
+                    p,
+                    "no such file (FlowGrasp needs the encoder and the velocity net)",
+                ));
             }
         }
         Ok((enc, vel))
@@ -255,12 +272,32 @@ impl FlowGrasp {
         let vinfo = read_info(&vel, "flowgrasp_velocity", hand)?;
         // The pair must describe one model: the velocity's sizes against the encoder's.
         let pairs: [(&'static str, String, String); 6] = [
-            ("tosc.cond_dim", vinfo.cond_dim.to_string(), info.cond_dim.to_string()),
+            (
+                "tosc.cond_dim",
+                vinfo.cond_dim.to_string(),
+                info.cond_dim.to_string(),
+            ),
             ("tosc.dims", vinfo.dims.to_string(), info.dims.to_string()),
-            ("tosc.text_dim", vinfo.text_dim.to_string(), info.text_dim.to_string()),
-            ("tosc.text_encoder", vinfo.text_encoder.clone(), info.text_encoder.clone()),
-            ("tosc.n_groups", vinfo.n_groups.to_string(), info.n_groups.to_string()),
-            ("tosc.group_size", vinfo.group_size.to_string(), info.group_size.to_string()),
+            (
+                "tosc.text_dim",
+                vinfo.text_dim.to_string(),
+                info.text_dim.to_string(),
+            ),
+            (
+                "tosc.text_encoder",
+                vinfo.text_encoder.clone(),
+                info.text_encoder.clone(),
+            ),
+            (
+                "tosc.n_groups",
+                vinfo.n_groups.to_string(),
+                info.n_groups.to_string(),
+            ),
+            (
+                "tosc.group_size",
+                vinfo.group_size.to_string(),
+                info.group_size.to_string(),
+            ),
         ];
         for (key, found, want) in pairs {
             if found != want {
@@ -389,7 +426,9 @@ impl FlowGrasp {
             return Err(FlowGraspError::Input("the shape has no points".into()));
         }
         if shape.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(FlowGraspError::Input("the shape has non-finite coordinates".into()));
+            return Err(FlowGraspError::Input(
+                "the shape has non-finite coordinates".into(),
+            ));
         }
         if mask.len() != shape.len() {
             return Err(FlowGraspError::Input(format!(
@@ -425,7 +464,13 @@ impl FlowGrasp {
         let mask_f: Vec<f32> = patches
             .indices
             .iter()
-            .map(|&i| if msk.get(i).copied().unwrap_or(false) { 1.0 } else { 0.0 })
+            .map(|&i| {
+                if msk.get(i).copied().unwrap_or(false) {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
             .collect();
         let (g, k) = (info.n_groups, info.group_size);
         let centres_t = TensorRef::from_array_view(([1, g, 3], centres.as_slice()))
@@ -454,7 +499,11 @@ impl FlowGrasp {
         if data.len() != info.cond_dim {
             return Err(ModelError::Runtime {
                 what: "the FlowGrasp encoder returned a wrong-sized output",
-                detail: format!("`cond` has {} values, expected {}", data.len(), info.cond_dim),
+                detail: format!(
+                    "`cond` has {} values, expected {}",
+                    data.len(),
+                    info.cond_dim
+                ),
             }
             .into());
         }
@@ -494,7 +543,13 @@ impl FlowGrasp {
         };
         let x0 = noise(params.k, dims, params.seed);
         let flat = integrate(&mut field, x0, params.steps, params.solver)?;
-        Ok(Flow::new(&flat, dims, cond.centre, *params, self.layout.clone()))
+        Ok(Flow::new(
+            &flat,
+            dims,
+            cond.centre,
+            *params,
+            self.layout.clone(),
+        ))
     }
 }
 
@@ -538,5 +593,241 @@ impl VelocityField for OnnxField<'_> {
             )));
         }
         Ok(v.to_vec())
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use crate::flowgrasp::Solver;
+    use crate::hand::shadow::ShadowHand;
+    use crate::models::Backend;
+
+    fn fixture(rel: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/flowgrasp")
+            .join(rel)
+    }
+
+    fn hand() -> ShadowHand {
+        ShadowHand::load_default().expect("the bundled Shadow hand loads")
+    }
+
+    /// A procedural mug's outer surface (1500 points: resampled to 2048) with its handle as
+    /// the task region.
+    fn mug() -> (Vec<[f32; 3]>, Vec<bool>) {
+        let obj = crate::shapes::generate(crate::shapes::Category::Mug, 3);
+        let cloud = crate::geom::sampling::sample_mesh(&obj.mesh, 1500, 0).unwrap();
+        let (values, names) = cloud.labels("part").unwrap();
+        let handle = u32::try_from(names.iter().position(|n| n == "handle").unwrap()).unwrap();
+        let mask = values.iter().map(|&v| v == handle).collect();
+        // Off the origin, so the centre matters.
+        let pts = cloud
+            .positions
+            .iter()
+            .map(|p| [p[0] + 0.3, p[1], p[2] + 0.1])
+            .collect();
+        (pts, mask)
+    }
+
+    #[test]
+    fn the_fixture_pair_loads_and_samples() {
+        let h = hand();
+        let m = FlowGrasp::load(&fixture(""), &Backend::Tract, &h).unwrap();
+        let info = m.info();
+        assert_eq!((info.dims, info.cond_dim, info.text_dim), (31, 32, 64));
+        assert_eq!(info.text_encoder, BUILTIN_ENCODER);
+        assert!(!info.guidance);
+        // Named by the encoder file too.
+        let by_file = FlowGrasp::load(&fixture(ENCODER_FILE), &Backend::Tract, &h).unwrap();
+        assert_eq!(by_file.info().velocity, info.velocity);
+
+        let (pts, mask) = mug();
+        let text = m.embed_text("pour water from the mug", None).unwrap();
+        let cond = m.encode(&pts, &mask, &text).unwrap();
+        assert_eq!(cond.cond.len(), 32);
+        let b = crate::cloud::Bounds::centre_radius(&pts).unwrap().0;
+        assert_eq!(cond.centre, b);
+        // The mask and the text reach the condition.
+        let none = m.encode(&pts, &vec![false; pts.len()], &text).unwrap();
+        assert_ne!(none.cond, cond.cond);
+        let other = m
+            .encode(&pts, &mask, &m.embed_text("hold the mug", None).unwrap())
+            .unwrap();
+        assert_ne!(other.cond, cond.cond);
+
+        let params = SampleParams {
+            k: 5,
+            steps: 4,
+            ..SampleParams::default()
+        };
+        let flow = m.sample(&cond, &params).unwrap();
+        assert_eq!(flow.states.len(), 5);
+        assert_eq!(flow.states[0].len(), 5);
+        assert_eq!(flow.grasps.len(), 5);
+        assert_eq!(flow.grasps[0].len(), 31);
+        // Step 0 is the seeded noise, grasp after grasp.
+        let x0: Vec<f32> = flow.states[0].iter().flatten().copied().collect();
+        assert_eq!(x0, noise(5, 31, 0));
+        // Deterministic per seed, different across seeds.
+        let again = m.sample(&cond, &params).unwrap();
+        assert_eq!(again.states, flow.states);
+        let other = m
+            .sample(&cond, &SampleParams { seed: 1, ..params })
+            .unwrap();
+        assert_ne!(other.states[4], flow.states[4]);
+        // One grasp alone follows the same path as in the batch (rows are independent).
+        let one = m.sample(&cond, &SampleParams { k: 1, ..params }).unwrap();
+        for (a, b) in one.states[4][0].iter().zip(&flow.states[4][0]) {
+            approx::assert_relative_eq!(a, b, epsilon = 1e-5);
+        }
+        // The grasps are the last state, physical, translated by the centre, and pose.
+        assert_eq!(flow.grasps, flow.physical_at(4).unwrap());
+        assert!(h.posed_mesh(&flow.grasps[0]).is_ok());
+        for solver in [Solver::Midpoint, Solver::Rk4] {
+            let f = m.sample(&cond, &SampleParams { solver, ..params }).unwrap();
+            assert_eq!(f.states.len(), 5);
+            assert_ne!(f.states[4], flow.states[4]);
+        }
+    }
+
+    #[test]
+    fn contract_errors_name_the_file_and_what_differs() {
+        let h = hand();
+        let err = |rel: &str| {
+            FlowGrasp::load(&fixture(rel), &Backend::Tract, &h)
+                .unwrap_err()
+                .to_string()
+        };
+        let e = err("bad_hand");
+        assert!(
+            e.contains("bad_hand/flowgrasp_velocity.onnx")
+                && e.contains("tosc.hand")
+                && e.contains("mano"),
+            "{e}"
+        );
+        let e = err("bad_shape");
+        assert!(
+            e.contains("bad_shape/flowgrasp_velocity.onnx")
+                && e.contains("input `x` has shape [batch, 30], expected [batch, 31]"),
+            "{e}"
+        );
+        let e = err("bad_cond");
+        assert!(
+            e.contains("bad_cond/flowgrasp_velocity.onnx")
+                && e.contains("tosc.cond_dim")
+                && e.contains("48"),
+            "{e}"
+        );
+        let e = err("nowhere");
+        assert!(e.contains("nowhere"), "{e}");
+        // A DAE is not a FlowGrasp encoder.
+        let dir = tempfile::tempdir().unwrap();
+        let dae = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/dae.onnx");
+        std::fs::copy(&dae, dir.path().join(ENCODER_FILE)).unwrap();
+        std::fs::copy(fixture(VELOCITY_FILE), dir.path().join(VELOCITY_FILE)).unwrap();
+        let e = FlowGrasp::load(dir.path(), &Backend::Tract, &h)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(ENCODER_FILE) && e.contains("tosc.model") && e.contains("`dae`"),
+            "{e}"
+        );
+        // An encoder file whose name has no `encoder`.
+        let e = FlowGrasp::load(&dae, &Backend::Tract, &h)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("dae.onnx") && e.contains("encoder"), "{e}");
+    }
+
+    #[test]
+    fn a_wrong_metadata_value_is_named() {
+        // The fixture's velocity file with `tosc.version` = `2` (patched in the protobuf
+        // bytes: the key, then the value field of one byte).
+        let h = hand();
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::copy(fixture(ENCODER_FILE), dir.path().join(ENCODER_FILE)).unwrap();
+        let mut bytes = std::fs::read(fixture(VELOCITY_FILE)).unwrap();
+        let key = b"tosc.version\x12\x011";
+        let at = bytes
+            .windows(key.len())
+            .position(|w| w == key)
+            .expect("tosc.version is stored");
+        bytes[at + key.len() - 1] = b'2';
+        std::fs::write(dir.path().join(VELOCITY_FILE), bytes).unwrap();
+        let e = FlowGrasp::load(dir.path(), &Backend::Tract, &h)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(VELOCITY_FILE) && e.contains("tosc.version") && e.contains("`2`"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_user_text_encoder_must_be_the_trained_one() {
+        let h = hand();
+        let te = TextEncoder::load(
+            &fixture("text_encoder.onnx"),
+            &fixture("tokenizer.json"),
+            &Backend::Tract,
+        )
+        .unwrap();
+        assert_eq!(te.name(), "fixture-words-v1");
+        let v = te.embed("pour water from the mug").unwrap();
+        assert_eq!(v.len(), 64);
+        assert_ne!(v, te.embed("hold the cup by the handle").unwrap());
+        let builtin = FlowGrasp::load(&fixture(""), &Backend::Tract, &h).unwrap();
+        let e = builtin
+            .embed_text("pour", Some(&te))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("builtin-hash-v1") && e.contains("fixture-words-v1"),
+            "{e}"
+        );
+        let user = FlowGrasp::load(&fixture("text_user"), &Backend::Tract, &h).unwrap();
+        assert!(user.embed_text("pour", None).is_err());
+        assert_eq!(
+            user.embed_text("pour water from the mug", Some(&te))
+                .unwrap(),
+            v
+        );
+        // The tokenizer's file is named when it is wrong.
+        let dir = tempfile::tempdir().unwrap();
+        let bad = dir.path().join("tok.json");
+        std::fs::write(&bad, r#"{"vocab": {}, "max_length": 4}"#).unwrap();
+        let e = TextEncoder::load(&fixture("text_encoder.onnx"), &bad, &Backend::Tract)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("tok.json") && e.contains("unk_id"), "{e}");
+    }
+
+    #[test]
+    fn bad_inputs_are_refused() {
+        let h = hand();
+        let m = FlowGrasp::load(&fixture(""), &Backend::Tract, &h).unwrap();
+        let text = embed("pour").to_vec();
+        let (pts, mask) = mug();
+        assert!(m.encode(&[], &[], &text).is_err());
+        assert!(m.encode(&pts, &mask[1..], &text).is_err());
+        assert!(m.encode(&pts, &mask, &text[1..]).is_err());
+        let cond = m.encode(&pts, &mask, &text).unwrap();
+        assert!(
+            m.sample(
+                &cond,
+                &SampleParams {
+                    k: 0,
+                    ..SampleParams::default()
+                }
+            )
+            .is_err()
+        );
+        let short = Condition {
+            cond: vec![0.0; 3],
+            centre: [0.0; 3],
+        };
+        assert!(m.sample(&short, &SampleParams::default()).is_err());
     }
 }

@@ -155,7 +155,10 @@ pub fn integrate<V: VelocityField>(
                 x.iter()
                     .enumerate()
                     .map(|(j, &v)| {
-                        (h / 6.0).mul_add(2.0f32.mul_add(k3[j], 2.0f32.mul_add(k2[j], k1[j])) + k4[j], v)
+                        (h / 6.0).mul_add(
+                            2.0f32.mul_add(k3[j], 2.0f32.mul_add(k2[j], k1[j])) + k4[j],
+                            v,
+                        )
                     })
                     .collect()
             }
@@ -246,16 +249,10 @@ impl Flow {
             .collect();
         let steps = states.len().saturating_sub(1).max(1);
         #[allow(clippy::cast_precision_loss)]
-        let times = (0..states.len())
-            .map(|i| i as f32 / steps as f32)
-            .collect();
+        let times = (0..states.len()).map(|i| i as f32 / steps as f32).collect();
         let grasps = states
             .last()
-            .map(|s| {
-                s.iter()
-                    .map(|x| to_physical(&layout, centre, x))
-                    .collect()
-            })
+            .map(|s| s.iter().map(|x| to_physical(&layout, centre, x)).collect())
             .unwrap_or_default();
         Self {
             states,
@@ -337,7 +334,10 @@ mod tests {
             let d = order(|s| decay_error(solver, s), n);
             let r = order(|s| rotation_error(solver, s), n);
             assert!((d - p).abs() < 0.25, "{solver:?} on −x: order {d:.2}");
-            assert!((r - p).abs() < 0.3, "{solver:?} on a rotation: order {r:.2}");
+            assert!(
+                (r - p).abs() < 0.3,
+                "{solver:?} on a rotation: order {r:.2}"
+            );
         }
         // On dx/dt = 3t² Euler is first order, midpoint second (its error is h²/4) and RK4
         // exact (Simpson's rule integrates cubics).
@@ -360,7 +360,10 @@ mod tests {
         approx::assert_relative_eq!(s[5][3], 1.0, epsilon = 1e-6);
         approx::assert_relative_eq!(s[2][0], 0.4, epsilon = 1e-6);
         let mut g = FnField(|x: &[f32], _t: f32| x.to_vec());
-        assert_eq!(integrate(&mut g, vec![2.0], 0, Solver::Rk4).unwrap(), vec![vec![2.0]]);
+        assert_eq!(
+            integrate(&mut g, vec![2.0], 0, Solver::Rk4).unwrap(),
+            vec![vec![2.0]]
+        );
     }
 
     #[test]
@@ -373,8 +376,15 @@ mod tests {
         let big = noise(1000, 31, 1);
         let n = big.len() as f64;
         let mean = big.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
-        let var = big.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n;
-        assert!(mean.abs() < 0.02 && (var - 1.0).abs() < 0.03, "{mean} {var}");
+        let var = big
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        assert!(
+            mean.abs() < 0.02 && (var - 1.0).abs() < 0.03,
+            "{mean} {var}"
+        );
     }
 
     #[test]
@@ -389,7 +399,9 @@ mod tests {
         let xn = to_normalised(&layout, centre, &x);
         // The translation is relative to the centre, then scaled by the bounds.
         let b = layout.block(BlockKind::Translation).unwrap();
-        let expect0 = 2.0 * (0.12 - 0.1 - layout.lower[b.start]) / (layout.upper[b.start] - layout.lower[b.start]) - 1.0;
+        let expect0 = 2.0 * (0.12 - 0.1 - layout.lower[b.start])
+            / (layout.upper[b.start] - layout.lower[b.start])
+            - 1.0;
         approx::assert_relative_eq!(xn[0], expect0, epsilon = 1e-6);
         let back = to_physical(&layout, centre, &xn);
         for (a, b) in back.iter().zip(&x) {
@@ -412,7 +424,11 @@ mod tests {
         let hand = crate::hand::shadow::ShadowHand::load_default().unwrap();
         let layout = crate::hand::HandModel::layout(&hand).clone();
         let dims = layout.dims();
-        let params = SampleParams { k: 2, steps: 3, ..SampleParams::default() };
+        let params = SampleParams {
+            k: 2,
+            steps: 3,
+            ..SampleParams::default()
+        };
         let mut f = FnField(|x: &[f32], _t: f32| x.iter().map(|v| -v).collect());
         let flat = integrate(&mut f, noise(2, dims, 0), 3, Solver::Euler).unwrap();
         let flow = Flow::new(&flat, dims, [0.0, 0.0, 0.3], params, layout.clone());
@@ -423,7 +439,10 @@ mod tests {
         assert_eq!(flow.physical_at(3).unwrap(), flow.grasps);
         assert!(flow.physical_at(4).is_none());
         let x0 = flow.physical_at(0).unwrap();
-        assert_eq!(x0[1], to_physical(&layout, [0.0, 0.0, 0.3], &flow.states[0][1]));
+        assert_eq!(
+            x0[1],
+            to_physical(&layout, [0.0, 0.0, 0.3], &flow.states[0][1])
+        );
         let json = serde_json::to_string(&SampleParams::default()).unwrap();
         assert_eq!(json, r#"{"k":20,"steps":10,"solver":"euler","seed":0}"#);
         let p: SampleParams = serde_json::from_str(r#"{"solver":"rk4"}"#).unwrap();

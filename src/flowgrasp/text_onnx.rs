@@ -125,7 +125,10 @@ impl TextEncoder {
                 path: model.to_owned(),
                 key: "tosc.text_encoder",
                 found: name,
-                expected: format!("a name of its own (not empty, not {})", super::text::BUILTIN_ENCODER),
+                expected: format!(
+                    "a name of its own (not empty, not {})",
+                    super::text::BUILTIN_ENCODER
+                ),
             }
             .into());
         }
@@ -139,7 +142,10 @@ impl TextEncoder {
             &[TensorSpec {
                 name: "embedding",
                 dtype: Dtype::F32,
-                shape: vec![Dim::Any, Dim::Fixed(i64::try_from(text_dim).unwrap_or(i64::MAX))],
+                shape: vec![
+                    Dim::Any,
+                    Dim::Fixed(i64::try_from(text_dim).unwrap_or(i64::MAX)),
+                ],
             }],
         )?;
         let tokenizer = Tokenizer::read(tokenizer)?;
@@ -193,7 +199,11 @@ impl TextEncoder {
         if data.len() != self.text_dim {
             return Err(ModelError::Runtime {
                 what: "the text encoder returned a wrong-sized output",
-                detail: format!("`embedding` has {} values, expected {}", data.len(), self.text_dim),
+                detail: format!(
+                    "`embedding` has {} values, expected {}",
+                    data.len(),
+                    self.text_dim
+                ),
             }
             .into());
         }

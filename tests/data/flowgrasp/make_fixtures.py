@@ -152,7 +152,7 @@ def main(out):
     save(text_encoder(len(vocab) + 2), out, "text_encoder.onnx")
     with open(os.path.join(out, "tokenizer.json"), "w") as f:
         json.dump(
-            {"vocab": vocab, "unk_id": 1, "pad_id": 0, "max_length": 16, "lowercase": True},
+            {"vocab": vocab, "unk_id": 1, "pad_id": 0, "max_length": 16},
             f,
             indent=1,
         )
