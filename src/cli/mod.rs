@@ -12,6 +12,7 @@ mod dataset;
 mod demo;
 mod depth;
 mod eval;
+mod grasp;
 mod grasp_metrics;
 mod hand;
 mod hpr;
@@ -86,6 +87,9 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Write a posed hand mesh (Shadow hand or a MANO-format model).
     Hand(hand::HandArgs),
+    /// FlowGrasp grasps on a shape for a task (stage 9), with their metrics, hand meshes and
+    /// the flow.
+    Grasp(grasp::GraspArgs),
     /// Grasp metrics of given grasp vectors: penetration, contact, diversity, physics.
     GraspMetrics(grasp_metrics::GraspMetricsArgs),
     /// Task-oriented shape completion, stages 0–8: viewpoint, depth, candidates per λ, task
@@ -127,6 +131,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(g, &a),
         Command::Render(a) => render::run(g, &a),
         Command::Hand(a) => hand::run(g, &a),
+        Command::Grasp(a) => grasp::run(g, &a),
         Command::GraspMetrics(a) => grasp_metrics::run(g, &a),
         Command::Run(a) => run::run(g, &a),
         Command::Replay(a) => run::replay(g, &a),

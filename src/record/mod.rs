@@ -27,6 +27,7 @@
 
 pub mod archetypes;
 pub mod blueprint;
+pub mod grasps;
 pub mod paths;
 pub mod stages;
 mod viewer;
@@ -40,6 +41,7 @@ use rerun::sink::{FileSink, GrpcSink, LogSink};
 
 pub use archetypes::{CloudStyle, color_by_parts};
 pub use blueprint::Layout;
+pub use grasps::{GraspLogger, GraspScene};
 pub use paths::Timeline;
 pub use stages::StageLogger;
 pub use viewer::ViewerState;

@@ -165,6 +165,15 @@ pub fn grasp_hand(k: usize) -> String {
     format!("{GRASPS}/{k}/hand")
 }
 
+/// `grasps/palms`: the palm positions of every sampled grasp, one row per ODE step.
+pub const GRASP_PALMS: &str = "grasps/palms";
+
+/// `grasps/{k}/{name}`: a metric of grasp `k` (e.g. `penetration_depth_cm`).
+#[must_use]
+pub fn grasp_metric(k: usize, name: &str) -> String {
+    format!("{GRASPS}/{k}/{name}")
+}
+
 /// `metrics/{name}`: one evaluation scalar.
 #[must_use]
 pub fn metric(name: &str) -> String {
@@ -232,6 +241,11 @@ mod tests {
         assert_eq!(candidate_aligned(3), "candidates/3/aligned");
         assert_eq!(candidate_plausibility(0), "candidates/0/plausibility");
         assert_eq!(grasp_hand(12), "grasps/12/hand");
+        assert_eq!(
+            grasp_metric(3, "penetration_depth_cm"),
+            "grasps/3/penetration_depth_cm"
+        );
+        assert!(GRASP_PALMS.starts_with(GRASPS));
         assert_eq!(metric("cd_l2"), "metrics/cd_l2");
         assert_eq!(layer(3, "my mug/v2.ply"), "world/layers/3_my_mug_v2.ply");
         assert_eq!(

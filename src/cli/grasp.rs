@@ -1,0 +1,518 @@
+//! `tosc grasp SHAPE --task "…"`: `FlowGrasp` grasps on a shape (stage 9), with their
+//! metrics against the object (stage 10's grasp half), written as hand meshes, vectors and
+//! the whole flow, and recorded to Rerun.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use npyz::WriterBuilder;
+use serde::Serialize;
+
+use super::GlobalArgs;
+use super::common::{RecordArgs, emit, finish_recording, load, load_mask, progress};
+use crate::cloud::io::{Geometry, atomic_write, read_cloud, write_mesh};
+use crate::cloud::{PointCloud, TriMesh};
+use crate::flowgrasp::{Flow, FlowGrasp, FlowGraspInfo, SampleParams, Solver, TextEncoder};
+use crate::geom::kdtree::KdTree;
+use crate::geom::sampling::sample_mesh;
+use crate::grasp::{
+    Diversity, GraspMetrics, MetricParams, ObjectShape, PhysicsObject, PhysicsParams, Summary,
+    diversity, evaluate_with_physics, summarise,
+};
+use crate::hand::load_hand;
+use crate::models::Backend;
+use crate::record::{GraspLogger, GraspScene};
+use crate::shapes::Category;
+use crate::shapes::lexicon::task_parts;
+
+/// Points a mesh SHAPE is sampled to (the model's `tosc.n_points`).
+const MESH_SAMPLES: usize = 2048;
+
+/// The ODE integrator, as on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum SolverArg {
+    /// Explicit Euler (the reference).
+    Euler,
+    /// Explicit midpoint (2 velocity calls per step).
+    Midpoint,
+    /// Classic Runge–Kutta (4 calls per step).
+    Rk4,
+}
+
+impl From<SolverArg> for Solver {
+    fn from(s: SolverArg) -> Self {
+        match s {
+            SolverArg::Euler => Self::Euler,
+            SolverArg::Midpoint => Self::Midpoint,
+            SolverArg::Rk4 => Self::Rk4,
+        }
+    }
+}
+
+/// Arguments of `tosc grasp`.
+#[derive(Debug, Args)]
+pub struct GraspArgs {
+    /// The shape to grasp: a cloud (e.g. `tosc run`'s restored shape) or a mesh (sampled to
+    /// 2048 points), object frame, metres.
+    pub shape: PathBuf,
+    /// Task text, e.g. "pour water from the mug".
+    #[arg(long)]
+    pub task: String,
+    /// The task region: a mask file (NPY, JSON indices or 0/1 text, one flag per SHAPE
+    /// point), `@NAME` (a mask attribute of SHAPE), or a cloud file with a `task` mask
+    /// (as `tosc run -o` writes; transferred by nearest point). Without it: SHAPE's own
+    /// `task` mask, else its part labels through the task lexicon, else the whole shape.
+    #[arg(long)]
+    pub mask: Option<String>,
+    /// Category for the task lexicon (default: the one whose parts SHAPE's labels name).
+    #[arg(long)]
+    pub category: Option<String>,
+    /// The ground-truth object mesh the metrics are measured against (default: SHAPE, a
+    /// mesh as it is, a cloud as oriented points).
+    #[arg(long)]
+    pub object: Option<PathBuf>,
+    /// Grasps to sample.
+    #[arg(short, long, default_value_t = 20)]
+    pub k: usize,
+    /// ODE steps from noise (t = 0) to grasps (t = 1).
+    #[arg(long, default_value_t = 10)]
+    pub steps: usize,
+    /// ODE integrator.
+    #[arg(long, value_enum, default_value_t = SolverArg::Euler)]
+    pub solver: SolverArg,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// `shadow` (bundled) or `mano:FILE.npz`; the model must be trained for it.
+    #[arg(long, default_value = "shadow")]
+    pub hand: String,
+    /// The model: a folder with `flowgrasp_encoder.onnx` and `flowgrasp_velocity.onnx`, or
+    /// the encoder file (default: `assets/models/`).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// `tract` or `ort:/path/libonnxruntime.so`.
+    #[arg(long, default_value = "tract")]
+    pub backend: String,
+    /// A user ONNX text encoder (docs/models.md), with `--tokenizer`.
+    #[arg(long, requires = "tokenizer")]
+    pub text_encoder: Option<PathBuf>,
+    /// The text encoder's word → id vocabulary (JSON).
+    #[arg(long, requires = "text_encoder")]
+    pub tokenizer: Option<PathBuf>,
+    /// Also run the simulated tests (displacement under gravity, six directions).
+    #[arg(long)]
+    pub physics: bool,
+    /// Contact threshold, metres.
+    #[arg(long, default_value_t = 0.005)]
+    pub contact_threshold: f32,
+    /// Penetration-volume lattice pitch, metres.
+    #[arg(long, default_value_t = 0.005)]
+    pub voxel: f32,
+    /// Write `grasp_KK.ply` (hand meshes, object frame), `grasps.npy` (K×D physical),
+    /// `grasps.json`, `flow.npy` (steps+1 × K × D, normalised) and `report.json` here.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Hands logged at every ODE step in a recording (the others: palms, final hand).
+    #[arg(long, default_value_t = 3)]
+    pub flow_hands: usize,
+    /// Rerun: the shape, task region, hands, flow and metrics (docs/recording.md).
+    #[command(flatten)]
+    pub record: RecordArgs,
+}
+
+/// Where the task region came from.
+#[derive(Debug, Clone, Serialize)]
+struct TaskRegion {
+    source: String,
+    parts: Vec<String>,
+    points: usize,
+}
+
+#[derive(Debug, Serialize)]
+struct GraspReport {
+    k: usize,
+    /// Physical units: metres, radians, object frame.
+    vector: Vec<f32>,
+    metrics: GraspMetrics,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    shape: PathBuf,
+    task: String,
+    hand: String,
+    model: FlowGraspInfo,
+    text_encoder: String,
+    params: SampleParams,
+    task_region: TaskRegion,
+    centre: [f32; 3],
+    object_kind: &'static str,
+    object_volume_cm3: f32,
+    metric_params: MetricParams,
+    physics: Option<PhysicsParams>,
+    encode_ms: f64,
+    sample_ms: f64,
+    summary: Summary,
+    diversity: Diversity,
+    grasps: Vec<GraspReport>,
+}
+
+/// SHAPE as points (a mesh sampled) and the mesh when it is one.
+fn load_shape(g: &GlobalArgs, path: &Path) -> anyhow::Result<(PointCloud, Option<TriMesh>)> {
+    Ok(match load(g, path)? {
+        Geometry::Cloud(c) => (c, None),
+        Geometry::Mesh(m) => {
+            let c = sample_mesh(&m, MESH_SAMPLES, 0)
+                .with_context(|| format!("cannot sample the mesh {}", path.display()))?;
+            (c, Some(m))
+        }
+    })
+}
+
+/// The category whose parts are exactly the label names present in the cloud's `part`.
+fn infer_category(names: &[String]) -> Option<Category> {
+    Category::ALL.into_iter().find(|c| {
+        let parts = c.parts();
+        !names.is_empty() && names.iter().all(|n| parts.contains(&n.as_str()))
+    })
+}
+
+/// The task region of SHAPE (see `GraspArgs::mask`).
+fn task_region(
+    g: &GlobalArgs,
+    a: &GraspArgs,
+    shape: &PointCloud,
+) -> anyhow::Result<(Vec<bool>, TaskRegion)> {
+    let n = shape.len();
+    let region = |mask: Vec<bool>, source: String, parts: Vec<String>| {
+        let points = mask.iter().filter(|&&b| b).count();
+        (mask, TaskRegion { source, parts, points })
+    };
+    if let Some(spec) = &a.mask {
+        let p = Path::new(spec);
+        let ext = p
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or_default()
+            .to_ascii_lowercase();
+        if matches!(ext.as_str(), "ply" | "pcd") {
+            let mut other = read_cloud(p)?;
+            if (g.scale - 1.0).abs() > f32::EPSILON {
+                other.scale(g.scale);
+            }
+            let Some(m) = other.mask("task") else {
+                anyhow::bail!("{} has no `task` mask attribute", p.display());
+            };
+            let m = m.to_vec();
+            let mask = if m.len() == n {
+                m
+            } else {
+                // Another cloud of the same object: each point takes its nearest's flag.
+                let tree = KdTree::new(&other.positions);
+                shape
+                    .positions
+                    .iter()
+                    .map(|&q| tree.nearest(&q).is_some_and(|nb| m[nb.index]))
+                    .collect()
+            };
+            return Ok(region(mask, format!("mask {}", p.display()), Vec::new()));
+        }
+        let mask = load_mask(spec, shape, &a.shape)?;
+        return Ok(region(mask, format!("mask {spec}"), Vec::new()));
+    }
+    if let Some(m) = shape.mask("task") {
+        return Ok(region(m.to_vec(), "the shape's task mask".into(), Vec::new()));
+    }
+    if let Some((values, names)) = shape.labels("part") {
+        let category = match &a.category {
+            Some(c) => Some(c.parse::<Category>().map_err(|e| anyhow::anyhow!("{e}"))?),
+            None => infer_category(names),
+        };
+        if let Some(category) = category {
+            let tp = task_parts(category, &a.task);
+            if tp.fallback {
+                tracing::warn!(
+                    "the task lexicon matched nothing in {:?}; using the {category}'s use parts",
+                    a.task
+                );
+            }
+            let ids: Vec<u32> = names
+                .iter()
+                .enumerate()
+                .filter(|(_, nm)| tp.parts.contains(nm))
+                .filter_map(|(i, _)| u32::try_from(i).ok())
+                .collect();
+            let mask: Vec<bool> = values.iter().map(|v| ids.contains(v)).collect();
+            if mask.iter().any(|&b| b) {
+                return Ok(region(mask, format!("lexicon ({category})"), tp.parts));
+            }
+            tracing::warn!(
+                "no point of the shape is on the task parts [{}]; the task region is the whole shape",
+                tp.parts.join(", ")
+            );
+        } else {
+            tracing::warn!(
+                "the shape's part labels [{}] match no category (give --category); the task region is the whole shape",
+                names.join(", ")
+            );
+        }
+    } else {
+        tracing::warn!(
+            "no --mask, no task mask and no part labels on {}: the task region is the whole shape",
+            a.shape.display()
+        );
+    }
+    Ok(region(vec![true; n], "whole shape".into(), Vec::new()))
+}
+
+fn write_npy(path: &Path, shape: &[u64], values: &[f32]) -> anyhow::Result<()> {
+    atomic_write(path, |w| {
+        let mut writer = npyz::WriteOptions::<f32>::new()
+            .default_dtype()
+            .shape(shape)
+            .writer(w)
+            .begin_nd()?;
+        writer.extend(values.iter().copied())?;
+        writer.finish()
+    })?;
+    Ok(())
+}
+
+fn write_outputs(
+    dir: &Path,
+    hand: &dyn crate::hand::HandModel,
+    flow: &Flow,
+    report: &Report,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let dims = hand.layout().dims();
+    let k = flow.grasps.len();
+    for (i, x) in flow.grasps.iter().enumerate() {
+        let mesh = hand.posed_mesh(x).with_context(|| format!("grasp {i}"))?;
+        write_mesh(&dir.join(format!("grasp_{i:02}.ply")), &mesh)?;
+    }
+    let flat: Vec<f32> = flow.grasps.iter().flatten().copied().collect();
+    write_npy(&dir.join("grasps.npy"), &[k as u64, dims as u64], &flat)?;
+    let states: Vec<f32> = flow.states.iter().flatten().flatten().copied().collect();
+    write_npy(
+        &dir.join("flow.npy"),
+        &[flow.states.len() as u64, k as u64, dims as u64],
+        &states,
+    )?;
+    let grasps_json = serde_json::json!({
+        "hand": hand.name(),
+        "normalised": false,
+        "frame": "object, metres and radians",
+        "grasps": flow.grasps,
+    });
+    for (name, value) in [
+        ("grasps.json", serde_json::to_vec_pretty(&grasps_json)?),
+        ("report.json", serde_json::to_vec_pretty(report)?),
+    ] {
+        atomic_write(&dir.join(name), |w| w.write_all(&value))?;
+    }
+    Ok(())
+}
+
+pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.k > 0, "-k must be at least 1");
+    let hand = load_hand(&a.hand)?;
+    let backend: Backend = a.backend.parse()?;
+    let model_path = match &a.model {
+        Some(p) => p.clone(),
+        None => FlowGrasp::default_path()?,
+    };
+    let model = FlowGrasp::load(&model_path, &backend, hand.as_ref())?;
+    let text_encoder = match (&a.text_encoder, &a.tokenizer) {
+        (Some(m), Some(t)) => Some(TextEncoder::load(m, t, &backend)?),
+        _ => None,
+    };
+    let (shape, shape_mesh) = load_shape(g, &a.shape)?;
+    let (mask, region) = task_region(g, a, &shape)?;
+
+    let t0 = Instant::now();
+    let embedding = model.embed_text(&a.task, text_encoder.as_ref())?;
+    let cond = model.encode(&shape.positions, &mask, &embedding)?;
+    let encode_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let params = SampleParams {
+        k: a.k,
+        steps: a.steps,
+        solver: a.solver.into(),
+        seed: a.seed,
+    };
+    let t1 = Instant::now();
+    let flow = model.sample(&cond, &params)?;
+    let sample_ms = t1.elapsed().as_secs_f64() * 1e3;
+
+    let object_mesh = match &a.object {
+        Some(p) => Some(super::common::load_mesh(g, p)?),
+        None => shape_mesh,
+    };
+    let object = match &object_mesh {
+        Some(m) => ObjectShape::from_mesh(m).with_context(|| {
+            format!(
+                "object {}",
+                a.object.as_ref().unwrap_or(&a.shape).display()
+            )
+        })?,
+        None => ObjectShape::from_cloud(&shape)
+            .with_context(|| format!("shape {}", a.shape.display()))?,
+    };
+    let metric_params = MetricParams {
+        contact_threshold: a.contact_threshold,
+        voxel_pitch: a.voxel,
+        ..MetricParams::default()
+    };
+    let physics_params = PhysicsParams::default();
+    let physics = if a.physics {
+        Some(PhysicsObject::from_object(&object)?)
+    } else {
+        None
+    };
+    let bar = progress(g, flow.grasps.len() as u64, "grasp metrics");
+    let mut metrics = Vec::with_capacity(flow.grasps.len());
+    for (k, x) in flow.grasps.iter().enumerate() {
+        let m = evaluate_with_physics(
+            &object,
+            physics.as_ref().map(|p| (p, &physics_params)),
+            hand.as_ref(),
+            x,
+            &metric_params,
+        )
+        .with_context(|| format!("grasp {k}"))?;
+        metrics.push(m);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let summary = summarise(&metrics);
+    let report = Report {
+        shape: a.shape.clone(),
+        task: a.task.clone(),
+        hand: hand.name().to_owned(),
+        model: model.info().clone(),
+        text_encoder: text_encoder
+            .as_ref()
+            .map_or(crate::flowgrasp::text::BUILTIN_ENCODER, TextEncoder::name)
+            .to_owned(),
+        params,
+        task_region: region,
+        centre: cond.centre,
+        object_kind: if object.is_mesh() { "mesh" } else { "cloud" },
+        object_volume_cm3: object.volume() * 1e6,
+        metric_params,
+        physics: physics.as_ref().map(|_| physics_params),
+        encode_ms,
+        sample_ms,
+        diversity: diversity(hand.as_ref(), &flow.grasps)?,
+        summary,
+        grasps: flow
+            .grasps
+            .iter()
+            .zip(&metrics)
+            .enumerate()
+            .map(|(k, (x, m))| GraspReport {
+                k,
+                vector: x.clone(),
+                metrics: m.clone(),
+            })
+            .collect(),
+    };
+
+    let rec = a.record.recorder()?;
+    let mut shown = shape.clone();
+    shown.attributes.remove("task");
+    let logged = GraspLogger {
+        flow_hands: a.flow_hands,
+    }
+    .log(
+        &rec,
+        &GraspScene {
+            shape: &shown,
+            mask: &mask,
+            object: object_mesh.as_ref(),
+            hand: hand.as_ref(),
+            flow: &flow,
+            metrics: &metrics,
+            summary: Some(&report.summary),
+        },
+    );
+    if let Err(e) = logged {
+        tracing::warn!("recording the grasps: {e}");
+    }
+    finish_recording(rec);
+    if let Some(dir) = &a.output {
+        write_outputs(dir, hand.as_ref(), &flow, &report)?;
+    }
+    emit(g, &report, || text(&report))
+}
+
+fn text(r: &Report) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{} grasps ({} hand, {} × {} steps) on {} for {:?}; task region: {} ({} points{})",
+        r.grasps.len(),
+        r.hand,
+        r.params.solver.name(),
+        r.params.steps,
+        r.shape.display(),
+        r.task,
+        r.task_region.source,
+        r.task_region.points,
+        if r.task_region.parts.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", r.task_region.parts.join(", "))
+        }
+    );
+    let _ = writeln!(
+        s,
+        "metrics against the {} ({:.2} cm³); encode {:.1} ms, sample {:.1} ms",
+        r.object_kind, r.object_volume_cm3, r.encode_ms, r.sample_ms
+    );
+    let _ = writeln!(
+        s,
+        "  #  palm x,y,z cm           depth cm  volume cm³  contact  displacement cm  six-dir"
+    );
+    for g in &r.grasps {
+        let m = &g.metrics;
+        let t = |i: usize| g.vector.get(i).copied().unwrap_or(f32::NAN) * 100.0;
+        let _ = writeln!(
+            s,
+            "{:>3}  {:>6.1},{:>6.1},{:>6.1}   {:>8.3}  {:>10.3}  {:>7}  {:>15}  {}",
+            g.k,
+            t(0),
+            t(1),
+            t(2),
+            m.penetration_depth_cm,
+            m.penetration_volume_cm3,
+            if m.contact { "yes" } else { "no" },
+            m.displacement_cm.map_or("-".into(), |d| format!("{d:.3}")),
+            m.six_direction
+                .as_ref()
+                .map_or("-", |d| if d.success { "pass" } else { "fail" }),
+        );
+    }
+    let sm = &r.summary;
+    let _ = write!(
+        s,
+        "mean depth {:.3} cm, mean volume {:.3} cm³, contact ratio {:.1} %",
+        sm.mean_penetration_depth_cm, sm.mean_penetration_volume_cm3, sm.contact_ratio_percent
+    );
+    if let (Some(m), Some(sd)) = (sm.mean_displacement_cm, sm.std_displacement_cm) {
+        let _ = write!(s, ", displacement {m:.3} ± {sd:.3} cm");
+    }
+    if let Some(p) = sm.six_direction_success_percent {
+        let _ = write!(s, ", six-direction success {p:.1} %");
+    }
+    let d = &r.diversity;
+    let _ = write!(
+        s,
+        "\ndiversity: joint std {:.3} (normalised), translation std {:.2} cm, mean rotation angle {:.1}°",
+        d.joint_std, d.translation_std_cm, d.rotation_mean_angle_deg
+    );
+    s
+}

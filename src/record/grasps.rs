@@ -1,0 +1,153 @@
+//! Sampled grasps on the entity tree (stage 9, `grasp`): the shape and its task region, each
+//! grasp's hand, the flow on the `ode_step` timeline, the metrics as scalars.
+//!
+//! The flow is kept small: every step logs the palms of all K grasps as points
+//! ([`paths::GRASP_PALMS`]), and the hands of the first [`GraspLogger::flow_hands`] grasps
+//! as meshes; the other hands appear at the last step only (a Shadow hand mesh is ~100 kB,
+//! so 20 grasps × 11 steps of meshes would be ~20 MB for little more insight).
+
+use super::{RecordError, Recorder, Timeline, paths};
+use crate::cloud::{Attribute, PointCloud, TriMesh};
+use crate::flowgrasp::Flow;
+use crate::grasp::{GraspMetrics, Summary};
+use crate::hand::{BlockKind, HandModel};
+use crate::render::color::{ColorBy, MASK_SELECTED};
+use crate::record::stages::candidate_color;
+
+/// What [`GraspLogger::log`] records.
+#[derive(Clone, Copy)]
+pub struct GraspScene<'a> {
+    /// The shape the grasps were sampled on (object frame, metres).
+    pub shape: &'a PointCloud,
+    /// The task region, one flag per shape point.
+    pub mask: &'a [bool],
+    /// The ground-truth object mesh, when known.
+    pub object: Option<&'a TriMesh>,
+    /// The hand the vectors pose.
+    pub hand: &'a dyn HandModel,
+    /// The sampled flow (states and final grasps).
+    pub flow: &'a Flow,
+    /// Metrics per grasp (empty to skip).
+    pub metrics: &'a [GraspMetrics],
+    /// Their summary.
+    pub summary: Option<&'a Summary>,
+}
+
+/// Logs grasps and their flow.
+#[derive(Debug, Clone, Copy)]
+pub struct GraspLogger {
+    /// Grasps whose hand mesh is logged at every ODE step (the rest: palms only, and the
+    /// final hand). Default 3.
+    pub flow_hands: usize,
+}
+
+impl Default for GraspLogger {
+    fn default() -> Self {
+        Self { flow_hands: 3 }
+    }
+}
+
+fn pose_err(entity: &str, e: &dyn std::fmt::Display) -> RecordError {
+    RecordError::Log {
+        entity: entity.to_owned(),
+        reason: format!("cannot pose the hand: {e}"),
+    }
+}
+
+impl GraspLogger {
+    /// Logs the scene at stage 9 (`grasp`): `world/input` (the shape coloured by its task
+    /// mask), `world/input/task`, `world/truth` (the object mesh), then for ODE step
+    /// 0..=steps the palms of every grasp at `grasps/palms` and the hands of the first
+    /// `flow_hands` grasps at `grasps/{k}/hand`; at the last step every hand; the metrics at
+    /// `grasps/{k}/{name}` and the summary at `metrics/grasp/{name}`. Leaves `ode_step` at
+    /// the last step.
+    ///
+    /// # Errors
+    /// What the recorder reports; a hand that cannot be posed (named by its entity).
+    pub fn log(&self, rec: &Recorder, scene: &GraspScene<'_>) -> Result<(), RecordError> {
+        if !rec.is_enabled() {
+            return Ok(());
+        }
+        let stage = paths::stage_index("grasp").unwrap_or(9);
+        rec.set_stage(stage, "grasp")?;
+        rec.set_time(Timeline::OdeStep, 0);
+        let mut shape = scene.shape.clone();
+        if scene.mask.len() == shape.len() {
+            shape
+                .attributes
+                .insert("task".to_owned(), Attribute::Mask(scene.mask.to_vec()));
+            rec.log_cloud(paths::INPUT, &shape, &ColorBy::Attribute("task".to_owned()))?;
+            let task: Vec<[f32; 3]> = shape
+                .positions
+                .iter()
+                .zip(scene.mask)
+                .filter(|(_, m)| **m)
+                .map(|(p, _)| *p)
+                .collect();
+            rec.log_positions(paths::INPUT_TASK, &task, MASK_SELECTED, None)?;
+        } else {
+            rec.log_cloud(paths::INPUT, &shape, &ColorBy::Rgb)?;
+        }
+        if let Some(mesh) = scene.object {
+            rec.log_mesh(paths::TRUTH, mesh, &ColorBy::Solid(crate::render::color::MESH_DEFAULT))?;
+        }
+        let flow = scene.flow;
+        let last = flow.steps();
+        let translation = scene.hand.layout().block(BlockKind::Translation).cloned();
+        for step in 0..=last {
+            rec.set_time(Timeline::OdeStep, i64::try_from(step).unwrap_or(i64::MAX));
+            let Some(xs) = flow.physical_at(step) else {
+                break;
+            };
+            if let Some(b) = &translation {
+                let palms: Vec<[f32; 3]> = xs
+                    .iter()
+                    .filter_map(|x| x.get(b.start..b.start + 3))
+                    .map(|t| [t[0], t[1], t[2]])
+                    .collect();
+                rec.log_positions(paths::GRASP_PALMS, &palms, MASK_SELECTED, Some(0.004))?;
+            }
+            for (k, x) in xs.iter().enumerate() {
+                if k >= self.flow_hands && step < last {
+                    continue;
+                }
+                let entity = paths::grasp_hand(k);
+                // Intermediate states may leave the joint limits; show them clamped.
+                let x = scene.hand.layout().clamp_joints(x);
+                let mesh = scene
+                    .hand
+                    .posed_mesh(&x)
+                    .map_err(|e| pose_err(&entity, &e))?;
+                rec.log_mesh(&entity, &mesh, &ColorBy::Solid(candidate_color(k)))?;
+            }
+        }
+        for (k, m) in scene.metrics.iter().enumerate() {
+            let scalar = |name: &str, v: f32| rec.log_scalar(&paths::grasp_metric(k, name), f64::from(v));
+            scalar("penetration_depth_cm", m.penetration_depth_cm)?;
+            scalar("penetration_volume_cm3", m.penetration_volume_cm3)?;
+            scalar("contact", if m.contact { 1.0 } else { 0.0 })?;
+            scalar("min_signed_distance_cm", m.min_signed_distance_cm)?;
+            if let Some(d) = m.displacement_cm {
+                scalar("displacement_cm", d)?;
+            }
+            if let Some(s) = &m.six_direction {
+                scalar("six_direction_success", if s.success { 1.0 } else { 0.0 })?;
+            }
+        }
+        if let Some(s) = scene.summary {
+            let metric = |name: &str, v: f32| {
+                rec.log_scalar(&paths::metric(&format!("grasp/{name}")), f64::from(v))
+            };
+            metric("mean_penetration_depth_cm", s.mean_penetration_depth_cm)?;
+            metric("mean_penetration_volume_cm3", s.mean_penetration_volume_cm3)?;
+            metric("contact_ratio_percent", s.contact_ratio_percent)?;
+            if let Some(d) = s.mean_displacement_cm {
+                metric("mean_displacement_cm", d)?;
+            }
+            if let Some(p) = s.six_direction_success_percent {
+                metric("six_direction_success_percent", p)?;
+            }
+        }
+        rec.flush()
+    }
+}
