@@ -114,8 +114,9 @@ pub struct GraspArgs {
     /// `grasps.json`, `flow.npy` (steps+1 × K × D, normalised) and `report.json` here.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
-    /// Hands logged at every ODE step in a recording (the others: palms, final hand).
-    #[arg(long, default_value_t = 3)]
+    /// Hand meshes logged at every ODE step in a recording (every hand gets points per
+    /// step and its mesh at the last).
+    #[arg(long, default_value_t = 1)]
     pub flow_hands: usize,
     /// Rerun: the shape, task region, hands, flow and metrics (docs/recording.md).
     #[command(flatten)]
@@ -188,7 +189,14 @@ fn task_region(
     let n = shape.len();
     let region = |mask: Vec<bool>, source: String, parts: Vec<String>| {
         let points = mask.iter().filter(|&&b| b).count();
-        (mask, TaskRegion { source, parts, points })
+        (
+            mask,
+            TaskRegion {
+                source,
+                parts,
+                points,
+            },
+        )
     };
     if let Some(spec) = &a.mask {
         let p = Path::new(spec);
@@ -223,7 +231,11 @@ fn task_region(
         return Ok(region(mask, format!("mask {spec}"), Vec::new()));
     }
     if let Some(m) = shape.mask("task") {
-        return Ok(region(m.to_vec(), "the shape's task mask".into(), Vec::new()));
+        return Ok(region(
+            m.to_vec(),
+            "the shape's task mask".into(),
+            Vec::new(),
+        ));
     }
     if let Some((values, names)) = shape.labels("part") {
         let category = match &a.category {
@@ -352,10 +364,7 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     };
     let object = match &object_mesh {
         Some(m) => ObjectShape::from_mesh(m).with_context(|| {
-            format!(
-                "object {}",
-                a.object.as_ref().unwrap_or(&a.shape).display()
-            )
+            format!("object {}", a.object.as_ref().unwrap_or(&a.shape).display())
         })?,
         None => ObjectShape::from_cloud(&shape)
             .with_context(|| format!("shape {}", a.shape.display()))?,

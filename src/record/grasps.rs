@@ -2,17 +2,21 @@
 //! grasp's hand, the flow on the `ode_step` timeline, the metrics as scalars.
 //!
 //! The flow is kept small: every step logs the palms of all K grasps as points
-//! ([`paths::GRASP_PALMS`]), and the hands of the first [`GraspLogger::flow_hands`] grasps
-//! as meshes; the other hands appear at the last step only (a Shadow hand mesh is ~100 kB,
-//! so 20 grasps × 11 steps of meshes would be ~20 MB for little more insight).
+//! ([`paths::GRASP_PALMS`]), every hand as a quarter of its surface samples (512 points,
+//! [`paths::grasp_hand_points`]) and the hands of the first [`GraspLogger::flow_hands`]
+//! grasps as meshes; the other meshes appear at the last step only. A welded Shadow hand
+//! mesh is ~0.4 MB in a recording, so 20 grasps × 11 steps of meshes would be ~80 MB.
 
 use super::{RecordError, Recorder, Timeline, paths};
 use crate::cloud::{Attribute, PointCloud, TriMesh};
 use crate::flowgrasp::Flow;
 use crate::grasp::{GraspMetrics, Summary};
 use crate::hand::{BlockKind, HandModel};
-use crate::render::color::{ColorBy, MASK_SELECTED};
 use crate::record::stages::candidate_color;
+use crate::render::color::{ColorBy, MASK_SELECTED};
+
+/// Every how many of the hand's surface samples go into its per-step point cloud.
+const HAND_POINT_STRIDE: usize = 4;
 
 /// What [`GraspLogger::log`] records.
 #[derive(Clone, Copy)]
@@ -36,14 +40,47 @@ pub struct GraspScene<'a> {
 /// Logs grasps and their flow.
 #[derive(Debug, Clone, Copy)]
 pub struct GraspLogger {
-    /// Grasps whose hand mesh is logged at every ODE step (the rest: palms only, and the
-    /// final hand). Default 3.
+    /// Grasps whose hand mesh is logged at every ODE step (the others: points per step,
+    /// the mesh at the last step). Default 1.
     pub flow_hands: usize,
 }
 
 impl Default for GraspLogger {
     fn default() -> Self {
-        Self { flow_hands: 3 }
+        Self { flow_hands: 1 }
+    }
+}
+
+/// The mesh with coincident vertices merged and no stored normals (the recorder computes
+/// smooth ones): the hand's posed mesh repeats every vertex per face (flat shading), six
+/// times as many as a shared mesh needs, which is most of a recording's size.
+/// Hand-written: it is a map from exact coordinates to the first index seen.
+#[must_use]
+pub fn weld(mesh: &TriMesh) -> TriMesh {
+    let mut index: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
+    let mut vertices = Vec::new();
+    let remap: Vec<u32> = mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            let key = p.map(f32::to_bits);
+            *index.entry(key).or_insert_with(|| {
+                vertices.push(*p);
+                u32::try_from(vertices.len() - 1).unwrap_or(u32::MAX)
+            })
+        })
+        .collect();
+    let faces = mesh
+        .faces
+        .iter()
+        .map(|f| f.map(|i| remap.get(i as usize).copied().unwrap_or(i)))
+        .collect();
+    TriMesh {
+        vertices,
+        faces,
+        normals: None,
+        face_parts: mesh.face_parts.clone(),
+        part_names: mesh.part_names.clone(),
     }
 }
 
@@ -57,8 +94,9 @@ fn pose_err(entity: &str, e: &dyn std::fmt::Display) -> RecordError {
 impl GraspLogger {
     /// Logs the scene at stage 9 (`grasp`): `world/input` (the shape coloured by its task
     /// mask), `world/input/task`, `world/truth` (the object mesh), then for ODE step
-    /// 0..=steps the palms of every grasp at `grasps/palms` and the hands of the first
-    /// `flow_hands` grasps at `grasps/{k}/hand`; at the last step every hand; the metrics at
+    /// 0..=steps the palms of every grasp at `grasps/palms`, each hand's surface points at
+    /// `grasps/{k}/hand_points` and the hand meshes of the first `flow_hands` grasps at
+    /// `grasps/{k}/hand`; at the last step every hand mesh; the metrics at
     /// `grasps/{k}/{name}` and the summary at `metrics/grasp/{name}`. Leaves `ode_step` at
     /// the last step.
     ///
@@ -89,7 +127,11 @@ impl GraspLogger {
             rec.log_cloud(paths::INPUT, &shape, &ColorBy::Rgb)?;
         }
         if let Some(mesh) = scene.object {
-            rec.log_mesh(paths::TRUTH, mesh, &ColorBy::Solid(crate::render::color::MESH_DEFAULT))?;
+            rec.log_mesh(
+                paths::TRUTH,
+                mesh,
+                &ColorBy::Solid(crate::render::color::MESH_DEFAULT),
+            )?;
         }
         let flow = scene.flow;
         let last = flow.steps();
@@ -108,21 +150,30 @@ impl GraspLogger {
                 rec.log_positions(paths::GRASP_PALMS, &palms, MASK_SELECTED, Some(0.004))?;
             }
             for (k, x) in xs.iter().enumerate() {
-                if k >= self.flow_hands && step < last {
-                    continue;
-                }
                 let entity = paths::grasp_hand(k);
+                let color = candidate_color(k);
                 // Intermediate states may leave the joint limits; show them clamped.
                 let x = scene.hand.layout().clamp_joints(x);
-                let mesh = scene
-                    .hand
-                    .posed_mesh(&x)
-                    .map_err(|e| pose_err(&entity, &e))?;
-                rec.log_mesh(&entity, &mesh, &ColorBy::Solid(candidate_color(k)))?;
+                let surface = scene.hand.surface(&x).map_err(|e| pose_err(&entity, &e))?;
+                let sparse: Vec<[f32; 3]> = surface
+                    .points
+                    .iter()
+                    .step_by(HAND_POINT_STRIDE)
+                    .copied()
+                    .collect();
+                rec.log_positions(&paths::grasp_hand_points(k), &sparse, color, Some(0.002))?;
+                if k < self.flow_hands || step == last {
+                    let mesh = scene
+                        .hand
+                        .posed_mesh(&x)
+                        .map_err(|e| pose_err(&entity, &e))?;
+                    rec.log_mesh(&entity, &weld(&mesh), &ColorBy::Solid(color))?;
+                }
             }
         }
         for (k, m) in scene.metrics.iter().enumerate() {
-            let scalar = |name: &str, v: f32| rec.log_scalar(&paths::grasp_metric(k, name), f64::from(v));
+            let scalar =
+                |name: &str, v: f32| rec.log_scalar(&paths::grasp_metric(k, name), f64::from(v));
             scalar("penetration_depth_cm", m.penetration_depth_cm)?;
             scalar("penetration_volume_cm3", m.penetration_volume_cm3)?;
             scalar("contact", if m.contact { 1.0 } else { 0.0 })?;

@@ -165,6 +165,12 @@ pub fn grasp_hand(k: usize) -> String {
     format!("{GRASPS}/{k}/hand")
 }
 
+/// `grasps/{k}/hand_points`: grasp `k`'s hand as sparse surface points (every ODE step).
+#[must_use]
+pub fn grasp_hand_points(k: usize) -> String {
+    format!("{GRASPS}/{k}/hand_points")
+}
+
 /// `grasps/palms`: the palm positions of every sampled grasp, one row per ODE step.
 pub const GRASP_PALMS: &str = "grasps/palms";
 

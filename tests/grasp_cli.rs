@@ -1,0 +1,347 @@
+//! `tosc grasp` end to end on the contract-valid fixture model (`tests/data/flowgrasp/`,
+//! random weights: the grasps are not good, the plumbing is what is checked): outputs
+//! (`-o`), `--json`, `--rrd` read back with Rerun's decoder, determinism per seed, the task
+//! region from the lexicon, contract errors through the CLI.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use re_log_encoding::DecoderApp;
+use rerun::external::arrow::array::Array as _;
+use rerun::log::{Chunk, LogMsg};
+use serde_json::Value;
+use tosc::cloud::io::{Geometry, read_arrays, read_geometry, write_cloud, write_mesh};
+use tosc::geom::sampling::sample_mesh;
+use tosc::record::paths;
+use tosc::shapes::{Category, generate};
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn fixture(rel: &str) -> PathBuf {
+    root().join("tests/data/flowgrasp").join(rel)
+}
+
+fn mug_partial() -> PathBuf {
+    root().join("assets/samples/pybullet_mug_partial.ply")
+}
+
+fn tosc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tosc"))
+        .args(args)
+        .output()
+        .expect("tosc runs")
+}
+
+fn json_of(out: &Output) -> Value {
+    assert!(
+        out.status.success(),
+        "tosc failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("--json prints one JSON object")
+}
+
+/// Rows, archetypes and timelines per entity of a recording.
+#[derive(Debug, Default)]
+struct Entity {
+    rows: usize,
+    archetypes: BTreeSet<String>,
+    timelines: BTreeSet<String>,
+    instances: BTreeMap<String, usize>,
+}
+
+fn read_rrd(path: &Path) -> BTreeMap<String, Entity> {
+    let file = std::fs::File::open(path).expect("the recording exists");
+    let mut data: BTreeMap<String, Entity> = BTreeMap::new();
+    for msg in DecoderApp::decode_lazy(std::io::BufReader::new(file)) {
+        if let LogMsg::ArrowMsg(store, arrow) = msg.expect("every message decodes") {
+            if store.kind() == rerun::StoreKind::Blueprint {
+                continue;
+            }
+            let chunk = Chunk::from_arrow_msg(&arrow).expect("a valid chunk");
+            let path = chunk.entity_path().to_string();
+            let e = data
+                .entry(path.trim_start_matches('/').to_owned())
+                .or_default();
+            e.rows += chunk.num_rows();
+            e.timelines
+                .extend(chunk.timelines().keys().map(ToString::to_string));
+            for column in chunk.components().0.values() {
+                if let Some(a) = column.descriptor.archetype {
+                    e.archetypes.insert(a.short_name().to_owned());
+                }
+                *e.instances
+                    .entry(column.descriptor.component.to_string())
+                    .or_default() += column.list_array.values().len();
+            }
+        }
+    }
+    data
+}
+
+fn entity<'a>(rrd: &'a BTreeMap<String, Entity>, path: &str) -> &'a Entity {
+    rrd.get(path)
+        .unwrap_or_else(|| panic!("no {path} in {:?}", rrd.keys().collect::<Vec<_>>()))
+}
+
+#[test]
+fn grasp_writes_outputs_json_and_a_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("out");
+    let rrd = dir.path().join("grasp.rrd");
+    let (model, shape) = (fixture(""), mug_partial());
+    let out = tosc(&[
+        "grasp",
+        shape.to_str().unwrap(),
+        "--task",
+        "pour water from the mug",
+        "--model",
+        model.to_str().unwrap(),
+        "-k",
+        "4",
+        "--steps",
+        "3",
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--rrd",
+        rrd.to_str().unwrap(),
+        "--json",
+    ]);
+    let j = json_of(&out);
+    // No mask, no labels: the whole shape, with a warning.
+    assert_eq!(j["task_region"]["source"], "whole shape");
+    assert_eq!(j["task_region"]["points"], 2048);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("whole shape"));
+    assert_eq!(j["object_kind"], "cloud");
+    assert_eq!(j["params"]["solver"], "euler");
+    assert_eq!(j["model"]["cond_dim"], 32);
+    assert_eq!(j["summary"]["grasps"], 4);
+    let grasps = j["grasps"].as_array().unwrap();
+    assert_eq!(grasps.len(), 4);
+    for g in grasps {
+        assert_eq!(g["vector"].as_array().unwrap().len(), 31);
+        assert!(g["metrics"]["penetration_depth_cm"].as_f64().unwrap() >= 0.0);
+    }
+    assert!(j["diversity"]["translation_std_cm"].as_f64().unwrap() > 0.0);
+
+    // -o: hand meshes, vectors, the flow.
+    for k in 0..4 {
+        let p = out_dir.join(format!("grasp_{k:02}.ply"));
+        let Geometry::Mesh(m) = read_geometry(&p).unwrap() else {
+            panic!("{} is not a mesh", p.display());
+        };
+        assert!(m.faces.len() > 1000);
+    }
+    let g = read_arrays(&out_dir.join("grasps.npy")).unwrap().remove(0);
+    assert_eq!(g.shape, [4, 31]);
+    let first: Vec<f64> = grasps[0]["vector"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    for (a, b) in g.values[..31].iter().zip(&first) {
+        approx::assert_relative_eq!(a, b, epsilon = 1e-6);
+    }
+    let flow = read_arrays(&out_dir.join("flow.npy")).unwrap().remove(0);
+    assert_eq!(flow.shape, [4, 4, 31]);
+    assert!(out_dir.join("report.json").is_file());
+    // grasps.json is what `tosc grasp-metrics` reads, and it measures the same.
+    let gm = json_of(&tosc(&[
+        "grasp-metrics",
+        "--object",
+        shape.to_str().unwrap(),
+        "--grasps",
+        out_dir.join("grasps.json").to_str().unwrap(),
+        "--no-physics",
+        "--json",
+    ]));
+    approx::assert_relative_eq!(
+        gm["summary"]["mean_penetration_depth_cm"].as_f64().unwrap(),
+        j["summary"]["mean_penetration_depth_cm"].as_f64().unwrap(),
+        epsilon = 1e-4
+    );
+
+    // The recording: shape, task region, hands, flow on ode_step, metrics.
+    let r = read_rrd(&rrd);
+    assert!(entity(&r, paths::INPUT).archetypes.contains("Points3D"));
+    assert!(
+        entity(&r, paths::INPUT_TASK)
+            .archetypes
+            .contains("Points3D")
+    );
+    let palms = entity(&r, paths::GRASP_PALMS);
+    assert_eq!(palms.rows, 4, "one row per ODE state");
+    assert!(palms.timelines.contains("ode_step"));
+    let hand0 = entity(&r, &paths::grasp_hand(0));
+    assert!(hand0.archetypes.contains("Mesh3D"));
+    assert_eq!(hand0.rows, 4, "the first hand at every step");
+    assert_eq!(
+        entity(&r, &paths::grasp_hand(3)).rows,
+        1,
+        "the others at the end"
+    );
+    assert_eq!(entity(&r, &paths::grasp_hand_points(2)).rows, 4);
+    let depth = entity(&r, &paths::grasp_metric(1, "penetration_depth_cm"));
+    assert!(depth.archetypes.contains("Scalars"));
+    assert_eq!(depth.rows, 1);
+    assert_eq!(
+        entity(&r, &paths::metric("grasp/contact_ratio_percent")).rows,
+        1
+    );
+    assert!(entity(&r, paths::STAGE).rows >= 1);
+}
+
+#[test]
+fn grasps_are_deterministic_per_seed() {
+    let (model, shape) = (fixture(""), mug_partial());
+    let run = |seed: &str, solver: &str| {
+        let j = json_of(&tosc(&[
+            "grasp",
+            shape.to_str().unwrap(),
+            "--task",
+            "hold the mug",
+            "--model",
+            model.to_str().unwrap(),
+            "-k",
+            "3",
+            "--seed",
+            seed,
+            "--solver",
+            solver,
+            "--json",
+            "-q",
+        ]));
+        j["grasps"].clone()
+    };
+    let a = run("5", "euler");
+    assert_eq!(a, run("5", "euler"));
+    assert_ne!(a, run("6", "euler"));
+    assert_ne!(a, run("5", "rk4"));
+}
+
+#[test]
+fn a_labelled_shape_gets_its_task_region_from_the_lexicon() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = generate(Category::Mug, 2).mesh;
+    let cloud = sample_mesh(&mesh, 2048, 1).unwrap();
+    let shape = dir.path().join("mug.ply");
+    write_cloud(&shape, &cloud).unwrap();
+    let object = dir.path().join("mug_mesh.ply");
+    write_mesh(&object, &mesh).unwrap();
+    let model = fixture("");
+    let j = json_of(&tosc(&[
+        "grasp",
+        shape.to_str().unwrap(),
+        "--task",
+        "hold the mug by the handle",
+        "--model",
+        model.to_str().unwrap(),
+        "--object",
+        object.to_str().unwrap(),
+        "-k",
+        "2",
+        "--json",
+    ]));
+    assert_eq!(j["task_region"]["source"], "lexicon (mug)");
+    assert_eq!(j["task_region"]["parts"], serde_json::json!(["handle"]));
+    let n = j["task_region"]["points"].as_u64().unwrap();
+    assert!(n > 20 && n < 1024, "{n} handle points");
+    assert_eq!(j["object_kind"], "mesh");
+
+    // The same region through --mask: a cloud with a `task` mask, another point count
+    // (transferred by nearest point).
+    let mut masked = sample_mesh(&mesh, 3000, 9).unwrap();
+    let (values, names) = masked.labels("part").unwrap();
+    let handle = names.iter().position(|p| p == "handle").unwrap() as u32;
+    let task: Vec<bool> = values.iter().map(|&v| v == handle).collect();
+    masked
+        .attributes
+        .insert("task".into(), tosc::cloud::Attribute::Mask(task));
+    let mask_file = dir.path().join("task.ply");
+    write_cloud(&mask_file, &masked).unwrap();
+    let m = json_of(&tosc(&[
+        "grasp",
+        shape.to_str().unwrap(),
+        "--task",
+        "hold the mug by the handle",
+        "--model",
+        model.to_str().unwrap(),
+        "--mask",
+        mask_file.to_str().unwrap(),
+        "-k",
+        "1",
+        "--json",
+    ]));
+    let transferred = m["task_region"]["points"].as_u64().unwrap();
+    assert!(
+        transferred.abs_diff(n) < n / 5,
+        "{transferred} vs {n} handle points"
+    );
+}
+
+#[test]
+fn contract_and_text_encoder_errors_reach_the_command_line() {
+    let shape = mug_partial();
+    let bad = fixture("bad_hand");
+    let out = tosc(&[
+        "grasp",
+        shape.to_str().unwrap(),
+        "--task",
+        "pour",
+        "--model",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad_hand/flowgrasp_velocity.onnx") && err.contains("tosc.hand"),
+        "{err}"
+    );
+    let (model, te, tok) = (
+        fixture(""),
+        fixture("text_encoder.onnx"),
+        fixture("tokenizer.json"),
+    );
+    let out = tosc(&[
+        "grasp",
+        shape.to_str().unwrap(),
+        "--task",
+        "pour",
+        "--model",
+        model.to_str().unwrap(),
+        "--text-encoder",
+        te.to_str().unwrap(),
+        "--tokenizer",
+        tok.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("builtin-hash-v1") && err.contains("fixture-words-v1"),
+        "{err}"
+    );
+    // With the model trained on that encoder it runs.
+    let user = fixture("text_user");
+    let j = json_of(&tosc(&[
+        "grasp",
+        shape.to_str().unwrap(),
+        "--task",
+        "pour water from the mug",
+        "--model",
+        user.to_str().unwrap(),
+        "--text-encoder",
+        te.to_str().unwrap(),
+        "--tokenizer",
+        tok.to_str().unwrap(),
+        "-k",
+        "1",
+        "--json",
+    ]));
+    assert_eq!(j["text_encoder"], "fixture-words-v1");
+}
