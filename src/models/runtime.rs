@@ -411,11 +411,30 @@ impl ModelFile {
         Ok(())
     }
 
-    /// Builds a session on the installed backend.
+    /// Builds a session on the installed backend (the backend's default graph
+    /// optimisations: none on tract).
     ///
     /// # Errors
     /// [`ModelError::Runtime`] when the backend rejects the model.
     pub fn session(&self) -> Result<Session, ModelError> {
+        self.build_session(None)
+    }
+
+    /// Builds a session with every graph optimisation on: on tract `into_optimized` (fused
+    /// ops, pre-packed weights; without it `ort-tract` runs the plain typed graph), on ONNX
+    /// Runtime `ORT_ENABLE_ALL`. `FlowGrasp` uses it: its velocity net runs ten times per
+    /// sample and was ≈ 3× faster so on tract.
+    ///
+    /// # Errors
+    /// [`ModelError::Runtime`] when the backend rejects the model.
+    pub fn session_optimised(&self) -> Result<Session, ModelError> {
+        self.build_session(Some(ort::session::builder::GraphOptimizationLevel::All))
+    }
+
+    fn build_session(
+        &self,
+        level: Option<ort::session::builder::GraphOptimizationLevel>,
+    ) -> Result<Session, ModelError> {
         let rt = |what: &'static str| {
             move |e: ort::Error| ModelError::Runtime {
                 what,
@@ -428,8 +447,17 @@ impl ModelFile {
                 detail: "no backend installed (call runtime::install first)".into(),
             });
         };
-        Session::builder(&active.environment)
-            .map_err(rt("cannot create an ONNX session builder"))?
+        let mut builder = Session::builder(&active.environment)
+            .map_err(rt("cannot create an ONNX session builder"))?;
+        if let Some(level) = level {
+            builder = builder
+                .with_optimization_level(level)
+                .map_err(|e| ModelError::Runtime {
+                    what: "cannot set the graph optimisation level",
+                    detail: e.to_string(),
+                })?;
+        }
+        builder
             .commit_from_memory(&self.bytes)
             .map_err(rt("the backend cannot load the model"))
     }
