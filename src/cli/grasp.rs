@@ -328,6 +328,63 @@ fn write_outputs(
     Ok(())
 }
 
+/// The grasps' metrics against the object (`--object`, a mesh SHAPE, or SHAPE's points).
+struct Measured {
+    object: ObjectShape,
+    metrics: Vec<GraspMetrics>,
+    params: MetricParams,
+    physics: Option<PhysicsParams>,
+}
+
+fn measure(
+    g: &GlobalArgs,
+    a: &GraspArgs,
+    hand: &dyn crate::hand::HandModel,
+    flow: &Flow,
+    shape: &PointCloud,
+    object_mesh: Option<&TriMesh>,
+) -> anyhow::Result<Measured> {
+    let object = match object_mesh {
+        Some(m) => ObjectShape::from_mesh(m).with_context(|| {
+            format!("object {}", a.object.as_ref().unwrap_or(&a.shape).display())
+        })?,
+        None => ObjectShape::from_cloud(shape)
+            .with_context(|| format!("shape {}", a.shape.display()))?,
+    };
+    let params = MetricParams {
+        contact_threshold: a.contact_threshold,
+        voxel_pitch: a.voxel,
+        ..MetricParams::default()
+    };
+    let physics_params = PhysicsParams::default();
+    let physics = if a.physics {
+        Some(PhysicsObject::from_object(&object)?)
+    } else {
+        None
+    };
+    let bar = progress(g, flow.grasps.len() as u64, "grasp metrics");
+    let mut metrics = Vec::with_capacity(flow.grasps.len());
+    for (k, x) in flow.grasps.iter().enumerate() {
+        let m = evaluate_with_physics(
+            &object,
+            physics.as_ref().map(|p| (p, &physics_params)),
+            hand,
+            x,
+            &params,
+        )
+        .with_context(|| format!("grasp {k}"))?;
+        metrics.push(m);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(Measured {
+        object,
+        metrics,
+        params,
+        physics: physics.map(|_| physics_params),
+    })
+}
+
 pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.k > 0, "-k must be at least 1");
     let hand = load_hand(&a.hand)?;
@@ -362,39 +419,13 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
         Some(p) => Some(super::common::load_mesh(g, p)?),
         None => shape_mesh,
     };
-    let object = match &object_mesh {
-        Some(m) => ObjectShape::from_mesh(m).with_context(|| {
-            format!("object {}", a.object.as_ref().unwrap_or(&a.shape).display())
-        })?,
-        None => ObjectShape::from_cloud(&shape)
-            .with_context(|| format!("shape {}", a.shape.display()))?,
-    };
-    let metric_params = MetricParams {
-        contact_threshold: a.contact_threshold,
-        voxel_pitch: a.voxel,
-        ..MetricParams::default()
-    };
-    let physics_params = PhysicsParams::default();
-    let physics = if a.physics {
-        Some(PhysicsObject::from_object(&object)?)
-    } else {
-        None
-    };
-    let bar = progress(g, flow.grasps.len() as u64, "grasp metrics");
-    let mut metrics = Vec::with_capacity(flow.grasps.len());
-    for (k, x) in flow.grasps.iter().enumerate() {
-        let m = evaluate_with_physics(
-            &object,
-            physics.as_ref().map(|p| (p, &physics_params)),
-            hand.as_ref(),
-            x,
-            &metric_params,
-        )
-        .with_context(|| format!("grasp {k}"))?;
-        metrics.push(m);
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
+    let measured = measure(g, a, hand.as_ref(), &flow, &shape, object_mesh.as_ref())?;
+    let (object, metrics, metric_params, physics) = (
+        &measured.object,
+        measured.metrics,
+        measured.params,
+        measured.physics,
+    );
     let summary = summarise(&metrics);
     let report = Report {
         shape: a.shape.clone(),
@@ -411,7 +442,7 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
         object_kind: if object.is_mesh() { "mesh" } else { "cloud" },
         object_volume_cm3: object.volume() * 1e6,
         metric_params,
-        physics: physics.as_ref().map(|_| physics_params),
+        physics,
         encode_ms,
         sample_ms,
         diversity: diversity(hand.as_ref(), &flow.grasps)?,

@@ -87,7 +87,7 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Write a posed hand mesh (Shadow hand or a MANO-format model).
     Hand(hand::HandArgs),
-    /// FlowGrasp grasps on a shape for a task (stage 9), with their metrics, hand meshes and
+    /// `FlowGrasp` grasps on a shape for a task (stage 9), with their metrics, hand meshes and
     /// the flow.
     Grasp(grasp::GraspArgs),
     /// Grasp metrics of given grasp vectors: penetration, contact, diversity, physics.

@@ -1,10 +1,10 @@
-//! FlowGrasp (§FlowGrasp): a conditional flow-matching model that turns noise into grasp
+//! `FlowGrasp` (§FlowGrasp): a conditional flow-matching model that turns noise into grasp
 //! vectors of a hand, conditioned on the restored shape, its task region and the task text.
 //!
 //! - [`text`]: the built-in deterministic task-text encoder;
 //! - [`text_onnx`]: a user's ONNX text encoder with a word-vocabulary tokenizer;
 //! - [`model`]: the two ONNX files (encoder, velocity net), their contract checks
-//!   (`docs/models.md`, "FlowGrasp"), encoding a shape;
+//!   (`docs/models.md`, section `FlowGrasp`), encoding a shape;
 //! - [`sampler`]: the ODE integrators (Euler, midpoint, RK4) behind [`sampler::VelocityField`],
 //!   the seeded noise, the flow of every state and its de-normalisation.
 //!

@@ -522,7 +522,7 @@ impl FlowGrasp {
         })
     }
 
-    /// Draws `params.k` grasps: noise x_0 (seeded), integrated by `params.solver` in
+    /// Draws `params.k` grasps: noise `x_0` (seeded), integrated by `params.solver` in
     /// `params.steps` steps, all K in one batch per velocity call, every state kept.
     ///
     /// # Errors

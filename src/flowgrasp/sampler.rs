@@ -77,7 +77,7 @@ pub struct SampleParams {
     pub steps: usize,
     /// Integrator (default Euler).
     pub solver: Solver,
-    /// Seed of the noise x_0 (default 0).
+    /// Seed of the noise `x_0` (default 0).
     pub seed: u64,
 }
 
@@ -168,7 +168,7 @@ pub fn integrate<V: VelocityField>(
     Ok(states)
 }
 
-/// The noise x_0: `k × dims` draws of N(0, 1) from `ChaCha8Rng::seed_from_u64(seed)`, grasp
+/// The noise `x_0`: `k × dims` draws of N(0, 1) from `ChaCha8Rng::seed_from_u64(seed)`, grasp
 /// after grasp (so the first grasps of a larger K are the same).
 #[must_use]
 pub fn noise(k: usize, dims: usize, seed: u64) -> Vec<f32> {

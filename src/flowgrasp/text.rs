@@ -1,6 +1,6 @@
 //! The built-in task-text encoder (`builtin-hash-v1`): feature hashing of words and word pairs.
 //!
-//! CLIP cannot ship, and FlowGrasp only needs a condition that tells the task sentences of its
+//! CLIP cannot ship, and `FlowGrasp` only needs a condition that tells the task sentences of its
 //! training lexicon apart and maps rephrasings that share words close together. Feature
 //! hashing does that deterministically, with no vocabulary file:
 //! - lowercase, split on anything that is not a letter or digit;

@@ -5,7 +5,7 @@
 //! built-in encoder does ([`super::text::words`]: lowercase, split on anything that is not a
 //! letter or digit), each word looked up (`unk_id` when absent), cut to `max_length` ids
 //! and, when `pad_id` is given, padded to `max_length`. The model maps `input_ids` i64
-//! [1, L] to `embedding` f32 [1, text_dim]; its `tosc.text_encoder` names it, and a
+//! [1, L] to `embedding` f32 [1, `text_dim`]; its `tosc.text_encoder` names it, and a
 //! `FlowGrasp` model must have been trained on that name.
 
 use std::collections::BTreeMap;
@@ -100,7 +100,7 @@ impl TextEncoder {
     /// Loads an encoder and its tokenizer, checking the contract: metadata
     /// `tosc.model = text_encoder`, `tosc.version = 1`, `tosc.text_encoder` (its name),
     /// `tosc.text_dim`; input `input_ids` int64 [1, L], output `embedding` float32
-    /// [1, text_dim].
+    /// [1, `text_dim`].
     ///
     /// # Errors
     /// [`FlowGraspError::Model`] naming the file and what differs;
