@@ -345,3 +345,51 @@ fn contract_and_text_encoder_errors_reach_the_command_line() {
     ]));
     assert_eq!(j["text_encoder"], "fixture-words-v1");
 }
+
+#[test]
+fn a_mesh_shape_is_sampled_and_is_the_object_with_physics() {
+    let mesh = root().join("assets/objects/pybullet_mug.obj");
+    let model = fixture("");
+    let j = json_of(&tosc(&[
+        "grasp",
+        mesh.to_str().unwrap(),
+        "--task",
+        "pour water",
+        "--model",
+        model.to_str().unwrap(),
+        "-k",
+        "2",
+        "--physics",
+        "--json",
+    ]));
+    assert_eq!(j["object_kind"], "mesh");
+    assert_eq!(j["task_region"]["points"], 2048);
+    assert!(j["physics"].is_object());
+    for g in j["grasps"].as_array().unwrap() {
+        // Far from the mug with random weights: the object falls freely.
+        assert!(g["metrics"]["displacement_cm"].as_f64().unwrap() > 1.0);
+        assert!(g["metrics"]["six_direction"].is_object());
+    }
+}
+
+#[test]
+fn the_default_model_runs_when_it_ships() {
+    // `assets/models/flowgrasp_{encoder,velocity}.onnx`: absent until the trained model is
+    // committed; then `tosc grasp` without --model must find and run it.
+    if tosc::flowgrasp::FlowGrasp::default_path().is_err() {
+        eprintln!("no shipped FlowGrasp model; skipped");
+        return;
+    }
+    let shape = mug_partial();
+    let j = json_of(&tosc(&[
+        "grasp",
+        shape.to_str().unwrap(),
+        "--task",
+        "pour water from the mug",
+        "-k",
+        "2",
+        "--json",
+    ]));
+    assert_eq!(j["grasps"].as_array().unwrap().len(), 2);
+    assert_eq!(j["model"]["hand"], "shadow");
+}
