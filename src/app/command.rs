@@ -95,4 +95,6 @@ pub enum Command {
     ClearRecent,
     /// A Pipeline panel action (parameters, run, cancel, what the viewport shows).
     Pipeline(PipelineCommand),
+    /// A Grasp panel action.
+    Grasp(super::grasp_panel::GraspCommand),
 }

@@ -119,6 +119,7 @@ pub struct InspectorApp {
     unstreamed: Vec<(u64, String)>,
     /// The completion pipeline's runtime state (the Pipeline panel).
     pub(super) pipe: super::pipeline_panel::PipelineRun,
+    pub(super) grasps: super::grasp_panel::GraspRun,
 }
 
 impl std::fmt::Debug for InspectorApp {
@@ -170,6 +171,7 @@ impl InspectorApp {
             next_id: 0,
             unstreamed: Vec::new(),
             pipe: super::pipeline_panel::PipelineRun::default(),
+            grasps: super::grasp_panel::GraspRun::default(),
         }
     }
 
@@ -296,6 +298,9 @@ impl InspectorApp {
         }
         if self.state.show_pipeline {
             super::pipeline_panel::panel(self, ui);
+        }
+        if self.state.show_grasps {
+            super::grasp_panel::panel(self, ui);
         }
         egui::CentralPanel::no_frame().show(ui, |ui| viewport::show(self, ui));
         let commands = std::mem::take(&mut self.commands);
@@ -517,6 +522,7 @@ impl InspectorApp {
             Command::ClearLog => self.log.clear(),
             Command::ClearRecent => self.state.recent.clear(),
             Command::Pipeline(c) => self.apply_pipeline(c),
+            Command::Grasp(c) => self.apply_grasp(c),
         }
     }
 
@@ -607,6 +613,7 @@ impl InspectorApp {
             Outcome::Sampled { name, .. } => name.clone(),
             Outcome::Picked { .. } => "file dialog".to_owned(),
             Outcome::Model(_) => "the DAE".to_owned(),
+            Outcome::Grasps(_) => "grasps".to_owned(),
             Outcome::Thumbnails { .. } => "thumbnails".to_owned(),
         };
         for c in captured {
@@ -677,6 +684,7 @@ impl InspectorApp {
                 });
             }
             Outcome::Model(result) => self.model_loaded(result),
+            Outcome::Grasps(out) => self.grasps_done(out),
             Outcome::Thumbnails { of, result } => self.thumbnails_done(&of, result),
         }
     }
@@ -702,6 +710,46 @@ impl InspectorApp {
             s.layer.visible = visible;
             s.streamed = Streamed::All;
         }
+    }
+
+    /// Replaces the mesh of the layer with slot id `id`, or adds a mesh layer named `name`;
+    /// the active layer stays. Returns the layer's slot id. (The grasp panel's hand.)
+    pub(super) fn put_mesh_layer(
+        &mut self,
+        id: Option<u64>,
+        name: &str,
+        mesh: crate::cloud::TriMesh,
+        color: ColorMode,
+    ) -> u64 {
+        if let Some(k) = id.and_then(|id| self.slots.iter().position(|s| s.id == id)) {
+            let s = &mut self.slots[k];
+            s.layer.geometry = Geometry::Mesh(mesh);
+            s.layer.visible = true;
+            s.dirty = Dirty::Upload;
+            s.streamed = Streamed::All;
+            return s.id;
+        }
+        let mut layer = Layer::new(
+            name.to_owned(),
+            Geometry::Mesh(mesh),
+            self.slots.len(),
+            self.state.point_size,
+        );
+        layer.color = color;
+        let id = self.next_id;
+        self.next_id += 1;
+        self.slots.push(Slot {
+            layer,
+            item: None,
+            dirty: Dirty::Upload,
+            legend: None,
+            id,
+            streamed: Streamed::All,
+        });
+        if self.active.is_none() {
+            self.active = Some(self.slots.len() - 1);
+        }
+        id
     }
 
     /// Replaces the cloud of the layer with slot id `id` (keeping its colouring when the

@@ -45,6 +45,8 @@ pub enum Outcome {
     },
     /// The plausibility model (the DAE) was loaded, or not.
     Model(Result<super::pipeline_panel::LoadedModel, String>),
+    /// A grasp run finished.
+    Grasps(super::grasp_panel::GraspOutcome),
     /// Gallery thumbnails of fused candidates were rendered.
     Thumbnails {
         /// The fusion result they show.

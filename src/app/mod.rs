@@ -18,6 +18,7 @@
 //! egui and wgpu types stay inside this module and `render`.
 
 pub mod command;
+pub mod grasp_panel;
 pub mod inspector;
 pub mod jobs;
 pub mod layer;

@@ -43,6 +43,8 @@ pub enum Action {
     Record,
     /// Show or hide the Pipeline panel.
     Pipeline,
+    /// Show or hide the Grasp panel.
+    Grasps,
 }
 
 /// The shortcut of `action`.
@@ -62,6 +64,7 @@ pub fn shortcut(action: Action) -> KeyboardShortcut {
         Action::Stream => (cmd | Modifiers::SHIFT, Key::R),
         Action::Record => (cmd, Key::R),
         Action::Pipeline => (cmd, Key::P),
+        Action::Grasps => (cmd, Key::G),
         Action::Preset(p) => (
             Modifiers::NONE,
             match p {
@@ -98,6 +101,7 @@ fn actions() -> Vec<Action> {
         Action::Stream,
         Action::Record,
         Action::Pipeline,
+        Action::Grasps,
         Action::Open,
         Action::SaveCloud,
         Action::RedoY,
@@ -120,6 +124,9 @@ fn command_of(action: Action, app: &InspectorApp) -> Command {
         },
         Action::Pipeline => Command::Pipeline(super::pipeline_panel::PipelineCommand::Show(
             !app.state.show_pipeline,
+        )),
+        Action::Grasps => Command::Grasp(super::grasp_panel::GraspCommand::Show(
+            !app.state.show_grasps,
         )),
         Action::Open => Command::Dialog(DialogPurpose::Open),
         Action::SaveCloud => Command::Dialog(DialogPurpose::SaveCloud),
@@ -302,6 +309,17 @@ fn view_menu(app: &mut InspectorApp, ui: &mut egui::Ui) {
             app.queue(Command::Pipeline(
                 super::pipeline_panel::PipelineCommand::Show(on),
             ));
+        }
+        let grasp_keys = self::keys(ui, Action::Grasps);
+        let mut on = app.state.show_grasps;
+        if ui
+            .checkbox(&mut on, "Grasp panel")
+            .on_hover_text(format!(
+                "Sample FlowGrasp's grasps on the restored shape or the active cloud ({grasp_keys})"
+            ))
+            .changed()
+        {
+            app.queue(Command::Grasp(super::grasp_panel::GraspCommand::Show(on)));
         }
     });
 }

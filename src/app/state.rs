@@ -43,6 +43,10 @@ pub struct AppState {
     pub rerun_url: String,
     /// Whether the Pipeline panel is shown (hidden until opened).
     pub show_pipeline: bool,
+    /// Show the Grasp panel.
+    pub show_grasps: bool,
+    /// The Grasp panel's parameters.
+    pub grasp: super::grasp_panel::GraspSettings,
     /// The Pipeline panel's parameters.
     pub pipeline: super::pipeline_panel::PipelineSettings,
 }
@@ -62,6 +66,8 @@ impl Default for AppState {
             sample_points: 20_000,
             rerun_url: crate::record::DEFAULT_URL.to_owned(),
             show_pipeline: false,
+            show_grasps: false,
+            grasp: super::grasp_panel::GraspSettings::default(),
             pipeline: super::pipeline_panel::PipelineSettings::default(),
         }
     }

@@ -23,6 +23,7 @@
 //! ```
 
 pub mod model;
+pub mod run;
 pub mod sampler;
 pub mod text;
 pub mod text_onnx;
