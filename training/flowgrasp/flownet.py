@@ -32,15 +32,18 @@ class PatchEncoder(nn.Module):
     def __init__(self, dim: int):
         super().__init__()
         self.first = nn.Sequential(nn.Linear(4, 32), nn.GELU(), nn.Linear(32, 64))
-        self.second = nn.Linear(128, dim)
+        # Linear(cat(max, f)) written as two matmuls and a broadcast add: the same function,
+        # but a graph tract's optimiser accepts (its declutter refuses the concat form).
+        self.second_max = nn.Linear(64, dim, bias=False)
+        self.second = nn.Linear(64, dim)
         self.centre = nn.Sequential(nn.Linear(4, dim), nn.GELU(), nn.Linear(dim, dim))
 
     def forward(self, centres, neigh, mask):  # (B,G,3) (B,G,K,3) (B,G,K)
         # Offsets are ~1-3 cm and centres ~10 cm: scale both to ~1.
         m = mask.unsqueeze(-1)
         f = self.first(torch.cat([neigh * 30.0, m], -1))
-        g = f.max(dim=2, keepdim=True).values.expand_as(f)
-        f = self.second(torch.cat([g, f], -1)).max(dim=2).values
+        g = f.max(dim=2, keepdim=True).values
+        f = (self.second(f) + self.second_max(g)).max(dim=2).values
         frac = mask.mean(-1, keepdim=True)
         return f + self.centre(torch.cat([centres * 8.0, frac], -1))
 
