@@ -194,15 +194,6 @@ fn read_info(
     })
 }
 
-/// A session with graph optimisations, or, when the backend's optimiser refuses the graph
-/// (tract's declutter pass fails on some exported graphs), the plain one.
-fn optimised_or_plain(file: &ModelFile) -> Result<Session, ModelError> {
-    file.session_optimised().or_else(|e| {
-        tracing::debug!(path = %file.path.display(), "graph optimisation failed ({e}); running the plain graph");
-        file.session()
-    })
-}
-
 fn to_i64(n: usize) -> i64 {
     i64::try_from(n).unwrap_or(i64::MAX)
 }
@@ -351,8 +342,8 @@ impl FlowGrasp {
             &[f32s("v", vec![Dim::Any, Dim::Fixed(d)])],
         )?;
         runtime::install(backend)?;
-        let encoder = optimised_or_plain(&enc)?;
-        let velocity = optimised_or_plain(&vel)?;
+        let encoder = ModelFile::session_best(&enc)?;
+        let velocity = ModelFile::session_best(&vel)?;
         info.encoder = enc_path;
         info.velocity = vel_path;
         tracing::debug!(encoder = %info.encoder.display(), %backend, cond_dim = info.cond_dim, "FlowGrasp loaded");

@@ -198,7 +198,7 @@ impl Dae {
             ],
         )?;
         runtime::install(backend)?;
-        let session = file.session()?;
+        let session = file.session_best()?;
         tracing::debug!(path = %path.display(), %backend, n_groups, group_size, latent_dim, "DAE loaded");
         Ok(Self {
             session: Mutex::new(session),

@@ -431,6 +431,18 @@ impl ModelFile {
         self.build_session(Some(ort::session::builder::GraphOptimizationLevel::All))
     }
 
+    /// [`Self::session_optimised`], or the plain graph when the backend's optimiser refuses
+    /// it (tract's declutter pass fails on some exported graphs; logged at debug level).
+    ///
+    /// # Errors
+    /// [`ModelError::Runtime`] when the backend rejects the plain graph too.
+    pub fn session_best(&self) -> Result<Session, ModelError> {
+        self.session_optimised().or_else(|e| {
+            tracing::debug!(path = %self.path.display(), "graph optimisation failed ({e}); running the plain graph");
+            self.session()
+        })
+    }
+
     fn build_session(
         &self,
         level: Option<ort::session::builder::GraphOptimizationLevel>,

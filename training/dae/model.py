@@ -85,8 +85,11 @@ class MiniPointNet(nn.Module):
 
     def forward(self, neigh):  # (B, G, K, 3)
         f = self.first(neigh)
-        g = f.max(dim=2, keepdim=True).values.expand_as(f)
-        f = self.second(torch.cat([g, f], -1))
+        g = f.max(dim=2, keepdim=True).values
+        # second(cat(g.expand, f)) as two matmuls and a broadcast add (W split by columns):
+        # the same function, but a graph tract's optimiser accepts (it refuses the concat).
+        w, h = self.second.weight, f.shape[-1]
+        f = nn.functional.linear(f, w[:, h:], self.second.bias) + nn.functional.linear(g, w[:, :h])
         return f.max(dim=2).values  # (B, G, D)
 
 
