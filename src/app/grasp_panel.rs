@@ -21,7 +21,9 @@ use super::jobs::Outcome;
 use super::layer::ColorMode;
 use crate::cloud::io::Geometry;
 use crate::cloud::{Attribute, PointCloud};
-use crate::flowgrasp::run::{EvaluatedGrasp, GraspOrigin, evaluate_grasps, sample_and_evaluate};
+use crate::flowgrasp::run::{
+    EvaluatedGrasp, GraspOrigin, GraspTarget, evaluate_grasps, sample_and_evaluate,
+};
 use crate::flowgrasp::{Flow, FlowGrasp, SampleParams, Solver};
 use crate::grasp::{MetricParams, ObjectShape, Summary};
 use crate::hand::HandModel;
@@ -46,7 +48,7 @@ const PENETRATING_COLOR: [u8; 3] = [230, 50, 40];
 const HAND_COLOR: [u8; 3] = [225, 190, 160];
 
 /// The grasp panel's parameters (persisted with the app's state).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default)]
 pub struct GraspSettings {
     /// K, steps, solver, seed.
@@ -55,16 +57,6 @@ pub struct GraspSettings {
     pub model: Option<PathBuf>,
     /// Also run the optimisation baseline (slower: seconds per grasp).
     pub synthesiser: bool,
-}
-
-impl Default for GraspSettings {
-    fn default() -> Self {
-        Self {
-            sample: SampleParams::default(),
-            model: None,
-            synthesiser: false,
-        }
-    }
 }
 
 /// How the grasp list is ordered.
@@ -198,7 +190,7 @@ impl GraspRun {
                     .total_cmp(&m(b).penetration_volume_cm3)
             }),
             GraspSort::Contact => {
-                idx.sort_by(|&a, &b| m(b).contact_points.cmp(&m(a).contact_points))
+                idx.sort_by_key(|&i| std::cmp::Reverse(m(i).contact_points));
             }
         }
         idx
@@ -285,13 +277,16 @@ fn run_job(
         .embed_text(task, None)
         .map_err(|e| e.to_string())?;
     let metrics = MetricParams::default();
+    let target = GraspTarget {
+        shape: &shape.positions,
+        mask,
+        text: &text,
+        object: &object,
+    };
     let set = sample_and_evaluate(
         &tools.model,
         tools.hand.as_ref(),
-        &shape.positions,
-        mask,
-        &text,
-        &object,
+        &target,
         &settings.sample,
         &metrics,
         None,

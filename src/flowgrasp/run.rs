@@ -114,27 +114,36 @@ pub struct GraspSet {
     pub diversity: Diversity,
 }
 
-/// Samples `params.k` grasps for a shape (metres, object frame), its task mask (one flag
-/// per point) and the task's text embedding, and evaluates them against `object`.
+/// What the grasps are for.
+#[derive(Debug, Clone, Copy)]
+pub struct GraspTarget<'a> {
+    /// The shape FlowGrasp sees (metres, object frame).
+    pub shape: &'a [[f32; 3]],
+    /// Its task mask, one flag per point.
+    pub mask: &'a [bool],
+    /// The task text's embedding.
+    pub text: &'a [f32],
+    /// What the metrics measure against (the ground-truth mesh when known, else the shape).
+    pub object: &'a ObjectShape,
+}
+
+/// Samples `params.k` grasps for a target and evaluates them against its object.
 ///
 /// # Errors
 /// The model fails or rejects the input; a grasp cannot be evaluated.
 pub fn sample_and_evaluate(
     model: &FlowGrasp,
     hand: &dyn HandModel,
-    shape: &[[f32; 3]],
-    mask: &[bool],
-    text: &[f32],
-    object: &ObjectShape,
+    target: &GraspTarget<'_>,
     params: &SampleParams,
     metrics: &MetricParams,
     physics: Option<(&PhysicsObject, &PhysicsParams)>,
 ) -> Result<GraspSet, GraspStageError> {
-    let cond = model.encode(shape, mask, text)?;
+    let cond = model.encode(target.shape, target.mask, target.text)?;
     let flow = model.sample(&cond, params)?;
     let grasps = evaluate_grasps(
         hand,
-        object,
+        target.object,
         &flow.grasps,
         GraspOrigin::FlowGrasp,
         metrics,
