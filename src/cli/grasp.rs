@@ -11,15 +11,16 @@ use npyz::WriterBuilder;
 use serde::Serialize;
 
 use super::GlobalArgs;
-use super::common::{RecordArgs, emit, finish_recording, load, load_mask, progress};
+use super::common::{RecordArgs, emit, finish_recording, load, load_mask};
 use crate::cloud::io::{Geometry, atomic_write, read_cloud, write_mesh};
 use crate::cloud::{PointCloud, TriMesh};
+use crate::flowgrasp::run::{GraspOrigin, evaluate_grasps};
 use crate::flowgrasp::{Flow, FlowGrasp, FlowGraspInfo, SampleParams, Solver, TextEncoder};
 use crate::geom::kdtree::KdTree;
 use crate::geom::sampling::sample_mesh;
 use crate::grasp::{
     Diversity, GraspMetrics, MetricParams, ObjectShape, PhysicsObject, PhysicsParams, Summary,
-    diversity, evaluate_with_physics, summarise,
+    diversity, summarise,
 };
 use crate::hand::load_hand;
 use crate::models::Backend;
@@ -337,7 +338,6 @@ struct Measured {
 }
 
 fn measure(
-    g: &GlobalArgs,
     a: &GraspArgs,
     hand: &dyn crate::hand::HandModel,
     flow: &Flow,
@@ -362,21 +362,18 @@ fn measure(
     } else {
         None
     };
-    let bar = progress(g, flow.grasps.len() as u64, "grasp metrics");
-    let mut metrics = Vec::with_capacity(flow.grasps.len());
-    for (k, x) in flow.grasps.iter().enumerate() {
-        let m = evaluate_with_physics(
-            &object,
-            physics.as_ref().map(|p| (p, &physics_params)),
-            hand,
-            x,
-            &params,
-        )
-        .with_context(|| format!("grasp {k}"))?;
-        metrics.push(m);
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
+    // The same evaluation as the app's Grasp panel and `tosc run --grasps` (rayon).
+    let metrics = evaluate_grasps(
+        hand,
+        &object,
+        &flow.grasps,
+        GraspOrigin::FlowGrasp,
+        &params,
+        physics.as_ref().map(|p| (p, &physics_params)),
+    )?
+    .into_iter()
+    .map(|e| e.metrics)
+    .collect();
     Ok(Measured {
         object,
         metrics,
@@ -419,7 +416,7 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
         Some(p) => Some(super::common::load_mesh(g, p)?),
         None => shape_mesh,
     };
-    let measured = measure(g, a, hand.as_ref(), &flow, &shape, object_mesh.as_ref())?;
+    let measured = measure(a, hand.as_ref(), &flow, &shape, object_mesh.as_ref())?;
     let (object, metrics, metric_params, physics) = (
         &measured.object,
         measured.metrics,
