@@ -393,3 +393,59 @@ fn the_default_model_runs_when_it_ships() {
     assert_eq!(j["grasps"].as_array().unwrap().len(), 2);
     assert_eq!(j["model"]["hand"], "shadow");
 }
+
+#[test]
+fn run_goes_on_to_grasps_on_the_restored_shape() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("run");
+    let rrd = dir.path().join("run.rrd");
+    let (model, cloud) = (fixture(""), mug_partial());
+    let out = tosc(&[
+        "run",
+        cloud.to_str().unwrap(),
+        "--category",
+        "mug",
+        "--task",
+        "pour water from the mug",
+        "--scales",
+        "0.5,0.9",
+        "--grasps",
+        "3",
+        "--grasp-model",
+        model.to_str().unwrap(),
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--rrd",
+        rrd.to_str().unwrap(),
+        "--json",
+    ]);
+    let j = json_of(&out);
+    let g = &j["grasps"];
+    assert_eq!(g["against"], "restored");
+    assert_eq!(g["summary"]["grasps"], 3);
+    assert_eq!(g["grasps"].as_array().unwrap().len(), 3);
+    for (k, gr) in g["grasps"].as_array().unwrap().iter().enumerate() {
+        assert_eq!(gr["origin"], "flowgrasp");
+        assert_eq!(gr["vector"].as_array().unwrap().len(), 31);
+        // Each hand is written as a mesh in the object frame.
+        let Geometry::Mesh(m) = read_geometry(&out_dir.join(format!("grasp_{k:02}.ply"))).unwrap()
+        else {
+            panic!("grasp_{k:02}.ply is not a mesh");
+        };
+        assert!(m.faces.len() > 1000);
+    }
+    let back: Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("grasps.json")).unwrap()).unwrap();
+    assert_eq!(back["grasps"].as_array().unwrap().len(), 3);
+    // The restored shape carries the task mask the grasps were conditioned on.
+    let restored = tosc::cloud::io::read_cloud(&out_dir.join("restored.ply")).unwrap();
+    assert!(restored.mask("task").is_some_and(|m| m.iter().any(|&t| t)));
+    // The pipeline's stages and the grasps share the recording.
+    let rec = read_rrd(&rrd);
+    assert!(
+        rec.contains_key(&paths::grasp_hand(0)),
+        "{:?}",
+        rec.keys().collect::<Vec<_>>()
+    );
+    assert!(rec.keys().any(|k| k.starts_with("candidates/")));
+}

@@ -11,14 +11,18 @@ use super::GlobalArgs;
 use super::common::{RecordArgs, emit, finish_recording, load};
 use crate::cloud::io::{Geometry, write_cloud};
 use crate::cloud::{Attribute, PointCloud};
+use crate::flowgrasp::run::{EvaluatedGrasp, GraspSet, GraspTarget, sample_and_evaluate};
+use crate::flowgrasp::{FlowGrasp, SampleParams};
 use crate::generate::command::CommandParams;
 use crate::generate::import::ImportParams;
 use crate::generate::{GeneratorSpec, PriorParams};
 use crate::geom::depth::write_depth;
+use crate::grasp::{Diversity, GraspMetrics, MetricParams, ObjectShape, Summary};
+use crate::hand::{HandModel, load_hand};
 use crate::pipeline::{
     Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
 };
-use crate::record::{Recorder, StageLogger};
+use crate::record::{GraspLogger, GraspScene, Recorder, StageLogger};
 use crate::regions::RegionMethod;
 use crate::session::Session;
 use crate::shapes::Category;
@@ -57,6 +61,17 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Write every stage's clouds (PLY with masks), the depth image and report.json here.
+    /// Go on to K FlowGrasp grasps on the restored shape (its task region carried over),
+    /// with their metrics (see `tosc grasp`).
+    #[arg(long, value_name = "K")]
+    pub grasps: Option<usize>,
+    /// The ground-truth object mesh the grasp metrics measure against (default: the
+    /// restored shape as oriented points).
+    #[arg(long, value_name = "MESH", requires = "grasps")]
+    pub object: Option<PathBuf>,
+    /// The FlowGrasp model (a folder or its encoder file; default: the shipped one).
+    #[arg(long, value_name = "PATH", requires = "grasps")]
+    pub grasp_model: Option<PathBuf>,
     #[arg(short, long)]
     pub output: Option<PathBuf>,
     /// Save the session (inputs by path and hash, every parameter) to this JSON file.
@@ -125,6 +140,20 @@ struct RunReport {
     stages: Vec<StageTime>,
     outputs: Vec<PathBuf>,
     session: Option<PathBuf>,
+    /// The grasp stage (`--grasps K`).
+    grasps: Option<GraspsReport>,
+}
+
+/// What `--grasps K` produced.
+#[derive(Serialize)]
+struct GraspsReport {
+    model: PathBuf,
+    /// What the metrics measured against: `mesh` (`--object`) or `restored` (points).
+    against: &'static str,
+    sample_ms: f64,
+    summary: Summary,
+    diversity: Diversity,
+    grasps: Vec<EvaluatedGrasp>,
 }
 
 #[derive(Serialize)]
@@ -207,8 +236,14 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
     });
     let rec = a.record.recorder()?;
     let (stages, error) = execute(&mut pipeline, &rec);
+    let stopped = check_stop(error);
+    let grasps = match (&stopped, a.grasps) {
+        (Ok(None), Some(k)) => Some(grasp_stage(g, a, &pipeline, &rec, k)),
+        _ => None,
+    };
     finish_recording(rec);
-    let stopped = check_stop(error)?;
+    let stopped = stopped?;
+    let grasps = grasps.transpose()?;
     let session = match &a.session {
         Some(path) => {
             let s = Session::record(&pipeline, &a.cloud, g.scale, Stage::Restore, path)?;
@@ -217,11 +252,138 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let outputs = match &a.output {
+    let mut outputs = match &a.output {
         Some(dir) => write_outputs(&pipeline, dir)?,
         None => Vec::new(),
     };
-    report(g, &pipeline, &a.cloud, stages, stopped, outputs, session)
+    if let (Some(dir), Some((_, set, hand))) = (&a.output, &grasps) {
+        outputs.extend(write_grasps(dir, hand.as_ref(), set)?);
+    }
+    let grasps = grasps.map(|(r, _, _)| r);
+    report(
+        g,
+        &pipeline,
+        &a.cloud,
+        stages,
+        stopped,
+        Extra {
+            outputs,
+            session,
+            grasps,
+        },
+    )
+}
+
+/// `--grasps K`: FlowGrasp on the restored shape and its task mask, the metrics, and the
+/// grasps logged to `rec` (as `tosc grasp`).
+fn grasp_stage(
+    g: &GlobalArgs,
+    a: &RunArgs,
+    p: &Pipeline,
+    rec: &Recorder,
+    k: usize,
+) -> anyhow::Result<(GraspsReport, GraspSet, Box<dyn HandModel>)> {
+    anyhow::ensure!(k > 0, "--grasps must be at least 1");
+    let restored = &p
+        .restore_output()
+        .context("--grasps needs the restored shape")?
+        .restored;
+    let mask: Vec<bool> = match restored.attributes.get("task") {
+        Some(Attribute::Mask(m)) if m.len() == restored.len() => m.clone(),
+        _ => vec![true; restored.len()],
+    };
+    let hand = load_hand("shadow")?;
+    let model_path = match &a.grasp_model {
+        Some(m) => m.clone(),
+        None => FlowGrasp::default_path()?,
+    };
+    let backend = crate::models::runtime::active_backend().unwrap_or_default();
+    let model = FlowGrasp::load(&model_path, &backend, hand.as_ref())?;
+    let mesh = match &a.object {
+        Some(path) => Some(super::common::load_mesh(g, path)?),
+        None => None,
+    };
+    let object = match &mesh {
+        Some(m) => ObjectShape::from_mesh(m).with_context(|| {
+            format!(
+                "object {}",
+                a.object.as_deref().unwrap_or(Path::new("")).display()
+            )
+        })?,
+        None => ObjectShape::from_cloud(restored).context("the restored shape")?,
+    };
+    let text = model.embed_text(&a.task, None)?;
+    let params = SampleParams {
+        k,
+        seed: a.seed,
+        ..SampleParams::default()
+    };
+    let t0 = std::time::Instant::now();
+    let target = GraspTarget {
+        shape: &restored.positions,
+        mask: &mask,
+        text: &text,
+        object: &object,
+    };
+    let set = sample_and_evaluate(
+        &model,
+        hand.as_ref(),
+        &target,
+        &params,
+        &MetricParams::default(),
+        None,
+    )?;
+    let sample_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let metrics: Vec<GraspMetrics> = set.grasps.iter().map(|e| e.metrics.clone()).collect();
+    let mut shown = restored.clone();
+    shown.attributes.remove("task");
+    let logged = GraspLogger { flow_hands: 1 }.log(
+        rec,
+        &GraspScene {
+            shape: &shown,
+            mask: &mask,
+            object: mesh.as_ref(),
+            hand: hand.as_ref(),
+            flow: &set.flow,
+            metrics: &metrics,
+            summary: Some(&set.summary),
+        },
+    );
+    if let Err(e) = logged {
+        tracing::warn!("recording the grasps: {e}");
+    }
+    let report = GraspsReport {
+        model: model.info().encoder.clone(),
+        against: if mesh.is_some() { "mesh" } else { "restored" },
+        sample_ms,
+        summary: set.summary.clone(),
+        diversity: set.diversity,
+        grasps: set.grasps.clone(),
+    };
+    Ok((report, set, hand))
+}
+
+/// The hands of `--grasps` as meshes (object frame) and their vectors.
+fn write_grasps(dir: &Path, hand: &dyn HandModel, set: &GraspSet) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for (i, gr) in set.grasps.iter().enumerate() {
+        let path = dir.join(format!("grasp_{i:02}.ply"));
+        crate::cloud::io::write_mesh(&path, &hand.posed_mesh(&gr.vector)?)?;
+        out.push(path);
+    }
+    let path = dir.join("grasps.json");
+    let json = serde_json::json!({
+        "hand": hand.name(),
+        "normalised": false,
+        "frame": "object, metres and radians",
+        "grasps": set.flow.grasps,
+    });
+    crate::cloud::io::atomic_write(&path, |w| {
+        serde_json::to_writer_pretty(&mut *w, &json).map_err(std::io::Error::other)?;
+        w.write_all(b"\n")
+    })?;
+    out.push(path);
+    Ok(out)
 }
 
 pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
@@ -257,8 +419,11 @@ pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
         &input_path,
         Vec::new(),
         stopped,
-        outputs,
-        None,
+        Extra {
+            outputs,
+            session: None,
+            grasps: None,
+        },
     )
 }
 
@@ -371,6 +536,13 @@ fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// What a run produced besides the pipeline.
+struct Extra {
+    outputs: Vec<PathBuf>,
+    session: Option<PathBuf>,
+    grasps: Option<GraspsReport>,
+}
+
 #[allow(clippy::too_many_lines, clippy::format_push_string)] // one report, field by field
 fn report(
     g: &GlobalArgs,
@@ -378,9 +550,13 @@ fn report(
     input: &Path,
     stages: Vec<StageTime>,
     stopped: Option<String>,
-    outputs: Vec<PathBuf>,
-    session: Option<PathBuf>,
+    extra: Extra,
 ) -> anyhow::Result<()> {
+    let Extra {
+        outputs,
+        session,
+        grasps,
+    } = extra;
     let inp = p.input().context("the pipeline has no input")?;
     let regions = p.regions_output();
     let scores = p.score_output();
@@ -435,6 +611,7 @@ fn report(
         stages,
         outputs,
         session,
+        grasps,
     };
     if let Some(dir) = rep.outputs.first().and_then(|p| p.parent()) {
         let path = dir.join("report.json");
@@ -477,6 +654,18 @@ fn report(
             (Some(c), _) => s += &format!("chosen: candidate {c}"),
             (None, Some(why)) => s += &format!("no choice: {why}"),
             (None, None) => s += "no choice",
+        }
+        if let Some(gr) = &rep.grasps {
+            let m = &gr.summary;
+            s += &format!(
+                "\n{} grasps in {:.0} ms (against the {}): mean penetration depth {:.2} cm, volume {:.2} cm³, contact {:.0} %",
+                m.grasps,
+                gr.sample_ms,
+                gr.against,
+                m.mean_penetration_depth_cm,
+                m.mean_penetration_volume_cm3,
+                m.contact_ratio_percent
+            );
         }
         if let Some(dir) = rep.outputs.first().and_then(|p| p.parent()) {
             s += &format!("\noutputs in {}", dir.display());
