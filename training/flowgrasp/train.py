@@ -142,6 +142,7 @@ def main():
     ap.add_argument("--eval-every", type=int, default=200)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--init", help="start from a state saved by an earlier run (its .pt)")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -152,6 +153,11 @@ def main():
     if tr.get("normals") is None:
         sys.exit("train data has no normals.npy: the guidance needs oriented points")
     enc, vel = build()
+    if a.init:
+        state = torch.load(a.init)
+        enc.load_state_dict(state["encoder"])
+        vel.load_state_dict(state["velocity"])
+        print(f"init from {a.init}", flush=True)
     params = list(enc.parameters()) + list(vel.parameters())
     opt = torch.optim.AdamW(params, lr=a.lr, weight_decay=1e-4)
     n_params = sum(p.numel() for p in params)
@@ -214,6 +220,8 @@ def main():
     suffix = "" if a.guidance == "on" else "_noguide"
     out = a.out if a.guidance == "on" else os.path.join(a.out, "flowgrasp_noguide")
     paths = export(enc, vel, out, a.guidance, card)
+    torch.save({"encoder": enc.state_dict(), "velocity": vel.state_dict()},
+               os.path.join(out, f"flowgrasp{suffix}.pt"))
     with open(os.path.join(out, f"flowgrasp{suffix}.train.json"), "w") as f:
         json.dump(card, f, indent=1, sort_keys=True)
     print(paths)
