@@ -533,23 +533,6 @@ fn text(r: &Report) -> String {
                 .map_or("-", |d| if d.success { "pass" } else { "fail" }),
         );
     }
-    let sm = &r.summary;
-    let _ = write!(
-        s,
-        "mean depth {:.3} cm, mean volume {:.3} cm³, contact ratio {:.1} %",
-        sm.mean_penetration_depth_cm, sm.mean_penetration_volume_cm3, sm.contact_ratio_percent
-    );
-    if let (Some(m), Some(sd)) = (sm.mean_displacement_cm, sm.std_displacement_cm) {
-        let _ = write!(s, ", displacement {m:.3} ± {sd:.3} cm");
-    }
-    if let Some(p) = sm.six_direction_success_percent {
-        let _ = write!(s, ", six-direction success {p:.1} %");
-    }
-    let d = &r.diversity;
-    let _ = write!(
-        s,
-        "\ndiversity: joint std {:.3} (normalised), translation std {:.2} cm, mean rotation angle {:.1}°",
-        d.joint_std, d.translation_std_cm, d.rotation_mean_angle_deg
-    );
+    super::grasp_metrics::summary_text(&mut s, &r.summary, &r.diversity);
     s
 }

@@ -156,7 +156,13 @@ fn text(r: &Report) -> String {
                 .map_or("-", |d| if d.success { "pass" } else { "fail" }),
         );
     }
-    let sm = &r.summary;
+    super::grasp_metrics::summary_text(&mut s, &r.summary, &r.diversity);
+    s
+}
+
+/// The summary and diversity lines under a grasp table (`tosc grasp-metrics`, `tosc grasp`).
+pub(super) fn summary_text(s: &mut String, sm: &Summary, d: &Diversity) {
+    use std::fmt::Write as _;
     let _ = write!(
         s,
         "mean depth {:.3} cm, mean volume {:.3} cm³, contact ratio {:.1} %",
@@ -168,11 +174,9 @@ fn text(r: &Report) -> String {
     if let Some(p) = sm.six_direction_success_percent {
         let _ = write!(s, ", six-direction success {p:.1} %");
     }
-    let d = &r.diversity;
     let _ = write!(
         s,
         "\ndiversity: joint std {:.3} (normalised), translation std {:.2} cm, mean rotation angle {:.1}°",
         d.joint_std, d.translation_std_cm, d.rotation_mean_angle_deg
     );
-    s
 }
