@@ -712,6 +712,24 @@ impl InspectorApp {
         }
     }
 
+    /// Adds a layer as a new slot (active when none is); returns its slot id.
+    fn push_slot(&mut self, layer: Layer) -> u64 {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.slots.push(Slot {
+            layer,
+            item: None,
+            dirty: Dirty::Upload,
+            legend: None,
+            id,
+            streamed: Streamed::All,
+        });
+        if self.active.is_none() {
+            self.active = Some(self.slots.len() - 1);
+        }
+        id
+    }
+
     /// Replaces the mesh of the layer with slot id `id`, or adds a mesh layer named `name`;
     /// the active layer stays. Returns the layer's slot id. (The grasp panel's hand.)
     pub(super) fn put_mesh_layer(
@@ -736,20 +754,7 @@ impl InspectorApp {
             self.state.point_size,
         );
         layer.color = color;
-        let id = self.next_id;
-        self.next_id += 1;
-        self.slots.push(Slot {
-            layer,
-            item: None,
-            dirty: Dirty::Upload,
-            legend: None,
-            id,
-            streamed: Streamed::All,
-        });
-        if self.active.is_none() {
-            self.active = Some(self.slots.len() - 1);
-        }
-        id
+        self.push_slot(layer)
     }
 
     /// Replaces the cloud of the layer with slot id `id` (keeping its colouring when the
@@ -790,20 +795,7 @@ impl InspectorApp {
         );
         layer.color = color;
         layer.visible = visible;
-        let id = self.next_id;
-        self.next_id += 1;
-        self.slots.push(Slot {
-            layer,
-            item: None,
-            dirty: Dirty::Upload,
-            legend: None,
-            id,
-            streamed: Streamed::All,
-        });
-        if self.active.is_none() {
-            self.active = Some(self.slots.len() - 1);
-        }
-        id
+        self.push_slot(layer)
     }
 
     /// Adds a layer for `geometry` made in code rather than read from a file.
