@@ -536,8 +536,21 @@ fn parameters(app: &mut InspectorApp, ui: &mut egui::Ui) {
                 .model
                 .as_ref()
                 .map_or_else(|| "shipped".to_owned(), |m| m.display().to_string());
-            ui.label(label)
-                .on_hover_text("The FlowGrasp model (set with `tosc view` state or a command)");
+            ui.horizontal(|ui| {
+                ui.label(label).on_hover_text(
+                    "The FlowGrasp model: its encoder file (the velocity file beside it)",
+                );
+                if ui
+                    .small_button("…")
+                    .on_hover_text("Choose a model")
+                    .clicked()
+                {
+                    app.queue(Command::Dialog(super::jobs::DialogPurpose::GraspModel));
+                }
+                if s.model.is_some() && ui.small_button("shipped").clicked() {
+                    push(app, GraspCommand::SetModel(None));
+                }
+            });
             ui.end_row();
         });
     if p != s.sample {

@@ -589,6 +589,11 @@ impl InspectorApp {
                     .save_file()
                     .into_iter()
                     .collect(),
+                DialogPurpose::GraspModel => d
+                    .add_filter("FlowGrasp encoder ONNX", &["onnx"])
+                    .pick_file()
+                    .into_iter()
+                    .collect(),
             };
             Outcome::Picked { purpose, paths }
         });
@@ -681,6 +686,9 @@ impl InspectorApp {
                     DialogPurpose::SaveSession => Command::Pipeline(
                         super::pipeline_panel::PipelineCommand::SaveSession(first),
                     ),
+                    DialogPurpose::GraspModel => {
+                        Command::Grasp(super::grasp_panel::GraspCommand::SetModel(Some(first)))
+                    }
                 });
             }
             Outcome::Model(result) => self.model_loaded(result),

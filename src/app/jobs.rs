@@ -80,6 +80,8 @@ pub enum DialogPurpose {
     Record,
     /// Save the pipeline's session JSON.
     SaveSession,
+    /// Choose a FlowGrasp model (its encoder file).
+    GraspModel,
 }
 
 /// A message a job logged.
