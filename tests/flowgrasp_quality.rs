@@ -9,8 +9,8 @@
 //! limits, the palm on a sphere around the object facing its centre), and with guidance
 //! penetration lower than without (`assets/models/flowgrasp_noguide/`).
 //!
-//! `cargo test --release --test flowgrasp_quality -- --nocapture --include-ignored` prints
-//! the table the model card reports.
+//! `cargo test --test flowgrasp_quality -- --nocapture` prints the table the model card
+//! reports.
 
 #![allow(clippy::unwrap_used, clippy::cast_precision_loss)]
 
@@ -194,7 +194,6 @@ fn flow_grasps(
 }
 
 #[test]
-#[ignore = "measures the shipped model; see the model card assets/models/flowgrasp.md for its figures"]
 fn the_shipped_flowgrasp_meets_the_quality_bars() {
     let hand = ShadowHand::load_default().unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models");
