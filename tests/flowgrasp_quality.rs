@@ -55,17 +55,7 @@ fn held_out() -> Vec<Held> {
             let mesh = generate(category, seed).mesh;
             let cloud = sample_outer_surface(&mesh, 2048, seed).unwrap();
             let parts = intent_parts(category, intent);
-            let mask = match cloud.labels("part") {
-                Some((labels, names)) => labels
-                    .iter()
-                    .map(|&l| {
-                        names
-                            .get(l as usize)
-                            .is_some_and(|n| parts.contains(&n.as_str()))
-                    })
-                    .collect(),
-                None => vec![true; cloud.len()],
-            };
+            let mask = tosc::shapes::lexicon::part_mask(&cloud, parts);
             let object = ObjectShape::from_mesh(&mesh).unwrap();
             let aabb = object.aabb();
             let centre = ((aabb.mins + aabb.maxs) * 0.5).to_array();

@@ -140,17 +140,7 @@ pub fn grasp_object(
         .filter(|n| n.len() == cloud.len())
         .ok_or_else(|| GraspError::Mesh("the surface samples have no normals".into()))?;
     let parts = intent_parts(category, intent);
-    let mask: Vec<bool> = match cloud.labels("part") {
-        Some((labels, names)) => labels
-            .iter()
-            .map(|&l| {
-                names
-                    .get(l as usize)
-                    .is_some_and(|n| parts.contains(&n.as_str()))
-            })
-            .collect(),
-        None => vec![true; cloud.len()],
-    };
+    let mask: Vec<bool> = crate::shapes::lexicon::part_mask(&cloud, parts);
     let task: Vec<[f32; 3]> = cloud
         .positions
         .iter()

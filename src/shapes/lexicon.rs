@@ -633,6 +633,23 @@ pub fn task_parts(category: Category, sentence: &str) -> TaskParts {
     }
 }
 
+/// Which points of a part-labelled cloud (its `part` label attribute) lie on `parts`; every
+/// point when the cloud has no part labels (the whole shape is the region then).
+#[must_use]
+pub fn part_mask(cloud: &crate::cloud::PointCloud, parts: &[&str]) -> Vec<bool> {
+    match cloud.labels("part") {
+        Some((labels, names)) => labels
+            .iter()
+            .map(|&l| {
+                names
+                    .get(l as usize)
+                    .is_some_and(|n| parts.contains(&n.as_str()))
+            })
+            .collect(),
+        None => vec![true; cloud.len()],
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
