@@ -6,7 +6,7 @@
 
 #![allow(clippy::unwrap_used)]
 
-use tosc::app::grasp_panel::{GraspCommand, GraspSort, names};
+use tosc::app::grasp_panel::{GraspCommand, GraspSort, UpAxis, names};
 use tosc::app::selection::{Op, Region};
 use tosc::app::{AppState, Command, InspectorApp, Layer, Level, Reach};
 use tosc::cloud::Attribute;
@@ -98,6 +98,39 @@ fn grasps_on_a_cloud_with_metrics_layers_and_a_scrubbable_flow() {
         .map(|&i| r.grasps[i].metrics.penetration_depth_cm)
         .collect();
     assert!(depths.windows(2).all(|w| w[0] <= w[1]), "{depths:?}");
+}
+
+/// The up axis: on a cloud without a pipeline run, auto is +y; a chosen axis turns the
+/// grasps (the palm positions) with it.
+#[test]
+fn the_up_axis_turns_the_grasps() {
+    let mut app = InspectorApp::new(AppState::default(), None);
+    app.push(Command::Open(vec![MUG.into()]));
+    app.apply_commands(true);
+    grasp(&mut app, GraspCommand::SetModel(Some(MODEL.into())));
+    let params = SampleParams {
+        k: 3,
+        steps: 4,
+        ..SampleParams::default()
+    };
+    grasp(&mut app, GraspCommand::SetSample(params));
+    grasp(&mut app, GraspCommand::Run);
+    let r = app.grasp_run().result().expect("a result");
+    assert_eq!(r.up.1, "default");
+    assert_eq!(r.up.0, [0.0, 1.0, 0.0]);
+    let auto: Vec<Vec<f32>> = r.grasps.iter().map(|g| g.vector.clone()).collect();
+    grasp(&mut app, GraspCommand::SetUp(UpAxis::PosZ));
+    assert_eq!(app.state.grasp.up, UpAxis::PosZ);
+    grasp(&mut app, GraspCommand::Run);
+    assert!(errors(&app).is_empty(), "{:?}", errors(&app));
+    let r = app.grasp_run().result().expect("a result");
+    assert_eq!(r.up.1, "chosen");
+    assert!((r.up.0[2] - 1.0).abs() < 1e-6, "{:?}", r.up.0);
+    let turned: Vec<Vec<f32>> = r.grasps.iter().map(|g| g.vector.clone()).collect();
+    assert_ne!(auto, turned);
+    for g in &r.grasps {
+        assert!(g.metrics.penetration_depth_cm >= 0.0);
+    }
 }
 
 #[test]

@@ -19,8 +19,10 @@ use std::path::Path;
 use glam::{Quat, Vec3};
 use parry3d::math::Pose;
 use rand::{RngExt, SeedableRng};
-use tosc::flowgrasp::run::{EvaluatedGrasp, GraspOrigin, evaluate_grasps};
-use tosc::flowgrasp::{FlowGrasp, SampleParams, text};
+use tosc::flowgrasp::run::{
+    EvaluatedGrasp, GraspOrigin, GraspTarget, evaluate_grasps, sample_and_evaluate,
+};
+use tosc::flowgrasp::{FlowGrasp, SampleParams, UpFrame, text};
 use tosc::grasp::{MetricParams, ObjectShape, PhysicsObject, PhysicsParams};
 use tosc::hand::random_vector;
 use tosc::hand::shadow::ShadowHand;
@@ -35,6 +37,7 @@ const PHYSICS_PER_OBJECT: usize = 5;
 
 struct Held {
     category: Category,
+    mesh: tosc::cloud::TriMesh,
     object: ObjectShape,
     physics: PhysicsObject,
     points: Vec<[f32; 3]>,
@@ -62,6 +65,7 @@ fn held_out() -> Vec<Held> {
             let radius = ((aabb.maxs - aabb.mins) * 0.5).length();
             Held {
                 category,
+                mesh,
                 physics: PhysicsObject::from_object(&object).unwrap(),
                 object,
                 points: cloud.positions.clone(),
@@ -260,4 +264,86 @@ fn held_out_objects_are_outside_the_training_seeds_and_have_task_regions() {
         assert!(n > 0, "{}: empty task region", h.category.name());
         assert!(!text::words(&h.sentence).is_empty());
     }
+}
+
+/// A held-out object laid on its side (its up axis turned from +y to +z, as a z-up scan
+/// has it) gets, through its `UpFrame`, the grasps of the upright object turned with it:
+/// the same metrics against the turned mesh. Without the frame the model sees an object
+/// lying down it never saw in training (printed, for the model card).
+#[test]
+fn an_object_on_its_side_gets_the_upright_grasps_turned() {
+    let hand = ShadowHand::load_default().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models");
+    let model = FlowGrasp::load(&root, &Backend::Tract, &hand).unwrap();
+    let metrics = MetricParams::default();
+    let params = SampleParams::default();
+    // +y → +z: a quarter turn about x.
+    let turn = Quat::from_rotation_x(std::f32::consts::FRAC_PI_2);
+    let turned = |p: &[[f32; 3]]| -> Vec<[f32; 3]> {
+        p.iter()
+            .map(|&v| (turn * Vec3::from(v)).to_array())
+            .collect()
+    };
+    let frame = UpFrame::from_up([0.0, 0.0, 1.0]).unwrap();
+    let (mut upright, mut framed, mut unframed) = (Vec::new(), Vec::new(), Vec::new());
+    for h in held_out().iter().take(4) {
+        let text = model.embed_text(&h.sentence, None).unwrap();
+        let run = |points: &[[f32; 3]], object: &ObjectShape, frame: UpFrame| {
+            let target = GraspTarget {
+                shape: points,
+                mask: &h.mask,
+                text: &text,
+                object,
+                frame,
+            };
+            sample_and_evaluate(&model, &hand, &target, &params, &metrics, None).unwrap()
+        };
+        let up = run(&h.points, &h.object, UpFrame::IDENTITY);
+        let mut mesh = h.mesh.clone();
+        mesh.vertices = turned(&mesh.vertices);
+        mesh.normals = mesh.normals.as_deref().map(turned);
+        let side_object = ObjectShape::from_mesh(&mesh).unwrap();
+        let side_points = turned(&h.points);
+        let side = run(&side_points, &side_object, frame);
+        let raw = run(&side_points, &side_object, UpFrame::IDENTITY);
+        // The grasps themselves turned with the object.
+        for (a, b) in up.flow.grasps.iter().zip(&side.flow.grasps) {
+            let ta = turn * Vec3::new(a[0], a[1], a[2]);
+            assert!(
+                ta.abs_diff_eq(Vec3::new(b[0], b[1], b[2]), 2e-3),
+                "{}: palm {ta:?} vs {b:?}",
+                h.category.name()
+            );
+        }
+        println!(
+            "{:>10}: upright contact {:5.1} % depth {:.2} cm | on its side with the frame {:5.1} % {:.2} cm | without {:5.1} % {:.2} cm",
+            h.category.name(),
+            up.summary.contact_ratio_percent,
+            up.summary.mean_penetration_depth_cm,
+            side.summary.contact_ratio_percent,
+            side.summary.mean_penetration_depth_cm,
+            raw.summary.contact_ratio_percent,
+            raw.summary.mean_penetration_depth_cm,
+        );
+        upright.push(up.summary);
+        framed.push(side.summary);
+        unframed.push(raw.summary);
+    }
+    let avg =
+        |v: &[tosc::grasp::Summary], f: fn(&tosc::grasp::Summary) -> f32| mean(v.iter().map(f));
+    let (cu, cf, cr) = (
+        avg(&upright, |s| s.contact_ratio_percent),
+        avg(&framed, |s| s.contact_ratio_percent),
+        avg(&unframed, |s| s.contact_ratio_percent),
+    );
+    let (du, df, dr) = (
+        avg(&upright, |s| s.mean_penetration_depth_cm),
+        avg(&framed, |s| s.mean_penetration_depth_cm),
+        avg(&unframed, |s| s.mean_penetration_depth_cm),
+    );
+    println!(
+        "mean: upright {cu:.1} % {du:.2} cm; on its side with the frame {cf:.1} % {df:.2} cm; without {cr:.1} % {dr:.2} cm"
+    );
+    assert!((cu - cf).abs() <= 2.5, "contact {cu:.1} % vs {cf:.1} %");
+    assert!((du - df).abs() <= 0.05, "depth {du:.2} cm vs {df:.2} cm");
 }

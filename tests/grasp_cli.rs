@@ -225,6 +225,79 @@ fn grasps_are_deterministic_per_seed() {
     assert_ne!(a, run("5", "rk4"));
 }
 
+/// `--up` turns the shape into the model's frame and the grasps back: the grasps of a shape
+/// turned by a quarter turn (y → z) with `--up z` are those of the upright shape turned.
+#[test]
+fn up_axis_turns_the_grasps_with_the_shape() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = fixture("");
+    let upright = tosc::cloud::io::read_cloud(&mug_partial()).unwrap();
+    let mut turned = upright.clone();
+    for p in &mut turned.positions {
+        *p = [p[0], -p[2], p[1]];
+    }
+    turned.attributes.remove("normal");
+    let path = dir.path().join("turned.ply");
+    tosc::cloud::io::write_cloud(&path, &turned).unwrap();
+    let run = |shape: &Path, up: &str| {
+        json_of(&tosc(&[
+            "grasp",
+            shape.to_str().unwrap(),
+            "--task",
+            "hold the mug",
+            "--model",
+            model.to_str().unwrap(),
+            "-k",
+            "3",
+            "--up",
+            up,
+            "--json",
+            "-q",
+        ]))
+    };
+    let a = run(&mug_partial(), "y");
+    let b = run(&path, "z");
+    let up: Vec<f64> = b["up"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        up.iter()
+            .zip([0.0, 0.0, 1.0])
+            .all(|(u, e)| (u - e).abs() < 1e-6),
+        "{up:?}"
+    );
+    for (ga, gb) in a["grasps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(b["grasps"].as_array().unwrap())
+    {
+        let t = |g: &Value| -> Vec<f64> {
+            g["vector"].as_array().unwrap()[..3]
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect()
+        };
+        let (ta, tb) = (t(ga), t(gb));
+        // (x, y, z) → (x, −z, y) on the palm too.
+        for (u, v) in [ta[0], -ta[2], ta[1]].iter().zip(&tb) {
+            assert!((u - v).abs() < 1e-3, "{ta:?} turned vs {tb:?}");
+        }
+        // The joints do not turn.
+        assert_eq!(
+            ga["vector"].as_array().unwrap()[9..],
+            gb["vector"].as_array().unwrap()[9..]
+        );
+    }
+    let bad = tosc(&["grasp", "x.ply", "--task", "t", "--up", "sideways"]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("up axis"), "{err}");
+}
+
 #[test]
 fn a_labelled_shape_gets_its_task_region_from_the_lexicon() {
     let dir = tempfile::tempdir().unwrap();
@@ -422,6 +495,18 @@ fn run_goes_on_to_grasps_on_the_restored_shape() {
     let j = json_of(&out);
     let g = &j["grasps"];
     assert_eq!(g["against"], "restored");
+    // The up axis is the fitted prior's (a unit vector), not a default.
+    assert_eq!(g["up_source"], "prior");
+    let up: Vec<f64> = g["up"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        (up.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-4,
+        "{up:?}"
+    );
     assert_eq!(g["summary"]["grasps"], 3);
     assert_eq!(g["grasps"].as_array().unwrap().len(), 3);
     for (k, gr) in g["grasps"].as_array().unwrap().iter().enumerate() {

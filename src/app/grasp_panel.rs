@@ -24,7 +24,7 @@ use crate::cloud::{Attribute, PointCloud};
 use crate::flowgrasp::run::{
     EvaluatedGrasp, GraspOrigin, GraspTarget, evaluate_grasps, sample_and_evaluate,
 };
-use crate::flowgrasp::{Flow, FlowGrasp, SampleParams, Solver};
+use crate::flowgrasp::{Flow, FlowGrasp, SampleParams, Solver, UpFrame};
 use crate::grasp::{MetricParams, ObjectShape, Summary};
 use crate::hand::HandModel;
 use crate::hand::shadow::ShadowHand;
@@ -39,6 +39,9 @@ pub mod names {
     /// Hand points inside the object.
     pub const PENETRATING: &str = "grasp: penetrating points";
 }
+
+/// The source label of the pipeline's restored shape.
+const RESTORED: &str = "the restored shape";
 
 /// Colour of the contact points.
 const CONTACT_COLOR: [u8; 3] = [60, 200, 90];
@@ -57,6 +60,71 @@ pub struct GraspSettings {
     pub model: Option<PathBuf>,
     /// Also run the optimisation baseline (slower: seconds per grasp).
     pub synthesiser: bool,
+    /// The shape's up axis for the model.
+    pub up: UpAxis,
+}
+
+/// The up axis of the shape the panel grasps (the shipped model knows objects standing
+/// along +y; [`UpFrame`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UpAxis {
+    /// The fitted prior's up axis when the shape is the pipeline's, else +y.
+    #[default]
+    Auto,
+    /// +x.
+    PosX,
+    /// +y (the model's own frame).
+    PosY,
+    /// +z (most scanners' and ROS's convention).
+    PosZ,
+    /// −x.
+    NegX,
+    /// −y.
+    NegY,
+    /// −z.
+    NegZ,
+}
+
+impl UpAxis {
+    /// Every choice, in menu order.
+    pub const ALL: [Self; 7] = [
+        Self::Auto,
+        Self::PosY,
+        Self::PosZ,
+        Self::PosX,
+        Self::NegY,
+        Self::NegZ,
+        Self::NegX,
+    ];
+
+    /// Its label.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::PosX => "+x",
+            Self::PosY => "+y",
+            Self::PosZ => "+z",
+            Self::NegX => "-x",
+            Self::NegY => "-y",
+            Self::NegZ => "-z",
+        }
+    }
+
+    /// The direction, `None` for [`UpAxis::Auto`].
+    #[must_use]
+    pub fn direction(self) -> Option<[f32; 3]> {
+        Some(match self {
+            Self::Auto => return None,
+            Self::PosX => [1.0, 0.0, 0.0],
+            Self::PosY => [0.0, 1.0, 0.0],
+            Self::PosZ => [0.0, 0.0, 1.0],
+            Self::NegX => [-1.0, 0.0, 0.0],
+            Self::NegY => [0.0, -1.0, 0.0],
+            Self::NegZ => [0.0, 0.0, -1.0],
+        })
+    }
 }
 
 /// How the grasp list is ordered.
@@ -84,6 +152,8 @@ pub enum GraspCommand {
     SetModel(Option<PathBuf>),
     /// Run the synthesiser too.
     SetSynthesiser(bool),
+    /// The shape's up axis.
+    SetUp(UpAxis),
     /// Sample and evaluate on the current shape.
     Run,
     /// Show grasp `i` of the list (in run order: FlowGrasp's, then the synthesiser's).
@@ -108,6 +178,8 @@ pub struct GraspPanelResult {
     pub grasps: Vec<EvaluatedGrasp>,
     /// `FlowGrasp`'s summary.
     pub summary: Summary,
+    /// The up axis the grasps were sampled in (object frame) and where it came from.
+    pub up: ([f32; 3], &'static str),
     /// Wall time of the run, seconds.
     pub seconds: f64,
 }
@@ -197,6 +269,21 @@ impl GraspRun {
     }
 }
 
+/// The up axis for a grasp run: the user's, else the fitted prior's when the shape is the
+/// pipeline's, else +y.
+fn frame_of(app: &InspectorApp, from_pipeline: bool) -> (UpFrame, &'static str) {
+    if let Some(f) = app.state.grasp.up.direction().and_then(UpFrame::from_up) {
+        return (f, "chosen");
+    }
+    if from_pipeline
+        && let Some(StageResult::Generate(g)) = app.pipeline_run().result(Stage::Generate)
+        && let Some(f) = g.prior.as_ref().and_then(|p| UpFrame::from_up(p.up()))
+    {
+        return (f, "prior");
+    }
+    (UpFrame::IDENTITY, "default")
+}
+
 /// The shape the panel grasps: the pipeline's restored shape, else the active cloud.
 fn shape_of(app: &InspectorApp) -> Result<(PointCloud, Vec<bool>, String), String> {
     if let Some(StageResult::Restore(r)) = app.pipeline_run().result(Stage::Restore) {
@@ -205,7 +292,7 @@ fn shape_of(app: &InspectorApp) -> Result<(PointCloud, Vec<bool>, String), Strin
             Some(Attribute::Mask(m)) if m.len() == n => m.clone(),
             _ => vec![true; n],
         };
-        return Ok((r.restored.clone(), mask, "the restored shape".to_owned()));
+        return Ok((r.restored.clone(), mask, RESTORED.to_owned()));
     }
     let layer = app
         .active_layer()
@@ -268,6 +355,7 @@ fn run_job(
     mask: &[bool],
     source: String,
     task: &str,
+    (frame, up_source): (UpFrame, &'static str),
     settings: &GraspSettings,
 ) -> Result<GraspPanelResult, String> {
     let start = std::time::Instant::now();
@@ -282,6 +370,7 @@ fn run_job(
         mask,
         text: &text,
         object: &object,
+        frame,
     };
     let set = sample_and_evaluate(
         &tools.model,
@@ -334,6 +423,7 @@ fn run_job(
         flow: set.flow,
         grasps,
         summary: set.summary,
+        up: (frame.up(), up_source),
         seconds: start.elapsed().as_secs_f64(),
     })
 }
@@ -358,6 +448,7 @@ impl InspectorApp {
             }
             GraspCommand::SetModel(m) => self.state.grasp.model = m,
             GraspCommand::SetSynthesiser(on) => self.state.grasp.synthesiser = on,
+            GraspCommand::SetUp(up) => self.state.grasp.up = up,
             GraspCommand::Run => self.start_grasps(),
             GraspCommand::Select(i) => {
                 if self
@@ -391,6 +482,7 @@ impl InspectorApp {
                 return;
             }
         };
+        let frame = frame_of(self, source == RESTORED);
         let task = self.state.pipeline.task.clone();
         let settings = self.state.grasp.clone();
         let cached = self.grasps.tools.clone();
@@ -398,7 +490,7 @@ impl InspectorApp {
         self.grasps.error = None;
         self.jobs.spawn("sampling grasps".to_owned(), move || {
             let out = tools(cached, settings.model.as_ref()).and_then(|t| {
-                let r = run_job(&t, shape, &mask, source, &task, &settings)?;
+                let r = run_job(&t, shape, &mask, source, &task, frame, &settings)?;
                 Ok((t, Arc::new(r)))
             });
             Outcome::Grasps(out)
@@ -531,6 +623,23 @@ fn parameters(app: &mut InspectorApp, ui: &mut egui::Ui) {
             ui.label("seed");
             ui.add(egui::DragValue::new(&mut p.seed));
             ui.end_row();
+            ui.label("up axis").on_hover_text(
+                "The shape's up direction. The shipped model was trained on objects standing \
+                 along +y: the shape is turned upright to sample and the grasps turned back. \
+                 auto: the fitted prior's up axis on the restored shape, else +y.",
+            );
+            let mut up = s.up;
+            egui::ComboBox::from_id_salt("grasp-up")
+                .selected_text(up.name())
+                .show_ui(ui, |ui| {
+                    for v in UpAxis::ALL {
+                        ui.selectable_value(&mut up, v, v.name());
+                    }
+                });
+            if up != s.up {
+                push(app, GraspCommand::SetUp(up));
+            }
+            ui.end_row();
             ui.label("model");
             let label = s
                 .model
@@ -585,9 +694,13 @@ fn list(app: &mut InspectorApp, ui: &mut egui::Ui) {
     };
     let s = &r.summary;
     ui.label(format!(
-        "{} grasps on {}: mean penetration {:.2} cm, {:.2} cm³, contact {:.0} %",
+        "{} grasps on {} (up ({:.2}, {:.2}, {:.2}), {}): mean penetration {:.2} cm, {:.2} cm³, contact {:.0} %",
         s.grasps,
         r.source,
+        r.up.0[0],
+        r.up.0[1],
+        r.up.0[2],
+        r.up.1,
         s.mean_penetration_depth_cm,
         s.mean_penetration_volume_cm3,
         s.contact_ratio_percent

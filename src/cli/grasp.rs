@@ -15,7 +15,9 @@ use super::common::{RecordArgs, emit, finish_recording, load, load_mask};
 use crate::cloud::io::{Geometry, atomic_write, read_cloud, write_mesh};
 use crate::cloud::{PointCloud, TriMesh};
 use crate::flowgrasp::run::{GraspOrigin, evaluate_grasps};
-use crate::flowgrasp::{Flow, FlowGrasp, FlowGraspInfo, SampleParams, Solver, TextEncoder};
+use crate::flowgrasp::{
+    Flow, FlowGrasp, FlowGraspInfo, SampleParams, Solver, TextEncoder, UpFrame,
+};
 use crate::geom::kdtree::KdTree;
 use crate::geom::sampling::sample_mesh;
 use crate::grasp::{
@@ -86,6 +88,11 @@ pub struct GraspArgs {
     /// Seed of the noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// SHAPE's up axis: `x`, `y`, `z`, `-x`, `-y`, `-z` or `X,Y,Z`. The shipped model was
+    /// trained on objects standing along +y; a shape standing along another axis (a z-up
+    /// scan) is turned upright to encode it and the grasps are turned back.
+    #[arg(long, default_value = "y")]
+    pub up: UpFrame,
     /// `shadow` (bundled) or `mano:FILE.npz`; the model must be trained for it.
     #[arg(long, default_value = "shadow")]
     pub hand: String,
@@ -112,7 +119,8 @@ pub struct GraspArgs {
     #[arg(long, default_value_t = 0.005)]
     pub voxel: f32,
     /// Write `grasp_KK.ply` (hand meshes, object frame), `grasps.npy` (K×D physical),
-    /// `grasps.json`, `flow.npy` (steps+1 × K × D, normalised) and `report.json` here.
+    /// `grasps.json`, `flow.npy` (steps+1 × K × D, normalised, the model's frame) and
+    /// `report.json` here.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
     /// Hand meshes logged at every ODE step in a recording (every hand gets points per
@@ -149,6 +157,10 @@ struct Report {
     text_encoder: String,
     params: SampleParams,
     task_region: TaskRegion,
+    /// SHAPE's up axis (the model's +y in the object frame).
+    up: [f32; 3],
+    /// The shape's bounding-box centre in the model's frame (translations of `flow.npy`
+    /// are relative to it).
     centre: [f32; 3],
     object_kind: &'static str,
     object_volume_cm3: f32,
@@ -382,6 +394,30 @@ fn measure(
     })
 }
 
+/// Encodes SHAPE in the model's frame (`--up`) and samples: the flow (grasps in the object
+/// frame), the model-frame centre, and the encode and sample times (ms).
+fn sample(
+    model: &FlowGrasp,
+    a: &GraspArgs,
+    params: &SampleParams,
+    shape: &PointCloud,
+    mask: &[bool],
+    text_encoder: Option<&TextEncoder>,
+) -> anyhow::Result<(Flow, [f32; 3], f64, f64)> {
+    let t0 = Instant::now();
+    let embedding = model.embed_text(&a.task, text_encoder)?;
+    let cond = if a.up.is_identity() {
+        model.encode(&shape.positions, mask, &embedding)?
+    } else {
+        model.encode(&a.up.to_model(&shape.positions), mask, &embedding)?
+    };
+    let encode_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t1 = Instant::now();
+    let flow = model.sample(&cond, params)?.in_frame(a.up);
+    let sample_ms = t1.elapsed().as_secs_f64() * 1e3;
+    Ok((flow, cond.centre, encode_ms, sample_ms))
+}
+
 pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.k > 0, "-k must be at least 1");
     let hand = load_hand(&a.hand)?;
@@ -398,19 +434,14 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     let (shape, shape_mesh) = load_shape(g, &a.shape)?;
     let (mask, region) = task_region(g, a, &shape)?;
 
-    let t0 = Instant::now();
-    let embedding = model.embed_text(&a.task, text_encoder.as_ref())?;
-    let cond = model.encode(&shape.positions, &mask, &embedding)?;
-    let encode_ms = t0.elapsed().as_secs_f64() * 1e3;
     let params = SampleParams {
         k: a.k,
         steps: a.steps,
         solver: a.solver.into(),
         seed: a.seed,
     };
-    let t1 = Instant::now();
-    let flow = model.sample(&cond, &params)?;
-    let sample_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let (flow, centre, encode_ms, sample_ms) =
+        sample(&model, a, &params, &shape, &mask, text_encoder.as_ref())?;
 
     let object_mesh = match &a.object {
         Some(p) => Some(super::common::load_mesh(g, p)?),
@@ -435,7 +466,8 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
             .to_owned(),
         params,
         task_region: region,
-        centre: cond.centre,
+        up: a.up.up(),
+        centre,
         object_kind: if object.is_mesh() { "mesh" } else { "cloud" },
         object_volume_cm3: object.volume() * 1e6,
         metric_params,
@@ -507,8 +539,8 @@ fn text(r: &Report) -> String {
     );
     let _ = writeln!(
         s,
-        "metrics against the {} ({:.2} cm³); encode {:.1} ms, sample {:.1} ms",
-        r.object_kind, r.object_volume_cm3, r.encode_ms, r.sample_ms
+        "up axis ({:.2}, {:.2}, {:.2}); metrics against the {} ({:.2} cm³); encode {:.1} ms, sample {:.1} ms",
+        r.up[0], r.up[1], r.up[2], r.object_kind, r.object_volume_cm3, r.encode_ms, r.sample_ms
     );
     let _ = writeln!(
         s,

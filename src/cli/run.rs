@@ -12,7 +12,7 @@ use super::common::{RecordArgs, emit, finish_recording, load};
 use crate::cloud::io::{Geometry, write_cloud};
 use crate::cloud::{Attribute, PointCloud};
 use crate::flowgrasp::run::{EvaluatedGrasp, GraspSet, GraspTarget, sample_and_evaluate};
-use crate::flowgrasp::{FlowGrasp, SampleParams};
+use crate::flowgrasp::{FlowGrasp, SampleParams, UpFrame};
 use crate::generate::command::CommandParams;
 use crate::generate::import::ImportParams;
 use crate::generate::{GeneratorSpec, PriorParams};
@@ -60,7 +60,6 @@ pub struct RunArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Write every stage's clouds (PLY with masks), the depth image and report.json here.
     /// Go on to K FlowGrasp grasps on the restored shape (its task region carried over),
     /// with their metrics (see `tosc grasp`).
     #[arg(long, value_name = "K")]
@@ -72,6 +71,12 @@ pub struct RunArgs {
     /// The FlowGrasp model (a folder or its encoder file; default: the shipped one).
     #[arg(long, value_name = "PATH", requires = "grasps")]
     pub grasp_model: Option<PathBuf>,
+    /// The object's up axis for the grasp model (`x`, `y`, `z`, `-x`, `-y`, `-z` or
+    /// `X,Y,Z`; default: the fitted prior's up axis, else +y). The shipped model knows
+    /// objects standing along +y; the restored shape is turned upright to encode it.
+    #[arg(long, requires = "grasps")]
+    pub up: Option<UpFrame>,
+    /// Write every stage's clouds (PLY with masks), the depth image and report.json here.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
     /// Save the session (inputs by path and hash, every parameter) to this JSON file.
@@ -148,6 +153,10 @@ struct RunReport {
 #[derive(Serialize)]
 struct GraspsReport {
     model: PathBuf,
+    /// The object's up axis the grasps were sampled in (object frame).
+    up: [f32; 3],
+    /// Where it came from: `--up`, `prior` or `default`.
+    up_source: &'static str,
     /// What the metrics measured against: `mesh` (`--object`) or `restored` (points).
     against: &'static str,
     sample_ms: f64,
@@ -313,6 +322,15 @@ fn grasp_stage(
         None => ObjectShape::from_cloud(restored).context("the restored shape")?,
     };
     let text = model.embed_text(&a.task, None)?;
+    let prior_up = p
+        .generate_output()
+        .and_then(|g| g.prior.as_ref())
+        .and_then(|prior| UpFrame::from_up(prior.up()));
+    let (frame, up_source) = match (a.up, prior_up) {
+        (Some(f), _) => (f, "--up"),
+        (None, Some(f)) => (f, "prior"),
+        (None, None) => (UpFrame::IDENTITY, "default"),
+    };
     let params = SampleParams {
         k,
         seed: a.seed,
@@ -324,6 +342,7 @@ fn grasp_stage(
         mask: &mask,
         text: &text,
         object: &object,
+        frame,
     };
     let set = sample_and_evaluate(
         &model,
@@ -354,6 +373,8 @@ fn grasp_stage(
     }
     let report = GraspsReport {
         model: model.info().encoder.clone(),
+        up: frame.up(),
+        up_source,
         against: if mesh.is_some() { "mesh" } else { "restored" },
         sample_ms,
         summary: set.summary.clone(),
@@ -658,10 +679,14 @@ fn report(
         if let Some(gr) = &rep.grasps {
             let m = &gr.summary;
             s += &format!(
-                "\n{} grasps in {:.0} ms (against the {}): mean penetration depth {:.2} cm, volume {:.2} cm³, contact {:.0} %",
+                "\n{} grasps in {:.0} ms (against the {}, up ({:.2}, {:.2}, {:.2}) from {}): mean penetration depth {:.2} cm, volume {:.2} cm³, contact {:.0} %",
                 m.grasps,
                 gr.sample_ms,
                 gr.against,
+                gr.up[0],
+                gr.up[1],
+                gr.up[2],
+                gr.up_source,
                 m.mean_penetration_depth_cm,
                 m.mean_penetration_volume_cm3,
                 m.contact_ratio_percent

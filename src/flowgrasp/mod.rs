@@ -3,6 +3,7 @@
 //!
 //! - [`text`]: the built-in deterministic task-text encoder;
 //! - [`text_onnx`]: a user's ONNX text encoder with a word-vocabulary tokenizer;
+//! - [`frame`]: the model's frame (+y up) and an object's, for shapes in another frame;
 //! - [`model`]: the two ONNX files (encoder, velocity net), their contract checks
 //!   (`docs/models.md`, section `FlowGrasp`), encoding a shape;
 //! - [`sampler`]: the ODE integrators (Euler, midpoint, RK4) behind [`sampler::VelocityField`],
@@ -22,6 +23,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod frame;
 pub mod model;
 pub mod run;
 pub mod sampler;
@@ -30,6 +32,7 @@ pub mod text_onnx;
 
 use std::path::PathBuf;
 
+pub use frame::UpFrame;
 pub use model::{Condition, FlowGrasp, FlowGraspInfo};
 pub use sampler::{Flow, SampleParams, Solver, VelocityField};
 pub use text_onnx::{TextEncoder, Tokenizer};

@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use super::{Flow, FlowGrasp, FlowGraspError, SampleParams};
+use super::{Flow, FlowGrasp, FlowGraspError, SampleParams, UpFrame};
 use crate::grasp::{
     Diversity, GraspError, GraspMetrics, MetricParams, ObjectShape, PhysicsObject, PhysicsParams,
     Summary, diversity, evaluate, simulate_displacement, six_direction_test, summarise,
@@ -125,6 +125,10 @@ pub struct GraspTarget<'a> {
     pub text: &'a [f32],
     /// What the metrics measure against (the ground-truth mesh when known, else the shape).
     pub object: &'a ObjectShape,
+    /// The shape's frame: the shipped model knows objects standing along +y, so a shape
+    /// with another up axis is turned into the model's frame to encode it and its grasps
+    /// are turned back ([`UpFrame`]).
+    pub frame: UpFrame,
 }
 
 /// Samples `params.k` grasps for a target and evaluates them against its object.
@@ -139,8 +143,16 @@ pub fn sample_and_evaluate(
     metrics: &MetricParams,
     physics: Option<(&PhysicsObject, &PhysicsParams)>,
 ) -> Result<GraspSet, GraspStageError> {
-    let cond = model.encode(target.shape, target.mask, target.text)?;
-    let flow = model.sample(&cond, params)?;
+    let cond = if target.frame.is_identity() {
+        model.encode(target.shape, target.mask, target.text)?
+    } else {
+        model.encode(
+            &target.frame.to_model(target.shape),
+            target.mask,
+            target.text,
+        )?
+    };
+    let flow = model.sample(&cond, params)?.in_frame(target.frame);
     let grasps = evaluate_grasps(
         hand,
         target.object,

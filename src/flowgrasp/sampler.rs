@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use super::frame::UpFrame;
 use crate::hand::rotation::{from_6d, to_6d};
 use crate::hand::{BlockKind, VectorLayout};
 
@@ -226,11 +227,13 @@ pub struct Flow {
     pub grasps: Vec<Vec<f32>>,
     /// The flow time of each state (`i / steps`).
     pub times: Vec<f32>,
-    /// The shape's bounding-box centre the translations are relative to (metres).
+    /// The shape's bounding-box centre the translations are relative to (metres, in the
+    /// model's frame: see [`Flow::frame`]).
     pub centre: [f32; 3],
     /// The parameters it was drawn with.
     pub params: SampleParams,
     layout: VectorLayout,
+    frame: UpFrame,
 }
 
 impl Flow {
@@ -261,7 +264,32 @@ impl Flow {
             centre,
             params,
             layout,
+            frame: UpFrame::IDENTITY,
         }
+    }
+
+    /// The same flow for a shape that was turned into the model's frame by `frame` before
+    /// encoding: the grasps (and [`Flow::physical_at`]) are turned back into the object's
+    /// frame; the normalised states stay in the model's.
+    #[must_use]
+    pub fn in_frame(mut self, frame: UpFrame) -> Self {
+        self.frame = frame;
+        self.grasps = self
+            .states
+            .last()
+            .map(|s| {
+                s.iter()
+                    .map(|x| frame.state_to_object(&self.layout, self.centre, x))
+                    .collect()
+            })
+            .unwrap_or_default();
+        self
+    }
+
+    /// The rotation from the model's frame (where the states live) to the object's.
+    #[must_use]
+    pub fn frame(&self) -> UpFrame {
+        self.frame
     }
 
     /// Number of steps (states − 1).
@@ -283,7 +311,7 @@ impl Flow {
     pub fn physical_at(&self, step: usize) -> Option<Vec<Vec<f32>>> {
         self.states.get(step).map(|s| {
             s.iter()
-                .map(|x| to_physical(&self.layout, self.centre, x))
+                .map(|x| self.frame.state_to_object(&self.layout, self.centre, x))
                 .collect()
         })
     }

@@ -160,6 +160,18 @@ pub struct FittedPrior {
     pub symmetries: Vec<Symmetry>,
 }
 
+impl FittedPrior {
+    /// The template's up axis (+y, along which every category model stands) in the
+    /// observation's frame: where the object's "up" is, for stages that need an upright
+    /// object (the grasp model's [`crate::flowgrasp::UpFrame`]).
+    #[must_use]
+    pub fn up(&self) -> [f32; 3] {
+        let r = &self.transform.rotation;
+        #[allow(clippy::cast_possible_truncation)]
+        [r[0][1] as f32, r[1][1] as f32, r[2][1] as f32]
+    }
+}
+
 /// Fits the category's shape model to `target` (see the module docs, step 1). With a
 /// `camera`, the target is a partial view from it (input → template pairs and the
 /// visibility term); without, it is a complete shape (symmetric chamfer pairs and score).
