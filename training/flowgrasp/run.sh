@@ -3,11 +3,11 @@
 # the Shadow hand's kinematics (`tosc hand --kinematics`), training on CPU with and without
 # the guidance of §FlowGrasp, ONNX export to assets/models/ (guided) and
 # assets/models/flowgrasp_noguide/ (the ablation), each with its .train.json.
-#   bash training/flowgrasp/run.sh    # DATA=/tmp/flowgrasp-data MINUTES=25 OBJECTS=300 by default
+#   bash training/flowgrasp/run.sh    # the shipped models' recipe (assets/models/flowgrasp.md):
+#   OBJECTS=1200 GRASPS=16 bash training/flowgrasp/run.sh   (defaults: 300 objects × 12, faster)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 DATA="${DATA:-/tmp/flowgrasp-data}"
-MINUTES="${MINUTES:-25}"
 OBJECTS="${OBJECTS:-300}"
 GRASPS="${GRASPS:-12}"
 TOSC="${TOSC:-}"
@@ -26,9 +26,26 @@ mkdir -p "$DATA" assets/models
 [ -f "$DATA/train/grasps.npy" ] || "$TOSC" dataset grasps --objects "$OBJECTS" --grasps "$GRASPS" --seed 1 -o "$DATA/train"
 [ -f "$DATA/val/grasps.npy" ] || "$TOSC" dataset grasps --objects 24 --grasps 4 --seed 2 -o "$DATA/val"
 PY=training/.venv/bin/python
-# The two runs share the 2 cores: one thread each, side by side.
-"$PY" training/flowgrasp/train.py --train "$DATA/train" --val "$DATA/val" --kinematics "$DATA/kinematics.json" \
-  --out assets/models --guidance on --minutes "$MINUTES" --threads 1 &
-"$PY" training/flowgrasp/train.py --train "$DATA/train" --val "$DATA/val" --kinematics "$DATA/kinematics.json" \
-  --out assets/models --guidance off --minutes "$MINUTES" --threads 1 &
+# Two stages for each model, step for step the same (same seed: the same batches; the
+# cosine decay over the steps): from scratch, then continued at a lower rate. The two runs
+# share the 2 cores: one thread each, side by side (about 40 minutes).
+STEPS1="${STEPS1:-4000}"
+STEPS2="${STEPS2:-6405}"
+WORK="${WORK:-$DATA/runs}"
+common=(--train "$DATA/train" --val "$DATA/val" --kinematics "$DATA/kinematics.json" --threads 1
+        --schedule steps --minutes 100000 --eval-every 2000)
+stage() { # guidance out-dir steps [extra args]
+  local g="$1" out="$2" steps="$3"; shift 3
+  "$PY" training/flowgrasp/train.py "${common[@]}" --guidance "$g" --out "$out" --max-steps "$steps" "$@"
+}
+both() {
+  stage on "$WORK/guided1" "$STEPS1" --w-pen 4 --clip 2
+  stage on assets/models "$STEPS2" --w-pen 4 --clip 2 --lr 2e-4 --init "$WORK/guided1/flowgrasp.pt"
+}
+plain() {
+  stage off "$WORK/plain1" "$STEPS1"
+  stage off assets/models "$STEPS2" --lr 2e-4 --init "$WORK/plain1/flowgrasp_noguide/flowgrasp_noguide.pt"
+}
+both &
+plain &
 wait

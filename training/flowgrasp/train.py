@@ -132,6 +132,9 @@ def main():
     ap.add_argument("--guidance", choices=["on", "off"], default="on")
     ap.add_argument("--minutes", type=float, default=25)
     ap.add_argument("--max-steps", type=int, default=100000)
+    ap.add_argument("--schedule", choices=["time", "steps"], default="time",
+                    help="the cosine learning-rate decay runs over --minutes (time) or --max-steps (steps); "
+                         "steps makes two runs comparable step for step on a busy machine")
     ap.add_argument("--objects", type=int, default=16, help="objects per batch")
     ap.add_argument("--per-object", type=int, default=8, help="grasps per object per batch")
     ap.add_argument("--lr", type=float, default=5e-4)
@@ -172,7 +175,7 @@ def main():
     step = 0
     budget = a.minutes * 60
     while step < a.max_steps and time.time() - t0 < budget:
-        frac = (time.time() - t0) / budget
+        frac = (time.time() - t0) / budget if a.schedule == "time" else step / a.max_steps
         for gr in opt.param_groups:
             gr["lr"] = a.lr * min(1.0, (step + 1) / 100) * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0)))
         ob = objs[torch.randint(0, len(objs), (a.objects,))]
