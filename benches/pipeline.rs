@@ -14,6 +14,8 @@
 //! default backend); with `TOSC_ONNXRUNTIME_LIB` naming the library (`scripts/test.sh`
 //! shows where the `PyPI` wheel puts it) the same runs on ONNX Runtime instead, as
 //! `…_ort` (one backend per process: run the bench once with and once without it).
+//! `…_tract_1_session` runs the DAE's clouds in turn on one tract session, the default
+//! one session per core side by side.
 #![allow(missing_docs, clippy::expect_used)]
 
 use std::path::Path;
@@ -83,19 +85,28 @@ fn bench(c: &mut Criterion) {
         Some(lib) => ("ort", Backend::OnnxRuntime(lib.into())),
         None => ("tract", Backend::Tract),
     };
-    {
-        let model = Dae::load(
-            Path::new(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/assets/models/dae.onnx"
-            )),
-            &backend,
-        )
+    // On tract the DAE runs a batch's clouds side by side, one session per core
+    // (`Dae::load`); `…_1_session` is the same with one session, the clouds in turn.
+    let sessions: &[(usize, &str)] = if name == "tract" {
+        &[(1, "_1_session"), (0, "")]
+    } else {
+        &[(0, "")]
+    };
+    for &(count, suffix) in sessions {
+        let path = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/models/dae.onnx"
+        ));
+        let model = if count == 0 {
+            Dae::load(path, &backend)
+        } else {
+            Dae::load_with_sessions(path, &backend, count)
+        }
         .expect("the shipped DAE");
         let mut pipeline = setup(Some(Arc::new(model)), Stage::Restore);
         // The setup ran at w_task = 1: the first re-run must change it.
         flip = false;
-        g.bench_function(format!("align_fuse_score_restore_{name}"), |b| {
+        g.bench_function(format!("align_fuse_score_restore_{name}{suffix}"), |b| {
             b.iter(|| {
                 rerun(&mut pipeline, &mut flip, Stage::Restore, &all);
             });

@@ -718,3 +718,23 @@ fn cli_run_and_replay_on_the_bundled_sample() {
     );
     assert!(String::from_utf8_lossy(&out.stderr).contains("identical"));
 }
+
+/// The example session in `sessions/` still replays bit for bit with this code and the
+/// shipped DAE (a change that moves any stage's result must re-record it:
+/// `tosc run assets/samples/pybullet_mug_partial.ply --category mug --task "pour water
+/// from the mug" --session sessions/mug_pour.json`).
+#[test]
+fn the_example_session_replays() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tosc"))
+        .current_dir(root)
+        .args(["replay", "sessions/mug_pour.json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("identical"));
+}

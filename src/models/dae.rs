@@ -85,9 +85,18 @@ pub fn kl_diag_to_unit(mu: &[f32], sigma: &[f32], m: f32) -> f64 {
         .sum()
 }
 
-/// A loaded DAE: the session and the sizes its metadata declares.
+/// Most tract sessions a DAE keeps (one per core it runs clouds on at once).
+const MAX_TRACT_SESSIONS: usize = 8;
+
+/// A loaded DAE: its sessions and the sizes its metadata declares.
 pub struct Dae {
-    session: Mutex<Session>,
+    /// On tract, one session per core: tract runs a session on one thread, so a batch's
+    /// clouds go through these side by side, one cloud per call (the result of a cloud
+    /// then does not depend on the batch or the core count, which keeps replays bit for
+    /// bit across machines). On ONNX Runtime one session, the batch in one call (it
+    /// threads itself).
+    sessions: Vec<Mutex<Session>>,
+    per_cloud: bool,
     path: PathBuf,
     n_points: usize,
     n_groups: usize,
@@ -131,6 +140,20 @@ impl Dae {
     /// [`ModelError`] naming the file and what differs; [`ModelError::BackendConflict`]
     /// when this process already runs the other backend.
     pub fn load(path: &Path, backend: &Backend) -> Result<Self, ModelError> {
+        let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+        Self::load_with_sessions(path, backend, cores.clamp(1, MAX_TRACT_SESSIONS))
+    }
+
+    /// [`Dae::load`] with `sessions` tract sessions (at least 1; ONNX Runtime always gets
+    /// one): how many clouds of a batch run at once. A cloud's result does not depend on it.
+    ///
+    /// # Errors
+    /// As [`Dae::load`].
+    pub fn load_with_sessions(
+        path: &Path,
+        backend: &Backend,
+        sessions: usize,
+    ) -> Result<Self, ModelError> {
         let file = ModelFile::read(path)?;
         let kind = file.require("tosc.model")?;
         if kind != "dae" {
@@ -198,10 +221,15 @@ impl Dae {
             ],
         )?;
         runtime::install(backend)?;
-        let session = file.session_best()?;
-        tracing::debug!(path = %path.display(), %backend, n_groups, group_size, latent_dim, "DAE loaded");
+        let per_cloud = matches!(backend, Backend::Tract);
+        let count = if per_cloud { sessions.max(1) } else { 1 };
+        let sessions = (0..count)
+            .map(|_| file.session_best().map(Mutex::new))
+            .collect::<Result<Vec<_>, _>>()?;
+        tracing::debug!(path = %path.display(), %backend, n_groups, group_size, latent_dim, sessions = count, "DAE loaded");
         Ok(Self {
-            session: Mutex::new(session),
+            sessions,
+            per_cloud,
             path: path.to_owned(),
             n_points,
             n_groups,
@@ -267,48 +295,99 @@ impl Dae {
             .ok_or_else(|| ModelError::Input("the model returned no result".into()))
     }
 
-    /// Scores and restores several clouds in one model call (one batch).
+    /// Scores and restores several clouds: on ONNX Runtime in one model call, on tract
+    /// one call per cloud, side by side on the cores.
     ///
     /// # Errors
     /// As [`Dae::run`], naming the cloud that cannot be used.
     pub fn run_batch(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<DaeOutput>, ModelError> {
+        use rayon::prelude::*;
         if clouds.is_empty() {
             return Ok(Vec::new());
         }
-        let (g, k) = (self.n_groups, self.group_size);
-        let mut centres: Vec<f32> = Vec::with_capacity(clouds.len() * g * 3);
-        let mut neigh: Vec<f32> = Vec::with_capacity(clouds.len() * g * k * 3);
-        let mut frames = Vec::with_capacity(clouds.len());
-        for (i, cloud) in clouds.iter().enumerate() {
-            if cloud.is_empty() {
-                return Err(ModelError::Input(format!("cloud {i} has no points")));
-            }
-            if cloud.iter().flatten().any(|v| !v.is_finite()) {
-                return Err(ModelError::Input(format!(
-                    "cloud {i} has non-finite coordinates"
-                )));
-            }
-            let resampled: Vec<[f32; 3]> = if cloud.len() == self.n_points {
-                cloud.clone()
-            } else {
-                resample_indices(cloud.len(), self.n_points, 0)
-                    .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?
-                    .into_iter()
-                    .map(|j| cloud[j])
-                    .collect()
-            };
-            let (c, r) = normalisation(&resampled);
-            let normalised: Vec<[f32; 3]> = resampled
-                .iter()
-                .map(|p| [(p[0] - c[0]) / r, (p[1] - c[1]) / r, (p[2] - c[2]) / r])
-                .collect();
-            let patches = patchify(&normalised, g, k)
-                .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?;
-            centres.extend(patches.centres.iter().flatten());
-            neigh.extend(patches.neighbourhoods.iter().flatten());
-            frames.push((c, r));
+        let prepared = clouds
+            .par_iter()
+            .enumerate()
+            .map(|(i, c)| self.prepare(i, c))
+            .collect::<Result<Vec<_>, _>>()?;
+        if !self.per_cloud {
+            return self.run_prepared(self.session(0), &prepared);
         }
-        let b = clouds.len();
+        prepared
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mut out = self.run_prepared(self.session(i), std::slice::from_ref(p))?;
+                out.pop().ok_or_else(|| ModelError::Runtime {
+                    what: "the DAE returned no result",
+                    detail: format!("cloud {i}"),
+                })
+            })
+            .collect()
+    }
+
+    /// A free session if there is one, else session `i` modulo their number, once free.
+    fn session(&self, i: usize) -> std::sync::MutexGuard<'_, Session> {
+        for m in &self.sessions {
+            if let Ok(s) = m.try_lock() {
+                return s;
+            }
+        }
+        // Invariant: `load` makes at least one session.
+        self.sessions[i % self.sessions.len()]
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Checks, resamples, normalises and patches cloud `i`.
+    fn prepare(&self, i: usize, cloud: &[[f32; 3]]) -> Result<Prepared, ModelError> {
+        if cloud.is_empty() {
+            return Err(ModelError::Input(format!("cloud {i} has no points")));
+        }
+        if cloud.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(ModelError::Input(format!(
+                "cloud {i} has non-finite coordinates"
+            )));
+        }
+        let resampled: Vec<[f32; 3]> = if cloud.len() == self.n_points {
+            cloud.to_vec()
+        } else {
+            resample_indices(cloud.len(), self.n_points, 0)
+                .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?
+                .into_iter()
+                .map(|j| cloud[j])
+                .collect()
+        };
+        let (c, r) = normalisation(&resampled);
+        let normalised: Vec<[f32; 3]> = resampled
+            .iter()
+            .map(|p| [(p[0] - c[0]) / r, (p[1] - c[1]) / r, (p[2] - c[2]) / r])
+            .collect();
+        let patches = patchify(&normalised, self.n_groups, self.group_size)
+            .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?;
+        Ok(Prepared {
+            centres: patches.centres.iter().flatten().copied().collect(),
+            neighbourhoods: patches.neighbourhoods.iter().flatten().copied().collect(),
+            frame: (c, r),
+        })
+    }
+
+    /// One model call on prepared clouds (one batch).
+    fn run_prepared(
+        &self,
+        mut session: std::sync::MutexGuard<'_, Session>,
+        prepared: &[Prepared],
+    ) -> Result<Vec<DaeOutput>, ModelError> {
+        let (g, k) = (self.n_groups, self.group_size);
+        let b = prepared.len();
+        let centres: Vec<f32> = prepared
+            .iter()
+            .flat_map(|p| p.centres.iter().copied())
+            .collect();
+        let neigh: Vec<f32> = prepared
+            .iter()
+            .flat_map(|p| p.neighbourhoods.iter().copied())
+            .collect();
         let rt = |what: &'static str| {
             move |e: ort::Error| ModelError::Runtime {
                 what,
@@ -319,10 +398,6 @@ impl Dae {
             .map_err(rt("cannot make the centres tensor"))?;
         let neigh_t = TensorRef::from_array_view(([b, g, k, 3], neigh.as_slice()))
             .map_err(rt("cannot make the neighbourhoods tensor"))?;
-        let mut session = self
-            .session
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
         let outputs = session
             .run(ort::inputs!["centres" => centres_t, "neighbourhoods" => neigh_t])
             .map_err(rt("the DAE failed to run"))?;
@@ -345,10 +420,11 @@ impl Dae {
         let restored = take("restored", rp * 3)?;
         drop(outputs);
         drop(session);
-        Ok(frames
+        Ok(prepared
             .iter()
             .enumerate()
-            .map(|(i, &(c, r))| {
+            .map(|(i, p)| {
+                let (c, r) = p.frame;
                 let mu = mu[i * l..(i + 1) * l].to_vec();
                 let logit: f32 = mu.iter().map(|m| 0.5 - m).sum();
                 DaeOutput {
@@ -357,12 +433,19 @@ impl Dae {
                     mu,
                     restored: restored[i * rp * 3..(i + 1) * rp * 3]
                         .chunks_exact(3)
-                        .map(|p| [p[0] * r + c[0], p[1] * r + c[1], p[2] * r + c[2]])
+                        .map(|q| [q[0] * r + c[0], q[1] * r + c[1], q[2] * r + c[2]])
                         .collect(),
                 }
             })
             .collect())
     }
+}
+
+/// A cloud ready for the model: its patches (flat) and its normalisation `(c, r)`.
+struct Prepared {
+    centres: Vec<f32>,
+    neighbourhoods: Vec<f32>,
+    frame: ([f32; 3], f32),
 }
 
 #[cfg(test)]
