@@ -138,8 +138,21 @@ fn batch_and_single_runs_agree() {
         "score + restore, 5 candidates, tract: median {:.1} ms",
         times[4]
     );
+    // On tract each cloud runs in its own call: its result is the same alone, in a batch
+    // and with any number of sessions, bit for bit (so sessions replay across machines).
+    let one_session = Dae::load_with_sessions(
+        std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/models/dae.onnx"
+        )),
+        &tosc::models::Backend::Tract,
+        1,
+    )
+    .expect("one session");
+    assert_eq!(one_session.run_batch(&clouds).expect("batch"), batch);
     for (cloud, b) in clouds.iter().zip(&batch) {
         let one = dae.run(cloud).expect("single");
+        assert_eq!(&one, b);
         for (x, y) in one.mu.iter().zip(&b.mu) {
             assert!((x - y).abs() < 1e-4, "mu {x} vs {y}");
         }
