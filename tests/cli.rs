@@ -403,3 +403,21 @@ fn bad_input_gives_errors_that_name_the_file() {
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }
+
+/// `tosc eval -o` makes the table's folder and writes the table and its JSON beside it.
+#[test]
+fn eval_writes_its_table_into_a_new_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let table = dir.path().join("new/deeper/table.md");
+    let out = tosc(&["eval", "--count", "1", "-q", "-o", table.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let md = std::fs::read_to_string(&table).unwrap();
+    assert!(md.contains("| full method |"), "{md}");
+    let j: Value =
+        serde_json::from_slice(&std::fs::read(table.with_extension("json")).unwrap()).unwrap();
+    assert!(j.is_object());
+}

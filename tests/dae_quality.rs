@@ -150,6 +150,11 @@ fn batch_and_single_runs_agree() {
     )
     .expect("one session");
     assert_eq!(one_session.run_batch(&clouds).expect("batch"), batch);
+    // The model is named by its file name and content, not where the checkout lies (the
+    // score stage's result carries the name, so sessions replay in any checkout).
+    let name = tosc::pipeline::ShapeModel::name(&dae);
+    assert_eq!(name, format!("dae:dae.onnx@{}", dae.digest()));
+    assert_eq!(dae.digest().len(), 16);
     for (cloud, b) in clouds.iter().zip(&batch) {
         let one = dae.run(cloud).expect("single");
         assert_eq!(&one, b);

@@ -49,6 +49,15 @@ pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
         "--benchmark must be procedural, got {:?}",
         a.benchmark
     );
+    // The folder first: a missing one must not cost the whole evaluation at the end.
+    if let Some(dir) = a
+        .output
+        .as_deref()
+        .and_then(std::path::Path::parent)
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
     let dae = load_dae(a.model.as_deref(), &a.backend)?;
     let model: Arc<dyn ShapeModel> = Arc::new(dae);
     let params = EvalParams {

@@ -98,6 +98,8 @@ pub struct Dae {
     sessions: Vec<Mutex<Session>>,
     per_cloud: bool,
     path: PathBuf,
+    /// The first 16 hex digits of the file's SHA-256: names the weights wherever the file is.
+    digest: String,
     n_points: usize,
     n_groups: usize,
     group_size: usize,
@@ -155,6 +157,16 @@ impl Dae {
         sessions: usize,
     ) -> Result<Self, ModelError> {
         let file = ModelFile::read(path)?;
+        let digest = {
+            use sha2::{Digest, Sha256};
+            let bytes = std::fs::read(path).map_err(|e| ModelError::Read {
+                path: path.to_owned(),
+                source: e,
+            })?;
+            let mut hex = crate::pipeline::hex(&Sha256::digest(&bytes).into());
+            hex.truncate(16);
+            hex
+        };
         let kind = file.require("tosc.model")?;
         if kind != "dae" {
             return Err(ModelError::Metadata {
@@ -231,6 +243,7 @@ impl Dae {
             sessions,
             per_cloud,
             path: path.to_owned(),
+            digest,
             n_points,
             n_groups,
             group_size,
@@ -276,6 +289,12 @@ impl Dae {
     #[must_use]
     pub fn latent_dim(&self) -> usize {
         self.latent_dim
+    }
+
+    /// The first 16 hex digits of the model file's SHA-256.
+    #[must_use]
+    pub fn digest(&self) -> &str {
+        &self.digest
     }
 
     /// Points of the restored cloud (`tosc.restored_points`).

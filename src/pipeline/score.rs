@@ -105,8 +105,14 @@ pub fn plausibility_from_mu(mu: &[f32]) -> f32 {
 
 /// The shipped DAE (or a user's ONNX export) as the pipeline's shape model.
 impl ShapeModel for crate::models::dae::Dae {
+    /// `dae:FILE@DIGEST`: the file name and its content hash, not its path, so that a
+    /// session recorded in one checkout replays in another.
     fn name(&self) -> String {
-        format!("dae:{}", self.path().display())
+        let file = self.path().file_name().map_or_else(
+            || self.path().display().to_string(),
+            |f| f.to_string_lossy().into_owned(),
+        );
+        format!("dae:{file}@{}", self.digest())
     }
 
     fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError> {
