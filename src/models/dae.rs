@@ -163,9 +163,14 @@ impl Dae {
                 path: path.to_owned(),
                 source: e,
             })?;
-            let mut hex = crate::pipeline::hex(&Sha256::digest(&bytes).into());
-            hex.truncate(16);
-            hex
+            Sha256::digest(&bytes)
+                .iter()
+                .take(8)
+                .fold(String::with_capacity(16), |mut s, b| {
+                    use std::fmt::Write;
+                    let _ = write!(s, "{b:02x}"); // writing to a String cannot fail
+                    s
+                })
         };
         let kind = file.require("tosc.model")?;
         if kind != "dae" {
