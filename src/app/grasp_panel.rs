@@ -40,9 +40,6 @@ pub mod names {
     pub const PENETRATING: &str = "grasp: penetrating points";
 }
 
-/// The source label of the pipeline's restored shape.
-const RESTORED: &str = "the restored shape";
-
 /// Colour of the contact points.
 const CONTACT_COLOR: [u8; 3] = [60, 200, 90];
 /// Colour of the penetrating points.
@@ -270,12 +267,12 @@ impl GraspRun {
 }
 
 /// The up axis for a grasp run: the user's, else the fitted prior's when the shape is the
-/// pipeline's, else +y.
-fn frame_of(app: &InspectorApp, from_pipeline: bool) -> (UpFrame, &'static str) {
+/// pipeline's restored one ([`shape_of`]'s first choice), else +y.
+fn frame_of(app: &InspectorApp) -> (UpFrame, &'static str) {
     if let Some(f) = app.state.grasp.up.direction().and_then(UpFrame::from_up) {
         return (f, "chosen");
     }
-    if from_pipeline
+    if app.pipeline_run().result(Stage::Restore).is_some()
         && let Some(StageResult::Generate(g)) = app.pipeline_run().result(Stage::Generate)
         && let Some(f) = g.prior.as_ref().and_then(|p| UpFrame::from_up(p.up()))
     {
@@ -292,7 +289,7 @@ fn shape_of(app: &InspectorApp) -> Result<(PointCloud, Vec<bool>, String), Strin
             Some(Attribute::Mask(m)) if m.len() == n => m.clone(),
             _ => vec![true; n],
         };
-        return Ok((r.restored.clone(), mask, RESTORED.to_owned()));
+        return Ok((r.restored.clone(), mask, "the restored shape".to_owned()));
     }
     let layer = app
         .active_layer()
@@ -482,7 +479,7 @@ impl InspectorApp {
                 return;
             }
         };
-        let frame = frame_of(self, source == RESTORED);
+        let frame = frame_of(self);
         let task = self.state.pipeline.task.clone();
         let settings = self.state.grasp.clone();
         let cached = self.grasps.tools.clone();

@@ -406,11 +406,7 @@ fn sample(
 ) -> anyhow::Result<(Flow, [f32; 3], f64, f64)> {
     let t0 = Instant::now();
     let embedding = model.embed_text(&a.task, text_encoder)?;
-    let cond = if a.up.is_identity() {
-        model.encode(&shape.positions, mask, &embedding)?
-    } else {
-        model.encode(&a.up.to_model(&shape.positions), mask, &embedding)?
-    };
+    let cond = model.encode_in(a.up, &shape.positions, mask, &embedding)?;
     let encode_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = Instant::now();
     let flow = model.sample(&cond, params)?.in_frame(a.up);

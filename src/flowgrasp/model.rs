@@ -18,6 +18,7 @@ use ort::value::TensorRef;
 use serde::Serialize;
 
 use super::FlowGraspError;
+use super::frame::UpFrame;
 use super::sampler::{Flow, SampleParams, VelocityField, integrate, noise};
 use super::text::{BUILTIN_ENCODER, embed};
 use super::text_onnx::TextEncoder;
@@ -407,6 +408,26 @@ impl FlowGrasp {
             )));
         }
         Ok(v)
+    }
+
+    /// [`FlowGrasp::encode`] of a shape whose up axis is `frame`'s: the shape is turned into
+    /// the model's frame first (the flow's grasps come back through
+    /// [`Flow::in_frame`] with the same frame).
+    ///
+    /// # Errors
+    /// As [`FlowGrasp::encode`].
+    pub fn encode_in(
+        &self,
+        frame: UpFrame,
+        shape: &[[f32; 3]],
+        mask: &[bool],
+        text: &[f32],
+    ) -> Result<Condition, FlowGraspError> {
+        if frame.is_identity() {
+            self.encode(shape, mask, text)
+        } else {
+            self.encode(&frame.to_model(shape), mask, text)
+        }
     }
 
     /// Encodes a shape (metres, object frame; any count, resampled), its task mask (one

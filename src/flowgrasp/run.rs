@@ -143,15 +143,7 @@ pub fn sample_and_evaluate(
     metrics: &MetricParams,
     physics: Option<(&PhysicsObject, &PhysicsParams)>,
 ) -> Result<GraspSet, GraspStageError> {
-    let cond = if target.frame.is_identity() {
-        model.encode(target.shape, target.mask, target.text)?
-    } else {
-        model.encode(
-            &target.frame.to_model(target.shape),
-            target.mask,
-            target.text,
-        )?
-    };
+    let cond = model.encode_in(target.frame, target.shape, target.mask, target.text)?;
     let flow = model.sample(&cond, params)?.in_frame(target.frame);
     let grasps = evaluate_grasps(
         hand,

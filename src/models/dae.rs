@@ -157,21 +157,7 @@ impl Dae {
         sessions: usize,
     ) -> Result<Self, ModelError> {
         let file = ModelFile::read(path)?;
-        let digest = {
-            use sha2::{Digest, Sha256};
-            let bytes = std::fs::read(path).map_err(|e| ModelError::Read {
-                path: path.to_owned(),
-                source: e,
-            })?;
-            Sha256::digest(&bytes)
-                .iter()
-                .take(8)
-                .fold(String::with_capacity(16), |mut s, b| {
-                    use std::fmt::Write;
-                    let _ = write!(s, "{b:02x}"); // writing to a String cannot fail
-                    s
-                })
-        };
+        let digest = file.digest();
         let kind = file.require("tosc.model")?;
         if kind != "dae" {
             return Err(ModelError::Metadata {

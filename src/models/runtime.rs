@@ -287,6 +287,21 @@ impl ModelFile {
         })
     }
 
+    /// The first 16 hex digits of the file's SHA-256: names the weights wherever the file
+    /// lies.
+    #[must_use]
+    pub fn digest(&self) -> String {
+        use sha2::{Digest, Sha256};
+        use std::fmt::Write;
+        Sha256::digest(&self.bytes)
+            .iter()
+            .take(8)
+            .fold(String::with_capacity(16), |mut s, b| {
+                let _ = write!(s, "{b:02x}"); // writing to a String cannot fail
+                s
+            })
+    }
+
     /// A metadata value (`metadata_props`).
     #[must_use]
     pub fn metadata(&self, key: &str) -> Option<&str> {
