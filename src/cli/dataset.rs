@@ -20,6 +20,8 @@ use crate::hand::HandModel;
 use crate::hand::shadow::ShadowHand;
 use crate::shapes::Category;
 use crate::shapes::dae_data::{DaeSample, N_POINTS, dae_sample};
+use crate::shapes::generate;
+use crate::shapes::surface::sample_outer_surface;
 
 /// Arguments of `tosc dataset`.
 #[derive(Debug, Args)]
@@ -78,6 +80,10 @@ pub struct DaeArgs {
     /// category.npy (N u8, index into the category list), meta.json.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Also write dense.npy (N,D,3 f32): a D-point sample of the same clean surface as
+    /// target.npy, for restoration losses that measure coverage as the tests do (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub dense: usize,
 }
 
 #[derive(Serialize)]
@@ -85,6 +91,8 @@ struct Meta<'a> {
     count: u64,
     seed: u64,
     n_points: usize,
+    /// Points per sample in dense.npy (0: not written).
+    dense: usize,
     categories: Vec<&'static str>,
     output: &'a Path,
 }
@@ -142,6 +150,27 @@ fn run_dae(g: &GlobalArgs, a: &DaeArgs) -> anyhow::Result<()> {
             .iter()
             .flat_map(|s| s.target.iter().flatten().copied()),
     )?;
+    if a.dense > 0 {
+        let bar = progress(g, a.count, "sampling dense targets");
+        let dense: Vec<Vec<[f32; 3]>> = samples
+            .par_iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let mesh = generate(s.category, s.shape_seed).mesh;
+                // Its own sampling seed: neither the target's nor the tests' (7).
+                let cloud = sample_outer_surface(&mesh, a.dense, 0xDE05E ^ i as u64)
+                    .with_context(|| format!("dense target of sample {i}"));
+                bar.inc(1);
+                cloud.map(|c| c.positions)
+            })
+            .collect::<anyhow::Result<_>>()?;
+        bar.finish_and_clear();
+        write_npy(
+            &dir.join("dense.npy"),
+            &[n, a.dense as u64, 3],
+            dense.iter().flat_map(|d| d.iter().flatten().copied()),
+        )?;
+    }
     write_npy(
         &dir.join("task.npy"),
         &[n, p],
@@ -173,6 +202,7 @@ fn run_dae(g: &GlobalArgs, a: &DaeArgs) -> anyhow::Result<()> {
         count: n,
         seed: a.seed,
         n_points: N_POINTS,
+        dense: a.dense,
         categories: Category::ALL.iter().map(|c| c.name()).collect(),
         output: dir,
     };

@@ -8,8 +8,10 @@
 //! 2. normalised: minus the centre `c` of its axis-aligned bounding box, divided by
 //!    `r = max_i ‖p_i − c‖` (the cloud then fits the unit ball);
 //! 3. split into `tosc.n_groups` patches of `tosc.group_size` points ([`patchify`]);
-//! 4. run: `centres [B, G, 3]`, `neighbourhoods [B, G, K, 3]` → `mu [B, L]`,
-//!    `sigma [B, L]`, `restored [B, R, 3]`;
+//! 4. run: `centres [B, G, 3]`, `neighbourhoods [B, G, K, 3]` (and, for a contract
+//!    version 2 model, `points [B, N, 3]` and `point_neighbours [B, N, k, 3]`, each point's
+//!    `tosc.point_k` nearest other points minus it) → `mu [B, L]`, `sigma [B, L]`,
+//!    `restored [B, R, 3]` (version 2: `R = N`, point `i` restored from input point `i`);
 //! 5. the restored cloud is de-normalised with the same `c` and `r`: `p = r · p̂ + c`.
 //!
 //! The plausibility is computed here from μ: for a diagonal posterior
@@ -25,10 +27,12 @@ use ort::value::TensorRef;
 use super::ModelError;
 use super::patch::patchify;
 use super::runtime::{self, Backend, Dim, Dtype, ModelFile, TensorSpec};
+use crate::geom::kdtree::KdTree;
 use crate::geom::sampling::resample_indices;
 
-/// The contract version this code runs (`tosc.version`).
-pub const DAE_VERSION: &str = "1";
+/// The contract versions this code runs (`tosc.version`): 1 (patches in), 2 (patches and
+/// per-point neighbourhoods in, one restored point per input point).
+pub const DAE_VERSIONS: [&str; 2] = ["1", "2"];
 /// The normalisation this code applies (`tosc.normalisation`).
 pub const DAE_NORMALISATION: &str = "bbox_centre_max_radius";
 /// Where the shipped model lives, relative to the crate root.
@@ -105,6 +109,8 @@ pub struct Dae {
     group_size: usize,
     latent_dim: usize,
     restored_points: usize,
+    /// Neighbours per point of the `point_neighbours` input (version 2; `None` for 1).
+    point_k: Option<usize>,
 }
 
 // The pipeline shares one model between threads.
@@ -168,14 +174,15 @@ impl Dae {
             });
         }
         let version = file.require("tosc.version")?;
-        if version != DAE_VERSION {
+        if !DAE_VERSIONS.contains(&version) {
             return Err(ModelError::Metadata {
                 path: path.to_owned(),
                 key: "tosc.version",
                 found: version.to_owned(),
-                expected: format!("`{DAE_VERSION}`"),
+                expected: "`1` or `2`".into(),
             });
         }
+        let v2 = version == "2";
         let norm = file.require("tosc.normalisation")?;
         if norm != DAE_NORMALISATION {
             return Err(ModelError::Metadata {
@@ -190,6 +197,11 @@ impl Dae {
         let group_size = file.require_count("tosc.group_size")?;
         let latent_dim = file.require_count("tosc.latent_dim")?;
         let restored_points = file.require_count("tosc.restored_points")?;
+        let point_k = if v2 {
+            Some(version_2_point_k(&file, path, n_points, restored_points)?)
+        } else {
+            None
+        };
         if n_groups.max(group_size) > n_points {
             return Err(ModelError::Metadata {
                 path: path.to_owned(),
@@ -198,31 +210,15 @@ impl Dae {
                 expected: format!("at least n_groups ({n_groups}) and group_size ({group_size})"),
             });
         }
-        let (g, k, l, r) = (
-            n_groups as i64,
-            group_size as i64,
-            latent_dim as i64,
-            restored_points as i64,
+        let (inputs, outputs) = signature(
+            n_points,
+            n_groups,
+            group_size,
+            latent_dim,
+            restored_points,
+            point_k,
         );
-        let f32s = |name, shape| TensorSpec {
-            name,
-            dtype: Dtype::F32,
-            shape,
-        };
-        file.check_signature(
-            &[
-                f32s("centres", vec![Dim::Any, Dim::Fixed(g), Dim::Fixed(3)]),
-                f32s(
-                    "neighbourhoods",
-                    vec![Dim::Any, Dim::Fixed(g), Dim::Fixed(k), Dim::Fixed(3)],
-                ),
-            ],
-            &[
-                f32s("mu", vec![Dim::Any, Dim::Fixed(l)]),
-                f32s("sigma", vec![Dim::Any, Dim::Fixed(l)]),
-                f32s("restored", vec![Dim::Any, Dim::Fixed(r), Dim::Fixed(3)]),
-            ],
-        )?;
+        file.check_signature(&inputs, &outputs)?;
         runtime::install(backend)?;
         let per_cloud = matches!(backend, Backend::Tract);
         let count = if per_cloud { sessions.max(1) } else { 1 };
@@ -240,6 +236,7 @@ impl Dae {
             group_size,
             latent_dim,
             restored_points,
+            point_k,
         })
     }
 
@@ -286,6 +283,13 @@ impl Dae {
     #[must_use]
     pub fn digest(&self) -> &str {
         &self.digest
+    }
+
+    /// The contract version of the file: 2 when it takes per-point neighbourhoods and
+    /// restores each input point, else 1.
+    #[must_use]
+    pub fn version(&self) -> u32 {
+        if self.point_k.is_some() { 2 } else { 1 }
     }
 
     /// Points of the restored cloud (`tosc.restored_points`).
@@ -375,9 +379,19 @@ impl Dae {
             .collect();
         let patches = patchify(&normalised, self.n_groups, self.group_size)
             .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?;
+        let point_neighbours = self
+            .point_k
+            .map(|k| point_neighbours(&normalised, k))
+            .unwrap_or_default();
         Ok(Prepared {
             centres: patches.centres.iter().flatten().copied().collect(),
             neighbourhoods: patches.neighbourhoods.iter().flatten().copied().collect(),
+            points: if self.point_k.is_some() {
+                normalised.iter().flatten().copied().collect()
+            } else {
+                Vec::new()
+            },
+            point_neighbours,
             frame: (c, r),
         })
     }
@@ -408,9 +422,30 @@ impl Dae {
             .map_err(rt("cannot make the centres tensor"))?;
         let neigh_t = TensorRef::from_array_view(([b, g, k, 3], neigh.as_slice()))
             .map_err(rt("cannot make the neighbourhoods tensor"))?;
-        let outputs = session
-            .run(ort::inputs!["centres" => centres_t, "neighbourhoods" => neigh_t])
-            .map_err(rt("the DAE failed to run"))?;
+        let outputs = if let Some(pk) = self.point_k {
+            let n = self.n_points;
+            let points: Vec<f32> = prepared
+                .iter()
+                .flat_map(|p| p.points.iter().copied())
+                .collect();
+            let point_neigh: Vec<f32> = prepared
+                .iter()
+                .flat_map(|p| p.point_neighbours.iter().copied())
+                .collect();
+            let points_t = TensorRef::from_array_view(([b, n, 3], points.as_slice()))
+                .map_err(rt("cannot make the points tensor"))?;
+            let point_neigh_t = TensorRef::from_array_view(([b, n, pk, 3], point_neigh.as_slice()))
+                .map_err(rt("cannot make the point_neighbours tensor"))?;
+            session.run(ort::inputs![
+                "centres" => centres_t,
+                "neighbourhoods" => neigh_t,
+                "points" => points_t,
+                "point_neighbours" => point_neigh_t
+            ])
+        } else {
+            session.run(ort::inputs!["centres" => centres_t, "neighbourhoods" => neigh_t])
+        }
+        .map_err(rt("the DAE failed to run"))?;
         let take = |name: &'static str, per: usize| -> Result<Vec<f32>, ModelError> {
             let (_, data) = outputs[name]
                 .try_extract_tensor::<f32>()
@@ -451,11 +486,95 @@ impl Dae {
     }
 }
 
-/// A cloud ready for the model: its patches (flat) and its normalisation `(c, r)`.
+/// The inputs and outputs the metadata's sizes call for (version 2 with `point_k`).
+fn signature(
+    n_points: usize,
+    n_groups: usize,
+    group_size: usize,
+    latent_dim: usize,
+    restored_points: usize,
+    point_k: Option<usize>,
+) -> (Vec<TensorSpec>, Vec<TensorSpec>) {
+    let fixed = |v: usize| Dim::Fixed(v as i64);
+    let f32s = |name, shape| TensorSpec {
+        name,
+        dtype: Dtype::F32,
+        shape,
+    };
+    let (g, k) = (fixed(n_groups), fixed(group_size));
+    let mut inputs = vec![
+        f32s("centres", vec![Dim::Any, g, fixed(3)]),
+        f32s("neighbourhoods", vec![Dim::Any, g, k, fixed(3)]),
+    ];
+    if let Some(pk) = point_k {
+        let n = fixed(n_points);
+        inputs.push(f32s("points", vec![Dim::Any, n, fixed(3)]));
+        inputs.push(f32s(
+            "point_neighbours",
+            vec![Dim::Any, n, fixed(pk), fixed(3)],
+        ));
+    }
+    let l = fixed(latent_dim);
+    let outputs = vec![
+        f32s("mu", vec![Dim::Any, l]),
+        f32s("sigma", vec![Dim::Any, l]),
+        f32s("restored", vec![Dim::Any, fixed(restored_points), fixed(3)]),
+    ];
+    (inputs, outputs)
+}
+
+/// `tosc.point_k` of a version 2 model, checked against the other sizes.
+fn version_2_point_k(
+    file: &ModelFile,
+    path: &Path,
+    n_points: usize,
+    restored_points: usize,
+) -> Result<usize, ModelError> {
+    let k = file.require_count("tosc.point_k")?;
+    if k >= n_points {
+        return Err(ModelError::Metadata {
+            path: path.to_owned(),
+            key: "tosc.point_k",
+            found: k.to_string(),
+            expected: format!("below n_points ({n_points})"),
+        });
+    }
+    if restored_points != n_points {
+        return Err(ModelError::Metadata {
+            path: path.to_owned(),
+            key: "tosc.restored_points",
+            found: restored_points.to_string(),
+            expected: format!("n_points ({n_points}) in contract version 2"),
+        });
+    }
+    Ok(k)
+}
+
+/// A cloud ready for the model: its patches (flat), for version 2 its points and their
+/// neighbourhoods (flat), and its normalisation `(c, r)`.
 struct Prepared {
     centres: Vec<f32>,
     neighbourhoods: Vec<f32>,
+    points: Vec<f32>,
+    point_neighbours: Vec<f32>,
     frame: ([f32; 3], f32),
+}
+
+/// Each point's `k` nearest other points minus it, flat (`[n, k, 3]`), nearest first. The
+/// point itself is left out by index, so a duplicate of it still counts (at distance 0), as
+/// in the training code (`training/dae/point_head.py`), whose head pools over the
+/// neighbours and so does not depend on their order among equal distances.
+fn point_neighbours(points: &[[f32; 3]], k: usize) -> Vec<f32> {
+    let tree = KdTree::new(points);
+    let knn = tree.knn_all(points, k + 1);
+    let mut out = Vec::with_capacity(points.len() * k * 3);
+    for (i, (p, nbs)) in points.iter().zip(&knn).enumerate() {
+        for nb in nbs.iter().filter(|nb| nb.index != i).take(k) {
+            let q = points[nb.index];
+            out.extend_from_slice(&[q[0] - p[0], q[1] - p[1], q[2] - p[2]]);
+        }
+    }
+    out
 }
 
 #[cfg(test)]

@@ -1,19 +1,24 @@
 #!/usr/bin/env bash
-# The whole DAE recipe: venv, data from our own `tosc dataset dae`, training on CPU in two
+# The whole DAE recipe: venv, data from our own `tosc dataset dae`, training on CPU in three
 # stages, ONNX export to assets/models/dae.onnx (+ dae.train.json with the loss and
 # validation history).
-#   bash training/dae/run.sh    # DATA=/tmp/dae-data MINUTES1=38 MINUTES=30 by default
+#   bash training/dae/run.sh    # DATA=/tmp/dae-data MINUTES1=38 MINUTES=30 MINUTES3=30 by default
 # Stage 1 is the first release's recipe (encoder, plausibility heads, decoder; restoration
 # head "centre": offsets from the patch centre) and is skipped when $STAGE1 exists (the
 # shipped model started from the first release's own stage-1 weights). Stage 2 replaces the
 # head by the residual one (corrections to the candidate's patch points, model.py) and
-# fine-tunes everything with CD-l2 on plausible samples.
+# fine-tunes everything with CD-l2 on plausible samples, into $STAGE2. Stage 3
+# (point_head.py) freezes that model, trains a head that restores every input point from its
+# neighbourhood and the decoded tokens (contract version 2) and merges it into
+# assets/models/dae.onnx. The shipped stage 2 is git's assets/models/dae.onnx at 149a25b.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 DATA="${DATA:-/tmp/dae-data}"
 MINUTES1="${MINUTES1:-38}"
 MINUTES="${MINUTES:-30}"
+MINUTES3="${MINUTES3:-30}"
 STAGE1="${STAGE1:-$DATA/stage1.pt}"
+STAGE2="${STAGE2:-$DATA/stage2.onnx}"
 TOSC="${TOSC:-}"
 
 if [ ! -x training/.venv/bin/python ]; then
@@ -24,15 +29,22 @@ if [ -z "$TOSC" ]; then
   cargo build --bin tosc
   TOSC="${CARGO_TARGET_DIR:-target}/debug/tosc"
 fi
-# Training and validation streams; tests/dae_quality.rs holds out seed 20261213.
-[ -f "$DATA/train/input.npy" ] || "$TOSC" dataset dae --count 16000 --seed 1 -o "$DATA/train"
-[ -f "$DATA/val/input.npy" ] || "$TOSC" dataset dae --count 1000 --seed 2 -o "$DATA/val"
+# Data streams (seeds 1-4); tests/dae_quality.rs holds out seed 20261213.
+# Stage 3's sets carry dense clean targets (the coverage the tests measure).
+[ -f "$DATA/train3/dense.npy" ] || "$TOSC" dataset dae --count 16000 --seed 3 --dense 4096 -o "$DATA/train3"
+[ -f "$DATA/val3/dense.npy" ] || "$TOSC" dataset dae --count 600 --seed 4 --dense 8192 -o "$DATA/val3"
 mkdir -p assets/models
 PY=training/.venv/bin/python
-if [ ! -f "$STAGE1" ]; then
-  "$PY" training/dae/train.py --train "$DATA/train" --val "$DATA/val" --out "${STAGE1%.pt}.onnx" \
-    --head centre --w-l2 0 --neg-restore 0.3 --epochs 3 --minutes "$MINUTES1" --threads 2
+if [ ! -f "$STAGE2" ]; then
+  [ -f "$DATA/train/input.npy" ] || "$TOSC" dataset dae --count 16000 --seed 1 -o "$DATA/train"
+  [ -f "$DATA/val/input.npy" ] || "$TOSC" dataset dae --count 1000 --seed 2 -o "$DATA/val"
+  if [ ! -f "$STAGE1" ]; then
+    "$PY" training/dae/train.py --train "$DATA/train" --val "$DATA/val" --out "${STAGE1%.pt}.onnx" \
+      --head centre --w-l2 0 --neg-restore 0.3 --epochs 3 --minutes "$MINUTES1" --threads 2
+  fi
+  "$PY" training/dae/train.py --train "$DATA/train" --val "$DATA/val" --out "$STAGE2" \
+    --init "$STAGE1" --lr 3e-4 --warmup 50 --epochs 8 --minutes "$MINUTES" --threads 2 \
+    --eval-every 100 --val-limit 500
 fi
-"$PY" training/dae/train.py --train "$DATA/train" --val "$DATA/val" --out assets/models/dae.onnx \
-  --init "$STAGE1" --lr 3e-4 --warmup 50 --epochs 8 --minutes "$MINUTES" --threads 2 \
-  --eval-every 100 --val-limit 500
+"$PY" training/dae/point_head.py --base "$STAGE2" --train "$DATA/train3" --val "$DATA/val3" \
+  --out assets/models/dae.onnx --minutes "$MINUTES3" --threads 2
