@@ -101,10 +101,6 @@ fn shipped_dae_separates_plausible_from_sabotaged() {
 }
 
 #[test]
-#[ignore = "known failure of the shipped model (residual decoder: restored closer on 8/66 = \
-            12 % of plausible samples against the required 80 %, mean CD ratio 1.075): the \
-            completion issue stays open until a retrained model passes; run with --ignored \
-            to measure"]
 fn shipped_dae_restores_closer_than_the_candidate() {
     let (_, share) = held_out_quality();
     assert!(
@@ -188,4 +184,62 @@ fn contract_violations_name_what_differs() {
     // A missing file names itself.
     let e = Dae::load(&dir.path().join("absent.onnx"), &Backend::Tract).expect_err("absent");
     assert!(matches!(e, ModelError::Read { .. }), "{e}");
+}
+
+#[test]
+fn each_input_point_is_restored_near_itself() {
+    // Contract version 2: restored point i is input point i moved by a correction of the
+    // size of the noise and the spacing, not a new cloud.
+    let dae = Dae::load_default().expect("the shipped model loads on tract");
+    assert_eq!(dae.version(), 2);
+    assert_eq!(dae.restored_points(), dae.n_points());
+    let s = dae_sample(TEST_SEED + 3, 0).expect("sample");
+    assert!(s.plausible());
+    let out = dae.run(&s.input).expect("runs");
+    let (_, radius) = tosc::cloud::Bounds::centre_radius(&s.input).expect("bounds");
+    let moves: Vec<f32> = s
+        .input
+        .iter()
+        .zip(&out.restored)
+        .map(|(p, q)| {
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
+        .collect();
+    let mean = moves.iter().sum::<f32>() / moves.len() as f32;
+    let max = moves.iter().copied().fold(0.0f32, f32::max);
+    eprintln!(
+        "restoration moves points by {:.2} % of the radius on average, {:.2} % at most",
+        100.0 * mean / radius,
+        100.0 * max / radius
+    );
+    // It moves them (not the identity) but by less than the point spacing (~5 %).
+    assert!(
+        mean > 1e-4 * radius && mean < 0.05 * radius,
+        "mean move {mean}"
+    );
+    assert!(max < 0.25 * radius, "largest move {max}");
+}
+
+#[test]
+fn a_version_2_model_without_point_k_is_named() {
+    use tosc::models::{Backend, ModelError};
+    // The shipped file with its `tosc.point_k` key renamed (the same length in the protobuf).
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/dae.onnx");
+    let mut bytes = std::fs::read(&path).expect("read the shipped model");
+    let key = b"tosc.point_k";
+    let at = bytes
+        .windows(key.len())
+        .position(|w| w == key)
+        .expect("the shipped model declares tosc.point_k");
+    bytes[at + key.len() - 1] = b'x';
+    let dir = tempfile::tempdir().expect("tempdir");
+    let patched = dir.path().join("no_point_k.onnx");
+    std::fs::write(&patched, &bytes).expect("write");
+    let e = Dae::load(&patched, &Backend::Tract).expect_err("missing key is rejected");
+    assert!(matches!(e, ModelError::MissingMetadata { .. }), "{e:?}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("no_point_k.onnx") && msg.contains("tosc.point_k"),
+        "{msg}"
+    );
 }

@@ -258,6 +258,10 @@ impl ShapeModel for TruthScorer {
             })
             .collect())
     }
+    /// It compares with the ground truth in the observation's frame.
+    fn canonical(&self) -> bool {
+        false
+    }
 }
 
 #[test]
@@ -690,9 +694,11 @@ fn cli_run_and_replay_on_the_bundled_sample() {
     assert!(v["stopped"].is_null(), "{}", v["stopped"]);
     let chosen = v["chosen"].as_u64().unwrap() as usize;
     assert!(chosen < c.len());
+    // Scored in the fitted prior's canonical frame, the real mug's candidates look like the
+    // mugs the DAE learned (in the scan's own pose they all scored ≈ 0.0003).
     for cand in c {
         let p = cand["plausibility"].as_f64().unwrap();
-        assert!(p.is_finite() && p >= 0.0, "{p}");
+        assert!(p.is_finite() && p > 0.5, "{p}");
     }
     for f in [
         "restored.ply",

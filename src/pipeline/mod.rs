@@ -683,7 +683,10 @@ impl Pipeline {
                 &mut cache.score,
                 k7,
                 StageResult::Score,
-                || score::run(model.as_deref(), &s6),
+                || {
+                    let frame = s3.prior.as_ref().map(|p| p.transform.rotation);
+                    score::run(model.as_deref(), &s6, frame.as_ref())
+                },
             )?;
             if until == Stage::Score {
                 return Ok(());

@@ -6,6 +6,14 @@
 //!
 //! The model is a plug-in ([`ShapeModel`]); the DAE of `models::dae` implements it. With
 //! no model the stage fails with [`StageError::NoModel`] and every earlier result stands.
+//!
+//! **Canonical frame.** A shape model learns shapes in its category's canonical pose (the
+//! shipped DAE: the procedural library's, standing along +y with the category's own
+//! heading), and a real scan is in the camera's frame: a mug on its side or turned about its
+//! axis looks implausible to it whatever its shape (the README's mug scored 0.0003 with the
+//! true pose, 0.9985 when turned into the template's). So with a fitted prior the stage turns
+//! every candidate by the prior's rotation R⁻¹ (about the origin; the model normalises
+//! position and scale) before the model sees it, and the restored cloud back by R.
 
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +43,13 @@ pub trait ShapeModel: Send + Sync {
     /// # Errors
     /// [`StageError::Model`] (or any stage error) when the model cannot run.
     fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError>;
+
+    /// Whether the model wants the candidates in the canonical frame of the fitted prior
+    /// (the default: a learned model knows its training data's pose) or as observed (a
+    /// model that compares them with something in the observation's frame).
+    fn canonical(&self) -> bool {
+        true
+    }
 }
 
 /// Stage 7's result.
@@ -48,21 +63,49 @@ pub struct ScoreOutput {
     pub kl_terms: Vec<Vec<f32>>,
     /// The most plausible candidate (first on ties).
     pub best: usize,
+    /// The rotation R (row-major) of the canonical frame the candidates were scored in
+    /// (the fitted prior's; a candidate p was evaluated as Rᵀp), `None` when scored as given.
+    #[serde(default)]
+    pub frame: Option<[[f64; 3]; 3]>,
 }
 
-/// Scores every fused candidate.
+/// `R p` for a row-major rotation, `Rᵀ p` with `transpose`.
+fn turn(r: &[[f64; 3]; 3], p: [f32; 3], transpose: bool) -> [f32; 3] {
+    let v = [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])];
+    let m = |i: usize, j: usize| if transpose { r[j][i] } else { r[i][j] };
+    std::array::from_fn(|i| (m(i, 0) * v[0] + m(i, 1) * v[1] + m(i, 2) * v[2]) as f32)
+}
+
+/// Scores every fused candidate, in the canonical frame `frame` (the fitted prior's
+/// rotation, see the module docs) when given and the model wants it
+/// ([`ShapeModel::canonical`]).
 ///
 /// # Errors
 /// [`StageError::NoModel`] without a model; the model's errors; [`StageError::Model`] when
 /// it returns the wrong number of evaluations or a non-finite plausibility.
-pub fn run(model: Option<&dyn ShapeModel>, fused: &FuseOutput) -> Result<ScoreOutput, StageError> {
+pub fn run(
+    model: Option<&dyn ShapeModel>,
+    fused: &FuseOutput,
+    frame: Option<&[[f64; 3]; 3]>,
+) -> Result<ScoreOutput, StageError> {
     let model = model.ok_or(StageError::NoModel)?;
+    let frame = frame.filter(|_| model.canonical());
     let clouds: Vec<Vec<[f32; 3]>> = fused
         .candidates
         .iter()
-        .map(|c| c.positions.clone())
+        .map(|c| match frame {
+            Some(r) => c.positions.iter().map(|&p| turn(r, p, true)).collect(),
+            None => c.positions.clone(),
+        })
         .collect();
-    let evaluations = model.evaluate(&clouds)?;
+    let mut evaluations = model.evaluate(&clouds)?;
+    if let Some(r) = frame {
+        for e in &mut evaluations {
+            for q in &mut e.restored {
+                *q = turn(r, *q, false);
+            }
+        }
+    }
     if evaluations.len() != clouds.len() {
         return Err(StageError::Model(format!(
             "{} returned {} evaluations for {} candidates",
@@ -93,6 +136,7 @@ pub fn run(model: Option<&dyn ShapeModel>, fused: &FuseOutput) -> Result<ScoreOu
         evaluations,
         kl_terms,
         best,
+        frame: frame.copied(),
     })
 }
 
@@ -128,5 +172,80 @@ impl ShapeModel for crate::models::dae::Dae {
                     .collect()
             })
             .map_err(|e| StageError::Model(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloud::PointCloud;
+
+    /// Records what it was given; restores every point to itself shifted by +1 in its x.
+    struct Echo(std::sync::Mutex<Vec<Vec<[f32; 3]>>>);
+
+    impl ShapeModel for Echo {
+        fn name(&self) -> String {
+            "echo".into()
+        }
+        fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError> {
+            self.0.lock().unwrap().extend(clouds.iter().cloned());
+            Ok(clouds
+                .iter()
+                .map(|c| Evaluation {
+                    mu: vec![0.0; 2],
+                    sigma: vec![1.0; 2],
+                    plausibility: 0.7,
+                    restored: c.iter().map(|p| [p[0] + 1.0, p[1], p[2]]).collect(),
+                })
+                .collect())
+        }
+    }
+
+    /// [`Echo`] in the observation's frame.
+    struct Observed(Echo);
+
+    impl ShapeModel for Observed {
+        fn name(&self) -> String {
+            "observed".into()
+        }
+        fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError> {
+            self.0.evaluate(clouds)
+        }
+        fn canonical(&self) -> bool {
+            false
+        }
+    }
+
+    #[test]
+    fn candidates_are_scored_in_the_canonical_frame_and_restored_back() {
+        // R turns the canonical +y (up) to the scan's +z: columns are R's images of x, y, z.
+        let r = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]];
+        let pts = vec![[0.0, 0.0, 2.0], [1.0, 0.0, 0.0]];
+        let fused = FuseOutput {
+            candidates: vec![PointCloud::from_positions(pts.clone())],
+            fill_distance: 0.0,
+        };
+        let model = Echo(std::sync::Mutex::new(Vec::new()));
+        let out = run(Some(&model), &fused, Some(&r)).unwrap();
+        // The model saw the scan's up (+z) as its own up (+y).
+        assert_eq!(
+            model.0.lock().unwrap()[0],
+            vec![[0.0, 2.0, 0.0], [1.0, 0.0, 0.0]]
+        );
+        // Its restoration (+1 along its x, which is the scan's x) comes back in the scan's frame.
+        assert_eq!(
+            out.evaluations[0].restored,
+            vec![[1.0, 0.0, 2.0], [2.0, 0.0, 0.0]]
+        );
+        assert_eq!(out.frame, Some(r));
+        // Without a frame the clouds go as given.
+        let out = run(Some(&model), &fused, None).unwrap();
+        assert_eq!(model.0.lock().unwrap()[1], pts);
+        assert_eq!(out.frame, None);
+        // So they do for a model that works in the observation's frame.
+        let observed = Observed(Echo(std::sync::Mutex::new(Vec::new())));
+        let out = run(Some(&observed), &fused, Some(&r)).unwrap();
+        assert_eq!(observed.0.0.lock().unwrap()[0], pts);
+        assert_eq!(out.frame, None);
     }
 }
