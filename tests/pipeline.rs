@@ -729,6 +729,11 @@ fn cli_run_and_replay_on_the_bundled_sample() {
 /// shipped DAE (a change that moves any stage's result must re-record it:
 /// `tosc run assets/samples/pybullet_mug_partial.ply --category mug --task "pour water
 /// from the mug" --session sessions/mug_pour.json`).
+///
+/// On the CPU class it was recorded on (`machine` in the file) it replays bit for bit; on
+/// another, tract's kernels round the model's stages (score, restore) differently in the
+/// last bits, so there every earlier stage must still be identical and only those two may
+/// differ (the replay says so).
 #[test]
 fn the_example_session_replays() {
     let root = env!("CARGO_MANIFEST_DIR");
@@ -737,10 +742,22 @@ fn the_example_session_replays() {
         .args(["replay", "sessions/mug_pour.json"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("identical"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let session: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(format!("{root}/sessions/mug_pour.json")).unwrap(),
+    )
+    .unwrap();
+    let recorded_on = session["machine"]
+        .as_str()
+        .expect("the example records its CPU class");
+    if recorded_on == tosc::session::machine_class() {
+        assert!(out.status.success(), "{stderr}");
+        assert!(stderr.contains("identical"), "{stderr}");
+    } else {
+        // The note appears only when the model's stages alone differ, on another CPU class.
+        assert!(
+            out.status.success() || stderr.contains("(recorded on a"),
+            "{stderr}"
+        );
+    }
 }

@@ -417,8 +417,25 @@ pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
         None => Vec::new(),
     };
     if !r.mismatched.is_empty() {
+        let here = crate::session::machine_class();
+        // Only the model's stages differing, on another CPU class: say why.
+        let note = match &session.machine {
+            Some(m)
+                if *m != here
+                    && r.mismatched
+                        .iter()
+                        .all(|s| matches!(s, Stage::Score | Stage::Restore)) =>
+            {
+                format!(
+                    " (recorded on a {m} CPU, replayed on {here}: tract's kernels differ by \
+                     CPU, and with them the model's results in the last bits; every stage \
+                     before the model is identical)"
+                )
+            }
+            _ => String::new(),
+        };
         anyhow::bail!(
-            "replay of {} differs from the recording at stage(s) {}",
+            "replay of {} differs from the recording at stage(s) {}{note}",
             a.session.display(),
             r.mismatched
                 .iter()

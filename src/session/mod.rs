@@ -84,6 +84,11 @@ pub struct Session {
     pub version: u32,
     /// The `tosc` version that wrote it.
     pub tosc_version: String,
+    /// The CPU class it was recorded on ([`machine_class`]): tract picks its matrix kernels
+    /// by the CPU's vector extensions, so the model stages' results (score, restore) are bit
+    /// for bit only on the same class. `None` in sessions written before it was recorded.
+    #[serde(default)]
+    pub machine: Option<String>,
     /// The input cloud.
     pub input: InputRef,
     /// Category C.
@@ -131,6 +136,24 @@ pub fn file_sha256(path: &Path) -> Result<String, IoError> {
     Ok(crate::pipeline::hex(&Sha256::digest(&bytes).into()))
 }
 
+/// The architecture and the widest vector extension tract's kernels use on this CPU
+/// (`x86_64+avx512f`, `x86_64+avx2+fma`, `x86_64`, `aarch64`, …).
+#[must_use]
+pub fn machine_class() -> String {
+    let arch = std::env::consts::ARCH;
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return format!("{arch}+avx512f");
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return format!("{arch}+avx2+fma");
+        }
+    }
+    arch.to_owned()
+}
+
 impl Session {
     /// Records a session of `pipeline` (after its run up to `until`) for the input at
     /// `input_path`, to be saved at `session_path`.
@@ -156,6 +179,7 @@ impl Session {
             format: SESSION_FORMAT.into(),
             version: SESSION_VERSION,
             tosc_version: env!("CARGO_PKG_VERSION").into(),
+            machine: Some(machine_class()),
             input: InputRef {
                 path: relative_to(&absolute, &base),
                 sha256: file_sha256(&absolute)?,
