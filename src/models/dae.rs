@@ -404,14 +404,8 @@ impl Dae {
     ) -> Result<Vec<DaeOutput>, ModelError> {
         let (g, k) = (self.n_groups, self.group_size);
         let b = prepared.len();
-        let centres: Vec<f32> = prepared
-            .iter()
-            .flat_map(|p| p.centres.iter().copied())
-            .collect();
-        let neigh: Vec<f32> = prepared
-            .iter()
-            .flat_map(|p| p.neighbourhoods.iter().copied())
-            .collect();
+        let centres = batched(prepared, |p| &p.centres);
+        let neigh = batched(prepared, |p| &p.neighbourhoods);
         let rt = |what: &'static str| {
             move |e: ort::Error| ModelError::Runtime {
                 what,
@@ -424,14 +418,8 @@ impl Dae {
             .map_err(rt("cannot make the neighbourhoods tensor"))?;
         let outputs = if let Some(pk) = self.point_k {
             let n = self.n_points;
-            let points: Vec<f32> = prepared
-                .iter()
-                .flat_map(|p| p.points.iter().copied())
-                .collect();
-            let point_neigh: Vec<f32> = prepared
-                .iter()
-                .flat_map(|p| p.point_neighbours.iter().copied())
-                .collect();
+            let points = batched(prepared, |p| &p.points);
+            let point_neigh = batched(prepared, |p| &p.point_neighbours);
             let points_t = TensorRef::from_array_view(([b, n, 3], points.as_slice()))
                 .map_err(rt("cannot make the points tensor"))?;
             let point_neigh_t = TensorRef::from_array_view(([b, n, pk, 3], point_neigh.as_slice()))
@@ -484,6 +472,14 @@ impl Dae {
             })
             .collect())
     }
+}
+
+/// One input of every prepared cloud, end to end: the batch's tensor data.
+fn batched(prepared: &[Prepared], field: impl Fn(&Prepared) -> &Vec<f32>) -> Vec<f32> {
+    prepared
+        .iter()
+        .flat_map(|p| field(p).iter().copied())
+        .collect()
 }
 
 /// The inputs and outputs the metadata's sizes call for (version 2 with `point_k`).
