@@ -104,6 +104,12 @@ pub struct Dae {
     path: PathBuf,
     /// The first 16 hex digits of the file's SHA-256: names the weights wherever the file is.
     digest: String,
+    sizes: Sizes,
+}
+
+/// The sizes a model's metadata declares (docs/models.md): its tensors' fixed dimensions.
+#[derive(Debug, Clone, Copy)]
+struct Sizes {
     n_points: usize,
     n_groups: usize,
     group_size: usize,
@@ -123,11 +129,7 @@ impl std::fmt::Debug for Dae {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Dae")
             .field("path", &self.path)
-            .field("n_points", &self.n_points)
-            .field("n_groups", &self.n_groups)
-            .field("group_size", &self.group_size)
-            .field("latent_dim", &self.latent_dim)
-            .field("restored_points", &self.restored_points)
+            .field("sizes", &self.sizes)
             .finish_non_exhaustive()
     }
 }
@@ -210,14 +212,15 @@ impl Dae {
                 expected: format!("at least n_groups ({n_groups}) and group_size ({group_size})"),
             });
         }
-        let (inputs, outputs) = signature(
+        let sizes = Sizes {
             n_points,
             n_groups,
             group_size,
             latent_dim,
             restored_points,
             point_k,
-        );
+        };
+        let (inputs, outputs) = sizes.signature();
         file.check_signature(&inputs, &outputs)?;
         runtime::install(backend)?;
         let per_cloud = matches!(backend, Backend::Tract);
@@ -231,12 +234,7 @@ impl Dae {
             per_cloud,
             path: path.to_owned(),
             digest,
-            n_points,
-            n_groups,
-            group_size,
-            latent_dim,
-            restored_points,
-            point_k,
+            sizes,
         })
     }
 
@@ -258,25 +256,25 @@ impl Dae {
     /// Points per cloud the model expects (`tosc.n_points`).
     #[must_use]
     pub fn n_points(&self) -> usize {
-        self.n_points
+        self.sizes.n_points
     }
 
     /// Patches per cloud (`tosc.n_groups`).
     #[must_use]
     pub fn n_groups(&self) -> usize {
-        self.n_groups
+        self.sizes.n_groups
     }
 
     /// Points per patch (`tosc.group_size`).
     #[must_use]
     pub fn group_size(&self) -> usize {
-        self.group_size
+        self.sizes.group_size
     }
 
     /// Dimensions of μ and σ (`tosc.latent_dim`).
     #[must_use]
     pub fn latent_dim(&self) -> usize {
-        self.latent_dim
+        self.sizes.latent_dim
     }
 
     /// The first 16 hex digits of the model file's SHA-256.
@@ -289,13 +287,13 @@ impl Dae {
     /// restores each input point, else 1.
     #[must_use]
     pub fn version(&self) -> u32 {
-        if self.point_k.is_some() { 2 } else { 1 }
+        if self.sizes.point_k.is_some() { 2 } else { 1 }
     }
 
     /// Points of the restored cloud (`tosc.restored_points`).
     #[must_use]
     pub fn restored_points(&self) -> usize {
-        self.restored_points
+        self.sizes.restored_points
     }
 
     /// Scores and restores one cloud (metres, any frame).
@@ -363,10 +361,10 @@ impl Dae {
                 "cloud {i} has non-finite coordinates"
             )));
         }
-        let resampled: Vec<[f32; 3]> = if cloud.len() == self.n_points {
+        let resampled: Vec<[f32; 3]> = if cloud.len() == self.sizes.n_points {
             cloud.to_vec()
         } else {
-            resample_indices(cloud.len(), self.n_points, 0)
+            resample_indices(cloud.len(), self.sizes.n_points, 0)
                 .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?
                 .into_iter()
                 .map(|j| cloud[j])
@@ -377,16 +375,17 @@ impl Dae {
             .iter()
             .map(|p| [(p[0] - c[0]) / r, (p[1] - c[1]) / r, (p[2] - c[2]) / r])
             .collect();
-        let patches = patchify(&normalised, self.n_groups, self.group_size)
+        let patches = patchify(&normalised, self.sizes.n_groups, self.sizes.group_size)
             .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?;
         let point_neighbours = self
+            .sizes
             .point_k
             .map(|k| point_neighbours(&normalised, k))
             .unwrap_or_default();
         Ok(Prepared {
             centres: patches.centres.iter().flatten().copied().collect(),
             neighbourhoods: patches.neighbourhoods.iter().flatten().copied().collect(),
-            points: if self.point_k.is_some() {
+            points: if self.sizes.point_k.is_some() {
                 normalised.iter().flatten().copied().collect()
             } else {
                 Vec::new()
@@ -402,7 +401,7 @@ impl Dae {
         mut session: std::sync::MutexGuard<'_, Session>,
         prepared: &[Prepared],
     ) -> Result<Vec<DaeOutput>, ModelError> {
-        let (g, k) = (self.n_groups, self.group_size);
+        let (g, k) = (self.sizes.n_groups, self.sizes.group_size);
         let b = prepared.len();
         let centres = batched(prepared, |p| &p.centres);
         let neigh = batched(prepared, |p| &p.neighbourhoods);
@@ -416,8 +415,8 @@ impl Dae {
             .map_err(rt("cannot make the centres tensor"))?;
         let neigh_t = TensorRef::from_array_view(([b, g, k, 3], neigh.as_slice()))
             .map_err(rt("cannot make the neighbourhoods tensor"))?;
-        let outputs = if let Some(pk) = self.point_k {
-            let n = self.n_points;
+        let outputs = if let Some(pk) = self.sizes.point_k {
+            let n = self.sizes.n_points;
             let points = batched(prepared, |p| &p.points);
             let point_neigh = batched(prepared, |p| &p.point_neighbours);
             let points_t = TensorRef::from_array_view(([b, n, 3], points.as_slice()))
@@ -446,8 +445,8 @@ impl Dae {
             }
             Ok(data.to_vec())
         };
-        let l = self.latent_dim;
-        let rp = self.restored_points;
+        let l = self.sizes.latent_dim;
+        let rp = self.sizes.restored_points;
         let mu = take("mu", l)?;
         let sigma = take("sigma", l)?;
         let restored = take("restored", rp * 3)?;
@@ -483,40 +482,43 @@ fn batched(prepared: &[Prepared], field: impl Fn(&Prepared) -> &Vec<f32>) -> Vec
 }
 
 /// The inputs and outputs the metadata's sizes call for (version 2 with `point_k`).
-fn signature(
-    n_points: usize,
-    n_groups: usize,
-    group_size: usize,
-    latent_dim: usize,
-    restored_points: usize,
-    point_k: Option<usize>,
-) -> (Vec<TensorSpec>, Vec<TensorSpec>) {
-    let fixed = |v: usize| Dim::Fixed(v as i64);
-    let f32s = |name, shape| TensorSpec {
-        name,
-        dtype: Dtype::F32,
-        shape,
-    };
-    let (g, k) = (fixed(n_groups), fixed(group_size));
-    let mut inputs = vec![
-        f32s("centres", vec![Dim::Any, g, fixed(3)]),
-        f32s("neighbourhoods", vec![Dim::Any, g, k, fixed(3)]),
-    ];
-    if let Some(pk) = point_k {
-        let n = fixed(n_points);
-        inputs.push(f32s("points", vec![Dim::Any, n, fixed(3)]));
-        inputs.push(f32s(
-            "point_neighbours",
-            vec![Dim::Any, n, fixed(pk), fixed(3)],
-        ));
+impl Sizes {
+    fn signature(&self) -> (Vec<TensorSpec>, Vec<TensorSpec>) {
+        let Self {
+            n_points,
+            n_groups,
+            group_size,
+            latent_dim,
+            restored_points,
+            point_k,
+        } = *self;
+        let fixed = |v: usize| Dim::Fixed(v as i64);
+        let f32s = |name, shape| TensorSpec {
+            name,
+            dtype: Dtype::F32,
+            shape,
+        };
+        let (g, k) = (fixed(n_groups), fixed(group_size));
+        let mut inputs = vec![
+            f32s("centres", vec![Dim::Any, g, fixed(3)]),
+            f32s("neighbourhoods", vec![Dim::Any, g, k, fixed(3)]),
+        ];
+        if let Some(pk) = point_k {
+            let n = fixed(n_points);
+            inputs.push(f32s("points", vec![Dim::Any, n, fixed(3)]));
+            inputs.push(f32s(
+                "point_neighbours",
+                vec![Dim::Any, n, fixed(pk), fixed(3)],
+            ));
+        }
+        let l = fixed(latent_dim);
+        let outputs = vec![
+            f32s("mu", vec![Dim::Any, l]),
+            f32s("sigma", vec![Dim::Any, l]),
+            f32s("restored", vec![Dim::Any, fixed(restored_points), fixed(3)]),
+        ];
+        (inputs, outputs)
     }
-    let l = fixed(latent_dim);
-    let outputs = vec![
-        f32s("mu", vec![Dim::Any, l]),
-        f32s("sigma", vec![Dim::Any, l]),
-        f32s("restored", vec![Dim::Any, fixed(restored_points), fixed(3)]),
-    ];
-    (inputs, outputs)
 }
 
 /// `tosc.point_k` of a version 2 model, checked against the other sizes.
