@@ -1,5 +1,6 @@
-//! Criterion benches of the DAE (stages 7–8): patchify, and score + restore of 1 and 5
-//! candidates in one batch, on held-out `shapes::dae_data` samples (seed 20261213).
+//! Criterion benches of the DAE (stages 7–8): patchify, score + restore of 1 and 5
+//! candidates in one batch (the whole graph), and score only of 5 (the graph cut down to μ
+//! and σ, as stage 7 runs it), on held-out `shapes::dae_data` samples (seed 20261213).
 //!
 //! One backend per process (`ort` holds one API per process): tract by default;
 //! `TOSC_DAE_BENCH_BACKEND=ort:/path/libonnxruntime.so cargo bench --bench dae` times ONNX
@@ -40,6 +41,9 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function(format!("{name}/score_restore_5"), |b| {
         b.iter(|| dae.run_batch(black_box(&clouds)).expect("run"));
+    });
+    g.bench_function(format!("{name}/score_5"), |b| {
+        b.iter(|| dae.score_batch(black_box(&clouds)).expect("score"));
     });
     g.finish();
 }

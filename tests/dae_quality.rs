@@ -130,10 +130,28 @@ fn batch_and_single_runs_agree() {
         })
         .collect();
     times.sort_by(f64::total_cmp);
+    let mut score_times: Vec<f64> = (0..9)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            dae.score_batch(&five).expect("scores of 5");
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    score_times.sort_by(f64::total_cmp);
     eprintln!(
-        "score + restore, 5 candidates, tract: median {:.1} ms",
-        times[4]
+        "5 candidates, tract: score + restore median {:.1} ms, score only {:.1} ms",
+        times[4], score_times[4]
     );
+    // Scoring runs the graph cut down to μ and σ: the same posterior, no restoration.
+    let scored = dae.score_batch(&clouds).expect("scores");
+    for (s, b) in scored.iter().zip(&batch) {
+        assert!(s.restored.is_empty());
+        assert_eq!(s.mu.len(), b.mu.len());
+        for (x, y) in s.mu.iter().zip(&b.mu).chain(s.sigma.iter().zip(&b.sigma)) {
+            assert!((x - y).abs() <= 1e-6 * y.abs().max(1.0), "{x} vs {y}");
+        }
+        assert!((s.plausibility - b.plausibility).abs() < 1e-6);
+    }
     // On tract each cloud runs in its own call: its result is the same alone, in a batch
     // and with any number of sessions, bit for bit (so sessions replay across machines).
     let one_session = Dae::load_with_sessions(

@@ -253,10 +253,12 @@ impl ShapeModel for TruthScorer {
                     plausibility: tosc::pipeline::score::plausibility_from_mu(&mu),
                     mu,
                     sigma: vec![1.0; 4],
-                    restored: self.0[..2048].to_vec(),
                 }
             })
             .collect())
+    }
+    fn restore(&self, _cloud: &[[f32; 3]]) -> Result<Vec<[f32; 3]>, StageError> {
+        Ok(self.0[..2048].to_vec())
     }
     /// It compares with the ground truth in the observation's frame.
     fn canonical(&self) -> bool {

@@ -38,7 +38,8 @@ use crate::shapes::Category;
 /// point, metres.
 pub const DISTANCE_ATTRIBUTE: &str = "distance to input";
 /// Name of the scalar attribute: each fused candidate point's distance to the DAE's
-/// restoration of that candidate, metres (how far the model moved it).
+/// restoration of that candidate, metres (how far the model moved it); on the restored
+/// candidate only.
 pub const RESIDUAL_ATTRIBUTE: &str = "DAE residual";
 /// Name of the task-region mask on the pipeline's layers.
 pub const TASK_ATTRIBUTE: &str = "task";
@@ -1068,11 +1069,12 @@ impl InspectorApp {
                 let d = distances(&cloud.positions, inp);
                 cloud = with_scalar(cloud, DISTANCE_ATTRIBUTE, d);
             }
-            if let Some(StageResult::Score(s)) = self.pipe.result(Stage::Score)
-                && let Some(e) = s.evaluations.get(k)
-                && !e.restored.is_empty()
+            // The model restores the chosen candidate only (stage 8): "restore" in the
+            // gallery moves the residual to another.
+            if let Some(StageResult::Restore(r)) = self.pipe.result(Stage::Restore)
+                && r.chosen == k
             {
-                let d = distances(&cloud.positions, &e.restored);
+                let d = distances(&cloud.positions, &r.restored.positions);
                 cloud = with_scalar(cloud, RESIDUAL_ATTRIBUTE, d);
             }
             Some((cloud, ColorMode::Attribute("observed".to_owned())))

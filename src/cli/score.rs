@@ -85,9 +85,13 @@ pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| load_points(g, p, dae.n_points()).map(|c| c.positions))
         .collect::<anyhow::Result<_>>()?;
-    let outputs = dae
-        .run_batch(&clouds)
-        .with_context(|| format!("cannot run {}", dae.path().display()))?;
+    // Without `--restored` the decoder is not needed: the graph cut down to μ and σ.
+    let outputs = if a.restored.is_some() {
+        dae.run_batch(&clouds)
+    } else {
+        dae.score_batch(&clouds)
+    }
+    .with_context(|| format!("cannot run {}", dae.path().display()))?;
     let many = a.clouds.len() > 1;
     if let (Some(out), true) = (&a.restored, many) {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;

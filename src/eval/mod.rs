@@ -422,17 +422,11 @@ fn evaluate_sample(
     let mut variants = Vec::new();
     if params.ablations {
         // w/o TCG: the input is the only candidate.
-        let evaluation =
-            model
-                .evaluate(std::slice::from_ref(&input))
-                .map_err(|e| EvalError::Sample {
-                    index,
-                    detail: format!("the model on the input: {e}"),
-                })?;
-        let restored = evaluation
-            .first()
-            .ok_or_else(|| missing("evaluation of the input"))?;
-        variants.push((Variant::WithoutTcg, metrics(&restored.restored)?));
+        let restored = model.restore(&input).map_err(|e| EvalError::Sample {
+            index,
+            detail: format!("the model on the input: {e}"),
+        })?;
+        variants.push((Variant::WithoutTcg, metrics(&restored)?));
         // w/o TSR: the min-chamfer fused candidate.
         let fused = pipeline
             .fuse_output()

@@ -100,6 +100,13 @@ pub struct Dae {
     /// bit across machines). On ONNX Runtime one session, the batch in one call (it
     /// threads itself).
     sessions: Vec<Mutex<Session>>,
+    /// The same, on the graph cut down to `mu` and `sigma` ([`ModelFile::pruned`]): what
+    /// scoring needs. The decoder and the restoration head are most of the model's cost
+    /// (on the shipped one ≈ 85 %), and the pipeline restores one candidate, not all.
+    score_sessions: Vec<Mutex<Session>>,
+    /// Whether the cut graph still reads the per-point inputs (version 2 models whose
+    /// encoder uses them; the shipped one's does not).
+    score_reads_points: bool,
     per_cloud: bool,
     path: PathBuf,
     /// The first 16 hex digits of the file's SHA-256: names the weights wherever the file is.
@@ -225,12 +232,23 @@ impl Dae {
         runtime::install(backend)?;
         let per_cloud = matches!(backend, Backend::Tract);
         let count = if per_cloud { sessions.max(1) } else { 1 };
+        // On tract a session runs one cloud per call: its graph is optimised for a batch of
+        // one (`ModelFile::with_batch`). ONNX Runtime gets the batch whole.
+        let file = if per_cloud { file.with_batch(1) } else { file };
         let sessions = (0..count)
             .map(|_| file.session_best().map(Mutex::new))
             .collect::<Result<Vec<_>, _>>()?;
-        tracing::debug!(path = %path.display(), %backend, n_groups, group_size, latent_dim, sessions = count, "DAE loaded");
+        let scoring = file.pruned(&["mu", "sigma"])?;
+        let score_reads_points = scoring.input_names().contains(&"points")
+            || scoring.input_names().contains(&"point_neighbours");
+        let score_sessions = (0..count)
+            .map(|_| scoring.session_best().map(Mutex::new))
+            .collect::<Result<Vec<_>, _>>()?;
+        tracing::debug!(path = %path.display(), %backend, n_groups, group_size, latent_dim, sessions = count, score_reads_points, "DAE loaded");
         Ok(Self {
             sessions,
+            score_sessions,
+            score_reads_points,
             per_cloud,
             path: path.to_owned(),
             digest,
@@ -313,23 +331,40 @@ impl Dae {
     /// # Errors
     /// As [`Dae::run`], naming the cloud that cannot be used.
     pub fn run_batch(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<DaeOutput>, ModelError> {
+        self.batch(clouds, Outputs::All)
+    }
+
+    /// Scores several clouds without restoring them (μ, σ and the plausibility;
+    /// `restored` is empty), on the graph cut down to the encoder and the posterior heads:
+    /// on the shipped model ≈ 5× cheaper than [`Dae::run_batch`] on tract. μ and σ are those the
+    /// whole graph computes (the same operators on the same inputs).
+    ///
+    /// # Errors
+    /// As [`Dae::run_batch`].
+    pub fn score_batch(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<DaeOutput>, ModelError> {
+        self.batch(clouds, Outputs::Posterior)
+    }
+
+    fn batch(&self, clouds: &[Vec<[f32; 3]>], what: Outputs) -> Result<Vec<DaeOutput>, ModelError> {
         use rayon::prelude::*;
         if clouds.is_empty() {
             return Ok(Vec::new());
         }
+        let per_point = what == Outputs::All || self.score_reads_points;
         let prepared = clouds
             .par_iter()
             .enumerate()
-            .map(|(i, c)| self.prepare(i, c))
+            .map(|(i, c)| self.prepare(i, c, per_point))
             .collect::<Result<Vec<_>, _>>()?;
         if !self.per_cloud {
-            return self.run_prepared(self.session(0), &prepared);
+            return self.run_prepared(self.session(0, what), &prepared, what);
         }
         prepared
             .par_iter()
             .enumerate()
             .map(|(i, p)| {
-                let mut out = self.run_prepared(self.session(i), std::slice::from_ref(p))?;
+                let mut out =
+                    self.run_prepared(self.session(i, what), std::slice::from_ref(p), what)?;
                 out.pop().ok_or_else(|| ModelError::Runtime {
                     what: "the DAE returned no result",
                     detail: format!("cloud {i}"),
@@ -338,21 +373,32 @@ impl Dae {
             .collect()
     }
 
-    /// A free session if there is one, else session `i` modulo their number, once free.
-    fn session(&self, i: usize) -> std::sync::MutexGuard<'_, Session> {
-        for m in &self.sessions {
+    /// A free session for `what` if there is one, else session `i` modulo their number,
+    /// once free.
+    fn session(&self, i: usize, what: Outputs) -> std::sync::MutexGuard<'_, Session> {
+        let sessions = match what {
+            Outputs::All => &self.sessions,
+            Outputs::Posterior => &self.score_sessions,
+        };
+        for m in sessions {
             if let Ok(s) = m.try_lock() {
                 return s;
             }
         }
-        // Invariant: `load` makes at least one session.
-        self.sessions[i % self.sessions.len()]
+        // Invariant: `load` makes at least one session of each kind.
+        sessions[i % sessions.len()]
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
-    /// Checks, resamples, normalises and patches cloud `i`.
-    fn prepare(&self, i: usize, cloud: &[[f32; 3]]) -> Result<Prepared, ModelError> {
+    /// Checks, resamples, normalises and patches cloud `i`, with the per-point inputs of a
+    /// version 2 model when `per_point`.
+    fn prepare(
+        &self,
+        i: usize,
+        cloud: &[[f32; 3]],
+        per_point: bool,
+    ) -> Result<Prepared, ModelError> {
         if cloud.is_empty() {
             return Err(ModelError::Input(format!("cloud {i} has no points")));
         }
@@ -377,15 +423,14 @@ impl Dae {
             .collect();
         let patches = patchify(&normalised, self.sizes.n_groups, self.sizes.group_size)
             .map_err(|e| ModelError::Input(format!("cloud {i}: {e}")))?;
-        let point_neighbours = self
-            .sizes
-            .point_k
+        let point_k = self.sizes.point_k.filter(|_| per_point);
+        let point_neighbours = point_k
             .map(|k| point_neighbours(&normalised, k))
             .unwrap_or_default();
         Ok(Prepared {
             centres: patches.centres.iter().flatten().copied().collect(),
             neighbourhoods: patches.neighbourhoods.iter().flatten().copied().collect(),
-            points: if self.sizes.point_k.is_some() {
+            points: if point_k.is_some() {
                 normalised.iter().flatten().copied().collect()
             } else {
                 Vec::new()
@@ -400,6 +445,7 @@ impl Dae {
         &self,
         mut session: std::sync::MutexGuard<'_, Session>,
         prepared: &[Prepared],
+        what: Outputs,
     ) -> Result<Vec<DaeOutput>, ModelError> {
         let (g, k) = (self.sizes.n_groups, self.sizes.group_size);
         let b = prepared.len();
@@ -415,7 +461,8 @@ impl Dae {
             .map_err(rt("cannot make the centres tensor"))?;
         let neigh_t = TensorRef::from_array_view(([b, g, k, 3], neigh.as_slice()))
             .map_err(rt("cannot make the neighbourhoods tensor"))?;
-        let outputs = if let Some(pk) = self.sizes.point_k {
+        let per_point = what == Outputs::All || self.score_reads_points;
+        let outputs = if let Some(pk) = self.sizes.point_k.filter(|_| per_point) {
             let n = self.sizes.n_points;
             let points = batched(prepared, |p| &p.points);
             let point_neigh = batched(prepared, |p| &p.point_neighbours);
@@ -449,7 +496,10 @@ impl Dae {
         let rp = self.sizes.restored_points;
         let mu = take("mu", l)?;
         let sigma = take("sigma", l)?;
-        let restored = take("restored", rp * 3)?;
+        let restored = match what {
+            Outputs::All => take("restored", rp * 3)?,
+            Outputs::Posterior => Vec::new(),
+        };
         drop(outputs);
         drop(session);
         Ok(prepared
@@ -463,7 +513,9 @@ impl Dae {
                     sigma: sigma[i * l..(i + 1) * l].to_vec(),
                     plausibility: sigmoid(logit),
                     mu,
-                    restored: restored[i * rp * 3..(i + 1) * rp * 3]
+                    restored: restored
+                        .get(i * rp * 3..(i + 1) * rp * 3)
+                        .unwrap_or_default()
                         .chunks_exact(3)
                         .map(|q| [q[0] * r + c[0], q[1] * r + c[1], q[2] * r + c[2]])
                         .collect(),
@@ -471,6 +523,15 @@ impl Dae {
             })
             .collect())
     }
+}
+
+/// Which of the model's outputs a call computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Outputs {
+    /// μ, σ and the restored cloud: the whole graph.
+    All,
+    /// μ and σ: the graph without the decoder.
+    Posterior,
 }
 
 /// One input of every prepared cloud, end to end: the batch's tensor data.

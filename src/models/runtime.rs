@@ -426,6 +426,133 @@ impl ModelFile {
         Ok(())
     }
 
+    /// The same model with only the `outputs` named (in the file's order) and the nodes,
+    /// initialisers and inputs they depend on: a cheaper graph for a caller that needs
+    /// part of what the model computes (the DAE's scores without its decoder). `ort-tract`
+    /// evaluates every output of a graph whatever a run asks for, so the cut has to be
+    /// made in the file. A graph with subgraphs (`If`, `Loop`, `Scan` bodies read outer
+    /// names implicitly) is returned whole.
+    ///
+    /// # Errors
+    /// [`ModelError::Signature`] when an output named is not one of the model's.
+    pub fn pruned(&self, outputs: &[&str]) -> Result<Self, ModelError> {
+        use prost::Message;
+        use std::collections::HashSet;
+        let mut proto = self.proto.clone();
+        let Some(graph) = proto.graph.as_mut() else {
+            return Err(ModelError::Parse {
+                path: self.path.clone(),
+                detail: "no graph".into(),
+            });
+        };
+        if let Some(missing) = outputs
+            .iter()
+            .find(|o| !graph.output.iter().any(|g| g.name == **o))
+        {
+            return Err(ModelError::Signature {
+                path: self.path.clone(),
+                detail: format!("it has no output `{missing}`"),
+            });
+        }
+        let has_subgraphs = graph
+            .node
+            .iter()
+            .flat_map(|n| &n.attribute)
+            .any(|a| a.g.is_some() || !a.graphs.is_empty());
+        if has_subgraphs {
+            return Ok(self.clone_file());
+        }
+        graph.output.retain(|o| outputs.contains(&o.name.as_str()));
+        // ONNX lists nodes in topological order, so one backward pass finds every node an
+        // output depends on.
+        let mut needed: HashSet<String> = outputs.iter().map(|&o| o.to_owned()).collect();
+        let mut keep = vec![false; graph.node.len()];
+        for (i, node) in graph.node.iter().enumerate().rev() {
+            if node.output.iter().any(|o| needed.contains(o)) {
+                keep[i] = true;
+                needed.extend(node.input.iter().filter(|s| !s.is_empty()).cloned());
+            }
+        }
+        let mut flags = keep.into_iter();
+        graph.node.retain(|_| flags.next().unwrap_or(false));
+        graph.initializer.retain(|t| needed.contains(&t.name));
+        graph.input.retain(|v| needed.contains(&v.name));
+        graph.value_info.retain(|v| needed.contains(&v.name));
+        Ok(Self {
+            path: self.path.clone(),
+            bytes: proto.encode_to_vec(),
+            proto,
+        })
+    }
+
+    /// The same model with its batch dimension fixed to `batch`: every symbolic dimension
+    /// that is the first of an input, wherever it appears in the graph's inputs, outputs
+    /// and value infos, becomes `batch`. tract optimises a graph for the shapes it is
+    /// given, and with concrete shapes it plans and packs its kernels ahead: a tract session
+    /// that runs one cloud per call is 1.6–2× faster on the DAE so (`docs/performance.md`).
+    #[must_use]
+    pub fn with_batch(&self, batch: i64) -> Self {
+        use pb::tensor_shape_proto::dimension::Value;
+        use prost::Message;
+        let mut proto = self.proto.clone();
+        let Some(graph) = proto.graph.as_mut() else {
+            return self.clone_file();
+        };
+        let first_dim = |v: &pb::ValueInfoProto| {
+            let pb::type_proto::Value::TensorType(t) = v.r#type.as_ref()?.value.as_ref()?;
+            match &t.shape.as_ref()?.dim.first()?.value {
+                Some(Value::DimParam(p)) => Some(p.clone()),
+                _ => None,
+            }
+        };
+        let symbols: Vec<String> = graph.input.iter().filter_map(first_dim).collect();
+        if symbols.is_empty() {
+            return self.clone_file();
+        }
+        let infos = graph
+            .input
+            .iter_mut()
+            .chain(graph.output.iter_mut())
+            .chain(graph.value_info.iter_mut());
+        for v in infos {
+            if let Some(pb::type_proto::Value::TensorType(t)) =
+                v.r#type.as_mut().and_then(|t| t.value.as_mut())
+                && let Some(shape) = t.shape.as_mut()
+            {
+                for d in &mut shape.dim {
+                    if matches!(&d.value, Some(Value::DimParam(p)) if symbols.contains(p)) {
+                        d.value = Some(Value::DimValue(batch));
+                    }
+                }
+            }
+        }
+        Self {
+            path: self.path.clone(),
+            bytes: proto.encode_to_vec(),
+            proto,
+        }
+    }
+
+    fn clone_file(&self) -> Self {
+        Self {
+            path: self.path.clone(),
+            bytes: self.bytes.clone(),
+            proto: self.proto.clone(),
+        }
+    }
+
+    /// Names of the graph's inputs (initialisers listed as inputs left out).
+    #[must_use]
+    pub fn input_names(&self) -> Vec<&str> {
+        self.proto.graph.as_ref().map_or_else(Vec::new, |g| {
+            g.input
+                .iter()
+                .filter(|i| !g.initializer.iter().any(|t| t.name == i.name))
+                .map(|i| i.name.as_str())
+                .collect()
+        })
+    }
+
     /// Builds a session on the installed backend (the backend's default graph
     /// optimisations: none on tract).
     ///
@@ -509,6 +636,88 @@ mod tests {
             Backend::OnnxRuntime("/l.so".into()).to_string(),
             "ort:/l.so"
         );
+    }
+
+    fn shipped_dae() -> ModelFile {
+        ModelFile::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/dae.onnx"))
+            .unwrap()
+    }
+
+    fn first_dims(file: &ModelFile) -> Vec<Option<pb::tensor_shape_proto::dimension::Value>> {
+        let g = file.proto.graph.as_ref().unwrap();
+        g.input
+            .iter()
+            .chain(&g.output)
+            .map(|v| {
+                let Some(pb::type_proto::Value::TensorType(t)) =
+                    v.r#type.as_ref().and_then(|t| t.value.as_ref())
+                else {
+                    panic!("a tensor")
+                };
+                t.shape.as_ref().unwrap().dim[0].value.clone()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn pruning_keeps_what_the_outputs_need() {
+        let full = shipped_dae();
+        let scoring = full.pruned(&["mu", "sigma"]).unwrap();
+        let g = scoring.proto.graph.as_ref().unwrap();
+        let names: Vec<&str> = g.output.iter().map(|o| o.name.as_str()).collect();
+        assert_eq!(names, ["mu", "sigma"]);
+        // The shipped model's posterior reads the patches only: no decoder, no point head.
+        assert_eq!(scoring.input_names(), ["centres", "neighbourhoods"]);
+        let all = full.proto.graph.as_ref().unwrap();
+        assert!(
+            g.node.len() < all.node.len() * 2 / 3,
+            "{} of {}",
+            g.node.len(),
+            all.node.len()
+        );
+        assert!(g.initializer.len() < all.initializer.len());
+        assert!(!g.node.iter().any(|n| n.name.starts_with("point_head")));
+        // It parses back from its own bytes, unchanged.
+        let bytes = scoring.bytes.clone();
+        let back = tract_onnx::onnx()
+            .proto_model_for_read(&mut bytes.as_slice())
+            .unwrap();
+        assert_eq!(back, scoring.proto);
+        // With every output named, every node stays.
+        let same = full.pruned(&["mu", "sigma", "restored"]).unwrap();
+        assert_eq!(same.proto.graph.as_ref().unwrap().node, all.node);
+        let Err(e) = full.pruned(&["mu", "logits"]) else {
+            panic!("an output the model lacks")
+        };
+        let e = e.to_string();
+        assert!(
+            e.contains("no output `logits`") && e.contains("dae.onnx"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_fixed_batch_replaces_the_batch_symbol() {
+        use pb::tensor_shape_proto::dimension::Value;
+        let full = shipped_dae();
+        assert!(
+            first_dims(&full)
+                .iter()
+                .all(|d| matches!(d, Some(Value::DimParam(_))))
+        );
+        let one = full.with_batch(1);
+        assert!(
+            first_dims(&one)
+                .iter()
+                .all(|d| *d == Some(Value::DimValue(1)))
+        );
+        // Only the batch changed: the contract's other dimensions hold.
+        assert_eq!(
+            one.proto.graph.as_ref().unwrap().node,
+            full.proto.graph.as_ref().unwrap().node
+        );
+        // Fixed already: nothing to do.
+        assert_eq!(one.with_batch(1).proto, one.proto);
     }
 
     #[test]

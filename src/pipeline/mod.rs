@@ -697,7 +697,7 @@ impl Pipeline {
                 &mut cache.restore,
                 k8,
                 StageResult::Restore,
-                || restore::run(&s6, &s7, &params.restore),
+                || restore::run(model.as_deref(), &s6, &s7, &params.restore),
             )?;
             Ok(())
         })();

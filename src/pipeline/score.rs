@@ -6,6 +6,8 @@
 //!
 //! The model is a plug-in ([`ShapeModel`]); the DAE of `models::dae` implements it. With
 //! no model the stage fails with [`StageError::NoModel`] and every earlier result stands.
+//! Scoring needs only the model's encoder: the restoration (its decoder, most of its cost)
+//! runs in stage 8 for the one candidate chosen, as in the paper.
 //!
 //! **Canonical frame.** A shape model learns shapes in its category's canonical pose (the
 //! shipped DAE: the procedural library's, standing along +y with the category's own
@@ -13,13 +15,14 @@
 //! axis looks implausible to it whatever its shape (the README's mug scored 0.0003 with the
 //! true pose, 0.9985 when turned into the template's). So with a fitted prior the stage turns
 //! every candidate by the prior's rotation R⁻¹ (about the origin; the model normalises
-//! position and scale) before the model sees it, and the restored cloud back by R.
+//! position and scale) before the model sees it; stage 8 restores in the same frame and
+//! turns the restored cloud back by R.
 
 use serde::{Deserialize, Serialize};
 
 use super::{FuseOutput, StageError};
 
-/// What a shape model says about one cloud.
+/// What a shape model says about one cloud's plausibility.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     /// Posterior mean μ (one value per latent dimension).
@@ -28,8 +31,6 @@ pub struct Evaluation {
     pub sigma: Vec<f32>,
     /// Plausibility s ∈ (0, 1).
     pub plausibility: f32,
-    /// The restored cloud `P_restore`.
-    pub restored: Vec<[f32; 3]>,
 }
 
 /// A model that scores and restores candidate clouds (the DAE).
@@ -38,11 +39,17 @@ pub trait ShapeModel: Send + Sync {
     /// model re-runs scoring).
     fn name(&self) -> String;
 
-    /// Evaluates a batch of clouds (each `N_can` points, object frame, metres).
+    /// Scores a batch of clouds (each `N_can` points, metres): stage 7.
     ///
     /// # Errors
     /// [`StageError::Model`] (or any stage error) when the model cannot run.
     fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError>;
+
+    /// Restores one cloud (`P_restore`, in the cloud's frame): stage 8.
+    ///
+    /// # Errors
+    /// As [`ShapeModel::evaluate`].
+    fn restore(&self, cloud: &[[f32; 3]]) -> Result<Vec<[f32; 3]>, StageError>;
 
     /// Whether the model wants the candidates in the canonical frame of the fitted prior
     /// (the default: a learned model knows its training data's pose) or as observed (a
@@ -70,7 +77,7 @@ pub struct ScoreOutput {
 }
 
 /// `R p` for a row-major rotation, `Rᵀ p` with `transpose`.
-fn turn(r: &[[f64; 3]; 3], p: [f32; 3], transpose: bool) -> [f32; 3] {
+pub(super) fn turn(r: &[[f64; 3]; 3], p: [f32; 3], transpose: bool) -> [f32; 3] {
     let v = [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])];
     let m = |i: usize, j: usize| if transpose { r[j][i] } else { r[i][j] };
     std::array::from_fn(|i| (m(i, 0) * v[0] + m(i, 1) * v[1] + m(i, 2) * v[2]) as f32)
@@ -98,14 +105,7 @@ pub fn run(
             None => c.positions.clone(),
         })
         .collect();
-    let mut evaluations = model.evaluate(&clouds)?;
-    if let Some(r) = frame {
-        for e in &mut evaluations {
-            for q in &mut e.restored {
-                *q = turn(r, *q, false);
-            }
-        }
-    }
+    let evaluations = model.evaluate(&clouds)?;
     if evaluations.len() != clouds.len() {
         return Err(StageError::Model(format!(
             "{} returned {} evaluations for {} candidates",
@@ -160,17 +160,22 @@ impl ShapeModel for crate::models::dae::Dae {
     }
 
     fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError> {
-        self.run_batch(clouds)
+        self.score_batch(clouds)
             .map(|v| {
                 v.into_iter()
                     .map(|o| Evaluation {
                         mu: o.mu,
                         sigma: o.sigma,
                         plausibility: o.plausibility,
-                        restored: o.restored,
                     })
                     .collect()
             })
+            .map_err(|e| StageError::Model(e.to_string()))
+    }
+
+    fn restore(&self, cloud: &[[f32; 3]]) -> Result<Vec<[f32; 3]>, StageError> {
+        self.run(cloud)
+            .map(|o| o.restored)
             .map_err(|e| StageError::Model(e.to_string()))
     }
 }
@@ -191,13 +196,16 @@ mod tests {
             self.0.lock().unwrap().extend(clouds.iter().cloned());
             Ok(clouds
                 .iter()
-                .map(|c| Evaluation {
+                .map(|_| Evaluation {
                     mu: vec![0.0; 2],
                     sigma: vec![1.0; 2],
                     plausibility: 0.7,
-                    restored: c.iter().map(|p| [p[0] + 1.0, p[1], p[2]]).collect(),
                 })
                 .collect())
+        }
+        fn restore(&self, cloud: &[[f32; 3]]) -> Result<Vec<[f32; 3]>, StageError> {
+            self.0.lock().unwrap().push(cloud.to_vec());
+            Ok(cloud.iter().map(|p| [p[0] + 1.0, p[1], p[2]]).collect())
         }
     }
 
@@ -211,13 +219,16 @@ mod tests {
         fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError> {
             self.0.evaluate(clouds)
         }
+        fn restore(&self, cloud: &[[f32; 3]]) -> Result<Vec<[f32; 3]>, StageError> {
+            self.0.restore(cloud)
+        }
         fn canonical(&self) -> bool {
             false
         }
     }
 
     #[test]
-    fn candidates_are_scored_in_the_canonical_frame_and_restored_back() {
+    fn candidates_are_scored_in_the_canonical_frame() {
         // R turns the canonical +y (up) to the scan's +z: columns are R's images of x, y, z.
         let r = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]];
         let pts = vec![[0.0, 0.0, 2.0], [1.0, 0.0, 0.0]];
@@ -231,11 +242,6 @@ mod tests {
         assert_eq!(
             model.0.lock().unwrap()[0],
             vec![[0.0, 2.0, 0.0], [1.0, 0.0, 0.0]]
-        );
-        // Its restoration (+1 along its x, which is the scan's x) comes back in the scan's frame.
-        assert_eq!(
-            out.evaluations[0].restored,
-            vec![[1.0, 0.0, 2.0], [2.0, 0.0, 0.0]]
         );
         assert_eq!(out.frame, Some(r));
         // Without a frame the clouds go as given.
