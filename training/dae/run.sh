@@ -10,7 +10,8 @@
 # fine-tunes everything with CD-l2 on plausible samples, into $STAGE2. Stage 3
 # (point_head.py) freezes that model, trains a head that restores every input point from its
 # neighbourhood and the decoded tokens (contract version 2) and merges it into
-# assets/models/dae.onnx. The shipped stage 2 is git's assets/models/dae.onnx at 149a25b.
+# assets/models/dae.onnx; training/max_tree.py then rewrites its max-pools for tract. The
+# shipped stage 2 is git's assets/models/dae.onnx at 149a25b.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 DATA="${DATA:-/tmp/dae-data}"
@@ -48,3 +49,5 @@ if [ ! -f "$STAGE2" ]; then
 fi
 "$PY" training/dae/point_head.py --base "$STAGE2" --train "$DATA/train3" --val "$DATA/val3" \
   --out assets/models/dae.onnx --minutes "$MINUTES3" --threads 2
+# tract's ReduceMax is slow: the same pools as trees of elementwise Max (bit for bit).
+"$PY" training/max_tree.py assets/models/dae.onnx assets/models/dae.onnx
