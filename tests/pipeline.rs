@@ -730,7 +730,8 @@ fn cli_run_and_replay_on_the_bundled_sample() {
 /// The example session in `sessions/` still replays bit for bit with this code and the
 /// shipped DAE (a change that moves any stage's result must re-record it:
 /// `tosc run assets/samples/pybullet_mug_partial.ply --category mug --task "pour water
-/// from the mug" --session sessions/mug_pour.json`).
+/// from the mug" --sensor assets/samples/pybullet_mug_scan.json --session
+/// sessions/mug_pour.json`).
 ///
 /// On the CPU class it was recorded on (`machine` in the file) it replays bit for bit; on
 /// another, tract's kernels round the model's stages (score, restore) differently in the
@@ -762,4 +763,56 @@ fn the_example_session_replays() {
             "{stderr}"
         );
     }
+}
+
+/// The README's mug seen from its scan camera (`assets/samples/pybullet_mug_scan.json`):
+/// from the depth view's estimated viewpoint, near the horizon, every template fits
+/// upside down (its closed bottom where the mug is open); with the sensor's position the
+/// prior stands upright, along the mesh's +z, and lies closer to the ground truth.
+#[test]
+fn the_sensor_turns_the_readme_mug_upright() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let cloud = tosc::cloud::io::read_cloud(Path::new(&format!(
+        "{root}/assets/samples/pybullet_mug_partial.ply"
+    )))
+    .unwrap();
+    let truth = tosc::cloud::io::read_cloud(Path::new(&format!(
+        "{root}/assets/samples/pybullet_mug_complete.npy"
+    )))
+    .unwrap();
+    let scan: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(format!("{root}/assets/samples/pybullet_mug_scan.json")).unwrap(),
+    )
+    .unwrap();
+    let sensor: [f32; 3] =
+        serde_json::from_value(scan["camera"]["pose"]["position"].clone()).unwrap();
+    let fit = |sensor: Option<[f32; 3]>| {
+        let mut params = PipelineParams::default();
+        params.generate.generator = GeneratorSpec::Prior(PriorParams {
+            sensor,
+            ..PriorParams::default()
+        });
+        let mut p = pipeline(
+            cloud.clone(),
+            Category::Mug,
+            "pour water from the mug",
+            params,
+        );
+        p.run_quiet(Stage::Generate).unwrap();
+        p.generate_output().unwrap().prior.clone().unwrap()
+    };
+    let (estimated, seen) = (fit(None), fit(Some(sensor)));
+    let up = seen.up();
+    assert!(up[2] > 0.95, "up {up:?}");
+    let cd = |prior: &tosc::generate::prior::FittedPrior| {
+        chamfer_l2(&prior.cloud.positions, &truth.positions).unwrap()
+    };
+    let (before, after) = (cd(&estimated), cd(&seen));
+    eprintln!(
+        "prior up {:?} -> {up:?}; CD-l2 to the ground truth {:.3e} -> {after:.3e} ({:.2}x)",
+        estimated.up(),
+        before,
+        before / after
+    );
+    assert!(after < 0.7 * before, "{before:.3e} -> {after:.3e}");
 }

@@ -60,6 +60,13 @@ pub struct RunArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Where the sensor that took the cloud was, in the cloud's frame: `X,Y,Z` (metres) or
+    /// a JSON file with a camera (`tosc scan`'s `scan.json`, the sample's
+    /// `pybullet_mug_scan.json`: `camera.pose.position`). The prior generator's template
+    /// fit then judges visibility from there and tries each template upside down. In the
+    /// cloud file's units (`--scale` applies).
+    #[arg(long, value_name = "X,Y,Z|FILE")]
+    pub sensor: Option<String>,
     /// Go on to K FlowGrasp grasps on the restored shape (its task region carried over),
     /// with their metrics (see `tosc grasp`).
     #[arg(long, value_name = "K")]
@@ -97,9 +104,7 @@ pub struct ReplayArgs {
     pub output: Option<PathBuf>,
 }
 
-/// The plausibility model for `run` and `replay`. The DAE (`models::dae`) is wired here at
-/// merge; until then the score and restore stages report "no plausibility model".
-/// The shipped DAE on tract; without it (a checkout missing `assets/models/dae.onnx`) the
+/// The plausibility model for `run` and `replay`: the shipped DAE on tract; without it (a checkout missing `assets/models/dae.onnx`) the
 /// score stage fails with its own error and stages 0–6 stand.
 fn shape_model() -> Option<Arc<dyn ShapeModel>> {
     match crate::models::dae::Dae::load_default() {
@@ -172,6 +177,50 @@ struct StageTime {
     seconds: f64,
 }
 
+/// `--sensor`: `X,Y,Z`, or a JSON file whose `camera.pose.position` (or `pose.position`,
+/// or `position`) is the sensor's position.
+fn parse_sensor(spec: &str) -> anyhow::Result<[f32; 3]> {
+    let parts: Vec<&str> = spec.split(',').map(str::trim).collect();
+    if parts.len() == 3
+        && let Ok(v) = parts
+            .iter()
+            .map(|p| p.parse::<f32>())
+            .collect::<Result<Vec<f32>, _>>()
+    {
+        anyhow::ensure!(
+            v.iter().all(|x| x.is_finite()),
+            "--sensor {spec}: not finite"
+        );
+        return Ok([v[0], v[1], v[2]]);
+    }
+    let path = std::path::Path::new(spec);
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("--sensor {spec}: neither X,Y,Z nor a readable JSON file"))?;
+    let json: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("--sensor: {} is not JSON", path.display()))?;
+    let position = ["/camera/pose/position", "/pose/position", "/position"]
+        .iter()
+        .find_map(|p| json.pointer(p))
+        .with_context(|| {
+            format!(
+                "--sensor: {} has no camera.pose.position, pose.position or position",
+                path.display()
+            )
+        })?;
+    let v: [f32; 3] = serde_json::from_value(position.clone()).with_context(|| {
+        format!(
+            "--sensor: {}: the position is not three numbers",
+            path.display()
+        )
+    })?;
+    anyhow::ensure!(
+        v.iter().all(|x| x.is_finite()),
+        "--sensor: {}: the position is not finite",
+        path.display()
+    );
+    Ok(v)
+}
+
 fn parse_generator(spec: &str, timeout: f64) -> anyhow::Result<GeneratorSpec> {
     if spec == "prior" {
         return Ok(GeneratorSpec::Prior(PriorParams::default()));
@@ -234,6 +283,16 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
         ..PipelineParams::default()
     };
     params.generate.generator = parse_generator(&a.generator, a.timeout)?;
+    if let Some(spec) = &a.sensor {
+        let GeneratorSpec::Prior(prior) = &mut params.generate.generator else {
+            anyhow::bail!(
+                "--sensor informs the prior generator's fit; --generator is {}",
+                a.generator
+            );
+        };
+        // In the cloud file's units, as the cloud is: `--scale` applies to both.
+        prior.sensor = Some(parse_sensor(spec)?.map(|v| v * g.scale));
+    }
     params.generate.scales.clone_from(&a.scales);
     params.regions.method = parse_regions(&a.regions, a.timeout)?;
     params.align.icp.w_task = a.w_task;
@@ -717,4 +776,39 @@ fn report(
         }
         s
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sensor_positions_parse_from_numbers_and_camera_files() {
+        assert_eq!(parse_sensor("0.1, -2,3e-1").unwrap(), [0.1, -2.0, 0.3]);
+        let dir = tempfile::tempdir().unwrap();
+        let scan = dir.path().join("scan.json");
+        std::fs::write(&scan, r#"{"camera": {"pose": {"position": [1, 2, 3]}}}"#).unwrap();
+        assert_eq!(
+            parse_sensor(scan.to_str().unwrap()).unwrap(),
+            [1.0, 2.0, 3.0]
+        );
+        let bare = dir.path().join("bare.json");
+        std::fs::write(&bare, r#"{"position": [4, 5, 6]}"#).unwrap();
+        assert_eq!(
+            parse_sensor(bare.to_str().unwrap()).unwrap(),
+            [4.0, 5.0, 6.0]
+        );
+        let none = dir.path().join("none.json");
+        std::fs::write(&none, r#"{"camera": {}}"#).unwrap();
+        let e = parse_sensor(none.to_str().unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("none.json") && e.contains("camera.pose.position"),
+            "{e}"
+        );
+        let e = parse_sensor("1,2").unwrap_err().to_string();
+        assert!(e.contains("neither X,Y,Z nor a readable JSON file"), "{e}");
+        assert!(parse_sensor("1,inf,2").is_err());
+    }
 }

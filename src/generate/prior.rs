@@ -14,6 +14,15 @@
 //!    that every observed point lie on the template, the second that the template not
 //!    show surface where the camera saw none. The best-scoring template is the prior `Q`
 //!    (in the input frame, with its part labels).
+//!
+//!    With the sensor's position known (`PriorParams::sensor`), `T_vis` is seen from there,
+//!    and each template's fit is also tried turned upside down (180° about either of its
+//!    horizontal axes through its centroid, then refined): the better score wins. The depth
+//!    view's camera is the paper's estimated HPR viewpoint, often close to the horizon; a
+//!    vessel's open end and its bottom look alike from there, and the point-to-surface
+//!    distances alone cannot tell them apart. On the README's mug every template fitted
+//!    upside down and scored 1.2× better so than upright; seen from the sensor the upright
+//!    fit scores 3.8× better (`the_sensor_turns_the_readme_mug_upright`).
 //! 2. **Symmetry.** Mirror planes (the template's x, y, z planes) and rotations (about its
 //!    x, y, z axes; continuous if three test angles agree, then 8 images 45° apart) are
 //!    detected on the template itself: a transform is a symmetry when under 1.5 % of the
@@ -50,7 +59,7 @@ use crate::cloud::{Attribute, PointCloud};
 use crate::geom::camera::Camera;
 use crate::geom::depth::splat::median_spacing;
 use crate::geom::hpr::{HprRadius, hpr};
-use crate::geom::icp::{IcpParams, Pairing, icp};
+use crate::geom::icp::{IcpParams, IcpResult, Pairing, icp, icp_from};
 use crate::geom::kdtree::KdTree;
 use crate::geom::sampling::resample;
 use crate::geom::umeyama::Similarity;
@@ -72,6 +81,11 @@ pub struct PriorParams {
     /// ICP of the template fit (default: `geom::icp` defaults, multi-start,
     /// input → template pairs).
     pub icp: IcpParams,
+    /// Where the sensor that took the partial cloud was, in the cloud's frame, when known
+    /// (default `None`). The fit's visibility term then looks from there instead of from
+    /// the depth view's camera, and each template is also tried upside down (see the module
+    /// docs, step 1).
+    pub sensor: Option<[f32; 3]>,
 }
 
 impl Default for PriorParams {
@@ -82,6 +96,7 @@ impl Default for PriorParams {
             symmetry: true,
             support_radius: None,
             icp: IcpParams::default(),
+            sensor: None,
         }
     }
 }
@@ -202,6 +217,14 @@ pub fn fit_prior(
         ..params.icp
     };
     let target_tree = KdTree::new(target);
+    let view = TemplateView {
+        target,
+        target_tree: &target_tree,
+        eye: params.sensor.or(camera.map(|c| c.pose.position)),
+        icp: &icp_params,
+        try_upside_down: params.sensor.is_some(),
+        cancel,
+    };
     let fits: Vec<Result<(TemplateFit, PointCloud, Similarity), GenerateError>> =
         (0..params.templates as u64)
             .into_par_iter()
@@ -211,21 +234,9 @@ pub fn fit_prior(
                 let object = generate(category, s);
                 let template = sample_outer_surface(&object.mesh, params.template_points, s)
                     .map_err(geom(format!("sampling the {category} template {s}")))?;
-                let fit = icp(&template.positions, target, None, &icp_params)
-                    .map_err(geom(format!("fitting the {category} template {s}")))?;
-                let placed = fit.transform.apply_all(&template.positions);
-                let score = match camera {
-                    Some(cam) => {
-                        let visible = hpr(&placed, cam.pose.position, HprRadius::default())
-                            .map_err(|e| GenerateError::InvalidParameter {
-                                name: "prior.visibility",
-                                detail: e.to_string(),
-                            })?;
-                        fit.rmse.powi(2)
-                            + mean_sq_to(&target_tree, visible.iter().map(|&i| placed[i]))
-                    }
-                    None => fit.rmse.powi(2) + mean_sq_to(&target_tree, placed.iter().copied()),
-                };
+                let (score, fit) = view
+                    .fit(&template.positions)
+                    .map_err(|e| e.named(&format!("the {category} template {s}")))?;
                 Ok((
                     TemplateFit {
                         seed: s,
@@ -284,6 +295,94 @@ pub fn fit_prior(
         templates,
         symmetries,
     })
+}
+
+/// What a template is fitted to and scored against (module docs, step 1).
+struct TemplateView<'a> {
+    target: &'a [[f32; 3]],
+    target_tree: &'a KdTree,
+    /// Where visibility is judged from (the sensor, else the depth camera; `None`: no
+    /// visibility term, a complete target).
+    eye: Option<[f32; 3]>,
+    icp: &'a IcpParams,
+    try_upside_down: bool,
+    cancel: &'a AtomicBool,
+}
+
+/// A failed template fit, named by the caller.
+enum FitError {
+    Geom(&'static str, crate::geom::GeomError),
+    Visibility(String),
+    Cancelled(GenerateError),
+}
+
+impl FitError {
+    fn named(self, template: &str) -> GenerateError {
+        match self {
+            Self::Geom(what, e) => geom(format!("{what} {template}"))(e),
+            Self::Visibility(detail) => GenerateError::InvalidParameter {
+                name: "prior.visibility",
+                detail,
+            },
+            Self::Cancelled(e) => e,
+        }
+    }
+}
+
+impl TemplateView<'_> {
+    /// `rmse(P_in → T)² + mean d²(T_vis → P_in)` of a fit.
+    fn score(&self, fit: &IcpResult, template: &[[f32; 3]]) -> Result<f64, FitError> {
+        let placed = fit.transform.apply_all(template);
+        Ok(match self.eye {
+            Some(eye) => {
+                let visible = hpr(&placed, eye, HprRadius::default())
+                    .map_err(|e| FitError::Visibility(e.to_string()))?;
+                fit.rmse.powi(2) + mean_sq_to(self.target_tree, visible.iter().map(|&i| placed[i]))
+            }
+            None => fit.rmse.powi(2) + mean_sq_to(self.target_tree, placed.iter().copied()),
+        })
+    }
+
+    /// The template's best fit and its score: the multi-start search, and with
+    /// `try_upside_down` its two half-turns, refined.
+    fn fit(&self, template: &[[f32; 3]]) -> Result<(f64, IcpResult), FitError> {
+        let fit =
+            icp(template, self.target, None, self.icp).map_err(|e| FitError::Geom("fitting", e))?;
+        let search = fit.transform;
+        let mut best = (self.score(&fit, template)?, fit);
+        if self.try_upside_down {
+            for turn in upside_down(template) {
+                check_cancel(self.cancel).map_err(FitError::Cancelled)?;
+                let start = search.compose(&turn);
+                let flipped = icp_from(template, self.target, None, &start, self.icp)
+                    .map_err(|e| FitError::Geom("turning upside down and fitting", e))?;
+                let score = self.score(&flipped, template)?;
+                if score < best.0 {
+                    best = (score, flipped);
+                }
+            }
+        }
+        Ok(best)
+    }
+}
+
+/// The two half-turns that put a template (standing along +y) upside down: 180° about its x
+/// and about its z axis, through its centroid.
+fn upside_down(template: &[[f32; 3]]) -> [Similarity; 2] {
+    let n = template.len().max(1) as f64;
+    let c = template.iter().fold([0.0f64; 3], |mut c, p| {
+        for k in 0..3 {
+            c[k] += f64::from(p[k]) / n;
+        }
+        c
+    });
+    // p ↦ R (p − c) + c with R = diag(1, −1, −1) (about x) or diag(−1, −1, 1) (about z).
+    let half_turn = |d: [f64; 3]| Similarity {
+        scale: 1.0,
+        rotation: [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]],
+        translation: [c[0] - d[0] * c[0], c[1] - d[1] * c[1], c[2] - d[2] * c[2]],
+    };
+    [half_turn([1.0, -1.0, -1.0]), half_turn([-1.0, -1.0, 1.0])]
 }
 
 /// Mean squared distance from `points` to the tree's points (0 for no points).
