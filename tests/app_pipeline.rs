@@ -321,6 +321,39 @@ fn manual_regions_are_the_painted_selection() {
     assert!(errors(&app).iter().any(|e| e.contains("regions")));
 }
 
+/// The generator's sensor position from the panel reaches the prior's fit: the README's
+/// mug stands upright with the scan's camera, and only the generator and after re-run.
+#[test]
+fn the_sensor_set_in_the_app_turns_the_prior_upright() {
+    use tosc::generate::{GeneratorSpec, PriorParams};
+    let mut app = InspectorApp::new(AppState::default(), None);
+    load_mug(&mut app);
+    mug_params(&mut app);
+    pipe(&mut app, PipelineCommand::Run);
+    app.apply_commands(true);
+    assert!(errors(&app).is_empty(), "{:?}", errors(&app));
+    let up = |app: &InspectorApp| {
+        let p = app.pipeline_run().pipeline().unwrap();
+        p.generate_output().unwrap().prior.as_ref().unwrap().up()
+    };
+    eprintln!("prior up from the estimated view: {:?}", up(&app));
+    // The scan's camera (assets/samples/pybullet_mug_scan.json).
+    let sensor = Some([-0.303_709_75, -0.318_548_05, 0.258_013_96]);
+    pipe(
+        &mut app,
+        PipelineCommand::SetGenerator(GeneratorSpec::Prior(PriorParams {
+            sensor,
+            ..PriorParams::default()
+        })),
+    );
+    app.apply_commands(true);
+    assert!(errors(&app).is_empty(), "{:?}", errors(&app));
+    let (cached, fresh) = cached_and_recomputed(&app);
+    assert_eq!(cached, [0, 1, 2]);
+    assert_eq!(fresh, [3, 4, 5, 6, 7, 8]);
+    assert!(up(&app)[2] > 0.95, "{:?}", up(&app));
+}
+
 #[test]
 fn pipeline_panel_snapshot() {
     let rs = create_render_state(

@@ -316,6 +316,50 @@ pub fn step_label(stage: Stage) -> &'static str {
     }
 }
 
+/// The prior's sensor position (`PriorParams::sensor`): a checkbox, then x, y, z. Turned
+/// on it starts at the depth view's camera when a run has one.
+fn sensor_editor(app: &mut InspectorApp, ui: &mut egui::Ui, p: &PriorParams) {
+    let mut on = p.sensor.is_some();
+    let toggled = ui
+        .checkbox(&mut on, "sensor")
+        .on_hover_text(
+            "Where the scanner was (the cloud's frame, metres): the prior's template fit \
+             judges visibility from there and tries each template upside down (tosc run \
+             --sensor). Off: from the estimated depth view, where a vessel's open end and \
+             bottom can look alike.",
+        )
+        .changed();
+    let mut sensor = p.sensor;
+    if toggled {
+        sensor = on.then(|| match app.pipe.result(Stage::Depth) {
+            Some(StageResult::Depth(d)) => d.camera.pose.position,
+            _ => [0.0, 0.0, 0.5],
+        });
+    }
+    let mut edited = false;
+    if let Some(v) = &mut sensor {
+        for (axis, x) in ["x", "y", "z"].iter().zip(v.iter_mut()) {
+            edited |= ui
+                .add(
+                    egui::DragValue::new(x)
+                        .speed(0.005)
+                        .max_decimals(3)
+                        .prefix(format!("{axis} ")),
+                )
+                .changed();
+        }
+    }
+    if toggled || edited {
+        push(
+            app,
+            PipelineCommand::SetGenerator(GeneratorSpec::Prior(PriorParams {
+                sensor,
+                ..p.clone()
+            })),
+        );
+    }
+}
+
 /// The pipeline's parameters from the panel's settings and the user's choice.
 fn params_of(s: &PipelineSettings, choose: Option<usize>) -> PipelineParams {
     let mut p = PipelineParams {
@@ -1295,7 +1339,7 @@ fn parameters(app: &mut InspectorApp, ui: &mut egui::Ui) {
                             );
                         }
                     }
-                    GeneratorSpec::Prior(_) => {}
+                    GeneratorSpec::Prior(p) => sensor_editor(app, ui, p),
                 }
             });
             ui.end_row();
