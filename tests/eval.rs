@@ -36,6 +36,8 @@ fn completion_beats_the_input_and_every_ablation_is_measured() {
         seed: 0,
         scales: vec![0.3, 0.9],
         ablations: true,
+        // The scan camera's position informs the prior's fit (`tosc eval --sensor`).
+        sensor: true,
     };
     let mut seen = Vec::new();
     let report = run(&params, &model, &AtomicBool::new(false), &mut |d, n| {

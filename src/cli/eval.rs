@@ -31,6 +31,9 @@ pub struct EvalArgs {
     /// Also run w/o TCG, w/o TSR and w/o TOSC.
     #[arg(long)]
     pub ablations: bool,
+    /// Give the prior generator each scan's camera position (`tosc run --sensor`).
+    #[arg(long)]
+    pub sensor: bool,
     /// The DAE model (default: the shipped assets/models/dae.onnx).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -65,6 +68,7 @@ pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
         seed: a.seed,
         scales: a.scales.clone(),
         ablations: a.ablations,
+        sensor: a.sensor,
     };
     let bar = progress(g, a.count as u64, "evaluating");
     let cancel = std::sync::atomic::AtomicBool::new(false);

@@ -31,6 +31,7 @@ use std::sync::atomic::AtomicBool;
 use serde::Serialize;
 
 use crate::cloud::{Attribute, PointCloud};
+use crate::generate::{GeneratorSpec, PriorParams};
 use crate::geom::GeomError;
 use crate::geom::kdtree::KdTree;
 use crate::geom::metrics::{
@@ -56,6 +57,9 @@ pub struct EvalParams {
     pub scales: Vec<f32>,
     /// Whether to run the ablations besides the full method.
     pub ablations: bool,
+    /// Give the prior generator the scan camera's position (`PriorParams::sensor`; the
+    /// reference's `viewpoint.json` carries it too). Default false: the estimated view.
+    pub sensor: bool,
 }
 
 impl Default for EvalParams {
@@ -65,6 +69,7 @@ impl Default for EvalParams {
             seed: 0,
             scales: PipelineParams::default().generate.scales,
             ablations: true,
+            sensor: false,
         }
     }
 }
@@ -233,6 +238,8 @@ pub struct Sample {
     pub partial: PointCloud,
     /// The complete surface sample.
     pub complete: Vec<[f32; 3]>,
+    /// Where the scan camera was (object frame).
+    pub sensor: [f32; 3],
     /// Which complete points are in the task region.
     pub task_mask: Vec<bool>,
 }
@@ -294,6 +301,7 @@ pub fn sample(seed: u64, index: usize) -> Result<Sample, EvalError> {
         intent,
         task: task_sentence(category, intent),
         task_parts,
+        sensor: view.camera.pose.position,
         partial: view.partial,
         complete: view.complete.positions,
         task_mask,
@@ -397,6 +405,12 @@ fn evaluate_sample(
         ..PipelineParams::default()
     };
     p.generate.scales.clone_from(&params.scales);
+    if params.sensor {
+        p.generate.generator = GeneratorSpec::Prior(PriorParams {
+            sensor: Some(s.sensor),
+            ..PriorParams::default()
+        });
+    }
     let mut pipeline = Pipeline::new(p, Some(Arc::clone(model)));
     pipeline.set_input(PipelineInput {
         cloud: s.partial.clone(),
@@ -520,12 +534,17 @@ pub fn markdown(report: &EvalReport) -> String {
     let _ = writeln!(
         out,
         "\n{} procedural samples (stream seed {}; the 11 categories and 4 intents in turn), \
-         λ = {:?}, model {}; task-region figures over {task_samples} samples. Clouds \
-         normalised by the ground truth's unit sphere.",
+         λ = {:?}, model {}; task-region figures over {task_samples} samples; the prior \
+         fitted {}. Clouds normalised by the ground truth's unit sphere.",
         report.samples.len(),
         report.params.seed,
         report.params.scales,
-        report.model
+        report.model,
+        if report.params.sensor {
+            "from each scan's camera (--sensor)"
+        } else {
+            "from the estimated view"
+        }
     );
     out
 }
