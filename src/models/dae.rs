@@ -14,6 +14,11 @@
 //!    `restored [B, R, 3]` (version 2: `R = N`, point `i` restored from input point `i`);
 //! 5. the restored cloud is de-normalised with the same `c` and `r`: `p = r · p̂ + c`.
 //!
+//! [`Dae::score_batch`] runs only what `mu` and `sigma` depend on (the file's graph cut
+//! down by `ModelFile::pruned`; for the shipped model no per-point inputs are computed),
+//! [`Dae::run_batch`] the whole graph. On tract every session's graph is optimised for a
+//! batch of one cloud (`ModelFile::with_batch`), since it runs one cloud per call.
+//!
 //! The plausibility is computed here from μ: for a diagonal posterior
 //! d = N(μ, diag σ²), KL(d‖N(1, I)) − KL(d‖N(0, I)) = `Σ_j (½ − μ_j)`, so
 //! `s = sigmoid(Σ_j (½ − μ_j))` and σ does not enter.
@@ -336,8 +341,8 @@ impl Dae {
 
     /// Scores several clouds without restoring them (μ, σ and the plausibility;
     /// `restored` is empty), on the graph cut down to the encoder and the posterior heads:
-    /// on the shipped model ≈ 5× cheaper than [`Dae::run_batch`] on tract. μ and σ are those the
-    /// whole graph computes (the same operators on the same inputs).
+    /// on the shipped model ≈ 5× cheaper than [`Dae::run_batch`] on tract. μ and σ are
+    /// those the whole graph computes (the same operators on the same inputs).
     ///
     /// # Errors
     /// As [`Dae::run_batch`].
