@@ -118,30 +118,28 @@ fn batch_and_single_runs_agree() {
         .collect();
     let batch = dae.run_batch(&clouds).expect("batch");
     // Informational only (no timed assertion; benches/dae.rs is the measurement): wall time
-    // of score + restore of 5 candidates in one batch, median of 9.
+    // of score + restore, and of the score alone, of 5 candidates in one batch, median of 9.
     let five: Vec<Vec<[f32; 3]>> = (0..5)
         .map(|i| dae_sample(TEST_SEED + 2, i).expect("sample").input)
         .collect();
-    let mut times: Vec<f64> = (0..9)
-        .map(|_| {
-            let t = std::time::Instant::now();
-            dae.run_batch(&five).expect("batch of 5");
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    times.sort_by(f64::total_cmp);
-    let mut score_times: Vec<f64> = (0..9)
-        .map(|_| {
-            let t = std::time::Instant::now();
-            dae.score_batch(&five).expect("scores of 5");
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    score_times.sort_by(f64::total_cmp);
-    eprintln!(
-        "5 candidates, tract: score + restore median {:.1} ms, score only {:.1} ms",
-        times[4], score_times[4]
-    );
+    let median_ms = |f: &dyn Fn()| {
+        let mut times: Vec<f64> = (0..9)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                f();
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times[4]
+    };
+    let all = median_ms(&|| {
+        dae.run_batch(&five).expect("batch of 5");
+    });
+    let scores = median_ms(&|| {
+        dae.score_batch(&five).expect("scores of 5");
+    });
+    eprintln!("5 candidates, tract: score + restore median {all:.1} ms, score only {scores:.1} ms");
     // Scoring runs the graph cut down to μ and σ: the same posterior, no restoration.
     let scored = dae.score_batch(&clouds).expect("scores");
     for (s, b) in scored.iter().zip(&batch) {
