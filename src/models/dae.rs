@@ -244,8 +244,10 @@ impl Dae {
             .map(|_| file.session_best().map(Mutex::new))
             .collect::<Result<Vec<_>, _>>()?;
         let scoring = file.pruned(&["mu", "sigma"])?;
-        let score_reads_points = scoring.input_names().contains(&"points")
-            || scoring.input_names().contains(&"point_neighbours");
+        let score_reads_points = scoring
+            .input_names()
+            .iter()
+            .any(|&n| n == "points" || n == "point_neighbours");
         let score_sessions = (0..count)
             .map(|_| scoring.session_best().map(Mutex::new))
             .collect::<Result<Vec<_>, _>>()?;
