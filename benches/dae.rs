@@ -1,6 +1,6 @@
 //! Criterion benches of the DAE (stages 7–8): patchify, score + restore of 1 and 5
 //! candidates in one batch (the whole graph), and score only of 5 (the graph cut down to μ
-//! and σ, as stage 7 runs it), on held-out `shapes::dae_data` samples (seed 20261213).
+//! and σ, as stage 7 runs it), on held-out `dataset::dae` samples (seed 20261213).
 //!
 //! One backend per process (`ort` holds one API per process): tract by default;
 //! `TOSC_DAE_BENCH_BACKEND=ort:/path/libonnxruntime.so cargo bench --bench dae` times ONNX
@@ -13,8 +13,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use tosc::dataset::dae::dae_sample;
 use tosc::models::{Backend, Dae, patchify};
-use tosc::shapes::dae_data::dae_sample;
 
 fn bench(c: &mut Criterion) {
     let backend: Backend = std::env::var("TOSC_DAE_BENCH_BACKEND")

@@ -50,7 +50,7 @@ fn place(hand: &ShadowHand, angle: f32, radius: f32, z: f32) -> Vec<f32> {
 fn bench(c: &mut Criterion) {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/objects/robosuite_bottle.stl"
+        "/assets/objects/robosuite_bottle.stl"
     );
     let mut mesh = read_mesh(Path::new(path)).expect("bottle");
     // Centre the bottle on its axis so the grasps surround it.

@@ -32,7 +32,7 @@ use tosc::shapes::{Category, ScanParams, scan};
 fn setup(model: Option<Arc<dyn ShapeModel>>, until: Stage) -> Pipeline {
     let mesh = read_mesh(Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/objects/pybullet_mug.obj"
+        "/assets/objects/pybullet_mug.obj"
     )))
     .expect("the shared mug mesh");
     let params = ScanParams {

@@ -23,7 +23,7 @@ use tosc::geom::normals::{NormalOrientation, estimate_normals};
 use tosc::geom::sampling::{fps, sample_mesh, voxel_downsample};
 use tosc::geom::viewpoint::{ViewpointParams, best_viewpoint};
 
-const OBJECTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/objects");
+const OBJECTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/objects");
 const INPUTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/out/bench-inputs");
 /// Seed of every sampled input.
 const SEED: u64 = 1;

@@ -17,9 +17,9 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use tosc::cloud::io::read_mesh;
+use tosc::dataset::grasps::dataset_synth_params;
 use tosc::geom::sampling::sample_mesh;
 use tosc::grasp::ObjectShape;
-use tosc::grasp::dataset::dataset_synth_params;
 use tosc::grasp::synth::{SynthParams, synthesise};
 use tosc::hand::shadow::ShadowHand;
 use tosc::shapes::lexicon::{Intent, intent_parts};
@@ -29,7 +29,7 @@ fn bench(c: &mut Criterion) {
     let hand = ShadowHand::load_default().expect("bundled hand");
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/objects/robosuite_bottle.stl"
+        "/assets/objects/robosuite_bottle.stl"
     );
     let bottle = ObjectShape::from_mesh(&read_mesh(Path::new(path)).expect("bottle"))
         .expect("closed bottle");

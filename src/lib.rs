@@ -6,8 +6,10 @@
 //! `models`, `hand`, `grasp` → `shapes` → `geom` → `cloud`.
 
 pub mod app;
+pub mod base;
 pub mod cli;
 pub mod cloud;
+pub mod dataset;
 pub mod eval;
 pub mod flowgrasp;
 pub mod generate;
@@ -16,6 +18,7 @@ pub mod grasp;
 pub mod hand;
 pub mod models;
 pub mod pipeline;
+pub mod plugin;
 pub mod record;
 pub mod regions;
 pub mod render;

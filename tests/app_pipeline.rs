@@ -63,11 +63,16 @@ fn errors(app: &InspectorApp) -> Vec<String> {
         .collect()
 }
 
-/// `(cached, recomputed)` stage indices of the last run; panics on a stage not done.
+/// `(cached, recomputed)` stage indices of the last run up to the restoration (the Pipeline
+/// panel's run; stage 9 is the Grasp panel's); panics on a stage not done.
 fn cached_and_recomputed(app: &InspectorApp) -> (Vec<usize>, Vec<usize>) {
     let mut cached = Vec::new();
     let mut fresh = Vec::new();
-    for (i, s) in app.pipeline_run().steps().iter().enumerate() {
+    let steps = app.pipeline_run().steps();
+    for (i, s) in steps[..=tosc::pipeline::Stage::Restore.index()]
+        .iter()
+        .enumerate()
+    {
         match s {
             StepStatus::Done { cached: true, .. } => cached.push(i),
             StepStatus::Done { cached: false, .. } => fresh.push(i),
@@ -244,7 +249,7 @@ fn run_in_the_app_then_rerun_only_what_w_task_changes() {
     assert_eq!(session.results.len(), 9);
     let dae: std::sync::Arc<dyn tosc::pipeline::ShapeModel> =
         std::sync::Arc::new(tosc::models::dae::Dae::load_default().unwrap());
-    let replay = session.replay(&session_path, Some(dae)).unwrap();
+    let replay = session.replay(&session_path, Some(dae), None).unwrap();
     assert!(replay.mismatched.is_empty(), "{:?}", replay.mismatched);
     assert_eq!(replay.matched.len(), 9);
 }

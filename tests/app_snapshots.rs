@@ -12,7 +12,7 @@ use tosc::cloud::io::Geometry;
 
 const BOTTLE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/objects/robosuite_bottle.stl"
+    "/assets/objects/robosuite_bottle.stl"
 );
 
 /// Window size of every snapshot, points (at 1 pixel per point).

@@ -1,5 +1,5 @@
 //! The `tosc` commands, run as a user runs them, on the real meshes in `assets/objects`
-//! (copies of `../shared/data/objects`).
+//! (`assets/objects`, copies of `../shared/data/objects`).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};

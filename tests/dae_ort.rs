@@ -11,8 +11,8 @@ use std::process::Command;
 
 use tosc::cloud::PointCloud;
 use tosc::cloud::io::{read_cloud, write_cloud};
+use tosc::dataset::dae::dae_sample;
 use tosc::models::Dae;
-use tosc::shapes::dae_data::dae_sample;
 
 fn library() -> Option<PathBuf> {
     match std::env::var_os("TOSC_ONNXRUNTIME_LIB") {

@@ -1,6 +1,6 @@
 //! The shipped DAE (`assets/models/dae.onnx`) on a held-out procedural set, through tract.
 //!
-//! The set is made by the same recipe as the training data (`shapes::dae_data`) from a
+//! The set is made by the same recipe as the training data (`dataset::dae`) from a
 //! stream seed training never used (training: seed 1, validation: seed 2), so every object
 //! is a new draw of the shape parameters.
 //!
@@ -14,9 +14,9 @@
 //!   hands to stage 8 — a generated shape slightly misplaced and noisy, or observed scan
 //!   points fused with such a shape — so restoring means denoising and evening out density.
 
+use tosc::dataset::dae::{DaeSample, dae_sample};
 use tosc::geom::metrics::chamfer_l2;
 use tosc::models::Dae;
-use tosc::shapes::dae_data::{DaeSample, dae_sample};
 use tosc::shapes::generate;
 use tosc::shapes::surface::sample_outer_surface;
 

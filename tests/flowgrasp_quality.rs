@@ -19,14 +19,15 @@ use std::path::Path;
 use glam::{Quat, Vec3};
 use parry3d::math::Pose;
 use rand::{RngExt, SeedableRng};
-use tosc::flowgrasp::run::{
-    EvaluatedGrasp, GraspOrigin, GraspTarget, evaluate_grasps, sample_and_evaluate,
-};
-use tosc::flowgrasp::{FlowGrasp, SampleParams, UpFrame, text};
+use tosc::flowgrasp::{FlowGrasp, SampleParams, text};
 use tosc::grasp::{MetricParams, ObjectShape, PhysicsObject, PhysicsParams};
 use tosc::hand::random_vector;
 use tosc::hand::shadow::ShadowHand;
 use tosc::models::runtime::Backend;
+use tosc::pipeline::grasp::{
+    EvaluatedGrasp, FlowGraspModel, GraspModelSpec, GraspObject, GraspOrigin, GraspParams,
+    GraspTarget, evaluate_grasps, grasp,
+};
 use tosc::shapes::lexicon::{Intent, intent_parts};
 use tosc::shapes::surface::sample_outer_surface;
 use tosc::shapes::{Category, generate};
@@ -70,7 +71,7 @@ fn held_out() -> Vec<Held> {
                 object,
                 points: cloud.positions.clone(),
                 mask,
-                sentence: tosc::eval::task_sentence(category, intent),
+                sentence: tosc::shapes::lexicon::task_sentence(category, intent),
                 radius,
                 centre,
             }
@@ -272,11 +273,12 @@ fn held_out_objects_are_outside_the_training_seeds_and_have_task_regions() {
 /// lying down it never saw in training (printed, for the model card).
 #[test]
 fn an_object_on_its_side_gets_the_upright_grasps_turned() {
-    let hand = ShadowHand::load_default().unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models");
-    let model = FlowGrasp::load(&root, &Backend::Tract, &hand).unwrap();
-    let metrics = MetricParams::default();
-    let params = SampleParams::default();
+    let model = FlowGraspModel::load(&GraspModelSpec {
+        model: Some(root),
+        ..GraspModelSpec::default()
+    })
+    .unwrap();
     // +y → +z: a quarter turn about x.
     let turn = Quat::from_rotation_x(std::f32::consts::FRAC_PI_2);
     let turned = |p: &[[f32; 3]]| -> Vec<[f32; 3]> {
@@ -284,28 +286,32 @@ fn an_object_on_its_side_gets_the_upright_grasps_turned() {
             .map(|&v| (turn * Vec3::from(v)).to_array())
             .collect()
     };
-    let frame = UpFrame::from_up([0.0, 0.0, 1.0]).unwrap();
     let (mut upright, mut framed, mut unframed) = (Vec::new(), Vec::new(), Vec::new());
     for h in held_out().iter().take(4) {
-        let text = model.embed_text(&h.sentence, None).unwrap();
-        let run = |points: &[[f32; 3]], object: &ObjectShape, frame: UpFrame| {
+        let run = |points: &[[f32; 3]], object: &GraspObject, up: [f32; 3]| {
+            let shape = tosc::cloud::PointCloud::from_positions(points.to_vec());
             let target = GraspTarget {
-                shape: points,
+                shape: &shape,
                 mask: &h.mask,
-                text: &text,
-                object,
-                frame,
+                task: &h.sentence,
+                prior_up: None,
+                object: Some(object),
             };
-            sample_and_evaluate(&model, &hand, &target, &params, &metrics, None).unwrap()
+            let params = GraspParams {
+                up: Some(up),
+                ..GraspParams::default()
+            };
+            grasp(Some(&model), &target, &params).unwrap()
         };
-        let up = run(&h.points, &h.object, UpFrame::IDENTITY);
+        let upright_object = GraspObject::new(h.mesh.clone(), "upright").unwrap();
+        let up = run(&h.points, &upright_object, [0.0, 1.0, 0.0]);
         let mut mesh = h.mesh.clone();
         mesh.vertices = turned(&mesh.vertices);
         mesh.normals = mesh.normals.as_deref().map(turned);
-        let side_object = ObjectShape::from_mesh(&mesh).unwrap();
+        let side_object = GraspObject::new(mesh, "on its side").unwrap();
         let side_points = turned(&h.points);
-        let side = run(&side_points, &side_object, frame);
-        let raw = run(&side_points, &side_object, UpFrame::IDENTITY);
+        let side = run(&side_points, &side_object, [0.0, 0.0, 1.0]);
+        let raw = run(&side_points, &side_object, [0.0, 1.0, 0.0]);
         // The grasps themselves turned with the object.
         for (a, b) in up.flow.grasps.iter().zip(&side.flow.grasps) {
             let ta = turn * Vec3::new(a[0], a[1], a[2]);

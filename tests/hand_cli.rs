@@ -53,7 +53,7 @@ fn grasp_metrics_reports_units_and_contact() {
     .unwrap();
     let object = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/objects/robosuite_can.stl"
+        "/assets/objects/robosuite_can.stl"
     );
     let o = tosc()
         .args(["--json", "grasp-metrics", "--object", object, "--grasps"])

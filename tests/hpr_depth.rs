@@ -1,5 +1,5 @@
 //! Hidden Point Removal, viewpoint search, sampling, normals and depth images on real
-//! meshes (../shared/data/objects) and shapes with known answers.
+//! meshes (assets/objects, copies of ../shared/data/objects) and shapes with known answers.
 // The helpers outside #[test] functions are test code too.
 #![allow(clippy::unwrap_used, clippy::float_cmp)]
 
@@ -15,7 +15,7 @@ use tosc::geom::hpr::{HprRadius, hpr};
 use tosc::geom::sampling::sample_mesh;
 use tosc::geom::viewpoint::{fibonacci_sphere, fit_distance};
 
-const OBJECTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/objects");
+const OBJECTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/objects");
 
 /// A real mesh, scaled to about 0.2 m across if it is a toy-sized file (pybullet's mug).
 fn mesh(name: &str) -> TriMesh {

@@ -44,10 +44,7 @@ const ANGLE_TOL_DEG: f64 = 0.5;
 const RMSE_TOL: f64 = 0.01;
 
 fn mesh(name: &str) -> TriMesh {
-    let path = format!(
-        "{}/../shared/data/objects/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let path = format!("{}/assets/objects/{name}", env!("CARGO_MANIFEST_DIR"));
     read_mesh(Path::new(&path)).unwrap()
 }
 

@@ -177,10 +177,7 @@ const MESHES: [(&str, Symmetry); 5] = [
 ];
 
 fn mesh(name: &str) -> TriMesh {
-    let path = format!(
-        "{}/../shared/data/objects/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let path = format!("{}/assets/objects/{name}", env!("CARGO_MANIFEST_DIR"));
     read_mesh(Path::new(&path)).unwrap()
 }
 

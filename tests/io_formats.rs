@@ -1,5 +1,5 @@
 //! File formats of `tosc::cloud::io`: exact round trips of what each format holds, the real
-//! meshes of `../shared/data/objects`, hand-written variants of each format, and hostile input
+//! meshes of `assets/objects`, hand-written variants of each format, and hostile input
 //! (truncated, absurd sizes, garbage), which must give errors naming the file, never panics.
 
 // Helpers panic on setup failures like the tests do; round trips are compared bit-exact.
@@ -17,19 +17,10 @@ use tosc::cloud::io::{
 };
 use tosc::cloud::{Attribute, PointCloud, TriMesh};
 
-/// A bundled mesh: from `../shared/data/objects` when it is there, else the copies in
-/// `assets/objects`.
+/// A bundled mesh (`assets/objects`, copies of `../shared/data/objects` with their
+/// licence notes).
 fn object(name: &str) -> PathBuf {
-    let shared = Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/objects"
-    ));
-    let base = if shared.exists() {
-        shared.to_path_buf()
-    } else {
-        Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/objects")).to_path_buf()
-    };
-    base.join(name)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/objects")).join(name)
 }
 
 const STLS: [&str; 5] = [

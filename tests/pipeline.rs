@@ -4,10 +4,10 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use tosc::plugin::ProgramError;
 
 use tosc::cloud::io::{read_mesh, write_cloud};
 use tosc::cloud::{Attribute, PointCloud};
-use tosc::generate::command::CommandParams;
 use tosc::generate::import::{ImportParams, list_candidates, read_reference_sample};
 use tosc::generate::{GenerateError, GeneratorSpec, PriorParams};
 use tosc::geom::kdtree::KdTree;
@@ -16,17 +16,18 @@ use tosc::pipeline::{
     Evaluation, Event, Pipeline, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
     Worker,
 };
+use tosc::plugin::CommandParams;
 use tosc::regions::RegionMethod;
 use tosc::session::Session;
 use tosc::shapes::{Category, ScanParams, scan};
 
 const MUG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/objects/pybullet_mug.obj"
+    "/assets/objects/pybullet_mug.obj"
 );
 const BOTTLE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/objects/robosuite_bottle.stl"
+    "/assets/objects/robosuite_bottle.stl"
 );
 const EXAMPLE: &str = env!("CARGO_BIN_EXE_tosc-example-generator");
 
@@ -273,7 +274,7 @@ fn score_needs_a_model_and_earlier_results_stand() {
     let mut p = pipeline(partial, Category::Mug, "hold the mug", fast_params());
     let err = p.run_quiet(Stage::Restore).unwrap_err();
     assert_eq!(err.stage, Stage::Score);
-    assert!(matches!(err.source, StageError::NoModel));
+    assert!(matches!(*err.source, StageError::NoModel));
     assert!(err.to_string().contains("no plausibility model"), "{err}");
     assert!(p.fuse_output().is_some() && p.score_output().is_none());
 
@@ -376,8 +377,8 @@ fn command_protocol_end_to_end_and_its_failures() {
         assert!(text.contains(check), "{mode}: {text}");
         if mode == "hang" {
             assert!(matches!(
-                err.source,
-                StageError::Generate(GenerateError::Timeout { .. })
+                *err.source,
+                StageError::Generate(GenerateError::Program(ProgramError::Timeout { .. }))
             ));
         }
         // Earlier results intact; the failed stage's stale result is gone.
@@ -617,7 +618,7 @@ fn worker_reports_each_stage_and_cancels() {
     w.cancel();
     let (p, r) = w.join();
     let err = r.unwrap_err();
-    assert!(matches!(err.source, StageError::Cancelled), "{err}");
+    assert!(matches!(*err.source, StageError::Cancelled), "{err}");
     assert!(p.unwrap().depth_output().is_some());
 }
 
@@ -637,13 +638,13 @@ fn session_replay_is_bit_identical() {
     assert_eq!(err.stage, Stage::Score);
     let session_path = dir.path().join("sessions").join("run.json");
     std::fs::create_dir_all(session_path.parent().unwrap()).unwrap();
-    let s = Session::record(&p, &input_path, 1.0, Stage::Restore, &session_path).unwrap();
+    let s = Session::record(&p, &input_path, None, 1.0, Stage::Restore, &session_path).unwrap();
     assert_eq!(s.input.path, PathBuf::from("../scan.ply"));
     assert_eq!(s.results.len(), 7);
     s.save(&session_path).unwrap();
     let loaded = Session::load(&session_path).unwrap();
     assert_eq!(loaded, s);
-    let r = loaded.replay(&session_path, None).unwrap();
+    let r = loaded.replay(&session_path, None, None).unwrap();
     assert!(r.identical(), "mismatched {:?}", r.mismatched);
     assert_eq!(r.matched.len(), 7);
     assert_eq!(
@@ -655,7 +656,10 @@ fn session_replay_is_bit_identical() {
     let mut other = partial.clone();
     other.positions[0][0] += 1e-3;
     write_cloud(&input_path, &other).unwrap();
-    let e = loaded.replay(&session_path, None).unwrap_err().to_string();
+    let e = loaded
+        .replay(&session_path, None, None)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("SHA-256"), "{e}");
 }
 

@@ -49,11 +49,7 @@ const W: u32 = 320;
 const H: u32 = 240;
 
 fn data(name: &str) -> PathBuf {
-    Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/objects"
-    ))
-    .join(name)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/objects")).join(name)
 }
 
 fn offscreen() -> Offscreen {

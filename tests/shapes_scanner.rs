@@ -23,16 +23,9 @@ use tosc::shapes::{
 // Helpers
 
 fn object(name: &str) -> PathBuf {
-    let shared = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/objects")
-        .join(name);
-    if shared.exists() {
-        shared
-    } else {
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets/objects")
-            .join(name)
-    }
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/objects")
+        .join(name)
 }
 
 /// Faces of part `label`, as a mesh sharing the vertex buffer.

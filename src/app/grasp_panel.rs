@@ -7,8 +7,10 @@
 //!
 //! The shape is the Pipeline panel's restored shape with its task mask when a run got that
 //! far, else the active cloud with its painted selection as the task region (the whole
-//! cloud when nothing is painted). Sampling and metrics run on a job
-//! ([`crate::flowgrasp::run`], as `tosc grasp`); the hand and the model load once.
+//! cloud when nothing is painted). Sampling and metrics run on a job through the grasp
+//! stage's one entry point ([`crate::pipeline::grasp::grasp`] with a
+//! [`GraspTarget`], as `tosc run --grasps` and `tosc grasp`); the hand and the model load
+//! once.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -21,13 +23,13 @@ use super::jobs::Outcome;
 use super::layer::ColorMode;
 use crate::cloud::io::Geometry;
 use crate::cloud::{Attribute, PointCloud};
-use crate::flowgrasp::run::{
-    EvaluatedGrasp, GraspOrigin, GraspTarget, evaluate_grasps, sample_and_evaluate,
+use crate::flowgrasp::{Flow, SampleParams, Solver};
+use crate::generate::prior::FittedPrior;
+use crate::grasp::Summary;
+use crate::pipeline::grasp::{
+    EvaluatedGrasp, FlowGraspModel, GraspModel as _, GraspModelSpec, GraspOrigin, GraspParams,
+    GraspTarget, UpSource, grasp,
 };
-use crate::flowgrasp::{Flow, FlowGrasp, SampleParams, Solver, UpFrame};
-use crate::grasp::{MetricParams, ObjectShape, Summary};
-use crate::hand::HandModel;
-use crate::hand::shadow::ShadowHand;
 use crate::pipeline::{Stage, StageResult};
 
 /// Layer names of the panel's results (fixed, so Rerun entities stay put).
@@ -184,8 +186,7 @@ pub struct GraspPanelResult {
 /// The loaded hand and model, handed back by the job so the next run reuses them.
 #[derive(Clone)]
 pub struct GraspTools {
-    hand: Arc<ShadowHand>,
-    model: Arc<FlowGrasp>,
+    model: Arc<FlowGraspModel>,
     model_path: Option<PathBuf>,
 }
 
@@ -193,6 +194,7 @@ impl std::fmt::Debug for GraspTools {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("GraspTools")
             .field("model", &self.model.info().encoder)
+            .field("hand", &self.model.hand().name())
             .finish_non_exhaustive()
     }
 }
@@ -266,26 +268,21 @@ impl GraspRun {
     }
 }
 
-/// The up axis for a grasp run: the user's, else the fitted prior's when the shape is the
-/// pipeline's restored one ([`shape_of`]'s first choice), else +y.
-fn frame_of(app: &InspectorApp) -> (UpFrame, &'static str) {
-    if let Some(f) = app.state.grasp.up.direction().and_then(UpFrame::from_up) {
-        return (f, "chosen");
+/// The fitted prior's up axis when the shape is the pipeline's restored one ([`shape_of`]'s
+/// first choice).
+fn prior_up_of(app: &InspectorApp) -> Option<[f32; 3]> {
+    app.pipeline_run().result(Stage::Restore)?;
+    match app.pipeline_run().result(Stage::Generate) {
+        Some(StageResult::Generate(g)) => g.prior.as_ref().map(FittedPrior::up),
+        _ => None,
     }
-    if app.pipeline_run().result(Stage::Restore).is_some()
-        && let Some(StageResult::Generate(g)) = app.pipeline_run().result(Stage::Generate)
-        && let Some(f) = g.prior.as_ref().and_then(|p| UpFrame::from_up(p.up()))
-    {
-        return (f, "prior");
-    }
-    (UpFrame::IDENTITY, "default")
 }
 
 /// The shape the panel grasps: the pipeline's restored shape, else the active cloud.
 fn shape_of(app: &InspectorApp) -> Result<(PointCloud, Vec<bool>, String), String> {
     if let Some(StageResult::Restore(r)) = app.pipeline_run().result(Stage::Restore) {
         let n = r.restored.len();
-        let mask = match r.restored.attributes.get("task") {
+        let mask = match r.restored.attributes.get(crate::cloud::TASK) {
             Some(Attribute::Mask(m)) if m.len() == n => m.clone(),
             _ => vec![true; n],
         };
@@ -308,7 +305,7 @@ fn shape_of(app: &InspectorApp) -> Result<(PointCloud, Vec<bool>, String), Strin
         .filter(|m| m.len() == n && m.iter().any(|&b| b))
         .unwrap_or_default();
     let mask = if painted.is_empty() {
-        match cloud.attributes.get("task") {
+        match cloud.attributes.get(crate::cloud::TASK) {
             Some(Attribute::Mask(m)) if m.len() == n && m.iter().any(|&b| b) => m.clone(),
             _ => vec![true; n],
         }
@@ -319,108 +316,65 @@ fn shape_of(app: &InspectorApp) -> Result<(PointCloud, Vec<bool>, String), Strin
 }
 
 /// Loads what a run needs, reusing the last run's hand and model.
-fn tools(cached: Option<GraspTools>, model: Option<&PathBuf>) -> Result<GraspTools, String> {
-    let hand = match &cached {
-        Some(t) => Arc::clone(&t.hand),
-        None => Arc::new(ShadowHand::load_default().map_err(|e| e.to_string())?),
-    };
+fn tools(cached: Option<&GraspTools>, model: Option<&PathBuf>) -> Result<GraspTools, String> {
     if let Some(t) = cached
         && t.model_path.as_ref() == model
     {
-        return Ok(t);
+        return Ok(t.clone());
     }
-    let m = match model {
-        Some(p) => FlowGrasp::load(
-            p,
-            &crate::models::runtime::active_backend().unwrap_or_default(),
-            hand.as_ref(),
-        ),
-        None => FlowGrasp::load_default(hand.as_ref()),
+    let spec = GraspModelSpec {
+        model: model.cloned(),
+        backend: crate::models::runtime::active_backend().unwrap_or_default(),
+        ..GraspModelSpec::default()
+    };
+    let m = match cached {
+        Some(t) => FlowGraspModel::with_hand(&spec, t.model.hand(), t.model.shadow_hand().cloned()),
+        None => FlowGraspModel::load(&spec),
     }
     .map_err(|e| e.to_string())?;
     Ok(GraspTools {
-        hand,
         model: Arc::new(m),
         model_path: model.cloned(),
     })
 }
 
-/// The job: sample, evaluate, and the synthesiser when asked.
+/// The job: stage 9's grasps (and the synthesiser's when asked) on the shape.
 fn run_job(
     tools: &GraspTools,
-    shape: PointCloud,
+    shape: &PointCloud,
     mask: &[bool],
     source: String,
     task: &str,
-    (frame, up_source): (UpFrame, &'static str),
+    prior_up: Option<[f32; 3]>,
     settings: &GraspSettings,
 ) -> Result<GraspPanelResult, String> {
     let start = std::time::Instant::now();
-    let object = ObjectShape::from_cloud(&shape).map_err(|e| e.to_string())?;
-    let text = tools
-        .model
-        .embed_text(task, None)
-        .map_err(|e| e.to_string())?;
-    let metrics = MetricParams::default();
-    let target = GraspTarget {
-        shape: &shape.positions,
-        mask,
-        text: &text,
-        object: &object,
-        frame,
+    let mut params = GraspParams {
+        up: settings.up.direction(),
+        synthesiser: settings.synthesiser,
+        ..GraspParams::default()
     };
-    let set = sample_and_evaluate(
-        &tools.model,
-        tools.hand.as_ref(),
-        &target,
-        &settings.sample,
-        &metrics,
-        None,
-    )
-    .map_err(|e| e.to_string())?;
-    let mut grasps = set.grasps;
-    if settings.synthesiser {
-        let task_points: Vec<[f32; 3]> = shape
-            .positions
-            .iter()
-            .zip(mask)
-            .filter(|&(_, &m)| m)
-            .map(|(p, _)| *p)
-            .collect();
-        let params = crate::grasp::synth::SynthParams {
-            seed: settings.sample.seed,
-            ..crate::grasp::synth::SynthParams::default()
-        };
-        let synth = crate::grasp::synth::synthesise(&tools.hand, &object, &task_points, &params)
-            .map_err(|e| format!("synthesiser: {e}"))?;
-        let vectors: Vec<Vec<f32>> = synth
-            .into_iter()
-            .take(settings.sample.k)
-            .map(|g| g.vector)
-            .collect();
-        grasps.extend(
-            evaluate_grasps(
-                tools.hand.as_ref(),
-                &object,
-                &vectors,
-                GraspOrigin::Synthesiser,
-                &metrics,
-                None,
-            )
-            .map_err(|e| e.to_string())?,
-        );
-    }
-    let mut shape = shape;
-    shape
-        .attributes
-        .insert("task".to_owned(), Attribute::Mask(mask.to_vec()));
-    Ok(GraspPanelResult {
+    params.set_sample(&settings.sample);
+    let target = GraspTarget {
         shape,
+        mask,
+        task,
+        prior_up,
+        object: None,
+    };
+    let out = grasp(Some(tools.model.as_ref()), &target, &params).map_err(|e| e.to_string())?;
+    let up_source = match out.up_source {
+        UpSource::Given => "chosen",
+        UpSource::Prior => "prior",
+        UpSource::Default => "default",
+    };
+    Ok(GraspPanelResult {
+        shape: (*out.shape).clone(),
         source,
-        flow: set.flow,
-        grasps,
-        summary: set.summary,
-        up: (frame.up(), up_source),
+        up: (out.up, up_source),
+        flow: out.flow,
+        grasps: out.grasps,
+        summary: out.summary,
         seconds: start.elapsed().as_secs_f64(),
     })
 }
@@ -479,15 +433,15 @@ impl InspectorApp {
                 return;
             }
         };
-        let frame = frame_of(self);
+        let prior_up = prior_up_of(self);
         let task = self.state.pipeline.task.clone();
         let settings = self.state.grasp.clone();
         let cached = self.grasps.tools.clone();
         self.grasps.running = true;
         self.grasps.error = None;
         self.jobs.spawn("sampling grasps".to_owned(), move || {
-            let out = tools(cached, settings.model.as_ref()).and_then(|t| {
-                let r = run_job(&t, shape, &mask, source, &task, frame, &settings)?;
+            let out = tools(cached.as_ref(), settings.model.as_ref()).and_then(|t| {
+                let r = run_job(&t, &shape, &mask, source, &task, prior_up, &settings)?;
                 Ok((t, Arc::new(r)))
             });
             Outcome::Grasps(out)
@@ -541,7 +495,7 @@ impl InspectorApp {
                 .unwrap_or_else(|| g.vector.clone()),
             _ => g.vector.clone(),
         };
-        match t.hand.posed_mesh(&vector) {
+        match t.model.hand().posed_mesh(&vector) {
             Ok(mesh) => {
                 self.grasps.hand_layer = Some(self.put_mesh_layer(
                     self.grasps.hand_layer,

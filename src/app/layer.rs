@@ -75,11 +75,13 @@ impl Layer {
         let k = if index == 0 { 0 } else { index + 1 };
         let solid = crate::render::color::label_color(k as u32);
         let color = match &geometry {
-            Geometry::Cloud(c) if c.attributes.contains_key("part") => {
-                ColorMode::Attribute("part".to_owned())
+            Geometry::Cloud(c) if c.attributes.contains_key(crate::cloud::PART) => {
+                ColorMode::Attribute(crate::cloud::PART.to_owned())
             }
             Geometry::Cloud(c) if c.colors.is_some() => ColorMode::Rgb,
-            Geometry::Mesh(m) if m.face_parts.is_some() => ColorMode::Attribute("part".to_owned()),
+            Geometry::Mesh(m) if m.face_parts.is_some() => {
+                ColorMode::Attribute(crate::cloud::PART.to_owned())
+            }
             Geometry::Mesh(_) => ColorMode::Solid(crate::render::color::MESH_DEFAULT),
             Geometry::Cloud(_) => ColorMode::Solid(solid),
         };
@@ -142,7 +144,7 @@ impl Layer {
             }
             Geometry::Mesh(m) => {
                 if m.face_parts.is_some() {
-                    out.push(ColorMode::Attribute("part".to_owned()));
+                    out.push(ColorMode::Attribute(crate::cloud::PART.to_owned()));
                 }
             }
         }

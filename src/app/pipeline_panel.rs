@@ -42,7 +42,7 @@ pub const DISTANCE_ATTRIBUTE: &str = "distance to input";
 /// candidate only.
 pub const RESIDUAL_ATTRIBUTE: &str = "DAE residual";
 /// Name of the task-region mask on the pipeline's layers.
-pub const TASK_ATTRIBUTE: &str = "task";
+pub const TASK_ATTRIBUTE: &str = crate::cloud::TASK;
 
 /// Layer names of the pipeline's results (fixed, so Rerun entities stay put).
 pub mod names {
@@ -159,8 +159,10 @@ pub enum StepStatus {
         /// Wall time, seconds (0 when cached).
         seconds: f64,
     },
-    /// Failed (or cancelled) with this error.
+    /// Failed with this error.
     Failed(String),
+    /// Cancelled by the user (or by a parameter change that re-runs it).
+    Cancelled,
 }
 
 /// The shape model, loaded once.
@@ -209,8 +211,8 @@ pub struct PipelineRun {
     pipeline: Option<Pipeline>,
     worker: Option<Worker>,
     model: ModelState,
-    steps: [StepStatus; 9],
-    results: [Option<StageResult>; 9],
+    steps: [StepStatus; Stage::ALL.len()],
+    results: [Option<StageResult>; Stage::ALL.len()],
     pinned: Option<Stage>,
     latest: Option<Stage>,
     candidate: usize,
@@ -252,7 +254,7 @@ pub fn render_thumbnails(clouds: &[PointCloud]) -> Result<Vec<crate::render::Ima
     use crate::render::{ColorBy, Edl, OrbitCamera, PointSize, Preset, View, scene};
     let mut off = crate::render::Offscreen::new().map_err(|e| e.to_string())?;
     let style = scene::Style {
-        color_by: ColorBy::Attribute("observed".to_owned()),
+        color_by: ColorBy::Attribute(crate::cloud::OBSERVED.to_owned()),
         point_size: PointSize::Pixels(2.0),
         ..scene::Style::default()
     };
@@ -297,22 +299,6 @@ impl std::fmt::Debug for PipelineRun {
             .field("steps", &self.steps)
             .field("running", &self.worker.is_some())
             .finish_non_exhaustive()
-    }
-}
-
-/// The stepper's label of a stage (the paper's words).
-#[must_use]
-pub fn step_label(stage: Stage) -> &'static str {
-    match stage {
-        Stage::Input => "input",
-        Stage::Viewpoint => "viewpoint",
-        Stage::Depth => "depth",
-        Stage::Generate => "candidates",
-        Stage::Regions => "regions",
-        Stage::Align => "alignment",
-        Stage::Fuse => "fusion",
-        Stage::Score => "scores",
-        Stage::Restore => "restoration",
     }
 }
 
@@ -459,7 +445,7 @@ pub fn frustum_lines(camera: &Camera, target: [f32; 3]) -> Lines {
 impl PipelineRun {
     /// Each stage's status in the last (or current) run, in stage order.
     #[must_use]
-    pub fn steps(&self) -> &[StepStatus; 9] {
+    pub fn steps(&self) -> &[StepStatus; Stage::ALL.len()] {
         &self.steps
     }
 
@@ -916,8 +902,12 @@ impl InspectorApp {
                 self.refresh_pipeline_layers();
             }
             Event::Failed { stage, error } => {
-                let cancelled = error == crate::pipeline::StageError::Cancelled.to_string();
-                self.pipe.steps[stage.index()] = StepStatus::Failed(error.clone());
+                let cancelled = error.is_cancelled();
+                self.pipe.steps[stage.index()] = if cancelled {
+                    StepStatus::Cancelled
+                } else {
+                    StepStatus::Failed(error.to_string())
+                };
                 for r in &mut self.pipe.results[stage.index()..] {
                     *r = None;
                 }
@@ -1073,8 +1063,8 @@ impl InspectorApp {
             };
             let c = g.candidates.get(k)?;
             let mut cloud = c.cloud.clone();
-            let mut color = if cloud.attributes.contains_key("part") {
-                ColorMode::Attribute("part".to_owned())
+            let mut color = if cloud.attributes.contains_key(crate::cloud::PART) {
+                ColorMode::Attribute(crate::cloud::PART.to_owned())
             } else {
                 solid.clone()
             };
@@ -1121,7 +1111,10 @@ impl InspectorApp {
                 let d = distances(&cloud.positions, &r.restored.positions);
                 cloud = with_scalar(cloud, RESIDUAL_ATTRIBUTE, d);
             }
-            Some((cloud, ColorMode::Attribute("observed".to_owned())))
+            Some((
+                cloud,
+                ColorMode::Attribute(crate::cloud::OBSERVED.to_owned()),
+            ))
         };
         match stage {
             Stage::Generate | Stage::Regions => generated(),
@@ -1147,8 +1140,9 @@ impl InspectorApp {
             );
             return;
         };
-        let result = crate::session::Session::record(p, input_path, 1.0, Stage::Restore, path)
-            .and_then(|s| s.save(path));
+        let result =
+            crate::session::Session::record(p, input_path, None, 1.0, Stage::Restore, path)
+                .and_then(|s| s.save(path));
         match result {
             Ok(()) => self.note(
                 Level::Info,
@@ -1292,7 +1286,7 @@ fn parameters(app: &mut InspectorApp, ui: &mut egui::Ui) {
                                 let g = match k {
                                     "prior" => GeneratorSpec::Prior(PriorParams::default()),
                                     "command" => GeneratorSpec::Command(
-                                        crate::generate::command::CommandParams::default(),
+                                        crate::plugin::CommandParams::default(),
                                     ),
                                     _ => GeneratorSpec::Import(
                                         crate::generate::import::ImportParams {
@@ -1360,7 +1354,7 @@ fn parameters(app: &mut InspectorApp, ui: &mut egui::Ui) {
                                     "parts" => RegionMethod::Parts,
                                     "manual" => RegionMethod::Manual,
                                     "command" => RegionMethod::Command(
-                                        crate::generate::command::CommandParams::default(),
+                                        crate::plugin::CommandParams::default(),
                                     ),
                                     _ => RegionMethod::Import {
                                         dir: PathBuf::new(),
@@ -1534,9 +1528,7 @@ fn stepper(app: &mut InspectorApp, ui: &mut egui::Ui) {
                 },
                 egui::Color32::from_rgb(44, 160, 44),
             ),
-            StepStatus::Failed(e) if *e == "cancelled" => {
-                (true, "cancelled".to_owned(), ui.visuals().warn_fg_color)
-            }
+            StepStatus::Cancelled => (true, "cancelled".to_owned(), ui.visuals().warn_fg_color),
             StepStatus::Failed(_) => (true, "failed".to_owned(), ui.visuals().error_fg_color),
         };
         ui.horizontal(|ui| {
@@ -1547,7 +1539,7 @@ fn stepper(app: &mut InspectorApp, ui: &mut egui::Ui) {
                 ui.painter()
                     .circle_stroke(rect.center(), 4.0, egui::Stroke::new(1.2, color));
             }
-            let label = format!("{} {}", stage.index(), step_label(stage));
+            let label = format!("{} {}", stage.index(), stage.label());
             let r = ui.selectable_label(shown == Some(stage), label);
             let r = match &status {
                 StepStatus::Failed(e) => r.on_hover_text(e.as_str()),

@@ -17,7 +17,7 @@ use crate::geom::depth::{DepthImage, SplatParams, SplatRadius, render_cloud};
 use crate::geom::hpr::{HprError, HprRadius, hpr};
 
 /// Name of the mask attribute a selection is stored in.
-pub const SELECTION_ATTRIBUTE: &str = "selection";
+pub const SELECTION_ATTRIBUTE: &str = crate::cloud::SELECTION;
 
 /// Undo steps kept per cloud; older ones are dropped.
 pub const UNDO_LIMIT: usize = 100;

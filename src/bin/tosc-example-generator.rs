@@ -64,10 +64,10 @@ fn run(mode: &str, dir: &Path) -> Result<(), String> {
     let text = std::fs::read(&job_path).map_err(|e| format!("{}: {e}", job_path.display()))?;
     let job: Job =
         serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", job_path.display()))?;
-    let (depth, _) = read_depth(&dir.join(&job.depth_png)).map_err(|e| e.to_string())?;
+    let (depth, _) = read_depth(&dir.join(&job.header.depth_png)).map_err(|e| e.to_string())?;
     let camera = Camera {
-        intrinsics: job.intrinsics,
-        pose: job.pose,
+        intrinsics: job.header.intrinsics,
+        pose: job.header.pose,
     };
     let seen = backproject(&depth, &camera).map_err(|e| e.to_string())?;
     if seen.is_empty() {
@@ -154,7 +154,7 @@ fn regions(dir: &Path) -> Result<(), String> {
     if job.format != JOB_FORMAT {
         return Err(format!("{}: not a {JOB_FORMAT}", job_path.display()));
     }
-    let (depth, _) = read_depth(&dir.join(&job.depth_png)).map_err(|e| e.to_string())?;
+    let (depth, _) = read_depth(&dir.join(&job.header.depth_png)).map_err(|e| e.to_string())?;
     let valid = depth.depth.iter().copied().filter(|&d| d > 0.0);
     let (lo, hi) = valid.fold((f32::INFINITY, 0.0_f32), |(lo, hi), d| {
         (lo.min(d), hi.max(d))

@@ -1,7 +1,7 @@
 //! `tosc dataset dae --count N --seed S -o DIR`: training or test data for the DAE
-//! (`shapes::dae_data`), written as `NumPy` arrays for `training/dae/train.py`.
+//! (`dataset::dae`), written as `NumPy` arrays for `training/dae/train.py`.
 //! `tosc dataset grasps --objects N --grasps G --seed S -o DIR`: `FlowGrasp` training data
-//! (`grasp::dataset`: procedural objects, task masks and texts, synthesised grasps).
+//! (`dataset::grasps`: procedural objects, task masks and texts, synthesised grasps).
 
 use std::path::{Path, PathBuf};
 
@@ -14,12 +14,14 @@ use serde::Serialize;
 use super::GlobalArgs;
 use super::common::{emit, progress};
 use crate::cloud::io::atomic_write;
+use crate::dataset::dae::{DaeSample, N_POINTS, dae_sample};
+use crate::dataset::grasps::{
+    GraspDataParams, GraspObject, N_POINTS as GRASP_POINTS, grasp_object,
+};
 use crate::flowgrasp::text::TEXT_DIM;
-use crate::grasp::dataset::{GraspDataParams, GraspObject, N_POINTS as GRASP_POINTS, grasp_object};
 use crate::hand::HandModel;
 use crate::hand::shadow::ShadowHand;
 use crate::shapes::Category;
-use crate::shapes::dae_data::{DaeSample, N_POINTS, dae_sample};
 use crate::shapes::generate;
 use crate::shapes::surface::sample_outer_surface;
 

@@ -3,7 +3,6 @@
 //! the whole flow, and recorded to Rerun.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
@@ -14,19 +13,15 @@ use super::GlobalArgs;
 use super::common::{RecordArgs, emit, finish_recording, load, load_mask};
 use crate::cloud::io::{Geometry, atomic_write, read_cloud, write_mesh};
 use crate::cloud::{PointCloud, TriMesh};
-use crate::flowgrasp::run::{GraspOrigin, evaluate_grasps};
-use crate::flowgrasp::{
-    Flow, FlowGrasp, FlowGraspInfo, SampleParams, Solver, TextEncoder, UpFrame,
-};
+use crate::flowgrasp::{Flow, FlowGraspInfo, SampleParams, Solver, UpFrame};
 use crate::geom::kdtree::KdTree;
 use crate::geom::sampling::sample_mesh;
-use crate::grasp::{
-    Diversity, GraspMetrics, MetricParams, ObjectShape, PhysicsObject, PhysicsParams, Summary,
-    diversity, summarise,
-};
-use crate::hand::load_hand;
+use crate::grasp::{Diversity, GraspMetrics, MetricParams, PhysicsParams, Summary};
 use crate::models::Backend;
-use crate::record::{GraspLogger, GraspScene};
+use crate::pipeline::grasp::{
+    FlowGraspModel, GraspModelSpec, GraspObject, GraspOutput, GraspParams, GraspTarget, grasp,
+};
+use crate::record::GraspLogger;
 use crate::shapes::Category;
 use crate::shapes::lexicon::task_parts;
 
@@ -223,7 +218,7 @@ fn task_region(
             if (g.scale - 1.0).abs() > f32::EPSILON {
                 other.scale(g.scale);
             }
-            let Some(m) = other.mask("task") else {
+            let Some(m) = other.mask(crate::cloud::TASK) else {
                 anyhow::bail!("{} has no `task` mask attribute", p.display());
             };
             let m = m.to_vec();
@@ -243,14 +238,14 @@ fn task_region(
         let mask = load_mask(spec, shape, &a.shape)?;
         return Ok(region(mask, format!("mask {spec}"), Vec::new()));
     }
-    if let Some(m) = shape.mask("task") {
+    if let Some(m) = shape.mask(crate::cloud::TASK) {
         return Ok(region(
             m.to_vec(),
             "the shape's task mask".into(),
             Vec::new(),
         ));
     }
-    if let Some((values, names)) = shape.labels("part") {
+    if let Some((values, names)) = shape.labels(crate::cloud::PART) {
         let category = match &a.category {
             Some(c) => Some(c.parse::<Category>().map_err(|e| anyhow::anyhow!("{e}"))?),
             None => infer_category(names),
@@ -305,13 +300,10 @@ fn write_npy(path: &Path, shape: &[u64], values: &[f32]) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write_outputs(
-    dir: &Path,
-    hand: &dyn crate::hand::HandModel,
-    flow: &Flow,
-    report: &Report,
-) -> anyhow::Result<()> {
+fn write_outputs(dir: &Path, out: &GraspOutput, report: &Report) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let hand = out.hand.as_ref();
+    let flow: &Flow = &out.flow;
     let dims = hand.layout().dims();
     let k = flow.grasps.len();
     for (i, x) in flow.grasps.iter().enumerate() {
@@ -341,174 +333,103 @@ fn write_outputs(
     Ok(())
 }
 
-/// The grasps' metrics against the object (`--object`, a mesh SHAPE, or SHAPE's points).
-struct Measured {
-    object: ObjectShape,
-    metrics: Vec<GraspMetrics>,
-    params: MetricParams,
-    physics: Option<PhysicsParams>,
-}
-
-fn measure(
+/// The object the metrics measure against: `--object`, else a mesh SHAPE; `None`: SHAPE's
+/// points.
+fn object(
+    g: &GlobalArgs,
     a: &GraspArgs,
-    hand: &dyn crate::hand::HandModel,
-    flow: &Flow,
-    shape: &PointCloud,
-    object_mesh: Option<&TriMesh>,
-) -> anyhow::Result<Measured> {
-    let object = match object_mesh {
-        Some(m) => ObjectShape::from_mesh(m).with_context(|| {
-            format!("object {}", a.object.as_ref().unwrap_or(&a.shape).display())
-        })?,
-        None => ObjectShape::from_cloud(shape)
-            .with_context(|| format!("shape {}", a.shape.display()))?,
+    shape_mesh: Option<TriMesh>,
+) -> anyhow::Result<Option<GraspObject>> {
+    let (mesh, path) = match &a.object {
+        Some(p) => (super::common::load_mesh(g, p)?, p),
+        None => match shape_mesh {
+            Some(m) => (m, &a.shape),
+            None => return Ok(None),
+        },
     };
-    let params = MetricParams {
-        contact_threshold: a.contact_threshold,
-        voxel_pitch: a.voxel,
-        ..MetricParams::default()
-    };
-    let physics_params = PhysicsParams::default();
-    let physics = if a.physics {
-        Some(PhysicsObject::from_object(&object)?)
-    } else {
-        None
-    };
-    // The same evaluation as the app's Grasp panel and `tosc run --grasps` (rayon).
-    let metrics = evaluate_grasps(
-        hand,
-        &object,
-        &flow.grasps,
-        GraspOrigin::FlowGrasp,
-        &params,
-        physics.as_ref().map(|p| (p, &physics_params)),
-    )?
-    .into_iter()
-    .map(|e| e.metrics)
-    .collect();
-    Ok(Measured {
-        object,
-        metrics,
-        params,
-        physics: physics.map(|_| physics_params),
-    })
-}
-
-/// Encodes SHAPE in the model's frame (`--up`) and samples: the flow (grasps in the object
-/// frame), the model-frame centre, and the encode and sample times (ms).
-fn sample(
-    model: &FlowGrasp,
-    a: &GraspArgs,
-    params: &SampleParams,
-    shape: &PointCloud,
-    mask: &[bool],
-    text_encoder: Option<&TextEncoder>,
-) -> anyhow::Result<(Flow, [f32; 3], f64, f64)> {
-    let t0 = Instant::now();
-    let embedding = model.embed_text(&a.task, text_encoder)?;
-    let cond = model.encode_in(a.up, &shape.positions, mask, &embedding)?;
-    let encode_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let t1 = Instant::now();
-    let flow = model.sample(&cond, params)?.in_frame(a.up);
-    let sample_ms = t1.elapsed().as_secs_f64() * 1e3;
-    Ok((flow, cond.centre, encode_ms, sample_ms))
+    let name = path.display().to_string();
+    Ok(Some(
+        GraspObject::new(mesh, name).with_context(|| format!("object {}", path.display()))?,
+    ))
 }
 
 pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.k > 0, "-k must be at least 1");
-    let hand = load_hand(&a.hand)?;
     let backend: Backend = a.backend.parse()?;
-    let model_path = match &a.model {
-        Some(p) => p.clone(),
-        None => FlowGrasp::default_path()?,
-    };
-    let model = FlowGrasp::load(&model_path, &backend, hand.as_ref())?;
-    let text_encoder = match (&a.text_encoder, &a.tokenizer) {
-        (Some(m), Some(t)) => Some(TextEncoder::load(m, t, &backend)?),
-        _ => None,
-    };
+    let model = FlowGraspModel::load(&GraspModelSpec {
+        model: a.model.clone(),
+        hand: a.hand.clone(),
+        backend,
+        text_encoder: a.text_encoder.clone().zip(a.tokenizer.clone()),
+    })?;
     let (shape, shape_mesh) = load_shape(g, &a.shape)?;
     let (mask, region) = task_region(g, a, &shape)?;
-
-    let params = SampleParams {
+    let object = object(g, a, shape_mesh)?;
+    let params = GraspParams {
         k: a.k,
         steps: a.steps,
         solver: a.solver.into(),
         seed: a.seed,
+        up: Some(a.up.up()),
+        synthesiser: false,
+        physics: a.physics,
+        metrics: MetricParams {
+            contact_threshold: a.contact_threshold,
+            voxel_pitch: a.voxel,
+            ..MetricParams::default()
+        },
     };
-    let (flow, centre, encode_ms, sample_ms) =
-        sample(&model, a, &params, &shape, &mask, text_encoder.as_ref())?;
-
-    let object_mesh = match &a.object {
-        Some(p) => Some(super::common::load_mesh(g, p)?),
-        None => shape_mesh,
+    let target = GraspTarget {
+        shape: &shape,
+        mask: &mask,
+        task: &a.task,
+        prior_up: None,
+        object: object.as_ref(),
     };
-    let measured = measure(a, hand.as_ref(), &flow, &shape, object_mesh.as_ref())?;
-    let (object, metrics, metric_params, physics) = (
-        &measured.object,
-        measured.metrics,
-        measured.params,
-        measured.physics,
-    );
-    let summary = summarise(&metrics);
+    let out = grasp(Some(&model), &target, &params)
+        .with_context(|| format!("grasping {}", a.shape.display()))?;
     let report = Report {
         shape: a.shape.clone(),
         task: a.task.clone(),
-        hand: hand.name().to_owned(),
+        hand: out.hand_name.clone(),
         model: model.info().clone(),
-        text_encoder: text_encoder
-            .as_ref()
-            .map_or(crate::flowgrasp::text::BUILTIN_ENCODER, TextEncoder::name)
-            .to_owned(),
-        params,
+        text_encoder: model.text_encoder_name().to_owned(),
+        params: params.sample(),
         task_region: region,
-        up: a.up.up(),
-        centre,
-        object_kind: if object.is_mesh() { "mesh" } else { "cloud" },
-        object_volume_cm3: object.volume() * 1e6,
-        metric_params,
-        physics,
-        encode_ms,
-        sample_ms,
-        diversity: diversity(hand.as_ref(), &flow.grasps)?,
-        summary,
-        grasps: flow
+        up: out.up,
+        centre: out.centre,
+        object_kind: match out.against {
+            crate::pipeline::grasp::ObjectKind::Mesh => "mesh",
+            crate::pipeline::grasp::ObjectKind::Cloud => "cloud",
+        },
+        object_volume_cm3: out.object_volume_cm3,
+        metric_params: params.metrics,
+        physics: out.physics,
+        encode_ms: out.encode_ms,
+        sample_ms: out.sample_ms,
+        diversity: out.diversity,
+        summary: out.summary.clone(),
+        grasps: out
             .grasps
             .iter()
-            .zip(&metrics)
-            .enumerate()
-            .map(|(k, (x, m))| GraspReport {
-                k,
-                vector: x.clone(),
-                metrics: m.clone(),
+            .map(|e| GraspReport {
+                k: e.index,
+                vector: e.vector.clone(),
+                metrics: e.metrics.clone(),
             })
             .collect(),
     };
-
     let rec = a.record.recorder()?;
-    let mut shown = shape.clone();
-    shown.attributes.remove("task");
     let logged = GraspLogger {
         flow_hands: a.flow_hands,
     }
-    .log(
-        &rec,
-        &GraspScene {
-            shape: &shown,
-            mask: &mask,
-            object: object_mesh.as_ref(),
-            hand: hand.as_ref(),
-            flow: &flow,
-            metrics: &metrics,
-            summary: Some(&report.summary),
-        },
-    );
+    .log_output(&rec, &out);
     if let Err(e) = logged {
         tracing::warn!("recording the grasps: {e}");
     }
     finish_recording(rec);
     if let Some(dir) = &a.output {
-        write_outputs(dir, hand.as_ref(), &flow, &report)?;
+        write_outputs(dir, &out, &report)?;
     }
     emit(g, &report, || text(&report))
 }

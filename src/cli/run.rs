@@ -11,18 +11,19 @@ use super::GlobalArgs;
 use super::common::{RecordArgs, emit, finish_recording, load};
 use crate::cloud::io::{Geometry, write_cloud};
 use crate::cloud::{Attribute, PointCloud};
-use crate::flowgrasp::run::{EvaluatedGrasp, GraspSet, GraspTarget, sample_and_evaluate};
-use crate::flowgrasp::{FlowGrasp, SampleParams, UpFrame};
-use crate::generate::command::CommandParams;
+use crate::flowgrasp::UpFrame;
 use crate::generate::import::ImportParams;
 use crate::generate::{GeneratorSpec, PriorParams};
 use crate::geom::depth::write_depth;
-use crate::grasp::{Diversity, GraspMetrics, MetricParams, ObjectShape, Summary};
-use crate::hand::{HandModel, load_hand};
+use crate::grasp::{Diversity, Summary};
+use crate::pipeline::grasp::{
+    EvaluatedGrasp, FlowGraspModel, GraspModel, GraspModelSpec, GraspObject, GraspOutput, UpSource,
+};
 use crate::pipeline::{
     Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
 };
-use crate::record::{GraspLogger, GraspScene, Recorder, StageLogger};
+use crate::plugin::CommandParams;
+use crate::record::{Recorder, StageLogger};
 use crate::regions::RegionMethod;
 use crate::session::Session;
 use crate::shapes::Category;
@@ -271,6 +272,7 @@ fn parse_regions(spec: &str, timeout: f64) -> anyhow::Result<RegionMethod> {
     }
 }
 
+#[allow(clippy::too_many_lines)] // parse, configure stage 9, run, record, report, in order
 pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
     let category: Category = a.category.parse()?;
     let cloud = match load(g, &a.cloud)? {
@@ -296,25 +298,51 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
     params.generate.scales.clone_from(&a.scales);
     params.regions.method = parse_regions(&a.regions, a.timeout)?;
     params.align.icp.w_task = a.w_task;
+    if let Some(k) = a.grasps {
+        anyhow::ensure!(k > 0, "--grasps must be at least 1");
+        params.grasp.k = k;
+        params.grasp.seed = a.seed;
+        params.grasp.up = a.up.map(|f| f.up());
+    }
     let mut pipeline = Pipeline::new(params, shape_model());
     pipeline.set_input(PipelineInput {
         cloud,
         category,
         task: a.task.clone(),
     });
-    let rec = a.record.recorder()?;
-    let (stages, error) = execute(&mut pipeline, &rec);
-    let stopped = check_stop(error);
-    let grasps = match (&stopped, a.grasps) {
-        (Ok(None), Some(k)) => Some(grasp_stage(g, a, &pipeline, &rec, k)),
-        _ => None,
+    let grasp_model = match a.grasps {
+        Some(_) => {
+            let m = Arc::new(load_grasp_model(a.grasp_model.clone())?);
+            pipeline.set_grasp_model(Some(m.clone()));
+            if let Some(path) = &a.object {
+                let mesh = super::common::load_mesh(g, path)?;
+                let object = GraspObject::new(mesh, path.display().to_string())
+                    .with_context(|| format!("object {}", path.display()))?;
+                pipeline.set_object(Some(Arc::new(object)));
+            }
+            Some(m)
+        }
+        None => None,
     };
+    let until = if a.grasps.is_some() {
+        Stage::Grasp
+    } else {
+        Stage::Restore
+    };
+    let rec = a.record.recorder()?;
+    let (stages, error) = execute(&mut pipeline, &rec, until);
     finish_recording(rec);
-    let stopped = stopped?;
-    let grasps = grasps.transpose()?;
+    let stopped = check_stop(error)?;
     let session = match &a.session {
         Some(path) => {
-            let s = Session::record(&pipeline, &a.cloud, g.scale, Stage::Restore, path)?;
+            let s = Session::record(
+                &pipeline,
+                &a.cloud,
+                a.object.as_deref(),
+                g.scale,
+                until,
+                path,
+            )?;
             s.save(path)?;
             Some(path.clone())
         }
@@ -324,10 +352,19 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
         Some(dir) => write_outputs(&pipeline, dir)?,
         None => Vec::new(),
     };
-    if let (Some(dir), Some((_, set, hand))) = (&a.output, &grasps) {
-        outputs.extend(write_grasps(dir, hand.as_ref(), set)?);
-    }
-    let grasps = grasps.map(|(r, _, _)| r);
+    let grasps = match (pipeline.grasp_output(), &grasp_model) {
+        (Some(out), Some(m)) => {
+            if let Some(dir) = &a.output {
+                outputs.extend(write_grasps(dir, out)?);
+            }
+            let seconds = stages
+                .iter()
+                .find(|t| t.stage == Stage::Grasp)
+                .map_or(0.0, |t| t.seconds);
+            Some(grasps_report(out, m, seconds))
+        }
+        _ => None,
+    };
     report(
         g,
         &pipeline,
@@ -342,134 +379,70 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
     )
 }
 
-/// `--grasps K`: FlowGrasp on the restored shape and its task mask, the metrics, and the
-/// grasps logged to `rec` (as `tosc grasp`).
-fn grasp_stage(
-    g: &GlobalArgs,
-    a: &RunArgs,
-    p: &Pipeline,
-    rec: &Recorder,
-    k: usize,
-) -> anyhow::Result<(GraspsReport, GraspSet, Box<dyn HandModel>)> {
-    anyhow::ensure!(k > 0, "--grasps must be at least 1");
-    let restored = &p
-        .restore_output()
-        .context("--grasps needs the restored shape")?
-        .restored;
-    let mask: Vec<bool> = match restored.attributes.get("task") {
-        Some(Attribute::Mask(m)) if m.len() == restored.len() => m.clone(),
-        _ => vec![true; restored.len()],
-    };
-    let hand = load_hand("shadow")?;
-    let model_path = match &a.grasp_model {
-        Some(m) => m.clone(),
-        None => FlowGrasp::default_path()?,
-    };
-    let backend = crate::models::runtime::active_backend().unwrap_or_default();
-    let model = FlowGrasp::load(&model_path, &backend, hand.as_ref())?;
-    let mesh = match &a.object {
-        Some(path) => Some(super::common::load_mesh(g, path)?),
-        None => None,
-    };
-    let object = match &mesh {
-        Some(m) => ObjectShape::from_mesh(m).with_context(|| {
-            format!(
-                "object {}",
-                a.object.as_deref().unwrap_or(Path::new("")).display()
-            )
-        })?,
-        None => ObjectShape::from_cloud(restored).context("the restored shape")?,
-    };
-    let text = model.embed_text(&a.task, None)?;
-    let prior_up = p
-        .generate_output()
-        .and_then(|g| g.prior.as_ref())
-        .and_then(|prior| UpFrame::from_up(prior.up()));
-    let (frame, up_source) = match (a.up, prior_up) {
-        (Some(f), _) => (f, "--up"),
-        (None, Some(f)) => (f, "prior"),
-        (None, None) => (UpFrame::IDENTITY, "default"),
-    };
-    let params = SampleParams {
-        k,
-        seed: a.seed,
-        ..SampleParams::default()
-    };
-    let t0 = std::time::Instant::now();
-    let target = GraspTarget {
-        shape: &restored.positions,
-        mask: &mask,
-        text: &text,
-        object: &object,
-        frame,
-    };
-    let set = sample_and_evaluate(
-        &model,
-        hand.as_ref(),
-        &target,
-        &params,
-        &MetricParams::default(),
-        None,
-    )?;
-    let sample_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let metrics: Vec<GraspMetrics> = set.grasps.iter().map(|e| e.metrics.clone()).collect();
-    let mut shown = restored.clone();
-    shown.attributes.remove("task");
-    let logged = GraspLogger { flow_hands: 1 }.log(
-        rec,
-        &GraspScene {
-            shape: &shown,
-            mask: &mask,
-            object: mesh.as_ref(),
-            hand: hand.as_ref(),
-            flow: &set.flow,
-            metrics: &metrics,
-            summary: Some(&set.summary),
-        },
-    );
-    if let Err(e) = logged {
-        tracing::warn!("recording the grasps: {e}");
-    }
-    let report = GraspsReport {
+/// The grasp model of `run` and `replay`: `FlowGrasp` (the shipped one, or `path`) with the
+/// Shadow hand, on the backend the DAE installed.
+fn load_grasp_model(path: Option<PathBuf>) -> anyhow::Result<FlowGraspModel> {
+    Ok(FlowGraspModel::load(&GraspModelSpec {
+        model: path,
+        backend: crate::models::runtime::active_backend().unwrap_or_default(),
+        ..GraspModelSpec::default()
+    })?)
+}
+
+/// What `--grasps K` reports of stage 9.
+fn grasps_report(out: &GraspOutput, model: &FlowGraspModel, seconds: f64) -> GraspsReport {
+    GraspsReport {
         model: model.info().encoder.clone(),
-        up: frame.up(),
-        up_source,
-        against: if mesh.is_some() { "mesh" } else { "restored" },
-        sample_ms,
-        summary: set.summary.clone(),
-        diversity: set.diversity,
-        grasps: set.grasps.clone(),
-    };
-    Ok((report, set, hand))
+        up: out.up,
+        up_source: match out.up_source {
+            UpSource::Given => "--up",
+            UpSource::Prior => "prior",
+            UpSource::Default => "default",
+        },
+        against: match out.against {
+            crate::pipeline::grasp::ObjectKind::Mesh => "mesh",
+            crate::pipeline::grasp::ObjectKind::Cloud => "restored",
+        },
+        sample_ms: seconds * 1e3,
+        summary: out.summary.clone(),
+        diversity: out.diversity,
+        grasps: out.grasps.clone(),
+    }
 }
 
 /// The hands of `--grasps` as meshes (object frame) and their vectors.
-fn write_grasps(dir: &Path, hand: &dyn HandModel, set: &GraspSet) -> anyhow::Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for (i, gr) in set.grasps.iter().enumerate() {
+fn write_grasps(dir: &Path, out: &GraspOutput) -> anyhow::Result<Vec<PathBuf>> {
+    let hand = out.hand.as_ref();
+    let mut files = Vec::new();
+    for (i, gr) in out.grasps.iter().enumerate() {
         let path = dir.join(format!("grasp_{i:02}.ply"));
         crate::cloud::io::write_mesh(&path, &hand.posed_mesh(&gr.vector)?)?;
-        out.push(path);
+        files.push(path);
     }
     let path = dir.join("grasps.json");
     let json = serde_json::json!({
         "hand": hand.name(),
         "normalised": false,
         "frame": "object, metres and radians",
-        "grasps": set.flow.grasps,
+        "grasps": out.flow.grasps,
     });
     crate::cloud::io::atomic_write(&path, |w| {
         serde_json::to_writer_pretty(&mut *w, &json).map_err(std::io::Error::other)?;
         w.write_all(b"\n")
     })?;
-    out.push(path);
-    Ok(out)
+    files.push(path);
+    Ok(files)
 }
 
 pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
     let session = Session::load(&a.session)?;
     let (input_path, _) = session.load_input(&a.session)?;
-    let r = session.replay(&a.session, shape_model())?;
+    let grasp_model: Option<Arc<dyn GraspModel>> = if session.until >= Stage::Grasp {
+        Some(Arc::new(load_grasp_model(None)?))
+    } else {
+        None
+    };
+    let r = session.replay(&a.session, shape_model(), grasp_model)?;
     let stopped = check_stop(r.error)?;
     let outputs = match &a.output {
         Some(dir) => write_outputs(&r.pipeline, dir)?,
@@ -526,11 +499,15 @@ pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
 
 /// Runs to the end, logging each stage to `rec`; a missing model is not an error for the
 /// CLI (stages 0–6 stand), nor is a recording that fails (a warning).
-fn execute(pipeline: &mut Pipeline, rec: &Recorder) -> (Vec<StageTime>, Option<PipelineError>) {
+fn execute(
+    pipeline: &mut Pipeline,
+    rec: &Recorder,
+    until: Stage,
+) -> (Vec<StageTime>, Option<PipelineError>) {
     let mut stages = Vec::new();
     let mut logger = StageLogger::new();
     let cancel = std::sync::atomic::AtomicBool::new(false);
-    let r = pipeline.run(Stage::Restore, &cancel, &mut |e| {
+    let r = pipeline.run(until, &cancel, &mut |e| {
         if let crate::pipeline::Event::Finished {
             stage,
             cached,
@@ -559,7 +536,7 @@ fn execute(pipeline: &mut Pipeline, rec: &Recorder) -> (Vec<StageTime>, Option<P
 fn check_stop(error: Option<PipelineError>) -> anyhow::Result<Option<String>> {
     match error {
         None => Ok(None),
-        Some(e) if matches!(e.source, StageError::NoModel) => {
+        Some(e) if matches!(*e.source, StageError::NoModel) => {
             tracing::warn!("{e}");
             Ok(Some(e.to_string()))
         }
@@ -589,7 +566,7 @@ fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let regions = p.regions_output();
     if let Some(i) = p.input_output() {
         let c = match regions {
-            Some(r) => with_mask(i.cloud.clone(), "task", &r.input),
+            Some(r) => with_mask(i.cloud.clone(), crate::cloud::TASK, &r.input),
             None => i.cloud.clone(),
         };
         put("input.ply".into(), &c)?;
@@ -601,7 +578,7 @@ fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
         for (i, c) in g.candidates.iter().enumerate() {
             let mask = regions.and_then(|r| r.candidates.get(i).cloned().flatten());
             let cloud = match mask {
-                Some(m) => with_mask(c.cloud.clone(), "task", &m),
+                Some(m) => with_mask(c.cloud.clone(), crate::cloud::TASK, &m),
                 None => c.cloud.clone(),
             };
             put(format!("candidate_{i}_generated.ply"), &cloud)?;
@@ -611,7 +588,7 @@ fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
         for (i, c) in a.candidates.iter().enumerate() {
             let cloud = with_mask(
                 PointCloud::from_positions(c.aligned.clone()),
-                "task",
+                crate::cloud::TASK,
                 &c.task_mask,
             );
             put(format!("candidate_{i}_aligned.ply"), &cloud)?;
@@ -679,7 +656,7 @@ fn report(
                 icp_task_rmse_m: a.refine.task_rmse,
                 icp_iterations: a.refine.iterations,
                 observed_in_fused: f
-                    .mask("observed")
+                    .mask(crate::cloud::OBSERVED)
                     .map_or(0, |m| m.iter().filter(|&&b| b).count()),
                 plausibility: scores
                     .and_then(|s| s.evaluations.get(i))

@@ -80,7 +80,7 @@ pub(super) fn run_synth(g: &GlobalArgs, a: &SynthArgs) -> anyhow::Result<()> {
     io::write_mesh(&dir.join("mesh.ply"), &mesh)?;
     let mut cloud = sample_mesh(&mesh, a.n, a.seed)?;
     let task = a.task.as_deref().map(|t| task_parts(category, t));
-    if let (Some(task), Some((values, names))) = (&task, cloud.labels("part")) {
+    if let (Some(task), Some((values, names))) = (&task, cloud.labels(crate::cloud::PART)) {
         let wanted: Vec<u32> = names
             .iter()
             .enumerate()
@@ -90,7 +90,7 @@ pub(super) fn run_synth(g: &GlobalArgs, a: &SynthArgs) -> anyhow::Result<()> {
         let mask = values.iter().map(|v| wanted.contains(v)).collect();
         cloud
             .attributes
-            .insert("task".into(), Attribute::Mask(mask));
+            .insert(crate::cloud::TASK.into(), Attribute::Mask(mask));
     }
     io::write_cloud(&dir.join("complete.ply"), &cloud)?;
     let json = dir.join("object.json");
@@ -202,7 +202,7 @@ pub(super) fn run_scan(g: &GlobalArgs, a: &ScanArgs) -> anyhow::Result<()> {
         paths::TRUTH,
         &mesh,
         &if mesh.face_parts.is_some() {
-            ColorBy::Attribute("part".to_owned())
+            ColorBy::Attribute(crate::cloud::PART.to_owned())
         } else {
             ColorBy::Solid(MESH_DEFAULT)
         },

@@ -7,6 +7,18 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+/// The attribute names the pipeline, the app, the recorder and the CLI share (written once
+/// here: a typo in one of them would silently lose a mask).
+///
+/// The task region: a [`Attribute::Mask`] of the points the hand must touch.
+pub const TASK: &str = "task";
+/// A fused candidate's observed points: a [`Attribute::Mask`].
+pub const OBSERVED: &str = "observed";
+/// Part labels of procedural objects and scans: a [`Attribute::Label`].
+pub const PART: &str = "part";
+/// The app's painted selection: a [`Attribute::Mask`].
+pub const SELECTION: &str = "selection";
+
 /// A named per-point (or per-face) attribute.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Attribute {
@@ -237,6 +249,29 @@ pub struct TriMesh {
 }
 
 impl TriMesh {
+    /// Area-weighted vertex normals (each face adds its cross product, whose length is
+    /// twice its area), unit length; +y for vertices no face touches. Faces with an index
+    /// out of range are skipped. The one implementation: the renderer, the recorder and the
+    /// MANO hand's skinned mesh all use it.
+    #[must_use]
+    pub fn vertex_normals(&self) -> Vec<[f32; 3]> {
+        use glam::Vec3;
+        let mut acc = vec![Vec3::ZERO; self.vertices.len()];
+        let corner = |i: u32| self.vertices.get(i as usize).map(|&p| Vec3::from(p));
+        for f in &self.faces {
+            let (Some(a), Some(b), Some(c)) = (corner(f[0]), corner(f[1]), corner(f[2])) else {
+                continue;
+            };
+            let n = (b - a).cross(c - a);
+            for &i in f {
+                acc[i as usize] += n;
+            }
+        }
+        acc.into_iter()
+            .map(|n| n.normalize_or(Vec3::Y).to_array())
+            .collect()
+    }
+
     /// Bounds of the vertices, `None` for an empty mesh.
     #[must_use]
     pub fn bounds(&self) -> Option<Bounds> {

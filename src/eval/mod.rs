@@ -38,13 +38,10 @@ use crate::geom::metrics::{
     CompletionMetrics, MetricsParams, Normalization, Normalize, chamfer_l2, completion_metrics,
 };
 use crate::pipeline::{Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage};
-use crate::shapes::lexicon::{Intent, intent_parts};
+use crate::shapes::OBJECT_SEED_BASE;
+use crate::shapes::lexicon::{Intent, intent_parts, task_sentence};
 use crate::shapes::scanner::{ScanParams, Viewpoints, scan};
 use crate::shapes::{Category, generate};
-
-/// Object seeds of the benchmark start here: far from the prior's template seeds (the
-/// pipeline seed onwards, 0–5 by default) and the DAE data streams.
-pub const OBJECT_SEED_BASE: u64 = 7_000_000;
 
 /// What to evaluate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -244,18 +241,6 @@ pub struct Sample {
     pub task_mask: Vec<bool>,
 }
 
-/// The sentence for `intent` on `category` (one the lexicon reads as that intent).
-#[must_use]
-pub fn task_sentence(category: Category, intent: Intent) -> String {
-    let object = category.name().replace('_', " ");
-    match intent {
-        Intent::Use => format!("use the {object}"),
-        Intent::Hold => format!("hold the {object}"),
-        Intent::LiftUp => format!("lift up the {object}"),
-        Intent::HandOver => format!("hand over the {object}"),
-    }
-}
-
 /// Sample `index` of the stream `seed`.
 ///
 /// # Errors
@@ -284,7 +269,7 @@ pub fn sample(seed: u64, index: usize) -> Result<Sample, EvalError> {
         .iter()
         .map(|&p| p.to_owned())
         .collect();
-    let task_mask = match view.complete.attributes.get("part") {
+    let task_mask = match view.complete.attributes.get(crate::cloud::PART) {
         Some(Attribute::Label { values, names }) => values
             .iter()
             .map(|&v| {

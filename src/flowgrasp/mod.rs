@@ -25,7 +25,6 @@
 
 pub mod frame;
 pub mod model;
-pub mod run;
 pub mod sampler;
 pub mod text;
 pub mod text_onnx;

@@ -46,6 +46,9 @@ pub struct FlowGraspInfo {
     pub encoder: PathBuf,
     /// The velocity file.
     pub velocity: PathBuf,
+    /// The first 16 hex digits of the encoder's SHA-256 and of the velocity net's, joined
+    /// by `+`: names the weights wherever the files lie.
+    pub digest: String,
     /// The hand it was trained for (`tosc.hand`).
     pub hand: String,
     /// Grasp-vector dimensions (`tosc.dims`).
@@ -183,6 +186,7 @@ fn read_info(
     Ok(FlowGraspInfo {
         encoder: PathBuf::new(),
         velocity: PathBuf::new(),
+        digest: String::new(),
         hand: hand.name().to_owned(),
         dims,
         n_points,
@@ -347,6 +351,7 @@ impl FlowGrasp {
         let velocity = ModelFile::session_best(&vel)?;
         info.encoder = enc_path;
         info.velocity = vel_path;
+        info.digest = format!("{}+{}", enc.digest(), vel.digest());
         tracing::debug!(encoder = %info.encoder.display(), %backend, cond_dim = info.cond_dim, "FlowGrasp loaded");
         Ok(Self {
             encoder: Mutex::new(encoder),

@@ -1,11 +1,10 @@
-//! The external command protocol (DESIGN §1; `docs/plugins.md`): the inspector writes a job
-//! directory, runs the user's program with the directory as its last argument — directly,
-//! never through a shell — under a time limit, and reads back what the program listed in
-//! `result.json`.
+//! Candidates from an external program through the protocol of [`crate::plugin`]
+//! (DESIGN §1; `docs/plugins.md`): the inspector writes a job directory, runs the user's
+//! program on it and reads back what the program listed in `result.json`.
 //!
 //! The job directory holds `job.json` ([`Job`], schema [`JOB_FORMAT`] version
-//! [`JOB_VERSION`]), `depth.png` (16-bit, millimetres) with its camera sidecar
-//! `depth.json`, and `partial.ply` (the input cloud). The program writes its shapes (any
+//! [`JOB_VERSION`]: the shared [`JobHeader`] and the scales), `depth.png` (16-bit,
+//! millimetres) with its camera sidecar `depth.json`, and `partial.ply` (the input cloud). The program writes its shapes (any
 //! cloud or mesh format `tosc` reads) and images (PNG) beside them, and `result.json`
 //! ([`JobResult`]) listing one entry per control scale. The program's stdout and stderr go
 //! to `stdout.txt` and `stderr.txt` there.
@@ -16,20 +15,15 @@
 //! listed file that is missing or unreadable.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
 use super::import::{load_image, load_shape};
-use super::{
-    GenerateError, GenerateOutput, GenerateRequest, Generated, Generator, ShapeFrame, check_cancel,
-};
-use crate::cloud::io::{IoError, atomic_write, write_cloud};
-use crate::geom::camera::{Intrinsics, Pose};
-use crate::geom::depth::io::DEPTH_UNIT_M;
-use crate::geom::depth::write_depth;
+use super::{GenerateError, GenerateOutput, GenerateRequest, Generated, Generator, ShapeFrame};
+use crate::cloud::io::IoError;
+use crate::plugin::CommandParams;
+use crate::plugin::{JobDir, JobHeader, JobInputs, run_program, write_inputs, write_json};
 
 /// `format` of `job.json`.
 pub const JOB_FORMAT: &str = "tosc-generate-job";
@@ -39,35 +33,6 @@ pub const JOB_VERSION: u32 = 1;
 pub const RESULT_FORMAT: &str = "tosc-generate-result";
 /// Schema version of `result.json` this reader accepts.
 pub const RESULT_VERSION: u32 = 1;
-
-/// Parameters of the command generator.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct CommandParams {
-    /// The program (a path, or a name looked up on `PATH`).
-    pub program: PathBuf,
-    /// Arguments before the job directory (default none).
-    pub args: Vec<String>,
-    /// Time limit in seconds (default 600: a diffusion model on a CPU is slow).
-    pub timeout_s: f64,
-    /// Where to make the job directory (it is kept); `None` = a temporary directory,
-    /// removed afterwards (default).
-    pub job_dir: Option<PathBuf>,
-    /// Ask for RGB images as well as shapes (default true).
-    pub images: bool,
-}
-
-impl Default for CommandParams {
-    fn default() -> Self {
-        Self {
-            program: PathBuf::new(),
-            args: Vec::new(),
-            timeout_s: 600.0,
-            job_dir: None,
-            images: true,
-        }
-    }
-}
 
 /// What the program is asked to produce.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -88,25 +53,11 @@ pub struct Job {
     pub format: String,
     /// [`JOB_VERSION`].
     pub version: u32,
-    /// The depth image (16-bit PNG; value × `depth_unit_m` = metres along the camera z; 0 =
-    /// no depth).
-    pub depth_png: String,
-    /// Metres per PNG unit.
-    pub depth_unit_m: f32,
-    /// Camera intrinsics (pixels; `OpenCV` convention).
-    pub intrinsics: Intrinsics,
-    /// Camera pose in the object frame (rotation columns = camera axes; position).
-    pub pose: Pose,
-    /// The partial input cloud (PLY).
-    pub partial_ply: String,
-    /// Category prompt C.
-    pub category: String,
-    /// Task text G.
-    pub task: String,
+    /// The depth view, the input cloud, C, G and the seed.
+    #[serde(flatten)]
+    pub header: JobHeader,
     /// Control scales λ, one shape each.
     pub scales: Vec<f32>,
-    /// Seed for every random choice of the program.
-    pub seed: u64,
     /// What to produce.
     pub produce: Produce,
 }
@@ -166,23 +117,8 @@ impl Generator for CommandGenerator {
         cancel: &AtomicBool,
     ) -> Result<GenerateOutput, GenerateError> {
         let p = &self.params;
-        if !(p.timeout_s.is_finite() && p.timeout_s > 0.0) {
-            return Err(GenerateError::InvalidParameter {
-                name: "command.timeout_s",
-                detail: format!("must be positive, got {}", p.timeout_s),
-            });
-        }
-        let temp;
-        let dir: &Path = if let Some(d) = &p.job_dir {
-            std::fs::create_dir_all(d).map_err(|e| IoError::new(d, e))?;
-            d
-        } else {
-            temp = tempfile::Builder::new()
-                .prefix("tosc-job-")
-                .tempdir()
-                .map_err(|e| IoError::new(&std::env::temp_dir(), e))?;
-            temp.path()
-        };
+        let job = JobDir::new(p, "tosc-job-")?;
+        let dir = job.path();
         write_job(dir, req, p.images)?;
         run_program(p, dir, cancel)?;
         read_result(dir, req)
@@ -191,105 +127,29 @@ impl Generator for CommandGenerator {
 
 /// Writes `job.json`, `depth.png` (+ `depth.json`) and `partial.ply` into `dir`.
 fn write_job(dir: &Path, req: &GenerateRequest<'_>, images: bool) -> Result<(), GenerateError> {
-    write_depth(&dir.join("depth.png"), req.depth, req.camera)?;
-    write_cloud(&dir.join("partial.ply"), req.input)?;
+    let header = write_inputs(
+        dir,
+        &JobInputs {
+            depth: req.depth,
+            camera: req.camera,
+            input: req.input,
+            category: req.category.name(),
+            task: req.task,
+            seed: req.seed,
+        },
+    )?;
     let job = Job {
         format: JOB_FORMAT.into(),
         version: JOB_VERSION,
-        depth_png: "depth.png".into(),
-        depth_unit_m: DEPTH_UNIT_M,
-        intrinsics: req.camera.intrinsics,
-        pose: req.camera.pose,
-        partial_ply: "partial.ply".into(),
-        category: req.category.name().into(),
-        task: req.task.into(),
+        header,
         scales: req.scales.to_vec(),
-        seed: req.seed,
         produce: Produce {
             shapes: true,
             images,
             points: req.points,
         },
     };
-    let path = dir.join("job.json");
-    atomic_write(&path, |w| {
-        serde_json::to_writer_pretty(&mut *w, &job).map_err(std::io::Error::other)?;
-        w.write_all(b"\n")
-    })?;
-    Ok(())
-}
-
-/// Runs the program on `dir` (no shell), polling for exit, cancellation and the time limit;
-/// its output goes to `stdout.txt` and `stderr.txt` there. Shared with the regions stage's
-/// command protocol (`regions::command`).
-///
-/// # Errors
-/// [`GenerateError::Spawn`], [`GenerateError::Timeout`], [`GenerateError::Failed`] (with
-/// the tail of its stderr), [`GenerateError::Cancelled`].
-pub fn run_program(
-    p: &CommandParams,
-    dir: &Path,
-    cancel: &AtomicBool,
-) -> Result<(), GenerateError> {
-    let out_path = dir.join("stdout.txt");
-    let err_path = dir.join("stderr.txt");
-    let stdout = std::fs::File::create(&out_path).map_err(|e| IoError::new(&out_path, e))?;
-    let stderr = std::fs::File::create(&err_path).map_err(|e| IoError::new(&err_path, e))?;
-    let mut child = Command::new(&p.program)
-        .args(&p.args)
-        .arg(dir)
-        .current_dir(dir)
-        .stdin(Stdio::null())
-        .stdout(stdout)
-        .stderr(stderr)
-        .spawn()
-        .map_err(|source| GenerateError::Spawn {
-            program: p.program.clone(),
-            source,
-        })?;
-    let start = Instant::now();
-    let limit = Duration::from_secs_f64(p.timeout_s);
-    let status = loop {
-        match child.try_wait() {
-            Ok(Some(status)) => break status,
-            Ok(None) => {}
-            Err(source) => {
-                return Err(GenerateError::Spawn {
-                    program: p.program.clone(),
-                    source,
-                });
-            }
-        }
-        let cancelled = check_cancel(cancel).is_err();
-        if cancelled || start.elapsed() > limit {
-            // Kill and reap; errors here mean it already exited.
-            let _ = child.kill();
-            let _ = child.wait();
-            if cancelled {
-                return Err(GenerateError::Cancelled);
-            }
-            return Err(GenerateError::Timeout {
-                program: p.program.clone(),
-                seconds: p.timeout_s,
-                job_dir: dir.to_path_buf(),
-            });
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    if !status.success() {
-        let text = std::fs::read_to_string(&err_path).unwrap_or_default();
-        let tail: Vec<&str> = text.lines().rev().take(5).collect();
-        let tail: Vec<&str> = tail.into_iter().rev().collect();
-        return Err(GenerateError::Failed {
-            program: p.program.clone(),
-            status: status.to_string(),
-            stderr: if tail.is_empty() {
-                "(empty)".into()
-            } else {
-                tail.join(" | ")
-            },
-        });
-    }
+    write_json(&dir.join("job.json"), &job)?;
     Ok(())
 }
 

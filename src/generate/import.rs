@@ -14,7 +14,6 @@
 //! The directory's candidates are used in ascending λ; requested scales that differ are
 //! reported in the log, not an error (the directory is what was computed).
 
-use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
@@ -25,7 +24,7 @@ use super::{
     GenerateError, GenerateOutput, GenerateRequest, Generated, Generator, RgbaImage, ShapeFrame,
     check_cancel, geom,
 };
-use crate::cloud::io::{Geometry, IoError, IoErrorKind, read_cloud, read_geometry};
+use crate::cloud::io::{Geometry, IoError, read_cloud, read_geometry};
 use crate::cloud::{PointCloud, TriMesh};
 use crate::geom::sampling::{resample, sample_mesh};
 
@@ -260,49 +259,10 @@ pub fn load_shape(
 /// # Errors
 /// An [`IoError`] naming the file.
 pub fn load_image(path: &Path) -> Result<RgbaImage, GenerateError> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
-    let bad = |d: String| IoError::malformed(path, "PNG", d);
-    let mut decoder = png::Decoder::new(BufReader::new(Cursor::new(bytes)));
-    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut reader = decoder.read_info().map_err(|e| bad(e.to_string()))?;
-    let size = reader
-        .output_buffer_size()
-        .ok_or_else(|| bad("image too large".into()))?;
-    let mut buf = vec![0u8; size];
-    let frame = reader
-        .next_frame(&mut buf)
-        .map_err(|e| bad(e.to_string()))?;
-    let (w, h) = (frame.width, frame.height);
-    let data = &buf[..frame.buffer_size()];
-    let channels = match frame.color_type {
-        png::ColorType::Grayscale => 1,
-        png::ColorType::GrayscaleAlpha => 2,
-        png::ColorType::Rgb => 3,
-        png::ColorType::Rgba => 4,
-        png::ColorType::Indexed => {
-            return Err(bad("indexed colour left after expansion".into()).into());
-        }
-    };
-    let mut rgba = Vec::with_capacity(w as usize * h as usize * 4);
-    for px in data.chunks_exact(channels) {
-        let (rgb, a) = match channels {
-            1 => ([px[0]; 3], 255),
-            2 => ([px[0]; 3], px[1]),
-            3 => ([px[0], px[1], px[2]], 255),
-            _ => ([px[0], px[1], px[2]], px[3]),
-        };
-        rgba.extend_from_slice(&[rgb[0], rgb[1], rgb[2], a]);
-    }
-    if rgba.len() != w as usize * h as usize * 4 {
-        return Err(IoError::new(
-            path,
-            IoErrorKind::Invalid(format!("{} bytes for a {w}x{h} image", rgba.len())),
-        )
-        .into());
-    }
+    let (width, height, rgba) = crate::cloud::io::png::read_rgba8(path)?;
     Ok(RgbaImage {
-        width: w,
-        height: h,
+        width,
+        height,
         rgba,
     })
 }

@@ -120,36 +120,9 @@ pub enum GenerateError {
     /// A file could not be read or written.
     #[error(transparent)]
     Io(#[from] IoError),
-    /// The external program could not be started.
-    #[error("cannot start the generator program {program}: {source}")]
-    Spawn {
-        /// The program.
-        program: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
-    },
-    /// The external program ran past its time limit (it was killed).
-    #[error(
-        "the generator program {program} did not finish within {seconds} s (killed); job dir {job_dir}"
-    )]
-    Timeout {
-        /// The program.
-        program: PathBuf,
-        /// The limit.
-        seconds: f64,
-        /// The job directory.
-        job_dir: PathBuf,
-    },
-    /// The external program exited with a failure status.
-    #[error("the generator program {program} failed ({status}); last stderr: {stderr}")]
-    Failed {
-        /// The program.
-        program: PathBuf,
-        /// Exit status as text.
-        status: String,
-        /// The tail of its standard error.
-        stderr: String,
-    },
+    /// The external program did not run to a successful exit.
+    #[error("the generator program: {0}")]
+    Program(#[source] crate::plugin::ProgramError),
     /// An output (`result.json`, a shape or image file) is missing, malformed or does not
     /// cover what was asked.
     #[error("bad generator output {path}: {detail}")]
@@ -188,7 +161,7 @@ pub enum GeneratorSpec {
     /// The built-in shape-prior generator.
     Prior(PriorParams),
     /// An external program (DESIGN's command protocol).
-    Command(command::CommandParams),
+    Command(crate::plugin::CommandParams),
     /// A directory of precomputed candidates.
     Import(import::ImportParams),
 }
@@ -206,8 +179,8 @@ impl GeneratorSpec {
     pub fn external_fingerprint(&self) -> Vec<u8> {
         match self {
             Self::Prior(_) => Vec::new(),
-            Self::Command(p) => crate::pipeline::files_fingerprint(&p.program),
-            Self::Import(p) => crate::pipeline::files_fingerprint(&p.dir),
+            Self::Command(p) => crate::base::files_fingerprint(&p.program),
+            Self::Import(p) => crate::base::files_fingerprint(&p.dir),
         }
     }
 
@@ -223,6 +196,16 @@ impl GeneratorSpec {
 }
 
 /// [`GenerateError::Cancelled`] when `cancel` is set.
+impl From<crate::plugin::ProgramError> for GenerateError {
+    fn from(e: crate::plugin::ProgramError) -> Self {
+        match e {
+            crate::plugin::ProgramError::Cancelled => Self::Cancelled,
+            crate::plugin::ProgramError::Io(e) => Self::Io(e),
+            e => Self::Program(e),
+        }
+    }
+}
+
 pub(crate) fn check_cancel(cancel: &AtomicBool) -> Result<(), GenerateError> {
     if cancel.load(Ordering::Relaxed) {
         Err(GenerateError::Cancelled)

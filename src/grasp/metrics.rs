@@ -18,7 +18,7 @@
 use glam::Vec3;
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::Vector;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::GraspError;
 use super::object::ObjectShape;
@@ -28,7 +28,7 @@ use super::physics::{
 use crate::hand::{BlockKind, HandModel, SolidPiece};
 
 /// How the penetration depth measures a point's depth.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DepthMode {
     /// Distance to the object surface (exact on a mesh).
@@ -40,7 +40,8 @@ pub enum DepthMode {
 }
 
 /// Parameters of the geometric metrics.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct MetricParams {
     /// A grasp is in contact when a hand point is within this distance of the surface (or
     /// inside), metres.

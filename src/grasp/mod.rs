@@ -5,7 +5,6 @@
 //!
 //! Every output states its unit in its name (`_cm`, `_cm3`, `_percent`); inputs are metres.
 
-pub mod dataset;
 pub mod metrics;
 pub mod object;
 pub mod physics;

@@ -358,16 +358,7 @@ struct Eval {
     grad: Vec<f32>,
 }
 
-/// Gram–Schmidt matrix of a 6D vector (the columns of [`crate::hand::rotation::from_6d`]).
-fn gs(r: &[f32]) -> Mat3 {
-    let a1 = Vec3::new(r[0], r[1], r[2]);
-    let a2 = Vec3::new(r[3], r[4], r[5]);
-    let b1 = a1.try_normalize().unwrap_or(Vec3::X);
-    let b2 = (a2 - b1.dot(a2) * b1)
-        .try_normalize()
-        .unwrap_or_else(|| b1.any_orthonormal_vector());
-    Mat3::from_cols(b1, b2, b1.cross(b2))
-}
+use crate::hand::rotation::matrix_from_6d as gs;
 
 #[allow(clippy::too_many_lines)] // the four terms, then the chain rule on their accumulators
 fn energy(

@@ -62,7 +62,7 @@ fn inside_test_and_surface_distance_on_a_box() {
 fn inside_test_on_a_real_mesh() {
     let mesh = crate::cloud::io::read_mesh(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/objects/robosuite_bottle.stl"
+        "/assets/objects/robosuite_bottle.stl"
     )))
     .expect("bottle loads");
     let obj = ObjectShape::from_mesh(&mesh).expect("closed");
@@ -265,7 +265,7 @@ fn physics_object_resting_on_a_fixed_plate_barely_moves() {
 fn physics_on_a_real_mesh_decomposition() {
     let mesh = crate::cloud::io::read_mesh(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/objects/robosuite_can.stl"
+        "/assets/objects/robosuite_can.stl"
     )))
     .expect("can loads");
     let obj = ObjectShape::from_mesh(&mesh).expect("closed");

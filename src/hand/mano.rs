@@ -550,30 +550,16 @@ impl ManoHand {
                     .map_or(0, |(k, _)| k as u32)
             })
             .collect();
-        let normals = vertex_normals(&vertices, &faces);
-        TriMesh {
+        let mut mesh = TriMesh {
             vertices,
             faces,
-            normals: Some(normals),
+            normals: None,
             face_parts: Some(parts),
             part_names: self.parts.clone(),
-        }
+        };
+        mesh.normals = Some(mesh.vertex_normals());
+        mesh
     }
-}
-
-/// Area-weighted vertex normals.
-fn vertex_normals(vertices: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<[f32; 3]> {
-    let mut acc = vec![Vec3::ZERO; vertices.len()];
-    for f in faces {
-        let [a, b, c] = f.map(|i| Vec3::from(vertices[i as usize]));
-        let n = (b - a).cross(c - a);
-        for &i in f {
-            acc[i as usize] += n;
-        }
-    }
-    acc.into_iter()
-        .map(|n| n.normalize_or_zero().to_array())
-        .collect()
 }
 
 impl HandModel for ManoHand {

@@ -15,18 +15,28 @@ pub fn to_6d(q: Quat) -> [f32; 6] {
     ]
 }
 
-/// The rotation of a 6D vector (Gram–Schmidt). Degenerate input (a zero or parallel pair)
-/// falls back to a fixed orthogonal completion, so every input gives a rotation.
+/// The rotation matrix of a 6D vector (its first six values) by Gram–Schmidt. Degenerate
+/// input (a zero or parallel pair) falls back to a fixed orthogonal completion, so every
+/// input gives a rotation. The one implementation: the hands pose with it and the grasp
+/// synthesiser differentiates through it.
+///
+/// # Panics
+/// When `r` has fewer than six values.
 #[must_use]
-pub fn from_6d(r: &[f32; 6]) -> Quat {
+pub fn matrix_from_6d(r: &[f32]) -> Mat3 {
     let a1 = Vec3::new(r[0], r[1], r[2]);
     let a2 = Vec3::new(r[3], r[4], r[5]);
     let b1 = a1.try_normalize().unwrap_or(Vec3::X);
     let b2 = (a2 - b1.dot(a2) * b1)
         .try_normalize()
         .unwrap_or_else(|| b1.any_orthonormal_vector());
-    let b3 = b1.cross(b2);
-    Quat::from_mat3(&Mat3::from_cols(b1, b2, b3)).normalize()
+    Mat3::from_cols(b1, b2, b1.cross(b2))
+}
+
+/// The rotation of a 6D vector ([`matrix_from_6d`]).
+#[must_use]
+pub fn from_6d(r: &[f32; 6]) -> Quat {
+    Quat::from_mat3(&matrix_from_6d(r)).normalize()
 }
 
 /// Rotation of an axis-angle vector (angle = length, radians).

@@ -476,7 +476,7 @@ impl UrdfHand {
             path: self.path.clone(),
             detail: format!("sampling the visual meshes: {e}"),
         })?;
-        let (labels, names) = cloud.labels("part").unwrap_or((&[], &[]));
+        let (labels, names) = cloud.labels(crate::cloud::PART).unwrap_or((&[], &[]));
         let part: Vec<u32> = labels
             .iter()
             .map(|&l| {

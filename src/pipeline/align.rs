@@ -22,7 +22,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::{InputOutput, Key, StageError, json_bytes, key_of};
+use super::{InputOutput, StageError};
+use crate::base::{Key, json_bytes, key_of};
 use crate::generate::{GenerateOutput, ShapeFrame};
 use crate::geom::depth::splat::median_spacing;
 use crate::geom::icp::{IcpParams, IcpResult, TaskMasks, icp, icp_from};

@@ -94,11 +94,11 @@ pub fn run(
             let mut cloud =
                 PointCloud::from_positions(picks.iter().map(|&i| positions[i]).collect());
             cloud.attributes.insert(
-                "observed".into(),
+                crate::cloud::OBSERVED.into(),
                 Attribute::Mask(picks.iter().map(|&i| is_observed[i]).collect()),
             );
             cloud.attributes.insert(
-                "task".into(),
+                crate::cloud::TASK.into(),
                 Attribute::Mask(picks.iter().map(|&i| task[i]).collect()),
             );
             Ok(cloud)

@@ -1,5 +1,6 @@
-//! The completion pipeline (DESIGN §1, stages 0–8): input → viewpoint → depth → generate →
-//! regions → align → fuse → score → restore, one file per stage.
+//! The pipeline (DESIGN §1, stages 0–9): input → viewpoint → depth → generate → regions →
+//! align → fuse → score → restore → grasp, one file per stage, listed once in the stage
+//! table below.
 //!
 //! **Caching.** Every stage result is stored with a key: the SHA-256 of the upstream
 //! stage's key, the stage's name and its parameters (as JSON), so a key changes exactly when
@@ -22,6 +23,7 @@ pub mod align;
 pub mod depth;
 pub mod fuse;
 pub mod generate;
+pub mod grasp;
 pub mod input;
 pub mod regions;
 pub mod restore;
@@ -36,8 +38,8 @@ use std::thread::JoinHandle;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
+use crate::base::{Key, hex, json_bytes, key_of};
 use crate::cloud::PointCloud;
 use crate::cloud::io::IoError;
 use crate::generate::{GenerateError, GenerateOutput};
@@ -50,69 +52,141 @@ pub use align::{AlignOutput, AlignParams, AlignedCandidate};
 pub use depth::{DepthOutput, DepthParams};
 pub use fuse::{FuseOutput, FuseParams};
 pub use generate::GenerateParams;
+pub use grasp::{
+    EvaluatedGrasp, FlowGraspModel, GraspModel, GraspModelSpec, GraspObject, GraspOrigin,
+    GraspOutput, GraspParams, GraspStageError, GraspTarget,
+};
 pub use input::{InputOutput, InputParams};
 pub use restore::{RestoreOutput, RestoreParams};
 pub use score::{Evaluation, ScoreOutput, ShapeModel};
 pub use viewpoint::ViewpointOutput;
 
-/// A stage of the pipeline, in order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Stage {
+/// The one table of stages: the [`Stage`] enum, its names and labels, [`StageResult`], the
+/// cache's slots, the result accessors of [`Pipeline`] and the fingerprints all come from
+/// it, so a stage is added in one row (plus its step in [`Pipeline::run`]).
+macro_rules! stage_table {
+    ($(
+        $(#[$doc:meta])*
+        $variant:ident = $index:literal, $name:literal, $label:literal,
+        $field:ident: $output:ty, $getter:ident;
+    )*) => {
+        /// A stage of the pipeline, in order.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+        #[serde(rename_all = "snake_case")]
+        pub enum Stage {
+            $($(#[$doc])* $variant = $index,)*
+        }
+
+        impl Stage {
+            /// Every stage, in order.
+            pub const ALL: [Self; [$($name),*].len()] = [$(Self::$variant),*];
+
+            /// Its name (the session's and the recording's).
+            #[must_use]
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $name,)*
+                }
+            }
+
+            /// Its label in the app's stepper (the paper's words).
+            #[must_use]
+            pub fn label(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $label,)*
+                }
+            }
+        }
+
+        /// A stage's result, shared (the app keeps them while the pipeline runs on).
+        #[derive(Debug, Clone)]
+        pub enum StageResult {
+            $($(#[$doc])* $variant(Arc<$output>),)*
+        }
+
+        impl StageResult {
+            /// The stage this result belongs to.
+            #[must_use]
+            pub fn stage(&self) -> Stage {
+                match self {
+                    $(Self::$variant(_) => Stage::$variant,)*
+                }
+            }
+        }
+
+        /// The stored results, one slot per stage.
+        #[derive(Default)]
+        struct Slots {
+            $($field: Slot<$output>,)*
+        }
+
+        impl Slots {
+            /// The result of `stage`, if it has one.
+            fn get(&self, stage: Stage) -> Option<StageResult> {
+                match stage {
+                    $(Stage::$variant => {
+                        self.$field.as_ref().map(|s| StageResult::$variant(s.1.clone()))
+                    })*
+                }
+            }
+
+            /// Drops `stage`'s result and everything after it.
+            fn clear_from(&mut self, stage: Stage) {
+                $(if Stage::$variant >= stage {
+                    self.$field = None;
+                })*
+            }
+
+            /// SHA-256 of each existing result's JSON, in stage order.
+            fn fingerprints(&self) -> Vec<(Stage, String)> {
+                let mut out = Vec::new();
+                $(if let Some(s) = &self.$field {
+                    out.push((Stage::$variant, hex(&key_of(&[&json_bytes(&*s.1)]))));
+                })*
+                out
+            }
+        }
+
+        impl Pipeline {
+            $(
+                #[doc = concat!("Stage ", $index, "'s result (", $name, ").")]
+                #[must_use]
+                pub fn $getter(&self) -> Option<&$output> {
+                    self.cache.slots.$field.as_ref().map(|s| &*s.1)
+                }
+            )*
+        }
+    };
+}
+
+stage_table! {
     /// 0: the partial cloud resampled to `N_in`.
-    Input,
+    Input = 0, "input", "input", input: InputOutput, input_output;
     /// 1: the HPR viewpoint.
-    Viewpoint,
+    Viewpoint = 1, "viewpoint", "viewpoint", viewpoint: ViewpointOutput, viewpoint_output;
     /// 2: the depth image.
-    Depth,
+    Depth = 2, "depth", "depth", depth: DepthOutput, depth_output;
     /// 3: candidates per control scale.
-    Generate,
+    Generate = 3, "generate", "candidates", generate: GenerateOutput, generate_output;
     /// 4: task-region masks.
-    Regions,
+    Regions = 4, "regions", "regions", regions: Regions, regions_output;
     /// 5: Eq. 1 alignment.
-    Align,
+    Align = 5, "align", "alignment", align: AlignOutput, align_output;
     /// 6: fusion into `N_can` points.
-    Fuse,
+    Fuse = 6, "fuse", "fusion", fuse: FuseOutput, fuse_output;
     /// 7: plausibility.
-    Score,
+    Score = 7, "score", "scores", score: ScoreOutput, score_output;
     /// 8: restoration of the chosen candidate.
-    Restore,
+    Restore = 8, "restore", "restoration", restore: RestoreOutput, restore_output;
+    /// 9: dexterous grasps on the restored shape.
+    Grasp = 9, "grasp", "grasps", grasp: GraspOutput, grasp_output;
 }
 
 impl Stage {
-    /// Every stage, in order.
-    pub const ALL: [Self; 9] = [
-        Self::Input,
-        Self::Viewpoint,
-        Self::Depth,
-        Self::Generate,
-        Self::Regions,
-        Self::Align,
-        Self::Fuse,
-        Self::Score,
-        Self::Restore,
-    ];
-
     /// The stage's number (DESIGN §1's table).
     #[must_use]
     pub fn index(self) -> usize {
         self as usize
-    }
-
-    /// Its name.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Input => "input",
-            Self::Viewpoint => "viewpoint",
-            Self::Depth => "depth",
-            Self::Generate => "generate",
-            Self::Regions => "regions",
-            Self::Align => "align",
-            Self::Fuse => "fuse",
-            Self::Score => "score",
-            Self::Restore => "restore",
-        }
     }
 }
 
@@ -144,6 +218,8 @@ pub struct PipelineParams {
     pub fuse: FuseParams,
     /// Stage 8 (and the user's choice of candidate).
     pub restore: RestoreParams,
+    /// Stage 9.
+    pub grasp: GraspParams,
 }
 
 /// What the pipeline completes: `P_in` (any size; stage 0 resamples it), C and G.
@@ -173,6 +249,12 @@ pub enum StageError {
     /// The plausibility model failed.
     #[error("the plausibility model failed: {0}")]
     Model(String),
+    /// The grasp stage has no model.
+    #[error("no grasp model: the grasp stage needs FlowGrasp (the restored shape is available)")]
+    NoGraspModel,
+    /// The grasp model, the hand or the grasp metrics failed.
+    #[error(transparent)]
+    Grasp(#[from] GraspStageError),
     /// Cancelled by the user.
     #[error("cancelled")]
     Cancelled,
@@ -202,49 +284,16 @@ pub enum StageError {
 pub struct PipelineError {
     /// The stage.
     pub stage: Stage,
-    /// Why.
+    /// Why (shared with the run's [`Event::Failed`]).
     #[source]
-    pub source: StageError,
+    pub source: Arc<StageError>,
 }
 
-/// A stage's result, shared (the app keeps them while the pipeline runs on).
-#[derive(Debug, Clone)]
-pub enum StageResult {
-    /// Stage 0.
-    Input(Arc<InputOutput>),
-    /// Stage 1.
-    Viewpoint(Arc<ViewpointOutput>),
-    /// Stage 2.
-    Depth(Arc<DepthOutput>),
-    /// Stage 3.
-    Generate(Arc<GenerateOutput>),
-    /// Stage 4.
-    Regions(Arc<Regions>),
-    /// Stage 5.
-    Align(Arc<AlignOutput>),
-    /// Stage 6.
-    Fuse(Arc<FuseOutput>),
-    /// Stage 7.
-    Score(Arc<ScoreOutput>),
-    /// Stage 8.
-    Restore(Arc<RestoreOutput>),
-}
-
-impl StageResult {
-    /// The stage this result belongs to.
+impl StageError {
+    /// Whether the run was cancelled (not a failure of the stage).
     #[must_use]
-    pub fn stage(&self) -> Stage {
-        match self {
-            Self::Input(_) => Stage::Input,
-            Self::Viewpoint(_) => Stage::Viewpoint,
-            Self::Depth(_) => Stage::Depth,
-            Self::Generate(_) => Stage::Generate,
-            Self::Regions(_) => Stage::Regions,
-            Self::Align(_) => Stage::Align,
-            Self::Fuse(_) => Stage::Fuse,
-            Self::Score(_) => Stage::Score,
-            Self::Restore(_) => Stage::Restore,
-        }
+    pub fn is_cancelled(&self) -> bool {
+        matches!(self, Self::Cancelled)
     }
 }
 
@@ -267,74 +316,13 @@ pub enum Event {
         /// Wall time, seconds (0 when cached).
         seconds: f64,
     },
-    /// A stage failed; the run stops there.
+    /// A stage failed (or was cancelled); the run stops there.
     Failed {
         /// Which.
         stage: Stage,
-        /// The error, as text.
-        error: String,
+        /// Why.
+        error: Arc<StageError>,
     },
-}
-
-/// A SHA-256 cache key.
-pub type Key = [u8; 32];
-
-/// The key of `parts` (length-prefixed, so concatenations cannot collide).
-#[must_use]
-pub fn key_of(parts: &[&[u8]]) -> Key {
-    let mut h = Sha256::new();
-    for p in parts {
-        h.update((p.len() as u64).to_le_bytes());
-        h.update(p);
-    }
-    h.finalize().into()
-}
-
-/// JSON bytes of a value, for keys and fingerprints. Every pipeline type serialises (a
-/// failure would be a bug: non-string map keys, which these types do not have).
-#[must_use]
-pub fn json_bytes<T: Serialize>(value: &T) -> Vec<u8> {
-    serde_json::to_vec(value).unwrap_or_else(|e| {
-        tracing::warn!("cannot serialise a cache key part: {e}");
-        Vec::new()
-    })
-}
-
-/// A fingerprint of files outside the parameters that a stage reads (an import directory,
-/// an external program): each file's name, size and modification time, sorted, so that
-/// editing a file there re-runs the stage. Unreadable entries contribute nothing (the stage
-/// itself reports them).
-#[must_use]
-pub fn files_fingerprint(path: &std::path::Path) -> Vec<u8> {
-    let stamp = |p: &std::path::Path| -> Option<String> {
-        let m = std::fs::metadata(p).ok()?;
-        let t = m
-            .modified()
-            .ok()?
-            .duration_since(std::time::UNIX_EPOCH)
-            .ok()?
-            .as_nanos();
-        Some(format!("{}|{}|{t}\n", p.display(), m.len()))
-    };
-    let mut lines: Vec<String> = match std::fs::read_dir(path) {
-        Ok(entries) => entries
-            .filter_map(Result::ok)
-            .filter_map(|e| stamp(&e.path()))
-            .collect(),
-        Err(_) => stamp(path).into_iter().collect(),
-    };
-    lines.sort();
-    lines.concat().into_bytes()
-}
-
-/// Lower-case hex of a key.
-#[must_use]
-pub fn hex(key: &Key) -> String {
-    use std::fmt::Write;
-    key.iter().fold(String::with_capacity(64), |mut s, b| {
-        let _ = write!(s, "{b:02x}"); // writing to a String cannot fail
-        s
-    })
 }
 
 type Slot<T> = Option<(Key, Arc<T>)>;
@@ -342,50 +330,10 @@ type Slot<T> = Option<(Key, Arc<T>)>;
 /// The stored results.
 #[derive(Default)]
 struct Cache {
-    input: Slot<InputOutput>,
-    viewpoint: Slot<ViewpointOutput>,
-    depth: Slot<DepthOutput>,
-    generate: Slot<GenerateOutput>,
-    regions: Slot<Regions>,
-    align: Slot<AlignOutput>,
-    fuse: Slot<FuseOutput>,
-    score: Slot<ScoreOutput>,
-    restore: Slot<RestoreOutput>,
+    slots: Slots,
     /// The align stage's global search, kept across failures and parameter changes (its own
     /// key says when it is valid).
     search: Option<Arc<align::Search>>,
-}
-
-impl Cache {
-    /// Drops `stage`'s result and everything after it.
-    fn clear_from(&mut self, stage: Stage) {
-        let i = stage.index();
-        if i == 0 {
-            self.input = None;
-        }
-        if i <= 1 {
-            self.viewpoint = None;
-        }
-        if i <= 2 {
-            self.depth = None;
-        }
-        if i <= 3 {
-            self.generate = None;
-        }
-        if i <= 4 {
-            self.regions = None;
-        }
-        if i <= 5 {
-            self.align = None;
-        }
-        if i <= 6 {
-            self.fuse = None;
-        }
-        if i <= 7 {
-            self.score = None;
-        }
-        self.restore = None;
-    }
 }
 
 /// The pipeline: input, parameters, optional plausibility model, and the cache.
@@ -394,6 +342,8 @@ pub struct Pipeline {
     /// Every parameter; edit freely between runs (only what changed re-runs).
     pub params: PipelineParams,
     model: Option<Arc<dyn ShapeModel>>,
+    grasp_model: Option<Arc<dyn GraspModel>>,
+    object: Option<Arc<GraspObject>>,
     cache: Cache,
     /// Stages computed (not cached) by the last run, in order.
     recomputed: Vec<Stage>,
@@ -418,6 +368,8 @@ impl Pipeline {
             input: None,
             params,
             model,
+            grasp_model: None,
+            object: None,
             cache: Cache::default(),
             recomputed: Vec::new(),
         }
@@ -439,6 +391,30 @@ impl Pipeline {
         self.model = model;
     }
 
+    /// Sets the grasp model of stage 9 (`None`: the stage fails with
+    /// [`StageError::NoGraspModel`]).
+    pub fn set_grasp_model(&mut self, model: Option<Arc<dyn GraspModel>>) {
+        self.grasp_model = model;
+    }
+
+    /// The grasp model's name, when there is one.
+    #[must_use]
+    pub fn grasp_model_name(&self) -> Option<String> {
+        self.grasp_model.as_ref().map(|m| m.name())
+    }
+
+    /// Sets the ground-truth object stage 9's metrics measure against (`None`: the restored
+    /// shape as oriented points).
+    pub fn set_object(&mut self, object: Option<Arc<GraspObject>>) {
+        self.object = object;
+    }
+
+    /// The ground-truth object, when set.
+    #[must_use]
+    pub fn object(&self) -> Option<&GraspObject> {
+        self.object.as_deref()
+    }
+
     /// The plausibility model's name, when there is one.
     #[must_use]
     pub fn model_name(&self) -> Option<String> {
@@ -454,99 +430,14 @@ impl Pipeline {
     /// The latest result of `stage`, if it has one.
     #[must_use]
     pub fn result(&self, stage: Stage) -> Option<StageResult> {
-        let c = &self.cache;
-        Some(match stage {
-            Stage::Input => StageResult::Input(c.input.as_ref()?.1.clone()),
-            Stage::Viewpoint => StageResult::Viewpoint(c.viewpoint.as_ref()?.1.clone()),
-            Stage::Depth => StageResult::Depth(c.depth.as_ref()?.1.clone()),
-            Stage::Generate => StageResult::Generate(c.generate.as_ref()?.1.clone()),
-            Stage::Regions => StageResult::Regions(c.regions.as_ref()?.1.clone()),
-            Stage::Align => StageResult::Align(c.align.as_ref()?.1.clone()),
-            Stage::Fuse => StageResult::Fuse(c.fuse.as_ref()?.1.clone()),
-            Stage::Score => StageResult::Score(c.score.as_ref()?.1.clone()),
-            Stage::Restore => StageResult::Restore(c.restore.as_ref()?.1.clone()),
-        })
-    }
-
-    /// Stage 0's result.
-    #[must_use]
-    pub fn input_output(&self) -> Option<&InputOutput> {
-        self.cache.input.as_ref().map(|s| &*s.1)
-    }
-    /// Stage 1's result.
-    #[must_use]
-    pub fn viewpoint_output(&self) -> Option<&ViewpointOutput> {
-        self.cache.viewpoint.as_ref().map(|s| &*s.1)
-    }
-    /// Stage 2's result.
-    #[must_use]
-    pub fn depth_output(&self) -> Option<&DepthOutput> {
-        self.cache.depth.as_ref().map(|s| &*s.1)
-    }
-    /// Stage 3's result.
-    #[must_use]
-    pub fn generate_output(&self) -> Option<&GenerateOutput> {
-        self.cache.generate.as_ref().map(|s| &*s.1)
-    }
-    /// Stage 4's result.
-    #[must_use]
-    pub fn regions_output(&self) -> Option<&Regions> {
-        self.cache.regions.as_ref().map(|s| &*s.1)
-    }
-    /// Stage 5's result.
-    #[must_use]
-    pub fn align_output(&self) -> Option<&AlignOutput> {
-        self.cache.align.as_ref().map(|s| &*s.1)
-    }
-    /// Stage 6's result.
-    #[must_use]
-    pub fn fuse_output(&self) -> Option<&FuseOutput> {
-        self.cache.fuse.as_ref().map(|s| &*s.1)
-    }
-    /// Stage 7's result.
-    #[must_use]
-    pub fn score_output(&self) -> Option<&ScoreOutput> {
-        self.cache.score.as_ref().map(|s| &*s.1)
-    }
-    /// Stage 8's result.
-    #[must_use]
-    pub fn restore_output(&self) -> Option<&RestoreOutput> {
-        self.cache.restore.as_ref().map(|s| &*s.1)
+        self.cache.slots.get(stage)
     }
 
     /// SHA-256 of each existing stage result's JSON (what a session records and a replay
     /// compares), in stage order.
     #[must_use]
     pub fn fingerprints(&self) -> Vec<(Stage, String)> {
-        let c = &self.cache;
-        let mut out = Vec::new();
-        let mut push = |stage: Stage, bytes: Option<Vec<u8>>| {
-            if let Some(b) = bytes {
-                out.push((stage, hex(&key_of(&[&b]))));
-            }
-        };
-        push(Stage::Input, c.input.as_ref().map(|s| json_bytes(&*s.1)));
-        push(
-            Stage::Viewpoint,
-            c.viewpoint.as_ref().map(|s| json_bytes(&*s.1)),
-        );
-        push(Stage::Depth, c.depth.as_ref().map(|s| json_bytes(&*s.1)));
-        push(
-            Stage::Generate,
-            c.generate.as_ref().map(|s| json_bytes(&*s.1)),
-        );
-        push(
-            Stage::Regions,
-            c.regions.as_ref().map(|s| json_bytes(&*s.1)),
-        );
-        push(Stage::Align, c.align.as_ref().map(|s| json_bytes(&*s.1)));
-        push(Stage::Fuse, c.fuse.as_ref().map(|s| json_bytes(&*s.1)));
-        push(Stage::Score, c.score.as_ref().map(|s| json_bytes(&*s.1)));
-        push(
-            Stage::Restore,
-            c.restore.as_ref().map(|s| json_bytes(&*s.1)),
-        );
-        out
+        self.cache.slots.fingerprints()
     }
 
     /// Runs every stage up to and including `until`, reusing cached results whose key is
@@ -565,6 +456,8 @@ impl Pipeline {
         let input = self.input.clone();
         let params = self.params.clone();
         let model = self.model.clone();
+        let grasp_model = self.grasp_model.clone();
+        let object = self.object.clone();
         let mut ctx = Ctx {
             cancel,
             on_event,
@@ -583,7 +476,7 @@ impl Pipeline {
             ]);
             let s0 = ctx.stage(
                 Stage::Input,
-                &mut cache.input,
+                &mut cache.slots.input,
                 k0,
                 StageResult::Input,
                 || input::run(inp, &params.input, params.seed),
@@ -594,7 +487,7 @@ impl Pipeline {
             let k1 = key_of(&[&k0, b"viewpoint", &json_bytes(&params.viewpoint)]);
             let s1 = ctx.stage(
                 Stage::Viewpoint,
-                &mut cache.viewpoint,
+                &mut cache.slots.viewpoint,
                 k1,
                 StageResult::Viewpoint,
                 || viewpoint::run(&s0, &params.viewpoint),
@@ -605,7 +498,7 @@ impl Pipeline {
             let k2 = key_of(&[&k1, b"depth", &json_bytes(&params.depth)]);
             let s2 = ctx.stage(
                 Stage::Depth,
-                &mut cache.depth,
+                &mut cache.slots.depth,
                 k2,
                 StageResult::Depth,
                 || depth::run(&s0, &s1, &params.viewpoint, &params.depth),
@@ -621,7 +514,7 @@ impl Pipeline {
             ]);
             let s3 = ctx.stage(
                 Stage::Generate,
-                &mut cache.generate,
+                &mut cache.slots.generate,
                 k3,
                 StageResult::Generate,
                 || generate::run(inp, &s0, &s2, &params.generate, params.seed, cancel),
@@ -637,7 +530,7 @@ impl Pipeline {
             ]);
             let s4 = ctx.stage(
                 Stage::Regions,
-                &mut cache.regions,
+                &mut cache.slots.regions,
                 k4,
                 StageResult::Regions,
                 || regions::run(inp, &s0, &s2, &s3, &params.regions, params.seed, cancel),
@@ -650,7 +543,7 @@ impl Pipeline {
             let previous = cache.search.clone();
             let s5 = ctx.stage(
                 Stage::Align,
-                &mut cache.align,
+                &mut cache.slots.align,
                 k5,
                 StageResult::Align,
                 || {
@@ -670,9 +563,13 @@ impl Pipeline {
                 return Ok(());
             }
             let k6 = key_of(&[&k5, b"fuse", &json_bytes(&params.fuse)]);
-            let s6 = ctx.stage(Stage::Fuse, &mut cache.fuse, k6, StageResult::Fuse, || {
-                fuse::run(&s0, &s4, &s5, &params.fuse)
-            })?;
+            let s6 = ctx.stage(
+                Stage::Fuse,
+                &mut cache.slots.fuse,
+                k6,
+                StageResult::Fuse,
+                || fuse::run(&s0, &s4, &s5, &params.fuse),
+            )?;
             if until == Stage::Fuse {
                 return Ok(());
             }
@@ -680,7 +577,7 @@ impl Pipeline {
             let k7 = key_of(&[&k6, b"score", model_name.as_bytes()]);
             let s7 = ctx.stage(
                 Stage::Score,
-                &mut cache.score,
+                &mut cache.slots.score,
                 k7,
                 StageResult::Score,
                 || {
@@ -692,20 +589,49 @@ impl Pipeline {
                 return Ok(());
             }
             let k8 = key_of(&[&k7, b"restore", &json_bytes(&params.restore)]);
-            ctx.stage(
+            let s8 = ctx.stage(
                 Stage::Restore,
-                &mut cache.restore,
+                &mut cache.slots.restore,
                 k8,
                 StageResult::Restore,
                 || restore::run(model.as_deref(), &s6, &s7, &params.restore),
             )?;
+            if until == Stage::Restore {
+                return Ok(());
+            }
+            let grasp_name = grasp_model.as_ref().map(|m| m.name()).unwrap_or_default();
+            let k9 = key_of(&[
+                &k8,
+                b"grasp",
+                &json_bytes(&params.grasp),
+                grasp_name.as_bytes(),
+                object.as_ref().map_or(&[][..], |o| &o.digest()[..]),
+            ]);
+            ctx.stage(
+                Stage::Grasp,
+                &mut cache.slots.grasp,
+                k9,
+                StageResult::Grasp,
+                || {
+                    let mut mask = Vec::new();
+                    let target = GraspTarget::restored(
+                        &s8,
+                        Some(&s3),
+                        &mut mask,
+                        &inp.task,
+                        object.as_deref(),
+                    );
+                    grasp::grasp(grasp_model.as_deref(), &target, &params.grasp)
+                },
+            )?;
             Ok(())
         })();
         result.map_err(|(stage, source)| {
-            cache.clear_from(stage);
+            cache.slots.clear_from(stage);
+            let source = Arc::new(source);
             (ctx.on_event)(Event::Failed {
                 stage,
-                error: source.to_string(),
+                error: Arc::clone(&source),
             });
             PipelineError { stage, source }
         })
@@ -755,7 +681,8 @@ impl Ctx<'_> {
         (self.on_event)(Event::Started { stage });
         let t = Instant::now();
         let value = compute().map_err(|e| match e {
-            StageError::Generate(GenerateError::Cancelled) => (stage, StageError::Cancelled),
+            StageError::Generate(GenerateError::Cancelled)
+            | StageError::Regions(RegionsError::Cancelled) => (stage, StageError::Cancelled),
             e => (stage, e),
         })?;
         let value = Arc::new(value);
@@ -782,19 +709,28 @@ pub struct Worker {
 }
 
 impl Worker {
-    /// Moves `pipeline` onto a new thread and runs it up to `until`.
+    /// Moves `pipeline` onto a new thread (named `pipeline`) and runs it up to `until`.
+    ///
+    /// # Panics
+    /// When the OS refuses a thread, as `std::thread::spawn` does.
     #[must_use]
     pub fn spawn(mut pipeline: Pipeline, until: Stage) -> Self {
         let (tx, rx): (Sender<Event>, Receiver<Event>) = channel();
         let cancel = Arc::new(AtomicBool::new(false));
         let flag = cancel.clone();
-        let handle = std::thread::spawn(move || {
+        let run = move || {
             let r = pipeline.run(until, &flag, &mut |e| {
                 // The receiver may be gone (the app closed); the run goes on regardless.
                 let _ = tx.send(e);
             });
             (pipeline, r)
-        });
+        };
+        // As `std::thread::spawn` (which panics when the OS refuses a thread), with a name.
+        #[allow(clippy::expect_used)]
+        let handle = std::thread::Builder::new()
+            .name("pipeline".into())
+            .spawn(run)
+            .expect("the OS refused to start the pipeline thread");
         Self {
             handle,
             events: rx,
@@ -831,7 +767,7 @@ impl Worker {
                 None,
                 Err(PipelineError {
                     stage: Stage::Input,
-                    source: StageError::Invalid("the pipeline worker panicked".into()),
+                    source: Arc::new(StageError::Invalid("the pipeline worker panicked".into())),
                 }),
             ),
         }

@@ -14,7 +14,7 @@ use crate::cloud::{Attribute, PointCloud};
 use crate::geom::kdtree::KdTree;
 
 /// The task-region mask attribute (as on the fused candidates).
-const TASK: &str = "task";
+use crate::cloud::TASK;
 
 /// Parameters of stage 8.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

@@ -11,7 +11,6 @@ use crate::cloud::{PointCloud, TriMesh};
 use crate::geom::camera::{Camera, Intrinsics};
 use crate::geom::depth::DepthImage;
 use crate::render::color::{Channel, ColorBy, ColorMap, MeshElement};
-use crate::render::scene::vertex_normals;
 
 /// How a cloud is drawn.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,8 +39,8 @@ impl CloudStyle {
 /// meshes), else the file's colours (or the default point colour).
 #[must_use]
 pub fn color_by_parts(cloud: &PointCloud) -> ColorBy {
-    if cloud.attributes.contains_key("part") {
-        ColorBy::Attribute("part".to_owned())
+    if cloud.attributes.contains_key(crate::cloud::PART) {
+        ColorBy::Attribute(crate::cloud::PART.to_owned())
     } else {
         ColorBy::Rgb
     }
@@ -111,7 +110,7 @@ pub(super) fn mesh(m: &TriMesh, by: &ColorBy) -> Result<rerun::Mesh3D, RecordErr
                 v.len()
             )));
         }
-        None => vertex_normals(m),
+        None => m.vertex_normals(),
     };
     let (channel, element) = Channel::of_mesh(m, by)?;
     Ok(match element {

@@ -12,6 +12,7 @@ use crate::cloud::{Attribute, PointCloud, TriMesh};
 use crate::flowgrasp::Flow;
 use crate::grasp::{GraspMetrics, Summary};
 use crate::hand::{BlockKind, HandModel};
+use crate::pipeline::grasp::{GraspOutput, task_mask};
 use crate::record::stages::candidate_color;
 use crate::render::color::{ColorBy, MASK_SELECTED};
 
@@ -92,6 +93,31 @@ fn pose_err(entity: &str, e: &dyn std::fmt::Display) -> RecordError {
 }
 
 impl GraspLogger {
+    /// Logs stage 9's result ([`GraspOutput`]): its shape with the task region, the object
+    /// mesh when the metrics measured against one, and `FlowGrasp`'s flow and metrics (as
+    /// [`GraspLogger::log`]).
+    ///
+    /// # Errors
+    /// As [`GraspLogger::log`].
+    pub fn log_output(&self, rec: &Recorder, out: &GraspOutput) -> Result<(), RecordError> {
+        let mask = task_mask(&out.shape);
+        let mut shape = (*out.shape).clone();
+        shape.attributes.remove(crate::cloud::TASK);
+        let metrics = out.flow_metrics();
+        self.log(
+            rec,
+            &GraspScene {
+                shape: &shape,
+                mask: &mask,
+                object: out.object.as_deref(),
+                hand: out.hand.as_ref(),
+                flow: &out.flow,
+                metrics: &metrics,
+                summary: Some(&out.summary),
+            },
+        )
+    }
+
     /// Logs the scene at stage 9 (`grasp`): `world/input` (the shape coloured by its task
     /// mask), `world/input/task`, `world/truth` (the object mesh), then for ODE step
     /// 0..=steps the palms of every grasp at `grasps/palms`, each hand's surface points at
@@ -102,6 +128,7 @@ impl GraspLogger {
     ///
     /// # Errors
     /// What the recorder reports; a hand that cannot be posed (named by its entity).
+    #[allow(clippy::too_many_lines)] // the shape, the object, each ODE step, the metrics
     pub fn log(&self, rec: &Recorder, scene: &GraspScene<'_>) -> Result<(), RecordError> {
         if !rec.is_enabled() {
             return Ok(());
@@ -111,10 +138,15 @@ impl GraspLogger {
         rec.set_time(Timeline::OdeStep, 0);
         let mut shape = scene.shape.clone();
         if scene.mask.len() == shape.len() {
-            shape
-                .attributes
-                .insert("task".to_owned(), Attribute::Mask(scene.mask.to_vec()));
-            rec.log_cloud(paths::INPUT, &shape, &ColorBy::Attribute("task".to_owned()))?;
+            shape.attributes.insert(
+                crate::cloud::TASK.to_owned(),
+                Attribute::Mask(scene.mask.to_vec()),
+            );
+            rec.log_cloud(
+                paths::INPUT,
+                &shape,
+                &ColorBy::Attribute(crate::cloud::TASK.to_owned()),
+            )?;
             let task: Vec<[f32; 3]> = shape
                 .positions
                 .iter()

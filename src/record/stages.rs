@@ -43,8 +43,8 @@ fn masked(positions: &[[f32; 3]], mask: &[bool]) -> Vec<[f32; 3]> {
 
 /// Colours a fused candidate by its `observed` mask where it has one.
 fn fused_color(cloud: &PointCloud) -> ColorBy {
-    if cloud.mask("observed").is_some() {
-        ColorBy::Attribute("observed".to_owned())
+    if cloud.mask(crate::cloud::OBSERVED).is_some() {
+        ColorBy::Attribute(crate::cloud::OBSERVED.to_owned())
     } else {
         ColorBy::Rgb
     }
@@ -205,6 +205,7 @@ impl StageLogger {
                     ),
                 )
             }
+            StageResult::Grasp(g) => super::GraspLogger::default().log_output(rec, g),
         }
     }
 }

@@ -1,7 +1,7 @@
-//! Region masks from an external program (SAM + an LLM, say), through the same command
-//! protocol as the generators (`docs/plugins.md`): the inspector writes a job directory,
-//! runs the program with the directory as its last argument (no shell, time limit, output
-//! in `stdout.txt`/`stderr.txt`), and reads the masks the program wrote there in the
+//! Region masks from an external program (SAM + an LLM, say), through the same protocol
+//! as the generators ([`crate::plugin`], `docs/plugins.md`): the inspector writes a job
+//! directory, runs the program with the directory as its last argument (no shell, time
+//! limit, output in `stdout.txt`/`stderr.txt`), and reads the masks the program wrote in the
 //! layout of [`super::import`] — `input_mask.{png,txt,json,npy}` (required) and
 //! `candidate_<i>_mask.*` (optional) — image-space PNG masks projected through the camera
 //! as the paper does.
@@ -16,11 +16,10 @@ use std::sync::atomic::AtomicBool;
 use serde::{Deserialize, Serialize};
 
 use super::{Regions, RegionsError, RegionsRequest};
-use crate::cloud::io::{IoError, atomic_write, write_cloud};
-use crate::generate::command::{CommandParams, run_program};
-use crate::geom::camera::{Intrinsics, Pose};
-use crate::geom::depth::io::DEPTH_UNIT_M;
-use crate::geom::depth::write_depth;
+use crate::cloud::io::write_cloud;
+use crate::plugin::{
+    CommandParams, JobDir, JobHeader, JobInputs, run_program, write_inputs, write_json,
+};
 
 /// `format` of the regions `job.json`.
 pub const JOB_FORMAT: &str = "tosc-regions-job";
@@ -34,25 +33,12 @@ pub struct RegionsJob {
     pub format: String,
     /// [`JOB_VERSION`].
     pub version: u32,
-    /// The depth image of the viewpoint (16-bit PNG; value × `depth_unit_m` = metres).
-    pub depth_png: String,
-    /// Metres per PNG unit.
-    pub depth_unit_m: f32,
-    /// Camera intrinsics (pixels; `OpenCV` convention); an `input_mask.png` is drawn in
-    /// this camera.
-    pub intrinsics: Intrinsics,
-    /// Camera pose in the object frame.
-    pub pose: Pose,
-    /// The partial input cloud (PLY).
-    pub partial_ply: String,
+    /// The depth view (an `input_mask.png` is drawn in its camera), the input cloud, C, G
+    /// and the seed.
+    #[serde(flatten)]
+    pub header: JobHeader,
     /// The generated shapes, one per candidate, in their own frames (PLY).
     pub candidates: Vec<String>,
-    /// Category prompt C.
-    pub category: String,
-    /// Task text G.
-    pub task: String,
-    /// Seed for every random choice of the program.
-    pub seed: u64,
 }
 
 /// Runs the program of `params` on a job made from `req` and reads its masks.
@@ -65,31 +51,25 @@ pub fn detect(
     req: &RegionsRequest<'_>,
     cancel: &AtomicBool,
 ) -> Result<Regions, RegionsError> {
-    if !(params.timeout_s.is_finite() && params.timeout_s > 0.0) {
-        return Err(RegionsError::BadMask {
-            path: params.program.clone(),
-            detail: format!("the time limit must be positive, got {}", params.timeout_s),
-        });
-    }
-    let temp;
-    let dir: &Path = if let Some(d) = &params.job_dir {
-        std::fs::create_dir_all(d).map_err(|e| IoError::new(d, e))?;
-        d
-    } else {
-        temp = tempfile::Builder::new()
-            .prefix("tosc-regions-")
-            .tempdir()
-            .map_err(|e| IoError::new(&std::env::temp_dir(), e))?;
-        temp.path()
-    };
+    let job = JobDir::new(params, "tosc-regions-")?;
+    let dir = job.path();
     write_job(dir, req)?;
-    run_program(params, dir, cancel).map_err(RegionsError::Command)?;
+    run_program(params, dir, cancel)?;
     super::import::detect(dir, req)
 }
 
 fn write_job(dir: &Path, req: &RegionsRequest<'_>) -> Result<(), RegionsError> {
-    write_depth(&dir.join("depth.png"), req.depth, req.camera)?;
-    write_cloud(&dir.join("partial.ply"), req.input)?;
+    let header = write_inputs(
+        dir,
+        &JobInputs {
+            depth: req.depth,
+            camera: req.camera,
+            input: req.input,
+            category: req.category.name(),
+            task: req.task,
+            seed: req.seed,
+        },
+    )?;
     let mut candidates = Vec::with_capacity(req.generated.candidates.len());
     for (i, c) in req.generated.candidates.iter().enumerate() {
         let name = format!("candidate_{i}.ply");
@@ -99,20 +79,9 @@ fn write_job(dir: &Path, req: &RegionsRequest<'_>) -> Result<(), RegionsError> {
     let job = RegionsJob {
         format: JOB_FORMAT.into(),
         version: JOB_VERSION,
-        depth_png: "depth.png".into(),
-        depth_unit_m: DEPTH_UNIT_M,
-        intrinsics: req.camera.intrinsics,
-        pose: req.camera.pose,
-        partial_ply: "partial.ply".into(),
+        header,
         candidates,
-        category: req.category.name().into(),
-        task: req.task.into(),
-        seed: req.seed,
     };
-    let path = dir.join("job.json");
-    atomic_write(&path, |w| {
-        serde_json::to_writer_pretty(&mut *w, &job).map_err(std::io::Error::other)?;
-        w.write_all(b"\n")
-    })?;
+    write_json(&dir.join("job.json"), &job)?;
     Ok(())
 }

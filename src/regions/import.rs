@@ -18,8 +18,9 @@
 
 use std::path::Path;
 
-use super::{Regions, RegionsError, RegionsRequest, mask_from_indices};
+use super::{Regions, RegionsError, RegionsRequest};
 use crate::cloud::io::IoError;
+use crate::cloud::io::mask::read_mask as read_mask_file;
 use crate::generate::import::load_image;
 use crate::geom::camera::Camera;
 use crate::geom::depth::splat::median_spacing;
@@ -73,89 +74,17 @@ fn read_mask(
     camera: &Camera,
 ) -> Result<Option<Vec<bool>>, RegionsError> {
     let n = points.len();
-    let bad = |path: &Path, detail: String| RegionsError::BadMask {
-        path: path.to_path_buf(),
-        detail,
-    };
     for ext in ["txt", "json", "npy", "png"] {
         let path = dir.join(format!("{stem}.{ext}"));
         if !path.is_file() {
             continue;
         }
-        let mask = match ext {
-            "png" => return project_image_mask(&path, points, camera).map(Some),
-            "json" => {
-                let text = std::fs::read(&path).map_err(|e| IoError::new(&path, e))?;
-                let ix: Vec<u32> = serde_json::from_slice(&text)
-                    .map_err(|e| bad(&path, format!("expected a JSON list of indices: {e}")))?;
-                mask_from_indices(&ix, n, &path.display().to_string())?
-            }
-            "npy" => read_npy_flags(&path)?,
-            _ => {
-                let text = std::fs::read_to_string(&path).map_err(|e| IoError::new(&path, e))?;
-                text.lines()
-                    .map(str::trim)
-                    .filter(|l| !l.is_empty() && !l.starts_with('#'))
-                    .enumerate()
-                    .map(|(i, l)| match l {
-                        "0" | "false" => Ok(false),
-                        "1" | "true" => Ok(true),
-                        _ => Err(bad(
-                            &path,
-                            format!("line {}: expected 0 or 1, got {l:?}", i + 1),
-                        )),
-                    })
-                    .collect::<Result<Vec<bool>, _>>()?
-            }
-        };
-        if mask.len() != n {
-            return Err(bad(
-                &path,
-                format!("{} entries for a cloud of {n} points", mask.len()),
-            ));
+        if ext == "png" {
+            return project_image_mask(&path, points, camera).map(Some);
         }
-        return Ok(Some(mask));
+        return Ok(Some(read_mask_file(&path, n)?));
     }
     Ok(None)
-}
-
-/// A 1-D NPY of bools or numbers as flags (non-zero = set).
-fn read_npy_flags(path: &Path) -> Result<Vec<bool>, RegionsError> {
-    use npyz::TypeChar::{Bool, Float, Int, Uint};
-    let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
-    let bad = |d: String| RegionsError::BadMask {
-        path: path.to_path_buf(),
-        detail: d,
-    };
-    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("malformed NPY: {e}")))?;
-    if npy.shape().len() != 1 {
-        return Err(bad(format!(
-            "expected a 1-D array, got shape {:?}",
-            npy.shape()
-        )));
-    }
-    let npyz::DType::Plain(ty) = npy.dtype() else {
-        return Err(bad("expected a plain numeric array".into()));
-    };
-    macro_rules! flags {
-        ($t:ty) => {
-            npy.into_vec::<$t>()
-                .map_err(|e| bad(e.to_string()))?
-                .into_iter()
-                .map(|v| v != <$t>::default())
-                .collect()
-        };
-    }
-    Ok(match (ty.type_char(), ty.size_field()) {
-        (Bool, _) => npy.into_vec::<bool>().map_err(|e| bad(e.to_string()))?,
-        (Float, 4) => flags!(f32),
-        (Float, 8) => flags!(f64),
-        (Int, 4) => flags!(i32),
-        (Int, 8) => flags!(i64),
-        (Uint, 1) => flags!(u8),
-        (Int, 1) => flags!(i8),
-        (kind, size) => return Err(bad(format!("unsupported element type {kind:?}{size}"))),
-    })
 }
 
 /// Projects an image-space mask through `camera` onto the visible points (see the module

@@ -44,7 +44,7 @@ pub enum RegionMethod {
         dir: PathBuf,
     },
     /// Masks from an external program (the command protocol, `docs/plugins.md`).
-    Command(crate::generate::command::CommandParams),
+    Command(crate::plugin::CommandParams),
 }
 
 impl RegionMethod {
@@ -53,9 +53,9 @@ impl RegionMethod {
     #[must_use]
     pub fn external_fingerprint(&self) -> Vec<u8> {
         match self {
-            Self::Import { dir } => crate::pipeline::files_fingerprint(dir),
+            Self::Import { dir } => crate::base::files_fingerprint(dir),
             // The program itself: replacing it re-runs the stage.
-            Self::Command(p) => crate::pipeline::files_fingerprint(&p.program),
+            Self::Command(p) => crate::base::files_fingerprint(&p.program),
             _ => Vec::new(),
         }
     }
@@ -83,7 +83,7 @@ impl Default for RegionsParams {
     fn default() -> Self {
         Self {
             method: RegionMethod::Parts,
-            attribute: "selection".into(),
+            attribute: crate::cloud::SELECTION.into(),
             painted_input: None,
             painted_candidates: BTreeMap::new(),
             prior: PriorParams::default(),
@@ -133,7 +133,20 @@ pub enum RegionsError {
     Prior(#[from] GenerateError),
     /// The regions program failed.
     #[error("the regions program: {0}")]
-    Command(#[source] GenerateError),
+    Program(#[source] crate::plugin::ProgramError),
+    /// The run was cancelled.
+    #[error("cancelled")]
+    Cancelled,
+}
+
+impl From<crate::plugin::ProgramError> for RegionsError {
+    fn from(e: crate::plugin::ProgramError) -> Self {
+        match e {
+            crate::plugin::ProgramError::Cancelled => Self::Cancelled,
+            crate::plugin::ProgramError::Io(e) => Self::Io(e),
+            e => Self::Program(e),
+        }
+    }
 }
 
 /// What the detectors see.

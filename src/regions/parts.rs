@@ -67,7 +67,7 @@ pub fn detect(
 
 /// The mask of a cloud's own `part` labels that are in `parts`, when it has them.
 fn label_mask(cloud: &PointCloud, parts: &[String]) -> Option<Vec<bool>> {
-    let (values, names) = cloud.labels("part")?;
+    let (values, names) = cloud.labels(crate::cloud::PART)?;
     let wanted: Vec<bool> = names.iter().map(|n| parts.contains(n)).collect();
     Some(
         values

@@ -215,10 +215,7 @@ impl Channel {
         let ch = match by {
             ColorBy::Solid(c) => (Self::Solid(*c), MeshElement::Vertex),
             ColorBy::Rgb => (Self::Solid(MESH_DEFAULT), MeshElement::Vertex),
-            ColorBy::Normal => (
-                Self::Normal(super::scene::vertex_normals(mesh)),
-                MeshElement::Vertex,
-            ),
+            ColorBy::Normal => (Self::Normal(mesh.vertex_normals()), MeshElement::Vertex),
             ColorBy::Axis(k) => {
                 let k = usize::from((*k).min(2));
                 (

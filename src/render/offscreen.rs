@@ -82,39 +82,15 @@ impl Image {
         atomic_write(path, |w| w.write_all(&bytes))
     }
 
-    /// Reads an 8-bit RGB or RGBA PNG (golden images).
+    /// Reads a PNG as 8-bit RGBA (golden images; `cloud::io::png::read_rgba8`).
     ///
     /// # Errors
-    /// An [`IoError`] naming `path`: unreadable, or not 8-bit RGB(A).
+    /// An [`IoError`] naming `path`: unreadable, or not a PNG.
     pub fn read_png(path: &Path) -> Result<Self, IoError> {
-        let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
-        let bad = |d: String| IoError::new(path, crate::cloud::io::IoErrorKind::Invalid(d));
-        let mut reader = png::Decoder::new(std::io::Cursor::new(bytes))
-            .read_info()
-            .map_err(|e| bad(e.to_string()))?;
-        let size = reader
-            .output_buffer_size()
-            .ok_or_else(|| bad("image too large".into()))?;
-        let mut buf = vec![0u8; size];
-        let info = reader
-            .next_frame(&mut buf)
-            .map_err(|e| bad(e.to_string()))?;
-        buf.truncate(info.buffer_size());
-        let rgba = match (info.color_type, info.bit_depth) {
-            (png::ColorType::Rgba, png::BitDepth::Eight) => buf,
-            (png::ColorType::Rgb, png::BitDepth::Eight) => buf
-                .chunks_exact(3)
-                .flat_map(|c| [c[0], c[1], c[2], 255])
-                .collect(),
-            (c, d) => {
-                return Err(bad(format!(
-                    "expected an 8-bit RGB(A) PNG, got {d:?} {c:?}"
-                )));
-            }
-        };
+        let (width, height, rgba) = crate::cloud::io::png::read_rgba8(path)?;
         Ok(Self {
-            width: info.width,
-            height: info.height,
+            width,
+            height,
             rgba,
         })
     }

@@ -992,11 +992,12 @@ fn upload_mesh(device: &wgpu::Device, m: &Mesh) -> GpuKind {
     let normals: &[[f32; 3]] = match &m.normals {
         Some(n) if n.len() == m.vertices.len() => n,
         _ => {
-            computed = super::scene::vertex_normals(&crate::cloud::TriMesh {
+            computed = crate::cloud::TriMesh {
                 vertices: m.vertices.clone(),
                 faces: m.faces.clone(),
                 ..crate::cloud::TriMesh::default()
-            });
+            }
+            .vertex_normals();
             &computed
         }
     };

@@ -237,31 +237,6 @@ pub fn mesh_item(mesh: &TriMesh, style: &Style) -> Result<Styled, RenderError> {
     })
 }
 
-/// Area-weighted vertex normals (the cross product's length is twice the face area), unit
-/// length; +y for vertices no face touches.
-#[must_use]
-pub fn vertex_normals(mesh: &TriMesh) -> Vec<[f32; 3]> {
-    let mut acc = vec![Vec3::ZERO; mesh.vertices.len()];
-    for f in &mesh.faces {
-        let Some([a, b, c]) = corners(mesh, f) else {
-            continue;
-        };
-        let n = (b - a).cross(c - a);
-        for &i in f {
-            acc[i as usize] += n;
-        }
-    }
-    acc.into_iter()
-        .map(|n| n.normalize_or(Vec3::Y).to_array())
-        .collect()
-}
-
-/// A face's corners, `None` when an index is out of range.
-fn corners(mesh: &TriMesh, f: &[u32; 3]) -> Option<[Vec3; 3]> {
-    let g = |i: u32| mesh.vertices.get(i as usize).map(|&p| Vec3::from(p));
-    Some([g(f[0])?, g(f[1])?, g(f[2])?])
-}
-
 /// Colours of the three axes: x red, y green, z blue (the usual convention).
 pub const AXIS_COLORS: [[u8; 4]; 3] = [[220, 50, 47, 255], [60, 170, 60, 255], [40, 100, 220, 255]];
 
@@ -505,7 +480,7 @@ mod tests {
             faces: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
             ..TriMesh::default()
         };
-        let n = vertex_normals(&mesh);
+        let n = mesh.vertex_normals();
         let centre = Vec3::splat(0.25);
         for (p, n) in mesh.vertices.iter().zip(&n) {
             assert!((Vec3::from(*p) - centre).dot(Vec3::from(*n)) > 0.0);

@@ -16,7 +16,10 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::cloud::io::{IoError, atomic_write, read_cloud};
-use crate::pipeline::{Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage};
+use crate::pipeline::grasp::{GraspModel, load_object};
+use crate::pipeline::{
+    Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
+};
 use crate::shapes::Category;
 
 /// `format` of a session file.
@@ -51,6 +54,9 @@ pub enum SessionError {
     /// The input file is not where the session says.
     #[error("the session's input is missing: tried {0:?}")]
     InputMissing(Vec<PathBuf>),
+    /// The recorded object mesh cannot be prepared for the grasp metrics.
+    #[error("the session's object: {0}")]
+    Object(#[source] StageError),
 }
 
 /// The input file of a session.
@@ -99,6 +105,12 @@ pub struct Session {
     pub params: PipelineParams,
     /// The plausibility model's name, when one was used.
     pub model: Option<String>,
+    /// The grasp model's name, when stage 9 ran.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grasp_model: Option<String>,
+    /// The ground-truth object mesh stage 9 measured against, when one was given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object: Option<InputRef>,
     /// The last stage the run was asked to reach.
     pub until: Stage,
     /// The results it produced.
@@ -133,7 +145,7 @@ impl Replay {
 /// The file's [`IoError`].
 pub fn file_sha256(path: &Path) -> Result<String, IoError> {
     let bytes = std::fs::read(path).map_err(|e| IoError::new(path, e))?;
-    Ok(crate::pipeline::hex(&Sha256::digest(&bytes).into()))
+    Ok(crate::base::hex(&Sha256::digest(&bytes).into()))
 }
 
 /// The architecture and the widest vector extension tract's kernels use on this CPU
@@ -156,7 +168,8 @@ pub fn machine_class() -> String {
 
 impl Session {
     /// Records a session of `pipeline` (after its run up to `until`) for the input at
-    /// `input_path`, to be saved at `session_path`.
+    /// `input_path` (and the grasp stage's object mesh at `object_path`, if any), to be saved
+    /// at `session_path`.
     ///
     /// # Errors
     /// [`SessionError::Io`] when the input cannot be read or resolved; [`SessionError::Format`]
@@ -164,6 +177,7 @@ impl Session {
     pub fn record(
         pipeline: &Pipeline,
         input_path: &Path,
+        object_path: Option<&Path>,
         scale: f32,
         until: Stage,
         session_path: &Path,
@@ -172,24 +186,32 @@ impl Session {
             path: session_path.to_path_buf(),
             detail: "the pipeline has no input to record".into(),
         })?;
-        let absolute =
-            std::fs::canonicalize(input_path).map_err(|e| IoError::new(input_path, e))?;
         let base = absolute_dir(session_path)?;
+        let file_ref = |path: &Path| -> Result<InputRef, SessionError> {
+            let absolute = std::fs::canonicalize(path).map_err(|e| IoError::new(path, e))?;
+            Ok(InputRef {
+                path: relative_to(&absolute, &base),
+                sha256: file_sha256(&absolute)?,
+                absolute,
+                scale,
+            })
+        };
         Ok(Self {
             format: SESSION_FORMAT.into(),
             version: SESSION_VERSION,
             tosc_version: env!("CARGO_PKG_VERSION").into(),
             machine: Some(machine_class()),
-            input: InputRef {
-                path: relative_to(&absolute, &base),
-                sha256: file_sha256(&absolute)?,
-                absolute,
-                scale,
-            },
+            input: file_ref(input_path)?,
             category: input.category,
             task: input.task.clone(),
             params: pipeline.params.clone(),
             model: pipeline.model_name(),
+            grasp_model: if until >= Stage::Grasp {
+                pipeline.grasp_model_name()
+            } else {
+                None
+            },
+            object: object_path.map(file_ref).transpose()?,
             until,
             results: pipeline
                 .fingerprints()
@@ -245,21 +267,7 @@ impl Session {
         &self,
         session_path: &Path,
     ) -> Result<(PathBuf, PipelineInput), SessionError> {
-        let base = absolute_dir(session_path)?;
-        let tried = vec![base.join(&self.input.path), self.input.absolute.clone()];
-        let path = tried
-            .iter()
-            .find(|p| p.is_file())
-            .cloned()
-            .ok_or_else(|| SessionError::InputMissing(tried.clone()))?;
-        let found = file_sha256(&path)?;
-        if found != self.input.sha256 {
-            return Err(SessionError::InputChanged {
-                path,
-                expected: self.input.sha256.clone(),
-                found,
-            });
-        }
+        let path = self.input.resolve(session_path)?;
         let mut cloud = read_cloud(&path)?;
         if self.input.scale != 1.0 {
             cloud.scale(self.input.scale);
@@ -284,10 +292,17 @@ impl Session {
         &self,
         session_path: &Path,
         model: Option<Arc<dyn ShapeModel>>,
+        grasp_model: Option<Arc<dyn GraspModel>>,
     ) -> Result<Replay, SessionError> {
         let (_, input) = self.load_input(session_path)?;
         let mut pipeline = Pipeline::new(self.params.clone(), model);
         pipeline.set_input(input);
+        pipeline.set_grasp_model(grasp_model);
+        if let Some(object) = &self.object {
+            let path = object.resolve(session_path)?;
+            let o = load_object(&path, object.scale).map_err(SessionError::Object)?;
+            pipeline.set_object(Some(Arc::new(o)));
+        }
         let error = pipeline.run_quiet(self.until).err();
         let now = pipeline.fingerprints();
         let (mut matched, mut mismatched) = (Vec::new(), Vec::new());
@@ -306,6 +321,32 @@ impl Session {
             matched,
             mismatched,
         })
+    }
+}
+
+impl InputRef {
+    /// The file (relative to the session's directory first, then absolute), checked against
+    /// its recorded hash.
+    ///
+    /// # Errors
+    /// [`SessionError::InputMissing`], [`SessionError::InputChanged`], the file's errors.
+    pub fn resolve(&self, session_path: &Path) -> Result<PathBuf, SessionError> {
+        let base = absolute_dir(session_path)?;
+        let tried = vec![base.join(&self.path), self.absolute.clone()];
+        let path = tried
+            .iter()
+            .find(|p| p.is_file())
+            .cloned()
+            .ok_or_else(|| SessionError::InputMissing(tried.clone()))?;
+        let found = file_sha256(&path)?;
+        if found != self.sha256 {
+            return Err(SessionError::InputChanged {
+                path,
+                expected: self.sha256.clone(),
+                found,
+            });
+        }
+        Ok(path)
     }
 }
 

@@ -637,7 +637,7 @@ pub fn task_parts(category: Category, sentence: &str) -> TaskParts {
 /// point when the cloud has no part labels (the whole shape is the region then).
 #[must_use]
 pub fn part_mask(cloud: &crate::cloud::PointCloud, parts: &[&str]) -> Vec<bool> {
-    match cloud.labels("part") {
+    match cloud.labels(crate::cloud::PART) {
         Some((labels, names)) => labels
             .iter()
             .map(|&l| {
@@ -647,6 +647,18 @@ pub fn part_mask(cloud: &crate::cloud::PointCloud, parts: &[&str]) -> Vec<bool> 
             })
             .collect(),
         None => vec![true; cloud.len()],
+    }
+}
+
+/// The sentence for `intent` on `category` (one the lexicon reads as that intent).
+#[must_use]
+pub fn task_sentence(category: Category, intent: Intent) -> String {
+    let object = category.name().replace('_', " ");
+    match intent {
+        Intent::Use => format!("use the {object}"),
+        Intent::Hold => format!("hold the {object}"),
+        Intent::LiftUp => format!("lift up the {object}"),
+        Intent::HandOver => format!("hand over the {object}"),
     }
 }
 

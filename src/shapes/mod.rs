@@ -14,7 +14,6 @@
 //! bounding box centred at the origin (the reference's object frame).
 
 pub mod build;
-pub mod dae_data;
 pub mod lexicon;
 pub mod objects;
 pub mod scanner;
@@ -30,6 +29,10 @@ use crate::cloud::TriMesh;
 pub use lexicon::{Intent, TaskParts, task_parts};
 pub use objects::ShapeParams;
 pub use scanner::{Scan, ScanError, ScanParams, ScanStats, Viewpoints, scan, write_scan};
+
+/// Object seeds of the benchmark start here: far from the prior's template seeds (the
+/// pipeline seed onwards, 0–5 by default) and the DAE data streams.
+pub const OBJECT_SEED_BASE: u64 = 7_000_000;
 
 /// A precondition of shape building that failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -466,7 +466,7 @@ fn labelled_points(
         cloud
     };
     cloud.attributes.insert(
-        "part".into(),
+        crate::cloud::PART.into(),
         Attribute::Label {
             values: labels.into_iter().flatten().collect(),
             names: mesh.part_names.clone(),

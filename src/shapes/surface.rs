@@ -66,7 +66,9 @@ pub fn sample_outer_surface(mesh: &TriMesh, n: usize, seed: u64) -> Result<Point
     let mut round = 0u64;
     loop {
         let cloud = sample_mesh(mesh, draw, seed.wrapping_add(round))?;
-        let (values, _) = cloud.labels("part").ok_or(GeomError::ZeroArea)?;
+        let (values, _) = cloud
+            .labels(crate::cloud::PART)
+            .ok_or(GeomError::ZeroArea)?;
         let outside: Vec<bool> = cloud
             .positions
             .par_iter()

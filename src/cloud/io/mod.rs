@@ -32,10 +32,12 @@
 
 mod attrs;
 mod gltf_io;
+pub mod mask;
 mod npy;
 mod obj;
 mod pcd;
 mod ply;
+pub mod png;
 mod stl;
 mod xyz;
 

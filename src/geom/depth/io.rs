@@ -7,7 +7,6 @@
 //! to 0.5 mm. The sidecar `X.json` beside `X.png` holds `{format, version, depth_unit_m,
 //! camera}` with [`Camera`]'s serde form (intrinsics and camera-to-world pose).
 
-use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -115,37 +114,11 @@ pub fn write_depth(png_path: &Path, image: &DepthImage, camera: &Camera) -> Resu
 /// An [`IoError`] naming the file: unreadable, not a 16-bit single-channel PNG, a
 /// malformed or foreign sidecar, or a sidecar whose camera size differs from the image.
 pub fn read_depth(png_path: &Path) -> Result<(DepthImage, Option<Camera>), IoError> {
-    let bytes = std::fs::read(png_path).map_err(|e| IoError::new(png_path, e))?;
-    let bad = |detail: String| IoError::malformed(png_path, "PNG", detail);
-    let mut reader = ::png::Decoder::new(BufReader::new(Cursor::new(bytes)))
-        .read_info()
-        .map_err(|e| bad(e.to_string()))?;
-    let info = reader.info();
-    let (w, h) = (info.width, info.height);
-    if (info.color_type, info.bit_depth) != (::png::ColorType::Grayscale, ::png::BitDepth::Sixteen)
-    {
-        return Err(IoError::new(
-            png_path,
-            IoErrorKind::Invalid(format!(
-                "a depth PNG must be 16-bit grayscale, this one is {:?} {:?}",
-                info.bit_depth, info.color_type
-            )),
-        ));
-    }
-    let size = reader
-        .output_buffer_size()
-        .ok_or_else(|| bad("image too large".into()))?;
-    let mut buf = vec![0u8; size];
-    let frame = reader
-        .next_frame(&mut buf)
-        .map_err(|e| bad(e.to_string()))?;
-    let depth = buf[..frame.buffer_size()]
-        .chunks_exact(2)
-        .map(|b| f32::from(u16::from_be_bytes([b[0], b[1]])) * DEPTH_UNIT_M)
+    let (w, h, samples) = crate::cloud::io::png::read_gray16(png_path)?;
+    let depth = samples
+        .into_iter()
+        .map(|v| f32::from(v) * DEPTH_UNIT_M)
         .collect::<Vec<f32>>();
-    if depth.len() != w as usize * h as usize {
-        return Err(bad(format!("{} samples for a {w}x{h} image", depth.len())));
-    }
     let image = DepthImage {
         width: w,
         height: h,

@@ -54,7 +54,7 @@ pub fn sample_mesh(mesh: &TriMesh, n: usize, seed: u64) -> Result<PointCloud, Ge
     };
     if let Some(parts) = &mesh.face_parts {
         cloud.attributes.insert(
-            "part".into(),
+            crate::cloud::PART.into(),
             Attribute::Label {
                 values: faces.iter().map(|&f| parts[f]).collect(),
                 names: mesh.part_names.clone(),

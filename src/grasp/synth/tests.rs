@@ -122,7 +122,7 @@ fn bottle_grasps_on_the_whole_surface() {
     let hand = shadow();
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/objects/robosuite_bottle.stl"
+        "/assets/objects/robosuite_bottle.stl"
     );
     let mesh = read_mesh(std::path::Path::new(path)).unwrap();
     let object = ObjectShape::from_mesh(&mesh).unwrap();
@@ -195,7 +195,7 @@ fn study_parameters() {
     let (_, body) = mug(Intent::Hold);
     // Measured 2026-12-14 (16 starts each, dev profile, shared 2-core machine): the data
     // set's settings put 9–15 of 16 body+handle grasps within 5 mm, 0–2 handle-only ones.
-    let d = crate::grasp::dataset::dataset_synth_params();
+    let d = crate::dataset::grasps::dataset_synth_params();
     let variants: Vec<(&str, SynthParams)> = vec![
         ("default", SynthParams::default()),
         ("dataset", d.clone()),

@@ -182,7 +182,7 @@ pub fn dae_sample(seed: u64, index: u64) -> Result<DaeSample, DaeDataError> {
         let cloud =
             sample_outer_surface(mesh, N_POINTS, rng.random()).map_err(|e| fail(e.to_string()))?;
         let labels = cloud
-            .labels("part")
+            .labels(crate::cloud::PART)
             .map_or_else(|| vec![0; cloud.len()], |(v, _)| v.to_vec());
         let mut pts = cloud.positions;
         let imperfection = Imperfection::draw(radius, &mut rng);
@@ -266,7 +266,7 @@ fn fused_candidate(
         return Err("the scan returned no view".into());
     };
     let labels_of = |c: &crate::cloud::PointCloud| {
-        c.labels("part")
+        c.labels(crate::cloud::PART)
             .map_or_else(|| vec![0; c.len()], |(v, _)| v.to_vec())
     };
     let observed = view.partial.positions.clone();

@@ -1,5 +1,5 @@
 //! `FlowGrasp` training data (`tosc dataset grasps`): procedural objects with a task, and the
-//! best synthesiser grasps ([`super::synth`]) touching the task region.
+//! best synthesiser grasps ([`crate::grasp::synth`]) touching the task region.
 //!
 //! Object `i` of a set with seed S: category `Category::ALL[i mod 11]`, object seed
 //! [`object_seed`]`(S, i)` (always below [`OBJECT_SEED_BASE`]: the held-out evaluation
@@ -18,12 +18,13 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::GraspError;
-use super::object::ObjectShape;
-use super::synth::{SynthGrasp, SynthParams, synthesise};
-use crate::eval::{OBJECT_SEED_BASE, task_sentence};
 use crate::flowgrasp::text::{TEXT_DIM, embed};
+use crate::grasp::GraspError;
+use crate::grasp::object::ObjectShape;
+use crate::grasp::synth::{SynthGrasp, SynthParams, synthesise};
 use crate::hand::shadow::ShadowHand;
+use crate::shapes::OBJECT_SEED_BASE;
+use crate::shapes::lexicon::task_sentence;
 use crate::shapes::lexicon::{Intent, intent_parts};
 use crate::shapes::surface::sample_outer_surface;
 use crate::shapes::{Category, generate};
