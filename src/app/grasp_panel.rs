@@ -28,7 +28,7 @@ use crate::generate::prior::FittedPrior;
 use crate::grasp::Summary;
 use crate::pipeline::grasp::{
     EvaluatedGrasp, FlowGraspModel, GraspModel as _, GraspModelSpec, GraspOrigin, GraspParams,
-    GraspTarget, UpSource, grasp,
+    GraspTarget, UpSource, grasp, task_mask,
 };
 use crate::pipeline::{Stage, StageResult};
 
@@ -281,11 +281,7 @@ fn prior_up_of(app: &InspectorApp) -> Option<[f32; 3]> {
 /// The shape the panel grasps: the pipeline's restored shape, else the active cloud.
 fn shape_of(app: &InspectorApp) -> Result<(PointCloud, Vec<bool>, String), String> {
     if let Some(StageResult::Restore(r)) = app.pipeline_run().result(Stage::Restore) {
-        let n = r.restored.len();
-        let mask = match r.restored.attributes.get(crate::cloud::TASK) {
-            Some(Attribute::Mask(m)) if m.len() == n => m.clone(),
-            _ => vec![true; n],
-        };
+        let mask = task_mask(&r.restored);
         return Ok((r.restored.clone(), mask, "the restored shape".to_owned()));
     }
     let layer = app

@@ -11,6 +11,7 @@ use super::GlobalArgs;
 use crate::cloud::io::{self, Geometry};
 use crate::cloud::{PointCloud, TriMesh};
 use crate::geom::sampling::sample_mesh;
+use crate::pipeline::grasp::GraspObject;
 
 /// Sets up `tracing` on stderr from `-v`/`-q` (or `RUST_LOG`).
 pub fn init_logging(g: &GlobalArgs) {
@@ -70,6 +71,12 @@ pub fn load_mesh(g: &GlobalArgs, path: &Path) -> anyhow::Result<TriMesh> {
             )
         }
     }
+}
+
+/// `mesh` (read from `path`) prepared as the grasp metrics' ground-truth object.
+pub fn grasp_object(mesh: TriMesh, path: &Path) -> anyhow::Result<GraspObject> {
+    GraspObject::new(mesh, path.display().to_string())
+        .with_context(|| format!("object {}", path.display()))
 }
 
 /// Points of a file for the point kernels: a cloud as it is; a mesh's surface sampled

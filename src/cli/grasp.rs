@@ -347,10 +347,7 @@ fn object(
             None => return Ok(None),
         },
     };
-    let name = path.display().to_string();
-    Ok(Some(
-        GraspObject::new(mesh, name).with_context(|| format!("object {}", path.display()))?,
-    ))
+    super::common::grasp_object(mesh, path).map(Some)
 }
 
 pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {

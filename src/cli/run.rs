@@ -17,7 +17,7 @@ use crate::generate::{GeneratorSpec, PriorParams};
 use crate::geom::depth::write_depth;
 use crate::grasp::{Diversity, Summary};
 use crate::pipeline::grasp::{
-    EvaluatedGrasp, FlowGraspModel, GraspModel, GraspModelSpec, GraspObject, GraspOutput, UpSource,
+    EvaluatedGrasp, FlowGraspModel, GraspModel, GraspModelSpec, GraspOutput, UpSource,
 };
 use crate::pipeline::{
     Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
@@ -316,8 +316,7 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
             pipeline.set_grasp_model(Some(m.clone()));
             if let Some(path) = &a.object {
                 let mesh = super::common::load_mesh(g, path)?;
-                let object = GraspObject::new(mesh, path.display().to_string())
-                    .with_context(|| format!("object {}", path.display()))?;
+                let object = super::common::grasp_object(mesh, path)?;
                 pipeline.set_object(Some(Arc::new(object)));
             }
             Some(m)
@@ -456,7 +455,7 @@ pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
                 if *m != here
                     && r.mismatched
                         .iter()
-                        .all(|s| matches!(s, Stage::Score | Stage::Restore)) =>
+                        .all(|s| matches!(s, Stage::Score | Stage::Restore | Stage::Grasp)) =>
             {
                 format!(
                     " (recorded on a {m} CPU, replayed on {here}: tract's kernels differ by \

@@ -51,6 +51,7 @@ use crate::geom::sampling::{fps, sample_mesh};
 use crate::hand::contacts::{
     LinkSphere, adjacent_links, collision_spheres, contact_candidates, local_samples,
 };
+use crate::hand::rotation::matrix_from_6d as gs;
 use crate::hand::shadow::ShadowHand;
 use crate::hand::{HandModel, HandSurface};
 
@@ -357,8 +358,6 @@ struct Eval {
     terms: EnergyTerms,
     grad: Vec<f32>,
 }
-
-use crate::hand::rotation::matrix_from_6d as gs;
 
 #[allow(clippy::too_many_lines)] // the four terms, then the chain rule on their accumulators
 fn energy(

@@ -392,20 +392,17 @@ pub struct GraspTarget<'a> {
 }
 
 impl<'a> GraspTarget<'a> {
-    /// Stage 8's restored shape with its `task` mask (`mask` is filled with it, or with every
-    /// point when the shape has none) and stage 3's prior up axis.
+    /// Stage 8's restored shape with `mask` (its [`task_mask`]) and stage 3's prior up axis.
     #[must_use]
     pub fn restored(
         restored: &'a RestoreOutput,
         generated: Option<&GenerateOutput>,
-        mask: &'a mut Vec<bool>,
+        mask: &'a [bool],
         task: &'a str,
         object: Option<&'a GraspObject>,
     ) -> Self {
-        let cloud = &restored.restored;
-        *mask = task_mask(cloud);
         Self {
-            shape: cloud,
+            shape: &restored.restored,
             mask,
             task,
             prior_up: generated

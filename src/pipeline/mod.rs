@@ -613,14 +613,9 @@ impl Pipeline {
                 k9,
                 StageResult::Grasp,
                 || {
-                    let mut mask = Vec::new();
-                    let target = GraspTarget::restored(
-                        &s8,
-                        Some(&s3),
-                        &mut mask,
-                        &inp.task,
-                        object.as_deref(),
-                    );
+                    let mask = grasp::task_mask(&s8.restored);
+                    let target =
+                        GraspTarget::restored(&s8, Some(&s3), &mask, &inp.task, object.as_deref());
                     grasp::grasp(grasp_model.as_deref(), &target, &params.grasp)
                 },
             )?;

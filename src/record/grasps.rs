@@ -12,6 +12,7 @@ use crate::cloud::{Attribute, PointCloud, TriMesh};
 use crate::flowgrasp::Flow;
 use crate::grasp::{GraspMetrics, Summary};
 use crate::hand::{BlockKind, HandModel};
+use crate::pipeline::Stage;
 use crate::pipeline::grasp::{GraspOutput, task_mask};
 use crate::record::stages::candidate_color;
 use crate::render::color::{ColorBy, MASK_SELECTED};
@@ -100,14 +101,13 @@ impl GraspLogger {
     /// # Errors
     /// As [`GraspLogger::log`].
     pub fn log_output(&self, rec: &Recorder, out: &GraspOutput) -> Result<(), RecordError> {
+        // `log` colours the shape by `mask`, replacing the shape's own task attribute.
         let mask = task_mask(&out.shape);
-        let mut shape = (*out.shape).clone();
-        shape.attributes.remove(crate::cloud::TASK);
         let metrics = out.flow_metrics();
         self.log(
             rec,
             &GraspScene {
-                shape: &shape,
+                shape: &out.shape,
                 mask: &mask,
                 object: out.object.as_deref(),
                 hand: out.hand.as_ref(),
@@ -133,8 +133,8 @@ impl GraspLogger {
         if !rec.is_enabled() {
             return Ok(());
         }
-        let stage = paths::stage_index("grasp").unwrap_or(9);
-        rec.set_stage(stage, "grasp")?;
+        let stage = Stage::Grasp;
+        rec.set_stage(stage.index() as u32, stage.name())?;
         rec.set_time(Timeline::OdeStep, 0);
         let mut shape = scene.shape.clone();
         if scene.mask.len() == shape.len() {

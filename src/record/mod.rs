@@ -412,7 +412,7 @@ impl Recorder {
             })
     }
 
-    /// Moves to stage `index` (DESIGN §1's numbers; [`paths::STAGE_NAMES`]) named `name`:
+    /// Moves to stage `index` (DESIGN §1's numbers; [`paths::stage_index`]) named `name`:
     /// flushes what the previous stage logged (so a file keeps it even if the program dies),
     /// sets the `stage` timeline and logs the name on [`paths::STAGE`] and [`paths::LOG`].
     ///

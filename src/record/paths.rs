@@ -30,6 +30,8 @@
 //! log                         text messages
 //! ```
 
+use crate::pipeline::Stage;
+
 /// Root of everything in the input's object frame.
 pub const WORLD: &str = "world";
 /// The partial input cloud.
@@ -214,28 +216,18 @@ impl Timeline {
     }
 }
 
-/// The stages of DESIGN §1, indexed by their number on the `stage` timeline.
-pub const STAGE_NAMES: [&str; 11] = [
-    "input",
-    "viewpoint",
-    "depth",
-    "generate",
-    "regions",
-    "align",
-    "fuse",
-    "score",
-    "restore",
-    "grasp",
-    "evaluate",
-];
+/// The `stage` timeline index of the evaluation (stage 10 of DESIGN §1), after the
+/// pipeline's stages ([`Stage::ALL`], whose indices the timeline uses).
+pub const EVALUATE_STAGE: u32 = Stage::ALL.len() as u32;
 
-/// The `stage` timeline index of a stage name of [`STAGE_NAMES`].
+/// The `stage` timeline index of a stage name ([`Stage::name`], or `evaluate`).
 #[must_use]
 pub fn stage_index(name: &str) -> Option<u32> {
-    STAGE_NAMES
+    Stage::ALL
         .iter()
-        .position(|&s| s == name)
-        .map(|i| i as u32)
+        .find(|s| s.name() == name)
+        .map(|s| s.index() as u32)
+        .or((name == "evaluate").then_some(EVALUATE_STAGE))
 }
 
 #[cfg(test)]

@@ -64,7 +64,9 @@ pub enum SessionError {
 pub struct InputRef {
     /// Relative to the session file's directory.
     pub path: PathBuf,
-    /// Absolute, as it was when saved.
+    /// Absolute, as it was when saved; empty in a session meant to travel (the examples in
+    /// `sessions/`), where only the relative path means anything.
+    #[serde(default, skip_serializing_if = "path_is_empty")]
     pub absolute: PathBuf,
     /// SHA-256 of the file's bytes, hex.
     pub sha256: String,
@@ -332,7 +334,10 @@ impl InputRef {
     /// [`SessionError::InputMissing`], [`SessionError::InputChanged`], the file's errors.
     pub fn resolve(&self, session_path: &Path) -> Result<PathBuf, SessionError> {
         let base = absolute_dir(session_path)?;
-        let tried = vec![base.join(&self.path), self.absolute.clone()];
+        let mut tried = vec![base.join(&self.path)];
+        if !path_is_empty(&self.absolute) {
+            tried.push(self.absolute.clone());
+        }
         let path = tried
             .iter()
             .find(|p| p.is_file())
@@ -348,6 +353,10 @@ impl InputRef {
         }
         Ok(path)
     }
+}
+
+fn path_is_empty(p: &Path) -> bool {
+    p.as_os_str().is_empty()
 }
 
 /// The absolute directory holding `file` (which may not exist yet).

@@ -39,6 +39,9 @@ import torch
 from onnx import helper, numpy_helper
 from torch import nn
 
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from portable import portable  # noqa: E402
+
 sys.path.insert(0, os.path.dirname(__file__))
 from model import patchify  # noqa: E402
 from train import nearest, nearest_pairs, normalise  # noqa: E402
@@ -367,7 +370,7 @@ def main():
     if h["closer"] - h["ratio"] > best[0]:
         best = (h["closer"] - h["ratio"], {k: v.clone() for k, v in head.state_dict().items()}, step)
     head.load_state_dict(best[1])
-    card = dict(args={k: v for k, v in vars(args).items()}, steps=step, exported_step=best[2],
+    card = dict(args=portable(vars(args)), steps=step, exported_step=best[2],
                 minutes=round((time.time() - t_start) / 60, 1), history=history,
                 parameters=sum(p.numel() for p in head.parameters()))
     finish(head, args, card, val)

@@ -32,6 +32,8 @@ import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
 from model import Dae, patchify  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from portable import portable  # noqa: E402
 
 MODEL_VERSION = "1"
 
@@ -328,7 +330,7 @@ def main():
     if not history or history[-1]["step"] != step:
         best = validate(model, val, epoch, step, t_train, history, best)
     model.load_state_dict(best[1])
-    card = dict(args=vars(args), parameters=n_params, history=history, train_samples=n)
+    card = dict(args=portable(vars(args)), parameters=n_params, history=history, train_samples=n)
     torch.save(model.state_dict(), os.path.splitext(args.out)[0] + ".pt")
     export(model, args.out, args, card)
     with open(os.path.splitext(args.out)[0] + ".train.json", "w") as f:

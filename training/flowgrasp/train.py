@@ -33,6 +33,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 from export import export  # noqa: E402
 from flownet import build, patchify  # noqa: E402
 from hand_fk import HandFk  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from portable import portable  # noqa: E402
 
 G, K = 64, 32
 
@@ -218,7 +220,7 @@ def main():
     final = validate(enc, vel, va, lay, energy)
     history.append({"step": step, "loss": loss.item(), **final})
     print(final, flush=True)
-    card = {"args": vars(a), "parameters": n_params, "steps": step, "minutes": (time.time() - t0) / 60,
+    card = {"args": portable(vars(a)), "parameters": n_params, "steps": step, "minutes": (time.time() - t0) / 60,
             "train_objects": len(objs), "train_grasps": int(tr["grasps"].shape[0]), "history": history}
     suffix = "" if a.guidance == "on" else "_noguide"
     out = a.out if a.guidance == "on" else os.path.join(a.out, "flowgrasp_noguide")
