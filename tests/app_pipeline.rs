@@ -394,3 +394,60 @@ fn pipeline_panel_snapshot() {
         &SnapshotOptions::new().threshold(1.0).max_failed_pixels(400),
     );
 }
+
+/// The Grasp panel on the restored shape runs stage 9 of the app's pipeline: stages 0-8
+/// come from the cache, and a change of K re-runs stage 9 alone.
+#[test]
+fn grasps_on_the_restored_shape_are_stage_9_of_the_apps_pipeline() {
+    use tosc::app::grasp_panel::GraspCommand;
+    use tosc::flowgrasp::SampleParams;
+    let mut app = InspectorApp::new(AppState::default(), None);
+    load_mug(&mut app);
+    mug_params(&mut app);
+    pipe(&mut app, PipelineCommand::Run);
+    app.apply_commands(true);
+    assert!(errors(&app).is_empty(), "{:?}", errors(&app));
+    assert_eq!(app.pipeline_run().steps()[9], StepStatus::Pending);
+
+    let sample = |k| SampleParams {
+        k,
+        ..SampleParams::default()
+    };
+    app.push(Command::Grasp(GraspCommand::SetSample(sample(3))));
+    app.push(Command::Grasp(GraspCommand::Run));
+    app.apply_commands(true);
+    assert!(errors(&app).is_empty(), "{:?}", errors(&app));
+    let r = app
+        .grasp_run()
+        .result()
+        .expect("grasps on the restored shape");
+    assert_eq!(r.source, "the restored shape");
+    assert_eq!(r.grasps.len(), 3);
+    assert_eq!(r.up.1, "prior");
+    let steps = app.pipeline_run().steps();
+    assert!(matches!(steps[9], StepStatus::Done { cached: false, .. }));
+    let (cached, fresh) = cached_and_recomputed(&app);
+    assert_eq!(
+        cached,
+        (0..9).collect::<Vec<_>>(),
+        "stages 0-8 from the cache"
+    );
+    assert!(fresh.is_empty());
+    let stage9 = app
+        .pipeline_run()
+        .pipeline()
+        .unwrap()
+        .grasp_output()
+        .unwrap();
+    assert_eq!(stage9.grasps.len(), 3);
+
+    app.push(Command::Grasp(GraspCommand::SetSample(sample(4))));
+    app.push(Command::Grasp(GraspCommand::Run));
+    app.apply_commands(true);
+    assert_eq!(app.grasp_run().result().unwrap().grasps.len(), 4);
+    assert!(matches!(
+        app.pipeline_run().steps()[9],
+        StepStatus::Done { cached: false, .. }
+    ));
+    assert_eq!(cached_and_recomputed(&app).0, (0..9).collect::<Vec<_>>());
+}

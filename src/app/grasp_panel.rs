@@ -27,8 +27,8 @@ use crate::flowgrasp::{Flow, SampleParams, Solver};
 use crate::generate::prior::FittedPrior;
 use crate::grasp::Summary;
 use crate::pipeline::grasp::{
-    EvaluatedGrasp, FlowGraspModel, GraspModel as _, GraspModelSpec, GraspOrigin, GraspParams,
-    GraspTarget, UpSource, grasp, task_mask,
+    EvaluatedGrasp, FlowGraspModel, GraspModel as _, GraspModelSpec, GraspOrigin, GraspOutput,
+    GraspParams, GraspTarget, UpSource, grasp, task_mask,
 };
 use crate::pipeline::{Stage, StageResult};
 
@@ -215,6 +215,8 @@ pub struct GraspRun {
     hand_layer: Option<u64>,
     contacts_layer: Option<u64>,
     penetrating_layer: Option<u64>,
+    /// A run waits for stage 9 of the app's pipeline (the restored shape's grasps).
+    via_pipeline: bool,
 }
 
 impl GraspRun {
@@ -345,12 +347,7 @@ fn run_job(
     settings: &GraspSettings,
 ) -> Result<GraspPanelResult, String> {
     let start = std::time::Instant::now();
-    let mut params = GraspParams {
-        up: settings.up.direction(),
-        synthesiser: settings.synthesiser,
-        ..GraspParams::default()
-    };
-    params.set_sample(&settings.sample);
+    let params = grasp_params(settings);
     let target = GraspTarget {
         shape,
         mask,
@@ -359,20 +356,36 @@ fn run_job(
         object: None,
     };
     let out = grasp(Some(tools.model.as_ref()), &target, &params).map_err(|e| e.to_string())?;
+    Ok(panel_result(&out, source, start.elapsed().as_secs_f64()))
+}
+
+/// Stage 9's parameters from the panel's settings.
+fn grasp_params(settings: &GraspSettings) -> GraspParams {
+    let mut params = GraspParams {
+        up: settings.up.direction(),
+        synthesiser: settings.synthesiser,
+        ..GraspParams::default()
+    };
+    params.set_sample(&settings.sample);
+    params
+}
+
+/// What the panel shows of a grasp run.
+fn panel_result(out: &GraspOutput, source: String, seconds: f64) -> GraspPanelResult {
     let up_source = match out.up_source {
         UpSource::Given => "chosen",
         UpSource::Prior => "prior",
         UpSource::Default => "default",
     };
-    Ok(GraspPanelResult {
+    GraspPanelResult {
         shape: (*out.shape).clone(),
         source,
         up: (out.up, up_source),
-        flow: out.flow,
-        grasps: out.grasps,
-        summary: out.summary,
-        seconds: start.elapsed().as_secs_f64(),
-    })
+        flow: out.flow.clone(),
+        grasps: out.grasps.clone(),
+        summary: out.summary.clone(),
+        seconds,
+    }
 }
 
 impl InspectorApp {
@@ -429,10 +442,24 @@ impl InspectorApp {
                 return;
             }
         };
-        let prior_up = prior_up_of(self);
-        let task = self.state.pipeline.task.clone();
         let settings = self.state.grasp.clone();
         let cached = self.grasps.tools.clone();
+        if self.pipeline_run().result(Stage::Restore).is_some() {
+            // The restored shape: stage 9 of the app's pipeline, cached with the stages
+            // before it (a change of K re-runs stage 9 alone), once the model is loaded.
+            self.grasps.running = true;
+            self.grasps.error = None;
+            self.grasps.via_pipeline = true;
+            match cached {
+                Some(t) if t.model_path == settings.model => self.grasp_tools_ready(Ok(t)),
+                _ => self.jobs.spawn("loading FlowGrasp".to_owned(), move || {
+                    Outcome::GraspTools(tools(cached.as_ref(), settings.model.as_ref()))
+                }),
+            }
+            return;
+        }
+        let prior_up = prior_up_of(self);
+        let task = self.state.pipeline.task.clone();
         self.grasps.running = true;
         self.grasps.error = None;
         self.jobs.spawn("sampling grasps".to_owned(), move || {
@@ -442,6 +469,36 @@ impl InspectorApp {
             });
             Outcome::Grasps(out)
         });
+    }
+
+    /// The grasp model for a stage-9 run is loaded: the pipeline runs on to stage 9.
+    pub(super) fn grasp_tools_ready(&mut self, tools: Result<GraspTools, String>) {
+        let params = grasp_params(&self.state.grasp);
+        let started = tools.and_then(|t| {
+            self.grasps.tools = Some(t.clone());
+            self.start_grasp_stage(t.model, params)
+        });
+        if let Err(e) = started {
+            self.grasps.via_pipeline = false;
+            self.grasps_done(Err(e));
+        }
+    }
+
+    /// Stage 9 of the app's pipeline finished, failed, or its run stopped before it.
+    pub(super) fn grasp_stage_done(&mut self, out: Result<(&GraspOutput, f64), String>) {
+        if !self.grasps.via_pipeline {
+            return;
+        }
+        self.grasps.via_pipeline = false;
+        let done = match (out, self.grasps.tools.clone()) {
+            (Ok((o, seconds)), Some(t)) => Ok((
+                t,
+                Arc::new(panel_result(o, "the restored shape".to_owned(), seconds)),
+            )),
+            (Ok(_), None) => Err("the grasp model is gone".to_owned()),
+            (Err(e), _) => Err(e),
+        };
+        self.grasps_done(done);
     }
 
     /// A grasp job finished.

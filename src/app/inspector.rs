@@ -619,6 +619,7 @@ impl InspectorApp {
             Outcome::Picked { .. } => "file dialog".to_owned(),
             Outcome::Model(_) => "the DAE".to_owned(),
             Outcome::Grasps(_) => "grasps".to_owned(),
+            Outcome::GraspTools(_) => "loading FlowGrasp".to_owned(),
             Outcome::Thumbnails { .. } => "thumbnails".to_owned(),
         };
         for c in captured {
@@ -693,6 +694,7 @@ impl InspectorApp {
             }
             Outcome::Model(result) => self.model_loaded(result),
             Outcome::Grasps(out) => self.grasps_done(out),
+            Outcome::GraspTools(t) => self.grasp_tools_ready(t),
             Outcome::Thumbnails { of, result } => self.thumbnails_done(&of, result),
         }
     }

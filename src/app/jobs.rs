@@ -47,6 +47,8 @@ pub enum Outcome {
     Model(Result<super::pipeline_panel::LoadedModel, String>),
     /// A grasp run finished.
     Grasps(super::grasp_panel::GraspOutcome),
+    /// The grasp model for a stage-9 run of the app's pipeline.
+    GraspTools(Result<super::grasp_panel::GraspTools, String>),
     /// Gallery thumbnails of fused candidates were rendered.
     Thumbnails {
         /// The fusion result they show.

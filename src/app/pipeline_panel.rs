@@ -25,7 +25,8 @@ use crate::generate::{GeneratorSpec, PriorParams};
 use crate::geom::camera::Camera;
 use crate::geom::kdtree::KdTree;
 use crate::pipeline::{
-    Event, Pipeline, PipelineInput, PipelineParams, ShapeModel, Stage, StageResult, Worker,
+    Event, GraspModel, GraspParams, Pipeline, PipelineInput, PipelineParams, ShapeModel, Stage,
+    StageResult, Worker,
 };
 use crate::record::StageLogger;
 use crate::record::stages::candidate_color;
@@ -360,28 +361,20 @@ fn params_of(s: &PipelineSettings, choose: Option<usize>) -> PipelineParams {
     p
 }
 
-/// The painted selection as indices into stage 0's resampled cloud: stage 0 picks
-/// `resample_indices(len, N_in, seed)`, so point `k` of `P_in` is painted when its source
-/// point is. Handing indices (rather than the mask attribute) keeps stage 0's key free of
-/// the selection: painting re-runs the regions stage and after, nothing before.
-fn painted_input(selection: &[bool], points: usize, seed: u64) -> Result<Option<Vec<u32>>, String> {
-    if !selection.iter().any(|&b| b) {
-        return Ok(None);
-    }
-    let picks: Vec<usize> = if points == 0 {
-        (0..selection.len()).collect()
-    } else {
-        crate::geom::sampling::resample_indices(selection.len(), points, seed)
-            .map_err(|e| e.to_string())?
-    };
-    Ok(Some(
-        picks
+/// The painted selection as indices into the loaded cloud (`regions.painted_source`): the
+/// regions stage maps them into `P_in` through stage 0's source indices, and handing
+/// indices (rather than the mask attribute) keeps stage 0's key free of the selection, so
+/// painting re-runs the regions stage and after, nothing before. `None` when nothing is
+/// painted.
+fn painted_source(selection: &[bool]) -> Option<Vec<u32>> {
+    selection.iter().any(|&b| b).then(|| {
+        selection
             .iter()
             .enumerate()
-            .filter(|&(_, &i)| selection.get(i).copied().unwrap_or(false))
-            .map(|(k, _)| k as u32)
-            .collect(),
-    ))
+            .filter(|&(_, &b)| b)
+            .map(|(i, _)| i as u32)
+            .collect()
+    })
 }
 
 /// Nearest-neighbour distances from `points` to `to`, metres (zeros when `to` is empty).
@@ -711,16 +704,7 @@ impl InspectorApp {
         let source = (self.slot_id(i), slot.layer.path.clone());
         let mut params = params_of(&self.state.pipeline, self.pipe.choose);
         if params.regions.method == RegionMethod::Manual {
-            match painted_input(&selection, params.input.points, params.seed) {
-                Ok(p) => params.regions.painted_input = p,
-                Err(e) => {
-                    self.note(
-                        Level::Error,
-                        format!("pipeline: the painted selection: {e}"),
-                    );
-                    return;
-                }
-            }
+            params.regions.painted_source = painted_source(&selection);
         }
         let model = match &self.pipe.model {
             ModelState::Loaded(m) => Some(Arc::clone(m)),
@@ -753,6 +737,24 @@ impl InspectorApp {
         self.pipe.ran = true;
         self.pipe.logger = StageLogger::new();
         self.pipe.worker = Some(Worker::spawn(pipeline, Stage::Restore));
+    }
+
+    /// Runs the pipeline on to stage 9 with `model` and `params` (the Grasp panel's run on the
+    /// restored shape): stages 0-8 come from the cache.
+    pub(super) fn start_grasp_stage(
+        &mut self,
+        model: Arc<dyn GraspModel>,
+        params: GraspParams,
+    ) -> Result<(), String> {
+        if self.pipe.worker.is_some() {
+            return Err("the pipeline is running; grasp when it is done".to_owned());
+        }
+        let mut pipeline = self.pipe.pipeline.take().ok_or("run the pipeline first")?;
+        pipeline.set_grasp_model(Some(model));
+        pipeline.params.grasp = params;
+        self.pipe.steps[Stage::Grasp.index()] = StepStatus::Pending;
+        self.pipe.worker = Some(Worker::spawn(pipeline, Stage::Grasp));
+        Ok(())
     }
 
     /// The model job is back.
@@ -827,6 +829,8 @@ impl InspectorApp {
         if done && let Some(worker) = self.pipe.worker.take() {
             let (pipeline, result) = worker.join();
             self.pipe.pipeline = pipeline;
+            // A run that stopped before stage 9 without failing (never, but say so).
+            self.grasp_stage_done(Err("the pipeline run ended before the grasps".to_owned()));
             if let Err(e) = result
                 && self.pipe.pipeline.is_none()
             {
@@ -887,6 +891,12 @@ impl InspectorApp {
                         }
                     });
                 }
+                if let StageResult::Grasp(g) = &result {
+                    // The Grasp panel shows stage 9; the view stays on the restoration.
+                    self.grasp_stage_done(Ok((g, seconds)));
+                    self.pipe.results[stage.index()] = Some(result);
+                    return;
+                }
                 self.pipe.results[stage.index()] = Some(result);
                 self.pipe.latest = Some(stage);
                 if stage == Stage::Generate && self.pipe.candidate >= self.pipe.candidate_count() {
@@ -917,6 +927,7 @@ impl InspectorApp {
                         format!("pipeline: stage {stage} failed: {error}"),
                     );
                 }
+                self.grasp_stage_done(Err(format!("stage {stage}: {error}")));
                 self.refresh_pipeline_layers();
             }
         }
@@ -1839,23 +1850,6 @@ pub(super) fn sync_camera(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn painted_selection_maps_through_the_input_resampling() {
-        // Same size: the resampling is the identity.
-        let sel = vec![true, false, true, false];
-        assert_eq!(painted_input(&sel, 4, 0).unwrap(), Some(vec![0, 2]));
-        assert_eq!(painted_input(&[false; 4], 4, 0).unwrap(), None);
-        // Down-sampling: a painted point of P_in is painted in the source.
-        let sel: Vec<bool> = (0..100).map(|i| i % 3 == 0).collect();
-        let picks = crate::geom::sampling::resample_indices(100, 30, 5).unwrap();
-        let got = painted_input(&sel, 30, 5).unwrap().unwrap();
-        let want: Vec<u32> = (0..30)
-            .filter(|&k| picks[k].is_multiple_of(3))
-            .map(|k| k as u32)
-            .collect();
-        assert_eq!(got, want);
-    }
 
     #[test]
     fn frustum_starts_at_the_eye() {

@@ -40,27 +40,28 @@ pub struct RunArgs {
     /// Task text G, e.g. "pour water from the mug".
     #[arg(long, default_value = "")]
     pub task: String,
-    /// Control scales λ, comma-separated.
-    #[arg(long, default_value = "0.3,0.5,0.7,0.9", value_delimiter = ',')]
-    pub scales: Vec<f32>,
-    /// Candidate generator: `prior`, `command:PROG` (the external protocol,
+    // Flags left out keep `PipelineParams::default()`'s value, named in each help text.
+    /// Control scales λ, comma-separated (default 0.3,0.5,0.7,0.9).
+    #[arg(long, value_delimiter = ',')]
+    pub scales: Option<Vec<f32>>,
+    /// Candidate generator: `prior` (default), `command:PROG` (the external protocol,
     /// docs/plugins.md) or `import:DIR`.
-    #[arg(long, default_value = "prior")]
-    pub generator: String,
-    /// Time limit of a `command:` generator or regions program, seconds.
-    #[arg(long, default_value_t = 600.0)]
-    pub timeout: f64,
-    /// Task regions: `parts` (prior part labels + task lexicon), `manual` (the input's
-    /// "selection" mask), `import:DIR` or `command:PROG` (the external protocol,
+    #[arg(long)]
+    pub generator: Option<String>,
+    /// Time limit of a `command:` generator or regions program, seconds (default 600).
+    #[arg(long)]
+    pub timeout: Option<f64>,
+    /// Task regions: `parts` (default: prior part labels + task lexicon), `manual` (the
+    /// input's "selection" mask), `import:DIR` or `command:PROG` (the external protocol,
     /// docs/plugins.md).
-    #[arg(long, default_value = "parts")]
-    pub regions: String,
-    /// `w_task` of Eq. 1.
-    #[arg(long, default_value_t = 1.0)]
-    pub w_task: f64,
-    /// Seed of every random choice.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[arg(long)]
+    pub regions: Option<String>,
+    /// `w_task` of Eq. 1 (default 1).
+    #[arg(long)]
+    pub w_task: Option<f64>,
+    /// Seed of every random choice (default 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Where the sensor that took the cloud was, in the cloud's frame: `X,Y,Z` (metres) or
     /// a JSON file with a camera (`tosc scan`'s `scan.json`, the sample's
     /// `pybullet_mug_scan.json`: `camera.pose.position`). The prior generator's template
@@ -222,19 +223,26 @@ fn parse_sensor(spec: &str) -> anyhow::Result<[f32; 3]> {
     Ok(v)
 }
 
-fn parse_generator(spec: &str, timeout: f64) -> anyhow::Result<GeneratorSpec> {
+/// `command:PROG ARGS…` after its prefix: the program, its arguments and the time limit
+/// (`--timeout`, else `CommandParams`'s default).
+fn parse_command(prog: &str, timeout: Option<f64>) -> anyhow::Result<CommandParams> {
+    let mut words = prog.split_whitespace();
+    let program = words.next().context("command: needs a program")?;
+    let defaults = CommandParams::default();
+    Ok(CommandParams {
+        program: PathBuf::from(program),
+        args: words.map(str::to_owned).collect(),
+        timeout_s: timeout.unwrap_or(defaults.timeout_s),
+        ..defaults
+    })
+}
+
+fn parse_generator(spec: &str, timeout: Option<f64>) -> anyhow::Result<GeneratorSpec> {
     if spec == "prior" {
         return Ok(GeneratorSpec::Prior(PriorParams::default()));
     }
     if let Some(prog) = spec.strip_prefix("command:") {
-        let mut words = prog.split_whitespace();
-        let program = words.next().context("command: needs a program")?;
-        return Ok(GeneratorSpec::Command(CommandParams {
-            program: PathBuf::from(program),
-            args: words.map(str::to_owned).collect(),
-            timeout_s: timeout,
-            ..CommandParams::default()
-        }));
+        return Ok(GeneratorSpec::Command(parse_command(prog, timeout)?));
     }
     if let Some(dir) = spec.strip_prefix("import:") {
         return Ok(GeneratorSpec::Import(ImportParams {
@@ -244,7 +252,7 @@ fn parse_generator(spec: &str, timeout: f64) -> anyhow::Result<GeneratorSpec> {
     anyhow::bail!("--generator must be prior, command:PROG or import:DIR, got {spec:?}")
 }
 
-fn parse_regions(spec: &str, timeout: f64) -> anyhow::Result<RegionMethod> {
+fn parse_regions(spec: &str, timeout: Option<f64>) -> anyhow::Result<RegionMethod> {
     match spec {
         "parts" => Ok(RegionMethod::Parts),
         "manual" => Ok(RegionMethod::Manual),
@@ -255,14 +263,9 @@ fn parse_regions(spec: &str, timeout: f64) -> anyhow::Result<RegionMethod> {
                 });
             }
             if let Some(prog) = spec.strip_prefix("command:") {
-                let mut words = prog.split_whitespace();
-                let program = words.next().context("command: needs a program")?;
                 return Ok(RegionMethod::Command(CommandParams {
-                    program: PathBuf::from(program),
-                    args: words.map(str::to_owned).collect(),
-                    timeout_s: timeout,
                     images: false,
-                    ..CommandParams::default()
+                    ..parse_command(prog, timeout)?
                 }));
             }
             anyhow::bail!(
@@ -275,33 +278,44 @@ fn parse_regions(spec: &str, timeout: f64) -> anyhow::Result<RegionMethod> {
 #[allow(clippy::too_many_lines)] // parse, configure stage 9, run, record, report, in order
 pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
     let category: Category = a.category.parse()?;
+    // Every flag given overrides the pipeline's defaults; the rest stay as they are.
+    let mut params = PipelineParams::default();
+    if let Some(seed) = a.seed {
+        params.seed = seed;
+        params.grasp.seed = seed;
+    }
     let cloud = match load(g, &a.cloud)? {
         Geometry::Cloud(c) => c,
-        Geometry::Mesh(m) => crate::geom::sampling::sample_mesh(&m, 2048, a.seed)
-            .with_context(|| format!("cannot sample the mesh {}", a.cloud.display()))?,
+        Geometry::Mesh(m) => {
+            crate::geom::sampling::sample_mesh(&m, params.input.points.max(1), params.seed)
+                .with_context(|| format!("cannot sample the mesh {}", a.cloud.display()))?
+        }
     };
-    let mut params = PipelineParams {
-        seed: a.seed,
-        ..PipelineParams::default()
-    };
-    params.generate.generator = parse_generator(&a.generator, a.timeout)?;
+    if let Some(spec) = &a.generator {
+        params.generate.generator = parse_generator(spec, a.timeout)?;
+    }
     if let Some(spec) = &a.sensor {
         let GeneratorSpec::Prior(prior) = &mut params.generate.generator else {
             anyhow::bail!(
                 "--sensor informs the prior generator's fit; --generator is {}",
-                a.generator
+                a.generator.as_deref().unwrap_or_default()
             );
         };
         // In the cloud file's units, as the cloud is: `--scale` applies to both.
         prior.sensor = Some(parse_sensor(spec)?.map(|v| v * g.scale));
     }
-    params.generate.scales.clone_from(&a.scales);
-    params.regions.method = parse_regions(&a.regions, a.timeout)?;
-    params.align.icp.w_task = a.w_task;
+    if let Some(scales) = &a.scales {
+        params.generate.scales.clone_from(scales);
+    }
+    if let Some(spec) = &a.regions {
+        params.regions.method = parse_regions(spec, a.timeout)?;
+    }
+    if let Some(w) = a.w_task {
+        params.align.icp.w_task = w;
+    }
     if let Some(k) = a.grasps {
         anyhow::ensure!(k > 0, "--grasps must be at least 1");
         params.grasp.k = k;
-        params.grasp.seed = a.seed;
         params.grasp.up = a.up.map(|f| f.up());
     }
     let mut pipeline = Pipeline::new(params, shape_model());

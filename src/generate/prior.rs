@@ -57,11 +57,11 @@ use super::{
 };
 use crate::cloud::{Attribute, PointCloud};
 use crate::geom::camera::Camera;
-use crate::geom::depth::splat::median_spacing;
 use crate::geom::hpr::{HprRadius, hpr};
 use crate::geom::icp::{IcpParams, IcpResult, Pairing, icp, icp_from};
 use crate::geom::kdtree::KdTree;
 use crate::geom::sampling::resample;
+use crate::geom::spacing::median_spacing;
 use crate::geom::umeyama::Similarity;
 use crate::shapes::surface::sample_outer_surface;
 use crate::shapes::{Category, generate};

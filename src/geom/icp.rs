@@ -111,8 +111,9 @@ use tracing::debug;
 mod surface;
 mod views;
 
+use super::spacing::mean_spacing;
 use surface::{Jet, fit_jets, refine};
-use views::{DepthGrid, SINGLE_VIEW_HIDDEN, TargetView, mean_spacing, target_view};
+use views::{DepthGrid, SINGLE_VIEW_HIDDEN, TargetView, target_view};
 
 use super::GeomError;
 use super::kdtree::KdTree;
@@ -406,6 +407,8 @@ const VISIBILITY_POINTS: usize = 4096;
 /// The z-buffer cell, in mean nearest-neighbour distances of the source: about two sample
 /// spacings, so that each cell holds a few front points.
 const VISIBILITY_CELL: f64 = 4.0;
+/// Points probed (strided) for a spacing estimate ([`spacing::mean_spacing`](super::spacing::mean_spacing)).
+const SPACING_PROBE: usize = 256;
 
 /// What the last few alignments derived from their clouds alone, for the next call on
 /// the same cloud (the app re-aligns one candidate onto one input many times): a source's
@@ -627,7 +630,11 @@ impl Alignment {
             .filter(|_| params.visible_weight > 0.0 && params.pairing == Pairing::TargetToSource)
             .map(|v| VisibleTerm {
                 axis: v.axis,
-                cell: VISIBILITY_CELL * mean_spacing(&main.source.points, &main.source.tree),
+                cell: VISIBILITY_CELL
+                    * mean_spacing(
+                        &subsample(&main.source.points, SPACING_PROBE),
+                        &main.source.tree,
+                    ),
                 weight: params.visible_weight,
             });
         let problem = |queries: usize| Problem {

@@ -10,6 +10,7 @@ pub mod metrics;
 pub mod normals;
 pub mod pca;
 pub mod sampling;
+pub mod spacing;
 pub mod umeyama;
 pub mod viewpoint;
 

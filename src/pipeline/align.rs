@@ -25,9 +25,10 @@ use serde::{Deserialize, Serialize};
 use super::{InputOutput, StageError};
 use crate::base::{Key, json_bytes, key_of};
 use crate::generate::{GenerateOutput, ShapeFrame};
-use crate::geom::depth::splat::median_spacing;
+use crate::geom::GeomError;
 use crate::geom::icp::{IcpParams, IcpResult, TaskMasks, icp, icp_from};
 use crate::geom::kdtree::KdTree;
+use crate::geom::spacing::median_spacing;
 use crate::geom::umeyama::Similarity;
 use crate::regions::Regions;
 
@@ -91,6 +92,15 @@ pub fn search_key(generate_key: &Key, params: &AlignParams) -> Key {
     key_of(&[generate_key, b"align-search", &json_bytes(&icp)])
 }
 
+/// The stage error of candidate `candidate`'s ICP, keeping the ICP's error as its source.
+fn align_error(what: &'static str, candidate: usize) -> impl FnOnce(GeomError) -> StageError {
+    move |source| StageError::Align {
+        what,
+        candidate,
+        source,
+    }
+}
+
 /// Aligns every candidate (in parallel; each is independent, so the result does not
 /// depend on scheduling).
 ///
@@ -127,7 +137,7 @@ pub fn run(
                     ShapeFrame::Own => icp(src, target, None, &search_params),
                     ShapeFrame::Input => icp_from(src, target, None, &identity(), &search_params),
                 };
-                r.map_err(|e| StageError::Invalid(format!("aligning candidate {i}: {e}")))
+                r.map_err(align_error("aligning", i))
             })
             .collect::<Result<_, _>>()?,
     };
@@ -177,7 +187,7 @@ pub fn run(
                     target: &regions.input,
                 };
                 icp_from(src, target, Some(masks), &search.transform, &params.icp)
-                    .map_err(|e| StageError::Invalid(format!("refining candidate {i}: {e}")))?
+                    .map_err(align_error("refining", i))?
             } else {
                 search.clone()
             };

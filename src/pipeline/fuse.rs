@@ -15,9 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use super::{AlignOutput, InputOutput, StageError};
 use crate::cloud::{Attribute, PointCloud};
-use crate::geom::depth::splat::median_spacing;
 use crate::geom::kdtree::KdTree;
 use crate::geom::sampling::{fps, resample_indices};
+use crate::geom::spacing::median_spacing;
 use crate::regions::Regions;
 
 /// Parameters of stage 6.

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{PipelineInput, StageError};
 use crate::cloud::PointCloud;
-use crate::geom::sampling::resample;
+use crate::geom::sampling::resample_indices;
 
 /// Parameters of stage 0.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,6 +29,12 @@ pub struct InputOutput {
     pub cloud: PointCloud,
     /// Points of the cloud as given.
     pub source_points: usize,
+    /// For each point of `cloud`, the index of the point of the cloud as given it copies:
+    /// what maps a selection painted on the loaded cloud into `P_in`. Left out of the JSON
+    /// (and so of the stage's fingerprint): it follows from the same input, `N_in` and seed
+    /// as `cloud`, and sessions recorded before it keep replaying.
+    #[serde(skip)]
+    pub source_indices: Vec<u32>,
 }
 
 /// Resamples the input.
@@ -52,13 +58,19 @@ pub fn run(
             "the input cloud has non-finite coordinates".into(),
         ));
     }
+    let picks: Vec<usize> = if params.points == 0 {
+        (0..c.len()).collect()
+    } else {
+        resample_indices(c.len(), params.points, seed)?
+    };
     let cloud = if params.points == 0 {
         c.clone()
     } else {
-        resample(c, params.points, seed)?
+        c.select(&picks)
     };
     Ok(InputOutput {
         cloud,
         source_points: c.len(),
+        source_indices: picks.into_iter().map(|i| i as u32).collect(),
     })
 }

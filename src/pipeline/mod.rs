@@ -264,6 +264,17 @@ pub enum StageError {
     /// A geometry kernel's precondition.
     #[error(transparent)]
     Geom(#[from] GeomError),
+    /// Aligning (or refining) one candidate failed.
+    #[error("{what} candidate {candidate}: {source}")]
+    Align {
+        /// `aligning` (the global search) or `refining` (Eq. 1 with the task term).
+        what: &'static str,
+        /// The candidate.
+        candidate: usize,
+        /// The ICP's error.
+        #[source]
+        source: GeomError,
+    },
     /// Hidden point removal.
     #[error(transparent)]
     Hpr(#[from] HprError),

@@ -21,6 +21,7 @@ pub fn run(
 ) -> Result<Regions, StageError> {
     let req = RegionsRequest {
         input: &input.cloud,
+        source_indices: &input.source_indices,
         generated,
         category: inp.category,
         task: &inp.task,

@@ -23,8 +23,8 @@ use crate::cloud::io::IoError;
 use crate::cloud::io::mask::read_mask as read_mask_file;
 use crate::generate::import::load_image;
 use crate::geom::camera::Camera;
-use crate::geom::depth::splat::median_spacing;
 use crate::geom::depth::{SplatParams, render_cloud};
+use crate::geom::spacing::median_spacing;
 
 /// Reads the masks of `dir`.
 ///

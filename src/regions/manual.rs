@@ -11,9 +11,13 @@ use crate::cloud::PointCloud;
 /// [`RegionsError::NoMask`] when the input has none; [`RegionsError::BadMask`] for painted
 /// indices past a cloud's end or a mask attribute of the wrong length.
 pub fn detect(params: &RegionsParams, req: &RegionsRequest<'_>) -> Result<Regions, RegionsError> {
+    let from_source = match (&params.painted_input, &params.painted_source) {
+        (None, Some(source)) => Some(through_stage_0(source, req.source_indices)),
+        _ => None,
+    };
     let input = painted(
         req.input,
-        params.painted_input.as_deref(),
+        params.painted_input.as_deref().or(from_source.as_deref()),
         &params.attribute,
         "the input",
     )?
@@ -47,6 +51,18 @@ pub fn detect(params: &RegionsParams, req: &RegionsRequest<'_>) -> Result<Region
     })
 }
 
+/// Indices into `P_in` of the points whose source (`source_indices`, stage 0's) is painted:
+/// a source point resampled twice is painted twice, one never picked not at all.
+fn through_stage_0(painted_source: &[u32], source_indices: &[u32]) -> Vec<u32> {
+    let painted: std::collections::BTreeSet<u32> = painted_source.iter().copied().collect();
+    source_indices
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| painted.contains(s))
+        .map(|(k, _)| k as u32)
+        .collect()
+}
+
 fn painted(
     cloud: &PointCloud,
     indices: Option<&[u32]>,
@@ -67,5 +83,34 @@ fn painted(
             ),
         }),
         None => Ok(None),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::sampling::resample_indices;
+
+    fn indices(n: usize, points: usize, seed: u64) -> Vec<u32> {
+        resample_indices(n, points, seed)
+            .unwrap()
+            .into_iter()
+            .map(|i| i as u32)
+            .collect()
+    }
+
+    #[test]
+    fn painted_selection_maps_through_the_input_resampling() {
+        // Same size: the resampling is the identity.
+        assert_eq!(through_stage_0(&[0, 2], &indices(4, 4, 0)), vec![0, 2]);
+        // Down-sampling: a point of P_in is painted when its source point is.
+        let painted: Vec<u32> = (0..100).filter(|i| i % 3 == 0).collect();
+        let picks = resample_indices(100, 30, 5).unwrap();
+        let got = through_stage_0(&painted, &indices(100, 30, 5));
+        let want: Vec<u32> = (0..30)
+            .filter(|&k| picks[k].is_multiple_of(3))
+            .map(|k| k as u32)
+            .collect();
+        assert_eq!(got, want);
     }
 }

@@ -73,6 +73,11 @@ pub struct RegionsParams {
     /// Painted input points (indices into `P_in`), overriding the attribute (user choice,
     /// stored in sessions).
     pub painted_input: Option<Vec<u32>>,
+    /// Painted points of the cloud as given (before stage 0 resampled it; what the app's
+    /// selection tools paint), mapped into `P_in` through stage 0's source indices; used
+    /// when `painted_input` is `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub painted_source: Option<Vec<u32>>,
     /// Painted candidate points, by candidate index (indices into its `P_gen`).
     pub painted_candidates: BTreeMap<usize, Vec<u32>>,
     /// Prior fit used by [`RegionMethod::Parts`] when the generator fitted none.
@@ -85,6 +90,7 @@ impl Default for RegionsParams {
             method: RegionMethod::Parts,
             attribute: crate::cloud::SELECTION.into(),
             painted_input: None,
+            painted_source: None,
             painted_candidates: BTreeMap::new(),
             prior: PriorParams::default(),
         }
@@ -154,6 +160,8 @@ impl From<crate::plugin::ProgramError> for RegionsError {
 pub struct RegionsRequest<'a> {
     /// `P_in`.
     pub input: &'a PointCloud,
+    /// For each point of `P_in`, its index in the cloud as given (stage 0's).
+    pub source_indices: &'a [u32],
     /// Stage 3's output.
     pub generated: &'a GenerateOutput,
     /// Category C.

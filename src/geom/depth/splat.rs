@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::DepthImage;
 use crate::geom::camera::Camera;
-use crate::geom::kdtree::KdTree;
+use crate::geom::spacing::median_spacing;
 
 /// Largest splat radius drawn, pixels: bounds the cost of a point right in front of the
 /// camera with a metric radius.
@@ -149,19 +149,4 @@ pub fn render_cloud_indexed(
         },
         index,
     )
-}
-
-/// Median distance from a point to its nearest other point (0 for fewer than 2 points).
-#[must_use]
-pub fn median_spacing(points: &[[f32; 3]]) -> f32 {
-    if points.len() < 2 {
-        return 0.0;
-    }
-    let tree = KdTree::new(points);
-    let mut d: Vec<f32> = points
-        .par_iter()
-        .map(|p| tree.knn(p, 2).get(1).map_or(0.0, |n| n.dist2.sqrt()))
-        .collect();
-    let mid = d.len() / 2;
-    *d.select_nth_unstable_by(mid, f32::total_cmp).1
 }

@@ -8,10 +8,11 @@ use tracing::debug;
 use std::sync::Arc;
 
 use super::{
-    Alignment, IcpParams, Indexed, PairSet, Placement, Problem, Start, VISIBILITY_CELL,
-    VISIBILITY_POINTS, subsample, vec3,
+    Alignment, IcpParams, Indexed, PairSet, Placement, Problem, SPACING_PROBE, Start,
+    VISIBILITY_CELL, VISIBILITY_POINTS, subsample, vec3,
 };
 use crate::geom::kdtree::KdTree;
+use crate::geom::spacing::mean_spacing;
 use crate::geom::umeyama::Similarity;
 use crate::geom::viewpoint::fibonacci_sphere;
 
@@ -27,9 +28,12 @@ impl Alignment {
         let source = subsample(&self.fine.main.source.points, VISIBILITY_POINTS);
         let cell = VISIBILITY_CELL
             * if source.len() == self.fine.main.source.points.len() {
-                mean_spacing(&source, &self.fine.main.source.tree)
+                mean_spacing(
+                    &subsample(&source, SPACING_PROBE),
+                    &self.fine.main.source.tree,
+                )
             } else {
-                mean_spacing(&source, &KdTree::new(&source))
+                mean_spacing(&subsample(&source, SPACING_PROBE), &KdTree::new(&source))
             };
         let dirs = fibonacci_sphere(VIEW_DIRECTIONS);
         let views: Vec<(Vector3<f64>, Moments)> = dirs
@@ -122,7 +126,7 @@ impl Alignment {
 /// The target's viewing axis and how much of it a camera along that axis would not see.
 pub(super) fn target_view(target: &Indexed) -> TargetView {
     let points = &target.points;
-    let cell = VISIBILITY_CELL * mean_spacing(points, &target.tree);
+    let cell = VISIBILITY_CELL * mean_spacing(&subsample(points, SPACING_PROBE), &target.tree);
     // The axis search on a strided subset (cells grown to hold as many points each).
     let subset = subsample(points, VIEW_SEARCH_POINTS);
     let sub_cell = cell * (points.len() as f64 / subset.len().max(1) as f64).sqrt();
@@ -140,20 +144,6 @@ pub(super) fn target_view(target: &Indexed) -> TargetView {
     };
     debug!(axis = ?[axis.x, axis.y, axis.z], hidden_share = view.hidden_share, "ICP target view");
     view
-}
-
-/// Mean distance to the nearest other point, over at most 256 strided points.
-pub(super) fn mean_spacing(points: &[[f32; 3]], tree: &KdTree) -> f64 {
-    let probe = subsample(points, 256);
-    probe
-        .iter()
-        .map(|p| {
-            tree.knn(p, 2)
-                .get(1)
-                .map_or(0.0, |n| f64::from(n.dist2).sqrt())
-        })
-        .sum::<f64>()
-        / probe.len().max(1) as f64
 }
 
 /// Count, centroid and covariance of a set of points.
