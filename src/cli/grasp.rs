@@ -71,18 +71,19 @@ pub struct GraspArgs {
     /// mesh as it is, a cloud as oriented points).
     #[arg(long)]
     pub object: Option<PathBuf>,
-    /// Grasps to sample.
-    #[arg(short, long, default_value_t = 20)]
-    pub k: usize,
-    /// ODE steps from noise (t = 0) to grasps (t = 1).
-    #[arg(long, default_value_t = 10)]
-    pub steps: usize,
-    /// ODE integrator.
-    #[arg(long, value_enum, default_value_t = SolverArg::Euler)]
-    pub solver: SolverArg,
-    /// Seed of the noise.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    // Flags left out keep `GraspParams::default()`'s value, named in each help text.
+    /// Grasps to sample (default 20).
+    #[arg(short, long)]
+    pub k: Option<usize>,
+    /// ODE steps from noise (t = 0) to grasps (t = 1) (default 10).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// ODE integrator (default euler).
+    #[arg(long, value_enum)]
+    pub solver: Option<SolverArg>,
+    /// Seed of the noise (default 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// SHAPE's up axis: `x`, `y`, `z`, `-x`, `-y`, `-z` or `X,Y,Z`. The shipped model was
     /// trained on objects standing along +y; a shape standing along another axis (a z-up
     /// scan) is turned upright to encode it and the grasps are turned back.
@@ -107,12 +108,12 @@ pub struct GraspArgs {
     /// Also run the simulated tests (displacement under gravity, six directions).
     #[arg(long)]
     pub physics: bool,
-    /// Contact threshold, metres.
-    #[arg(long, default_value_t = 0.005)]
-    pub contact_threshold: f32,
-    /// Penetration-volume lattice pitch, metres.
-    #[arg(long, default_value_t = 0.005)]
-    pub voxel: f32,
+    /// Contact threshold, metres (default 0.005).
+    #[arg(long)]
+    pub contact_threshold: Option<f32>,
+    /// Penetration-volume lattice pitch, metres (default 0.005).
+    #[arg(long)]
+    pub voxel: Option<f32>,
     /// Write `grasp_KK.ply` (hand meshes, object frame), `grasps.npy` (K×D physical),
     /// `grasps.json`, `flow.npy` (steps+1 × K × D, normalised, the model's frame) and
     /// `report.json` here.
@@ -351,7 +352,7 @@ fn object(
 }
 
 pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.k > 0, "-k must be at least 1");
+    anyhow::ensure!(a.k != Some(0), "-k must be at least 1");
     let backend: Backend = a.backend.parse()?;
     let model = FlowGraspModel::load(&GraspModelSpec {
         model: a.model.clone(),
@@ -362,20 +363,19 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     let (shape, shape_mesh) = load_shape(g, &a.shape)?;
     let (mask, region) = task_region(g, a, &shape)?;
     let object = object(g, a, shape_mesh)?;
-    let params = GraspParams {
-        k: a.k,
-        steps: a.steps,
-        solver: a.solver.into(),
-        seed: a.seed,
+    // Every flag given overrides the stage's defaults; the rest stay as they are.
+    let mut params = GraspParams {
         up: Some(a.up.up()),
-        synthesiser: false,
         physics: a.physics,
-        metrics: MetricParams {
-            contact_threshold: a.contact_threshold,
-            voxel_pitch: a.voxel,
-            ..MetricParams::default()
-        },
+        ..GraspParams::default()
     };
+    params.k = a.k.unwrap_or(params.k);
+    params.steps = a.steps.unwrap_or(params.steps);
+    params.solver = a.solver.map_or(params.solver, Solver::from);
+    params.seed = a.seed.unwrap_or(params.seed);
+    let m = &mut params.metrics;
+    m.contact_threshold = a.contact_threshold.unwrap_or(m.contact_threshold);
+    m.voxel_pitch = a.voxel.unwrap_or(m.voxel_pitch);
     let target = GraspTarget {
         shape: &shape,
         mask: &mask,
