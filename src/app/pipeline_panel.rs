@@ -26,7 +26,7 @@ use crate::geom::camera::Camera;
 use crate::geom::kdtree::KdTree;
 use crate::pipeline::{
     Event, GraspModel, GraspParams, Pipeline, PipelineInput, PipelineParams, ShapeModel, Stage,
-    StageResult, Worker,
+    StageResult, Worker, view,
 };
 use crate::record::StageLogger;
 use crate::record::stages::candidate_color;
@@ -383,15 +383,6 @@ fn distances(points: &[[f32; 3]], to: &[[f32; 3]]) -> Vec<f32> {
         || vec![0.0; points.len()],
         |nb| nb.iter().map(|n| n.dist2.sqrt()).collect(),
     )
-}
-
-fn with_mask(mut cloud: PointCloud, name: &str, mask: &[bool]) -> PointCloud {
-    if mask.len() == cloud.len() {
-        cloud
-            .attributes
-            .insert(name.to_owned(), Attribute::Mask(mask.to_vec()));
-    }
-    cloud
 }
 
 fn with_scalar(mut cloud: PointCloud, name: &str, values: Vec<f32>) -> PointCloud {
@@ -947,10 +938,7 @@ impl InspectorApp {
             _ => None,
         };
         if let Some(inp) = &input {
-            let cloud = match &regions {
-                Some(r) => with_mask(inp.cloud.clone(), TASK_ATTRIBUTE, &r.input),
-                None => inp.cloud.clone(),
-            };
+            let cloud = view::input_cloud(inp, regions.as_deref());
             let color = if regions.is_some() {
                 ColorMode::Attribute(TASK_ATTRIBUTE.to_owned())
             } else {
@@ -1072,33 +1060,27 @@ impl InspectorApp {
             let Some(StageResult::Generate(g)) = self.pipe.result(Stage::Generate) else {
                 return None;
             };
-            let c = g.candidates.get(k)?;
-            let mut cloud = c.cloud.clone();
-            let mut color = if cloud.attributes.contains_key(crate::cloud::PART) {
+            let regions = match self.pipe.result(Stage::Regions) {
+                Some(StageResult::Regions(r)) => Some(&**r),
+                _ => None,
+            };
+            let cloud = view::generated_cloud(g, regions, k)?;
+            let own_mask =
+                regions.is_some_and(|r| r.candidates.get(k).is_some_and(Option::is_some));
+            let color = if stage == Stage::Regions && own_mask {
+                ColorMode::Attribute(TASK_ATTRIBUTE.to_owned())
+            } else if cloud.attributes.contains_key(crate::cloud::PART) {
                 ColorMode::Attribute(crate::cloud::PART.to_owned())
             } else {
                 solid.clone()
             };
-            if let Some(StageResult::Regions(r)) = self.pipe.result(Stage::Regions)
-                && let Some(Some(m)) = r.candidates.get(k)
-            {
-                cloud = with_mask(cloud, TASK_ATTRIBUTE, m);
-                if stage == Stage::Regions {
-                    color = ColorMode::Attribute(TASK_ATTRIBUTE.to_owned());
-                }
-            }
             Some((cloud, color))
         };
         let aligned = || -> Option<(PointCloud, ColorMode)> {
             let Some(StageResult::Align(a)) = self.pipe.result(Stage::Align) else {
                 return None;
             };
-            let c = a.candidates.get(k)?;
-            let mut cloud = with_mask(
-                PointCloud::from_positions(c.aligned.clone()),
-                TASK_ATTRIBUTE,
-                &c.task_mask,
-            );
+            let mut cloud = view::aligned_cloud(a, k)?;
             if let Some(inp) = input {
                 let d = distances(&cloud.positions, inp);
                 cloud = with_scalar(cloud, DISTANCE_ATTRIBUTE, d);

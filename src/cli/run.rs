@@ -9,8 +9,8 @@ use serde::Serialize;
 
 use super::GlobalArgs;
 use super::common::{RecordArgs, emit, finish_recording, load};
+use crate::cloud::PointCloud;
 use crate::cloud::io::{Geometry, write_cloud};
-use crate::cloud::{Attribute, PointCloud};
 use crate::flowgrasp::UpFrame;
 use crate::generate::import::ImportParams;
 use crate::generate::{GeneratorSpec, PriorParams};
@@ -20,7 +20,7 @@ use crate::pipeline::grasp::{
     EvaluatedGrasp, FlowGraspModel, GraspModel, GraspModelSpec, GraspOutput, UpSource,
 };
 use crate::pipeline::{
-    Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
+    Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError, view,
 };
 use crate::plugin::CommandParams;
 use crate::record::{Recorder, StageLogger};
@@ -557,15 +557,6 @@ fn check_stop(error: Option<PipelineError>) -> anyhow::Result<Option<String>> {
     }
 }
 
-fn with_mask(mut cloud: PointCloud, name: &str, mask: &[bool]) -> PointCloud {
-    if mask.len() == cloud.len() {
-        cloud
-            .attributes
-            .insert(name.into(), Attribute::Mask(mask.to_vec()));
-    }
-    cloud
-}
-
 /// Writes every stage's clouds as PLY (with their masks), the depth image and nothing else.
 fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -578,33 +569,23 @@ fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     };
     let regions = p.regions_output();
     if let Some(i) = p.input_output() {
-        let c = match regions {
-            Some(r) => with_mask(i.cloud.clone(), crate::cloud::TASK, &r.input),
-            None => i.cloud.clone(),
-        };
-        put("input.ply".into(), &c)?;
+        put("input.ply".into(), &view::input_cloud(i, regions))?;
     }
     if let Some(prior) = p.generate_output().and_then(|g| g.prior.as_ref()) {
         put("prior.ply".into(), &prior.cloud)?;
     }
     if let Some(g) = p.generate_output() {
-        for (i, c) in g.candidates.iter().enumerate() {
-            let mask = regions.and_then(|r| r.candidates.get(i).cloned().flatten());
-            let cloud = match mask {
-                Some(m) => with_mask(c.cloud.clone(), crate::cloud::TASK, &m),
-                None => c.cloud.clone(),
-            };
-            put(format!("candidate_{i}_generated.ply"), &cloud)?;
+        for i in 0..g.candidates.len() {
+            if let Some(cloud) = view::generated_cloud(g, regions, i) {
+                put(format!("candidate_{i}_generated.ply"), &cloud)?;
+            }
         }
     }
     if let Some(a) = p.align_output() {
-        for (i, c) in a.candidates.iter().enumerate() {
-            let cloud = with_mask(
-                PointCloud::from_positions(c.aligned.clone()),
-                crate::cloud::TASK,
-                &c.task_mask,
-            );
-            put(format!("candidate_{i}_aligned.ply"), &cloud)?;
+        for i in 0..a.candidates.len() {
+            if let Some(cloud) = view::aligned_cloud(a, i) {
+                put(format!("candidate_{i}_aligned.ply"), &cloud)?;
+            }
         }
     }
     if let Some(f) = p.fuse_output() {

@@ -28,6 +28,7 @@ pub mod input;
 pub mod regions;
 pub mod restore;
 pub mod score;
+pub mod view;
 pub mod viewpoint;
 
 use std::fmt;
