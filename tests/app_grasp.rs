@@ -6,7 +6,7 @@
 
 #![allow(clippy::unwrap_used)]
 
-use tosc::app::grasp_panel::{GraspCommand, GraspSort, UpAxis, names};
+use tosc::app::grasp::{GraspCommand, GraspSort, UpAxis, names};
 use tosc::app::selection::{Op, Region};
 use tosc::app::{AppState, Command, InspectorApp, Layer, Level, Reach};
 use tosc::cloud::Attribute;
@@ -22,6 +22,13 @@ const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/flowgrasp")
 fn grasp(app: &mut InspectorApp, c: GraspCommand) {
     app.push(Command::Grasp(c));
     app.apply_commands(true);
+}
+
+/// Stage 9's parameters edited whole, as the panel's editors do.
+fn edit(app: &mut InspectorApp, change: impl FnOnce(&mut tosc::pipeline::GraspParams)) {
+    let mut p = app.state.pipeline.params.grasp.clone();
+    change(&mut p);
+    grasp(app, GraspCommand::EditParams(Box::new(p)));
 }
 
 fn layer<'a>(app: &'a InspectorApp, name: &str) -> &'a Layer {
@@ -58,7 +65,7 @@ fn grasps_on_a_cloud_with_metrics_layers_and_a_scrubbable_flow() {
         seed: 3,
         ..SampleParams::default()
     };
-    grasp(&mut app, GraspCommand::SetSample(params));
+    edit(&mut app, |p| p.set_sample(&params));
     grasp(&mut app, GraspCommand::Run);
     assert!(errors(&app).is_empty(), "{:?}", errors(&app));
     let run = app.grasp_run();
@@ -113,14 +120,14 @@ fn the_up_axis_turns_the_grasps() {
         steps: 4,
         ..SampleParams::default()
     };
-    grasp(&mut app, GraspCommand::SetSample(params));
+    edit(&mut app, |p| p.set_sample(&params));
     grasp(&mut app, GraspCommand::Run);
     let r = app.grasp_run().result().expect("a result");
     assert_eq!(r.up.1, "default");
     assert_eq!(r.up.0, [0.0, 1.0, 0.0]);
     let auto: Vec<Vec<f32>> = r.grasps.iter().map(|g| g.vector.clone()).collect();
-    grasp(&mut app, GraspCommand::SetUp(UpAxis::PosZ));
-    assert_eq!(app.state.grasp.up, UpAxis::PosZ);
+    edit(&mut app, |p| p.up = UpAxis::PosZ.direction());
+    assert_eq!(UpAxis::of(app.state.pipeline.params.grasp.up), UpAxis::PosZ);
     grasp(&mut app, GraspCommand::Run);
     assert!(errors(&app).is_empty(), "{:?}", errors(&app));
     let r = app.grasp_run().result().expect("a result");
@@ -150,14 +157,13 @@ fn a_painted_selection_is_the_task_region_and_a_bad_model_is_an_error() {
 
     // The task region is the painted selection, else the whole cloud.
     grasp(&mut app, GraspCommand::SetModel(Some(MODEL.into())));
-    grasp(
-        &mut app,
-        GraspCommand::SetSample(SampleParams {
+    edit(&mut app, |p| {
+        p.set_sample(&SampleParams {
             k: 3,
             steps: 3,
             ..SampleParams::default()
-        }),
-    );
+        });
+    });
     grasp(&mut app, GraspCommand::Run);
     let task = |app: &InspectorApp| match app
         .grasp_run()

@@ -6,14 +6,17 @@
 // The helpers below panic like the tests that call them.
 #![allow(clippy::unwrap_used)]
 
+use egui_kittest::kittest::Queryable;
 use egui_kittest::wgpu::{WgpuTestRenderer, create_render_state, default_wgpu_setup};
 use egui_kittest::{Harness, SnapshotOptions};
 use re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
-use tosc::app::pipeline_panel::{DISTANCE_ATTRIBUTE, RESIDUAL_ATTRIBUTE, names};
+use tosc::app::pipeline::{DISTANCE_ATTRIBUTE, RESIDUAL_ATTRIBUTE, names};
+use tosc::app::scene::ViewId;
 use tosc::app::selection::{Op, Region, SELECTION_ATTRIBUTE};
 use tosc::app::{
-    AppState, ColorMode, Command, InspectorApp, Layer, Level, PipelineCommand, Reach, StepStatus,
+    AppState, ColorMode, Command, InspectorApp, Layer, Level, Pane, PipelineCommand, Reach,
+    StepStatus,
 };
 use tosc::cloud::io::Geometry;
 use tosc::pipeline::Stage;
@@ -46,7 +49,17 @@ fn mug_params(app: &mut InspectorApp) {
         app,
         PipelineCommand::SetTask("pour water from the mug".to_owned()),
     );
-    pipe(app, PipelineCommand::SetScales(vec![0.3, 0.9]));
+    edit(app, |p| p.generate.scales = vec![0.3, 0.9]);
+    // Applied now, so later edits start from these (no run has started: nothing runs).
+    app.apply_commands(false);
+}
+
+/// The pipeline's parameters edited whole, as the panel's editors do: a copy of the
+/// persisted ones, changed, handed back (queued).
+fn edit(app: &mut InspectorApp, change: impl FnOnce(&mut tosc::pipeline::PipelineParams)) {
+    let mut p = app.state.pipeline.params.clone();
+    change(&mut p);
+    pipe(app, PipelineCommand::EditParams(Box::new(p)));
 }
 
 fn layer<'a>(app: &'a InspectorApp, name: &str) -> &'a Layer {
@@ -166,7 +179,8 @@ fn run_in_the_app_then_rerun_only_what_w_task_changes() {
     assert!(observed.iter().zip(d).all(|(&o, &v)| !o || v == 0.0));
     assert!(d.iter().any(|&v| v > 0.0));
 
-    // Selecting the other candidate shows it (fused); side by side adds a shifted copy.
+    // Selecting the other candidate shows it (fused); side by side draws the chosen one in
+    // the second 3D view (same camera), unshifted.
     let other = 1 - chosen;
     pipe(&mut app, PipelineCommand::SelectCandidate(other));
     pipe(&mut app, PipelineCommand::SideBySide(Some(chosen)));
@@ -176,9 +190,28 @@ fn run_in_the_app_then_rerun_only_what_w_task_changes() {
     assert!(layer(&app, names::CANDIDATE).visible);
     assert!(layer(&app, names::SECOND).visible);
     assert!(!layer(&app, names::RESTORED).visible);
+    let view = |name: &str| {
+        app.layer_views()
+            .find(|(l, _)| l.name == name)
+            .map(|(_, v)| v)
+    };
+    assert_eq!(view(names::SECOND), Some(ViewId::Second));
+    assert_eq!(view(names::CANDIDATE), Some(ViewId::Main));
+    assert!(app.shows(Pane::SecondView));
+    let restored = match app.pipeline_run().result(Stage::Fuse) {
+        Some(tosc::pipeline::StageResult::Fuse(f)) => f.candidates[chosen].positions.clone(),
+        _ => panic!("fused candidates"),
+    };
+    let Geometry::Cloud(second) = &layer(&app, names::SECOND).geometry else {
+        panic!("a cloud")
+    };
+    assert_eq!(
+        second.positions, restored,
+        "the second view's copy is not shifted"
+    );
 
     // w_task changes: stages 0–4 come from the cache, 5–8 recompute.
-    pipe(&mut app, PipelineCommand::SetWTask(4.0));
+    edit(&mut app, |p| p.align.icp.w_task = 4.0);
     pipe(&mut app, PipelineCommand::Run);
     app.apply_commands(true);
     let (cached, fresh) = cached_and_recomputed(&app);
@@ -278,7 +311,7 @@ fn manual_regions_are_the_painted_selection() {
     let selection = c.mask(SELECTION_ATTRIBUTE).unwrap().to_vec();
 
     mug_params(&mut app);
-    pipe(&mut app, PipelineCommand::SetRegions(RegionMethod::Manual));
+    edit(&mut app, |p| p.regions.method = RegionMethod::Manual);
     pipe(&mut app, PipelineCommand::Run);
     app.apply_commands(true);
     assert!(errors(&app).is_empty(), "{:?}", errors(&app));
@@ -344,13 +377,12 @@ fn the_sensor_set_in_the_app_turns_the_prior_upright() {
     eprintln!("prior up from the estimated view: {:?}", up(&app));
     // The scan's camera (assets/samples/pybullet_mug_scan.json).
     let sensor = Some([-0.303_709_75, -0.318_548_05, 0.258_013_96]);
-    pipe(
-        &mut app,
-        PipelineCommand::SetGenerator(GeneratorSpec::Prior(PriorParams {
+    edit(&mut app, |p| {
+        p.generate.generator = GeneratorSpec::Prior(PriorParams {
             sensor,
             ..PriorParams::default()
-        })),
-    );
+        });
+    });
     app.apply_commands(true);
     assert!(errors(&app).is_empty(), "{:?}", errors(&app));
     let (cached, fresh) = cached_and_recomputed(&app);
@@ -393,13 +425,39 @@ fn pipeline_panel_snapshot() {
         "pipeline_panel",
         &SnapshotOptions::new().threshold(1.0).max_failed_pixels(400),
     );
+
+    // Side by side: the second candidate in its own 3D view beside the first, one camera
+    // for both; a drag in the second view turns the camera both views share.
+    h.state_mut()
+        .push(Command::Pipeline(PipelineCommand::SideBySide(Some(1))));
+    h.state_mut().apply_commands(true);
+    h.run_steps(3);
+    assert!(h.state().layout().is_shown(Pane::SecondView));
+    h.snapshot_options(
+        "side_by_side",
+        &SnapshotOptions::new().threshold(1.0).max_failed_pixels(400),
+    );
+    let before = *h.state().camera();
+    let at = h
+        .query_by_label("candidate #1")
+        .expect("the second view's tab")
+        .rect()
+        .center()
+        + egui::vec2(0.0, 200.0);
+    h.drag_at(at);
+    h.run_steps(1);
+    h.hover_at(at + egui::vec2(60.0, 0.0));
+    h.run_steps(1);
+    h.drop_at(at + egui::vec2(60.0, 0.0));
+    h.run_steps(1);
+    assert_ne!(h.state().camera().yaw_deg, before.yaw_deg, "linked camera");
 }
 
 /// The Grasp panel on the restored shape runs stage 9 of the app's pipeline: stages 0-8
 /// come from the cache, and a change of K re-runs stage 9 alone.
 #[test]
 fn grasps_on_the_restored_shape_are_stage_9_of_the_apps_pipeline() {
-    use tosc::app::grasp_panel::GraspCommand;
+    use tosc::app::grasp::GraspCommand;
     use tosc::flowgrasp::SampleParams;
     let mut app = InspectorApp::new(AppState::default(), None);
     load_mug(&mut app);
@@ -413,7 +471,11 @@ fn grasps_on_the_restored_shape_are_stage_9_of_the_apps_pipeline() {
         k,
         ..SampleParams::default()
     };
-    app.push(Command::Grasp(GraspCommand::SetSample(sample(3))));
+    let mut p = app.state.pipeline.params.grasp.clone();
+    p.set_sample(&sample(3));
+    app.push(Command::Grasp(GraspCommand::EditParams(Box::new(
+        p.clone(),
+    ))));
     app.push(Command::Grasp(GraspCommand::Run));
     app.apply_commands(true);
     assert!(errors(&app).is_empty(), "{:?}", errors(&app));
@@ -441,7 +503,8 @@ fn grasps_on_the_restored_shape_are_stage_9_of_the_apps_pipeline() {
         .unwrap();
     assert_eq!(stage9.grasps.len(), 3);
 
-    app.push(Command::Grasp(GraspCommand::SetSample(sample(4))));
+    p.set_sample(&sample(4));
+    app.push(Command::Grasp(GraspCommand::EditParams(Box::new(p))));
     app.push(Command::Grasp(GraspCommand::Run));
     app.apply_commands(true);
     assert_eq!(app.grasp_run().result().unwrap().grasps.len(), 4);

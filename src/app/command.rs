@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use super::jobs::DialogPurpose;
 use super::layer::ColorMode;
-use super::pipeline_panel::PipelineCommand;
+use super::pipeline::PipelineCommand;
 use super::selection::{Op, Region};
 use super::state::{Reach, Tool};
 use crate::geom::camera::Camera;
@@ -91,10 +91,16 @@ pub enum Command {
     StopRecording,
     /// Empty the log.
     ClearLog,
+    /// Show or hide the layer panel.
+    ShowLayers(bool),
+    /// Show or hide the log panel.
+    ShowLog(bool),
+    /// Put every tile back where it starts.
+    ResetLayout,
     /// Forget the recent files.
     ClearRecent,
     /// A Pipeline panel action (parameters, run, cancel, what the viewport shows).
     Pipeline(PipelineCommand),
     /// A Grasp panel action.
-    Grasp(super::grasp_panel::GraspCommand),
+    Grasp(super::grasp::GraspCommand),
 }

@@ -44,11 +44,11 @@ pub enum Outcome {
         result: Result<(), String>,
     },
     /// The plausibility model (the DAE) was loaded, or not.
-    Model(Result<super::pipeline_panel::LoadedModel, String>),
+    Model(Result<super::pipeline::LoadedModel, String>),
     /// A grasp run finished.
-    Grasps(super::grasp_panel::GraspOutcome),
+    Grasps(super::grasp::GraspOutcome),
     /// The grasp model for a stage-9 run of the app's pipeline.
-    GraspTools(Result<super::grasp_panel::GraspTools, String>),
+    GraspTools(Result<super::grasp::GraspTools, String>),
     /// Gallery thumbnails of fused candidates were rendered.
     Thumbnails {
         /// The fusion result they show.

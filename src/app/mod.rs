@@ -5,38 +5,50 @@
 //! - [`state`]: what persists between runs (recent files, panel and tool settings).
 //! - [`command`]: what the UI asks for; applied after each frame is drawn, so the logic
 //!   runs and is tested without a window.
-//! - [`inspector`]: the app: runtime data (layers, GPU items, jobs, log) and the command
-//!   loop.
+//! - [`inspector`]: the app: runtime data and the command loop, which lends its parts to
+//!   the panels as a [`host::Host`].
+//! - [`scene`]: the layers of the two 3D views and their GPU and Rerun copies; [`log`]:
+//!   the log panel's lines.
 //! - [`layer`]: one layer per loaded cloud or mesh, its colouring and selection.
 //! - [`selection`]: brush, lasso, box and pick through a `geom::camera::Camera`,
 //!   front-only tests (rendered depth or HPR), undo and redo; no UI type.
 //! - [`jobs`]: loading, sampling, screenshots and file dialogs on worker threads.
-//! - [`pipeline_panel`]: the completion pipeline on the active cloud (a worker thread,
-//!   the stepper, stage results as layers, the candidate gallery and plots).
-//! - `panels`, `viewport`: drawing (egui), input and shortcuts.
+//! - [`pipeline`]: the Pipeline panel, the completion pipeline on the active cloud (a
+//!   worker thread, the stepper, stage results as layers, the candidate gallery and
+//!   plots); [`grasp`]: the Grasp panel (stage 9). Each is a struct that owns its state,
+//!   draws itself returning [`Command`]s and applies its own commands.
+//! - [`tiles`]: the dockable tiles (`egui_tiles`): the 3D views and the panels as tabs.
+//! - `panels`, `viewport`: the menu, status bar, layer and log panels, the 3D views'
+//!   drawing and input, shortcuts.
 //!
 //! egui and wgpu types stay inside this module and `render`.
 
 pub mod command;
-pub mod grasp_panel;
+pub mod grasp;
+pub mod host;
 pub mod inspector;
 pub mod jobs;
 pub mod layer;
+pub mod log;
 mod panels;
-pub mod pipeline_panel;
+pub mod pipeline;
+pub mod scene;
 pub mod selection;
 pub mod state;
 pub mod stream;
+pub mod tiles;
 mod viewport;
 
 use std::path::PathBuf;
 
 pub use command::Command;
-pub use inspector::{InspectorApp, Level, LogEntry, Picked};
+pub use inspector::{InspectorApp, Picked};
 pub use layer::{ColorMode, Layer};
+pub use log::{Level, LogEntry};
 pub use panels::{Action, shortcut};
-pub use pipeline_panel::{PipelineCommand, PipelineRun, PipelineSettings, StepStatus};
+pub use pipeline::{PipelineCommand, PipelinePanel, PipelineSettings, StepStatus};
 pub use state::{AppState, Reach, Tool};
+pub use tiles::{Layout, Pane};
 pub use viewport::ViewportResources;
 
 /// Why the window could not run.

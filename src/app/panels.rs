@@ -5,8 +5,9 @@
 use egui::{Key, KeyboardShortcut, Modifiers, RichText};
 
 use super::command::Command;
-use super::inspector::{InspectorApp, Level};
+use super::inspector::InspectorApp;
 use super::jobs::DialogPurpose;
+use super::log::Level;
 use super::selection::Op;
 use super::state::{Reach, Tool};
 use crate::cloud::io::Geometry;
@@ -122,12 +123,10 @@ fn command_of(action: Action, app: &InspectorApp) -> Command {
             Some(_) => Command::StopRecording,
             None => Command::Dialog(DialogPurpose::Record),
         },
-        Action::Pipeline => Command::Pipeline(super::pipeline_panel::PipelineCommand::Show(
+        Action::Pipeline => Command::Pipeline(super::pipeline::PipelineCommand::Show(
             !app.state.show_pipeline,
         )),
-        Action::Grasps => Command::Grasp(super::grasp_panel::GraspCommand::Show(
-            !app.state.show_grasps,
-        )),
+        Action::Grasps => Command::Grasp(super::grasp::GraspCommand::Show(!app.state.show_grasps)),
         Action::Open => Command::Dialog(DialogPurpose::Open),
         Action::SaveCloud => Command::Dialog(DialogPurpose::SaveCloud),
         Action::Screenshot => Command::Dialog(DialogPurpose::Screenshot),
@@ -295,8 +294,14 @@ fn view_menu(app: &mut InspectorApp, ui: &mut egui::Ui) {
         ui.separator();
         ui.checkbox(&mut app.state.edl, "Eye-dome lighting")
             .on_hover_text("Darkens depth edges so dense clouds read as surfaces");
-        ui.checkbox(&mut app.state.show_layers, "Layer panel");
-        ui.checkbox(&mut app.state.show_log, "Log panel");
+        let mut on = app.state.show_layers;
+        if ui.checkbox(&mut on, "Layer panel").changed() {
+            app.queue(Command::ShowLayers(on));
+        }
+        let mut on = app.state.show_log;
+        if ui.checkbox(&mut on, "Log panel").changed() {
+            app.queue(Command::ShowLog(on));
+        }
         let keys = keys(ui, Action::Pipeline);
         let mut on = app.state.show_pipeline;
         if ui
@@ -306,9 +311,9 @@ fn view_menu(app: &mut InspectorApp, ui: &mut egui::Ui) {
             ))
             .changed()
         {
-            app.queue(Command::Pipeline(
-                super::pipeline_panel::PipelineCommand::Show(on),
-            ));
+            app.queue(Command::Pipeline(super::pipeline::PipelineCommand::Show(
+                on,
+            )));
         }
         let grasp_keys = self::keys(ui, Action::Grasps);
         let mut on = app.state.show_grasps;
@@ -319,7 +324,17 @@ fn view_menu(app: &mut InspectorApp, ui: &mut egui::Ui) {
             ))
             .changed()
         {
-            app.queue(Command::Grasp(super::grasp_panel::GraspCommand::Show(on)));
+            app.queue(Command::Grasp(super::grasp::GraspCommand::Show(on)));
+        }
+        ui.separator();
+        if ui
+            .button("Reset layout")
+            .on_hover_text(
+                "Put every tab back where it starts (tabs can be dragged to split or stack)",
+            )
+            .clicked()
+        {
+            app.queue(Command::ResetLayout);
         }
     });
 }
@@ -418,76 +433,68 @@ fn rerun_status(app: &InspectorApp) -> Option<String> {
 
 /// Warnings and errors from loading and computing.
 pub fn log_panel(app: &mut InspectorApp, ui: &mut egui::Ui) {
-    egui::Panel::bottom("log")
-        .resizable(true)
-        .default_size(110.0)
+    ui.horizontal(|ui| {
+        ui.strong("Log");
+        if ui.small_button("Clear").clicked() {
+            app.queue(Command::ClearLog);
+        }
+    });
+    egui::ScrollArea::vertical()
+        .id_salt("log-scroll")
+        .stick_to_bottom(true)
+        .auto_shrink([false, false])
         .show(ui, |ui| {
-            ui.horizontal(|ui| {
-                ui.strong("Log");
-                if ui.small_button("Clear").clicked() {
-                    app.queue(Command::ClearLog);
-                }
-            });
-            egui::ScrollArea::vertical()
-                .stick_to_bottom(true)
-                .auto_shrink([false, false])
-                .show(ui, |ui| {
-                    for e in &app.log {
-                        let (tag, color) = match e.level {
-                            Level::Info => ("info", ui.visuals().weak_text_color()),
-                            Level::Warn => ("warn", ui.visuals().warn_fg_color),
-                            Level::Error => ("error", ui.visuals().error_fg_color),
-                        };
-                        ui.label(RichText::new(format!("{tag}: {}", e.text)).color(color));
-                    }
-                });
+            for e in app.log.entries() {
+                let (tag, color) = match e.level {
+                    Level::Info => ("info", ui.visuals().weak_text_color()),
+                    Level::Warn => ("warn", ui.visuals().warn_fg_color),
+                    Level::Error => ("error", ui.visuals().error_fg_color),
+                };
+                ui.label(RichText::new(format!("{tag}: {}", e.text)).color(color));
+            }
         });
 }
 
 /// Layers, selection tools and the picked point.
 pub fn layer_panel(app: &mut InspectorApp, ui: &mut egui::Ui) {
-    egui::Panel::left("layers")
-        .resizable(true)
-        .default_size(250.0)
+    egui::ScrollArea::vertical()
+        .id_salt("layers-scroll")
         .show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| {
-                ui.heading("Layers");
-                if app.slots.is_empty() {
-                    ui.label(RichText::new("No layers: File > Open, or drop files").weak());
-                }
-                for i in 0..app.slots.len() {
-                    layer_row(app, ui, i);
-                }
+            if app.scene.slots.is_empty() {
+                ui.label(RichText::new("No layers: File > Open, or drop files").weak());
+            }
+            for i in 0..app.scene.slots.len() {
+                layer_row(app, ui, i);
+            }
+            ui.separator();
+            selection_tools(app, ui);
+            if let Some(p) = app.picked.clone() {
                 ui.separator();
-                selection_tools(app, ui);
-                if let Some(p) = app.picked.clone() {
-                    ui.separator();
-                    ui.strong("Picked point");
-                    egui::Grid::new("picked").num_columns(2).show(ui, |ui| {
-                        ui.label("layer");
-                        ui.label(&p.layer);
+                ui.strong("Picked point");
+                egui::Grid::new("picked").num_columns(2).show(ui, |ui| {
+                    ui.label("layer");
+                    ui.label(&p.layer);
+                    ui.end_row();
+                    ui.label("index");
+                    ui.label(p.index.to_string());
+                    ui.end_row();
+                    ui.label("position");
+                    let [x, y, z] = p.position;
+                    ui.label(format!("{x:.4}, {y:.4}, {z:.4}"));
+                    ui.end_row();
+                    for (name, value) in &p.attributes {
+                        ui.label(name);
+                        ui.label(value);
                         ui.end_row();
-                        ui.label("index");
-                        ui.label(p.index.to_string());
-                        ui.end_row();
-                        ui.label("position");
-                        let [x, y, z] = p.position;
-                        ui.label(format!("{x:.4}, {y:.4}, {z:.4}"));
-                        ui.end_row();
-                        for (name, value) in &p.attributes {
-                            ui.label(name);
-                            ui.label(value);
-                            ui.end_row();
-                        }
-                    });
-                }
-            });
+                    }
+                });
+            }
         });
 }
 
 fn layer_row(app: &mut InspectorApp, ui: &mut egui::Ui, i: usize) {
-    let layer = &app.slots[i].layer;
-    let active = app.active == Some(i);
+    let layer = &app.scene.slots[i].layer;
+    let active = app.scene.active == Some(i);
     let mut visible = layer.visible;
     let name = layer.name.clone();
     let is_mesh = matches!(layer.geometry, Geometry::Mesh(_));
@@ -624,4 +631,26 @@ fn selection_tools(app: &mut InspectorApp, ui: &mut egui::Ui) {
             }
         }
     });
+}
+
+/// The Pipeline tab: the panel's own drawing with what it reads of the app.
+pub fn pipeline_tab(app: &mut InspectorApp, ui: &mut egui::Ui) -> Vec<Command> {
+    let cx = super::pipeline::PanelContext {
+        settings: &app.state.pipeline,
+        has_cloud: app
+            .scene
+            .active_layer()
+            .is_some_and(|l| l.selection.is_some()),
+        deterministic: app.is_deterministic(),
+    };
+    app.pipeline.ui(ui, &cx)
+}
+
+/// The Grasp tab: the panel's own drawing with what it reads of the app.
+pub fn grasp_tab(app: &mut InspectorApp, ui: &mut egui::Ui) -> Vec<Command> {
+    let cx = super::grasp::PanelContext {
+        settings: &app.state.grasp,
+        params: &app.state.pipeline.params.grasp,
+    };
+    app.grasp.ui(ui, &cx)
 }

@@ -46,9 +46,9 @@ pub struct AppState {
     /// Show the Grasp panel.
     pub show_grasps: bool,
     /// The Grasp panel's parameters.
-    pub grasp: super::grasp_panel::GraspSettings,
+    pub grasp: super::grasp::GraspSettings,
     /// The Pipeline panel's parameters.
-    pub pipeline: super::pipeline_panel::PipelineSettings,
+    pub pipeline: super::pipeline::PipelineSettings,
 }
 
 impl Default for AppState {
@@ -67,8 +67,8 @@ impl Default for AppState {
             rerun_url: crate::record::DEFAULT_URL.to_owned(),
             show_pipeline: false,
             show_grasps: false,
-            grasp: super::grasp_panel::GraspSettings::default(),
-            pipeline: super::pipeline_panel::PipelineSettings::default(),
+            grasp: super::grasp::GraspSettings::default(),
+            pipeline: super::pipeline::PipelineSettings::default(),
         }
     }
 }

@@ -1,19 +1,23 @@
-//! The central 3D view: the renderer drawn through an `egui_wgpu` paint callback, mouse
-//! navigation, and the selection gestures (which become [`Command`]s).
+//! The 3D views: a renderer each, drawn through an `egui_wgpu` paint callback, mouse
+//! navigation (one camera for both, so the views stay linked), and in the main view the
+//! selection gestures (which become [`Command`]s).
 
 use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke, Vec2};
 
 use super::command::Command;
 use super::inspector::InspectorApp;
+use super::scene::ViewId;
 use super::selection::{Op, Region};
 use super::state::Tool;
 use crate::geom::camera::Camera;
 use crate::render::{Legend, Renderer, View};
 
-/// What lives in egui's `callback_resources`: the one renderer of the viewport.
+/// What lives in egui's `callback_resources`: a renderer per 3D view (each holds its
+/// layers' GPU buffers and its own offscreen targets, so both views draw in one frame).
 pub struct ViewportResources {
-    /// The renderer, built from egui's device and surface format.
-    pub renderer: Renderer,
+    /// The renderers, in [`ViewId::index`] order, built from egui's device and surface
+    /// format.
+    pub renderers: [Renderer; 2],
     /// Pixels per point the uploaded point sizes were computed for.
     pub pixels_per_point: f32,
 }
@@ -35,6 +39,7 @@ pub enum Gesture {
 /// The paint callback: renders the scene in `prepare`, composites it in `paint`.
 struct ViewportCallback {
     view: View,
+    which: ViewId,
 }
 
 impl eframe::egui_wgpu::CallbackTrait for ViewportCallback {
@@ -47,7 +52,7 @@ impl eframe::egui_wgpu::CallbackTrait for ViewportCallback {
         resources: &mut eframe::egui_wgpu::CallbackResources,
     ) -> Vec<wgpu::CommandBuffer> {
         if let Some(r) = resources.get_mut::<ViewportResources>() {
-            r.renderer.prepare(device, queue, encoder, &self.view);
+            r.renderers[self.which.index()].prepare(device, queue, encoder, &self.view);
         }
         Vec::new()
     }
@@ -59,7 +64,7 @@ impl eframe::egui_wgpu::CallbackTrait for ViewportCallback {
         resources: &eframe::egui_wgpu::CallbackResources,
     ) {
         if let Some(r) = resources.get::<ViewportResources>() {
-            r.renderer.paint(pass);
+            r.renderers[self.which.index()].paint(pass);
         }
     }
 }
@@ -75,26 +80,83 @@ fn to_pos(rect: Rect, px: [f32; 2], ppp: f32) -> Pos2 {
 
 /// Draws the viewport and turns pointer input into camera moves and commands.
 pub fn show(app: &mut InspectorApp, ui: &mut egui::Ui) {
-    let rect = ui.available_rect_before_wrap();
-    let response = ui.allocate_rect(rect, Sense::click_and_drag());
-    let ppp = ui.ctx().pixels_per_point();
-    let w = (rect.width() * ppp).round().max(1.0) as u32;
-    let h = (rect.height() * ppp).round().max(1.0) as u32;
+    let (rect, response, ppp) = allocate(ui);
+    let (w, h) = pixels(rect, ppp);
     app.viewport_px = (w, h);
 
     navigate(app, ui, &response, h);
     let camera = app.camera.to_camera(w, h);
     gestures(app, &response, rect, ppp, &camera);
+    let painter = ui.painter_at(rect);
+    paint(app, ui, &painter, rect, camera, ViewId::Main);
+    if app.layers().next().is_none() {
+        hint(
+            ui,
+            &painter,
+            rect,
+            "Open a cloud or mesh (Ctrl+O) or drop files here",
+        );
+    }
+    overlay(app, ui, &painter, &response, rect, ppp);
+}
 
+/// The second view: the side-by-side candidate under the main view's camera (moving
+/// either view moves both); navigation only, selections act in the main view.
+pub fn show_second(app: &mut InspectorApp, ui: &mut egui::Ui) {
+    let (rect, response, ppp) = allocate(ui);
+    let (w, h) = pixels(rect, ppp);
+    navigate(app, ui, &response, h);
+    let camera = app.camera.to_camera(w, h);
+    let painter = ui.painter_at(rect);
+    paint(app, ui, &painter, rect, camera, ViewId::Second);
+    if !app.scene.draws(ViewId::Second) {
+        hint(ui, &painter, rect, "no candidate: Pipeline > side by side");
+    }
+}
+
+/// The whole of `ui` as a view: its rectangle, its response, pixels per point.
+fn allocate(ui: &mut egui::Ui) -> (Rect, egui::Response, f32) {
+    let rect = ui.available_rect_before_wrap();
+    let response = ui.allocate_rect(rect, Sense::click_and_drag());
+    (rect, response, ui.ctx().pixels_per_point())
+}
+
+/// A view's size in pixels.
+fn pixels(rect: Rect, ppp: f32) -> (u32, u32) {
+    (
+        (rect.width() * ppp).round().max(1.0) as u32,
+        (rect.height() * ppp).round().max(1.0) as u32,
+    )
+}
+
+/// A grey line of text in the middle of a view.
+fn hint(ui: &egui::Ui, painter: &egui::Painter, rect: Rect, text: &str) {
+    painter.text(
+        rect.center(),
+        egui::Align2::CENTER_CENTER,
+        text,
+        egui::FontId::proportional(16.0),
+        ui.visuals().weak_text_color(),
+    );
+}
+
+/// The view's renderer through a paint callback, or a note where there is no GPU.
+fn paint(
+    app: &InspectorApp,
+    ui: &egui::Ui,
+    painter: &egui::Painter,
+    rect: Rect,
+    camera: Camera,
+    which: ViewId,
+) {
     let bg = ui.visuals().extreme_bg_color;
     let mut view = View::new(camera);
     view.background = [bg.r(), bg.g(), bg.b(), 255];
     view.edl = app.edl();
-    let painter = ui.painter_at(rect);
     if app.has_gpu() {
         painter.add(eframe::egui_wgpu::Callback::new_paint_callback(
             rect,
-            ViewportCallback { view },
+            ViewportCallback { view, which },
         ));
     } else {
         painter.rect_filled(rect, 0.0, bg);
@@ -106,16 +168,6 @@ pub fn show(app: &mut InspectorApp, ui: &mut egui::Ui) {
             ui.visuals().warn_fg_color,
         );
     }
-    if app.layers().next().is_none() {
-        painter.text(
-            rect.center(),
-            egui::Align2::CENTER_CENTER,
-            "Open a cloud or mesh (Ctrl+O) or drop files here",
-            egui::FontId::proportional(16.0),
-            ui.visuals().weak_text_color(),
-        );
-    }
-    overlay(app, ui, &painter, &response, rect, ppp);
 }
 
 /// Orbit, pan and zoom.

@@ -1,6 +1,7 @@
 //! Stage results as clouds with named attributes, built in one place for every view of
-//! them: the CLI's `-o` files and the app's layers (the task masks of stage 4 on the input
-//! and the generated candidates, stage 5's transferred masks on the aligned ones).
+//! them: the CLI's `-o` files, the app's layers and the Rerun logger (the task masks of
+//! stage 4 on the input and the generated candidates, stage 5's transferred masks on the
+//! aligned ones).
 
 use super::{AlignOutput, InputOutput};
 use crate::cloud::{Attribute, PointCloud, TASK};
@@ -16,6 +17,20 @@ pub fn with_mask(mut cloud: PointCloud, name: &str, mask: &[bool]) -> PointCloud
             .insert(name.to_owned(), Attribute::Mask(mask.to_vec()));
     }
     cloud
+}
+
+/// The points of `cloud` inside its mask `name` (none when it has no such mask).
+#[must_use]
+pub fn masked_points(cloud: &PointCloud, name: &str) -> Vec<[f32; 3]> {
+    cloud.mask(name).map_or_else(Vec::new, |m| {
+        cloud
+            .positions
+            .iter()
+            .zip(m)
+            .filter(|(_, in_mask)| **in_mask)
+            .map(|(p, _)| *p)
+            .collect()
+    })
 }
 
 /// `P_in` (stage 0) with its task mask when stage 4 has run.

@@ -10,9 +10,9 @@
 use std::sync::Arc;
 
 use super::{Layout, RecordError, Recorder, TextLevel, color_by_parts, paths};
-use crate::cloud::PointCloud;
+use crate::cloud::{PointCloud, TASK};
 use crate::generate::GenerateOutput;
-use crate::pipeline::{InputOutput, StageResult};
+use crate::pipeline::{InputOutput, StageResult, view};
 use crate::render::color::{ColorBy, MASK_SELECTED, label_color};
 
 /// Logs stage results in pipeline order, remembering what later stages refer to (the
@@ -29,16 +29,6 @@ pub struct StageLogger {
 #[must_use]
 pub fn candidate_color(i: usize) -> [u8; 3] {
     label_color(u32::try_from(i + 1).unwrap_or(u32::MAX))
-}
-
-/// The points of `positions` where `mask` is set.
-fn masked(positions: &[[f32; 3]], mask: &[bool]) -> Vec<[f32; 3]> {
-    positions
-        .iter()
-        .zip(mask)
-        .filter(|(_, m)| **m)
-        .map(|(p, _)| *p)
-        .collect()
 }
 
 /// Colours a fused candidate by its `observed` mask where it has one.
@@ -126,7 +116,7 @@ impl StageLogger {
                 if let Some(input) = &self.input {
                     rec.log_positions(
                         paths::INPUT_TASK,
-                        &masked(&input.cloud.positions, &r.input),
+                        &view::masked_points(&view::input_cloud(input, Some(r)), TASK),
                         MASK_SELECTED,
                         None,
                     )?;
@@ -161,9 +151,10 @@ impl StageLogger {
                             None,
                         )?,
                     }
+                    let aligned = view::aligned_cloud(a, i).unwrap_or_default();
                     rec.log_positions(
                         &paths::candidate_task(i),
-                        &masked(&c.aligned, &c.task_mask),
+                        &view::masked_points(&aligned, TASK),
                         MASK_SELECTED,
                         None,
                     )?;

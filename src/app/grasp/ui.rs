@@ -1,0 +1,192 @@
+//! The panel's drawing: stage 9's parameters, the sortable list, the ODE-step scrubber.
+
+use super::{GraspCommand, GraspPanel, GraspSort, PanelContext, UpAxis, push};
+use crate::app::command::Command;
+use crate::app::jobs::DialogPurpose;
+use crate::flowgrasp::Solver;
+use crate::pipeline::grasp::GraspOrigin;
+
+impl GraspPanel {
+    /// Draws the panel into `ui` (a tab); returns what the user asked for.
+    pub fn ui(&self, ui: &mut egui::Ui, cx: &PanelContext<'_>) -> Vec<Command> {
+        let mut out = Vec::new();
+        egui::ScrollArea::vertical()
+            .id_salt("grasp-scroll")
+            .show(ui, |ui| {
+                self.parameters(ui, cx, &mut out);
+                ui.separator();
+                self.list(ui, &mut out);
+                self.scrubber(ui, &mut out);
+            });
+        out
+    }
+
+    fn parameters(&self, ui: &mut egui::Ui, cx: &PanelContext<'_>, out: &mut Vec<Command>) {
+        let mut p = cx.params.clone();
+        egui::Grid::new("grasp-params")
+            .num_columns(2)
+            .show(ui, |ui| {
+                ui.label("grasps K");
+                ui.add(egui::DragValue::new(&mut p.k).range(1..=256));
+                ui.end_row();
+                ui.label("ODE steps");
+                ui.add(egui::DragValue::new(&mut p.steps).range(1..=200));
+                ui.end_row();
+                ui.label("solver");
+                egui::ComboBox::from_id_salt("grasp-solver")
+                    .selected_text(p.solver.name())
+                    .show_ui(ui, |ui| {
+                        for v in [Solver::Euler, Solver::Midpoint, Solver::Rk4] {
+                            ui.selectable_value(&mut p.solver, v, v.name());
+                        }
+                    });
+                ui.end_row();
+                ui.label("seed");
+                ui.add(egui::DragValue::new(&mut p.seed));
+                ui.end_row();
+                ui.label("up axis").on_hover_text(
+                    "The shape's up direction. The shipped model was trained on objects \
+                     standing along +y: the shape is turned upright to sample and the grasps \
+                     turned back. auto: the fitted prior's up axis on the restored shape, \
+                     else +y.",
+                );
+                let mut up = UpAxis::of(p.up);
+                egui::ComboBox::from_id_salt("grasp-up")
+                    .selected_text(up.name())
+                    .show_ui(ui, |ui| {
+                        for v in UpAxis::ALL {
+                            ui.selectable_value(&mut up, v, v.name());
+                        }
+                    });
+                if up != UpAxis::of(p.up) {
+                    p.up = up.direction();
+                }
+                ui.end_row();
+                ui.label("model");
+                let label = cx
+                    .settings
+                    .model
+                    .as_ref()
+                    .map_or_else(|| "shipped".to_owned(), |m| m.display().to_string());
+                ui.horizontal(|ui| {
+                    ui.label(label).on_hover_text(
+                        "The FlowGrasp model: its encoder file (the velocity file beside it)",
+                    );
+                    if ui
+                        .small_button("…")
+                        .on_hover_text("Choose a model")
+                        .clicked()
+                    {
+                        out.push(Command::Dialog(DialogPurpose::GraspModel));
+                    }
+                    if cx.settings.model.is_some() && ui.small_button("shipped").clicked() {
+                        push(out, GraspCommand::SetModel(None));
+                    }
+                });
+                ui.end_row();
+            });
+        ui.checkbox(&mut p.synthesiser, "synthesiser grasps beside")
+            .on_hover_text("Also run the optimisation baseline (DexGraspNet-style energy; slower)");
+        if p != *cx.params {
+            push(out, GraspCommand::EditParams(Box::new(p)));
+        }
+        ui.horizontal(|ui| {
+            let run = ui.add_enabled(!self.running, egui::Button::new("Sample grasps"));
+            if run
+                .on_hover_text(
+                    "On the restored shape, else the active cloud (its painted selection is \
+                     the task region)",
+                )
+                .clicked()
+            {
+                push(out, GraspCommand::Run);
+            }
+            if self.running {
+                ui.spinner();
+            }
+        });
+        if let Some(e) = &self.error {
+            ui.colored_label(egui::Color32::from_rgb(230, 80, 60), e);
+        }
+    }
+
+    fn list(&self, ui: &mut egui::Ui, out: &mut Vec<Command>) {
+        let Some(r) = &self.result else {
+            ui.label("No grasps yet.");
+            return;
+        };
+        let s = &r.summary;
+        ui.label(format!(
+            "{} grasps on {} (up ({:.2}, {:.2}, {:.2}), {}): mean penetration {:.2} cm, \
+             {:.2} cm³, contact {:.0} %",
+            s.grasps,
+            r.source,
+            r.up.0[0],
+            r.up.0[1],
+            r.up.0[2],
+            r.up.1,
+            s.mean_penetration_depth_cm,
+            s.mean_penetration_volume_cm3,
+            s.contact_ratio_percent
+        ));
+        egui::Grid::new("grasp-list")
+            .num_columns(5)
+            .striped(true)
+            .show(ui, |ui| {
+                let mut head = |ui: &mut egui::Ui, text: &str, by: GraspSort| {
+                    if ui.selectable_label(self.sort == by, text).clicked() {
+                        push(out, GraspCommand::Sort(by));
+                    }
+                };
+                head(ui, "#", GraspSort::Index);
+                ui.label("by");
+                head(ui, "depth cm", GraspSort::Depth);
+                head(ui, "vol cm³", GraspSort::Volume);
+                head(ui, "contacts", GraspSort::Contact);
+                ui.end_row();
+                for i in self.order() {
+                    let g = &r.grasps[i];
+                    let origin = match g.origin {
+                        GraspOrigin::FlowGrasp => "flow",
+                        GraspOrigin::Synthesiser => "synth",
+                    };
+                    if ui
+                        .selectable_label(self.selected == i, format!("{}", g.index))
+                        .clicked()
+                    {
+                        push(out, GraspCommand::Select(i));
+                    }
+                    ui.label(origin);
+                    ui.label(format!("{:.2}", g.metrics.penetration_depth_cm));
+                    ui.label(format!("{:.2}", g.metrics.penetration_volume_cm3));
+                    ui.label(format!("{}", g.metrics.contact_points));
+                    ui.end_row();
+                }
+            });
+    }
+
+    fn scrubber(&self, ui: &mut egui::Ui, out: &mut Vec<Command>) {
+        let Some(r) = &self.result else {
+            return;
+        };
+        let Some(g) = r.grasps.get(self.selected) else {
+            return;
+        };
+        if g.origin != GraspOrigin::FlowGrasp {
+            return;
+        }
+        ui.separator();
+        let steps = r.flow.steps();
+        let mut s = self.step.unwrap_or(steps);
+        let changed = ui
+            .add(egui::Slider::new(&mut s, 0..=steps).text("ODE step"))
+            .on_hover_text(
+                "Scrub the selected grasp along its flow: 0 is the noise x₀, the last step \
+                 the final grasp",
+            )
+            .changed();
+        if changed {
+            push(out, GraspCommand::SetStep((s < steps).then_some(s)));
+        }
+    }
+}
