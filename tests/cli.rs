@@ -281,23 +281,35 @@ fn metrics_of_identical_and_shifted_clouds() {
         &a,
     ]);
     let same = json(&["metrics", &a, &a]);
-    assert_eq!(same["cd_l1"].as_f64(), Some(0.0));
-    assert_eq!(same["fscore"].as_f64(), Some(1.0));
+    for frame in ["metres", "unit_sphere"] {
+        assert_eq!(same[frame]["cd_l1"].as_f64(), Some(0.0));
+        assert_eq!(same[frame]["fscore"].as_f64(), Some(1.0));
+        assert!(
+            same[frame]["frame"].as_str().is_some(),
+            "every frame says what it is"
+        );
+    }
     let other = json(&[
         "metrics",
         &a,
         &asset("robosuite_can.stl"),
-        "--normalize",
-        "none",
         "--threshold",
         "0.005",
     ]);
-    let cd = other["cd_l1"].as_f64().unwrap();
+    let m = &other["metres"];
+    let cd = m["cd_l1"].as_f64().unwrap();
     assert!(
         cd > 0.0 && cd < 0.005,
         "a sample of the same surface is close to it: {cd}"
     );
-    assert_eq!(other["normalization"]["mode"], "none");
+    assert_eq!(m["normalization"]["mode"], "none");
+    assert_eq!(m["fscore_threshold"].as_f64(), Some(0.005));
+    // The unit sphere scales CD-ℓ2 by 1/radius²: a can a few cm across.
+    let u = &other["unit_sphere"];
+    assert_eq!(u["normalization"]["mode"], "unit_sphere");
+    let ratio = u["cd_l2"].as_f64().unwrap() / m["cd_l2"].as_f64().unwrap();
+    let r = u["normalization"]["scale"].as_f64().unwrap();
+    assert!((ratio * r * r - 1.0).abs() < 1e-3, "{ratio} {r}");
 }
 
 #[test]

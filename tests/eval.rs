@@ -4,7 +4,7 @@
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use tosc::eval::{EvalParams, Variant, markdown, run, sample, score};
+use tosc::eval::{EvalParams, Frame, Variant, markdown, run, sample, score};
 use tosc::models::Dae;
 use tosc::pipeline::ShapeModel;
 
@@ -17,11 +17,28 @@ fn samples_have_a_task_region_on_the_intent_parts() {
     assert!(n_task > 0 && n_task < s.complete.len(), "{n_task}");
     assert_eq!(s.partial.len(), 2048);
     // The complete shape scores perfectly against itself; the partial scan does not.
+    assert!(s.complete.len() >= 8192, "a dense ground truth");
     let perfect = score(&s.complete, &s).expect("scores");
-    assert!(perfect.overall.cd_l2 < 1e-12 && perfect.overall.fscore > 0.999);
+    for f in [perfect.metres, perfect.unit_sphere] {
+        assert!(f.overall.cd_l2 < 1e-12 && f.overall.fscore > 0.999);
+    }
     let partial = score(&s.partial.positions, &s).expect("scores");
-    assert!(partial.overall.cd_l2 > 1e-3, "{}", partial.overall.cd_l2);
-    assert!(partial.overall.fscore < 0.9, "{}", partial.overall.fscore);
+    assert!(
+        partial.unit_sphere.overall.cd_l2 > 1e-3,
+        "{}",
+        partial.unit_sphere.overall.cd_l2
+    );
+    assert!(partial.metres.overall.fscore < 0.9, "{:?}", partial.metres);
+    // Metres against the unit sphere: the same clouds, CD scaled by the radius squared.
+    let r2 = partial.unit_sphere.overall.cd_l2 / partial.metres.overall.cd_l2;
+    assert!(r2 > 10.0, "an object a few cm across: radius² ratio {r2}");
+    // The floor: a second, independent 2048-point sample of the true surface is far
+    // closer than the partial scan, and not zero (it is another sample).
+    assert_eq!(s.floor.len(), 2048);
+    let floor = score(&s.floor, &s).expect("scores");
+    assert!(floor.metres.overall.cd_l2 > 0.0);
+    assert!(floor.metres.overall.cd_l2 < 0.05 * partial.metres.overall.cd_l2);
+    assert!(floor.metres.overall.fscore > 0.95, "{:?}", floor.metres);
     // Another intent on another stream gives another object and sentence.
     let t = sample(1, 11).expect("sample 11");
     assert_eq!(t.task, "hold the mug");
@@ -38,6 +55,7 @@ fn completion_beats_the_input_and_every_ablation_is_measured() {
         ablations: true,
         // The scan camera's position informs the prior's fit (`tosc eval --sensor`).
         sensor: true,
+        ..EvalParams::default()
     };
     let mut seen = Vec::new();
     let report = run(&params, &model, &AtomicBool::new(false), &mut |d, n| {
@@ -46,29 +64,142 @@ fn completion_beats_the_input_and_every_ablation_is_measured() {
     .expect("the benchmark runs");
     assert_eq!(seen, [(1, 2), (2, 2)]);
     assert_eq!(report.samples.len(), 2);
-    let names: Vec<&str> = report.rows.iter().map(|(n, _)| n.as_str()).collect();
-    assert_eq!(
-        names,
-        ["input", "w/o TCG", "w/o TSR", "w/o TOSC", "full method"]
-    );
+    let frames: Vec<Frame> = report.tables.iter().map(|t| t.frame).collect();
+    assert_eq!(frames, [Frame::Metres, Frame::UnitSphere]);
+    for t in &report.tables {
+        let names: Vec<&str> = t.rows.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "floor",
+                "input",
+                "w/o TCG",
+                "w/o TSR",
+                "w/o TOSC",
+                "full method"
+            ]
+        );
+        for r in &t.rows {
+            let c = r.overall.cd_l2;
+            assert!(
+                c.n == 2 && c.lo <= c.mean && c.mean <= c.hi,
+                "{}: {c:?}",
+                r.name
+            );
+        }
+        // The floor is below everything a method reaches.
+        let floor = t.rows[0].overall.cd_l2.mean;
+        assert!(t.rows[1..].iter().all(|r| r.overall.cd_l2.mean > floor));
+    }
+    assert_eq!(report.separation.len(), 3);
     for s in &report.samples {
         assert_eq!(s.variants.len(), Variant::ALL.len());
         for (_, v) in &s.variants {
-            assert!(v.overall.cd_l2.is_finite() && v.overall.cd_l2 > 0.0);
-            assert!((0.0..=1.0).contains(&v.overall.fscore));
+            for f in [v.metres, v.unit_sphere] {
+                assert!(f.overall.cd_l2.is_finite() && f.overall.cd_l2 > 0.0);
+                assert!((0.0..=1.0).contains(&f.overall.fscore));
+            }
         }
         // Completion from candidates (w/o TSR keeps the observed points and adds the
         // aligned prior) is closer to the whole object than the partial input.
         let tsr = &s.variants[1].1;
         assert!(
-            tsr.overall.cd_l2 < s.input.overall.cd_l2,
+            tsr.metres.overall.cd_l2 < s.input.metres.overall.cd_l2,
             "sample {}: candidate {} vs input {}",
             s.index,
-            tsr.overall.cd_l2,
-            s.input.overall.cd_l2
+            tsr.metres.overall.cd_l2,
+            s.input.metres.overall.cd_l2
         );
     }
     let table = markdown(&report);
     assert!(table.contains("| full method |") && table.contains("| w/o TCG |"));
+    assert!(table.contains("| floor |") && table.contains("F@1cm"));
     assert!(table.contains("2 procedural samples"));
+    let json = serde_json::to_value(&report).unwrap();
+    assert_eq!(json["tables"][0]["frame"], "metres");
+    assert!(
+        json["tables"][0]["units"]
+            .as_str()
+            .unwrap()
+            .contains("0.01 m")
+    );
+}
+
+/// The YCB benchmark (`bash scripts/ycb.sh` installs the meshes; the README's test command
+/// runs it): the mug of the test split as a virtual scan, in the y-up frame, with its task
+/// regions by rule, and a short run of the benchmark.
+#[test]
+fn ycb_test_scans_are_virtual_scans_of_the_real_mesh() {
+    use tosc::eval::ycb;
+    let dir = ycb::dir().expect("the YCB meshes: run `bash scripts/ycb.sh`");
+    let test = ycb::ids(&dir, ycb::Split::Test).unwrap();
+    assert_eq!(test, ycb::TEST, "all 18 test objects are installed");
+    let train = ycb::ids(&dir, ycb::Split::Train).unwrap();
+    assert_eq!(train.len(), 60);
+    assert!(train.iter().all(|id| !ycb::TEST.contains(&id.as_str())));
+
+    let mesh = ycb::load(&dir, "025_mug").unwrap();
+    let b = mesh.bounds().unwrap();
+    let size = [
+        b.max[0] - b.min[0],
+        b.max[1] - b.min[1],
+        b.max[2] - b.min[2],
+    ];
+    // YCB's mug is 8.1 cm tall along its z: along y here.
+    assert!((size[1] - 0.081).abs() < 0.003, "{size:?}");
+    let obj = ycb::test_object("025_mug").unwrap();
+    let hold = tosc::eval::ycb_sample(&mesh, obj, 0, 0, 0).unwrap();
+    let take = tosc::eval::ycb_sample(&mesh, obj, 1, 0, 1).unwrap();
+    assert_eq!(hold.task, "hold the mug");
+    assert_eq!(take.task, "drink from the rim of the mug");
+    for s in [&hold, &take] {
+        assert_eq!(s.partial.len(), 2048);
+        assert!(s.complete.len() >= 8192);
+        let n = s.task_mask.iter().filter(|&&m| m).count();
+        assert!(n > 500 && n < s.complete.len() / 2, "{n}");
+        let floor = score(&s.floor, s).unwrap();
+        let input = score(&s.partial.positions, s).unwrap();
+        assert!(floor.metres.overall.cd_l2 < 0.1 * input.metres.overall.cd_l2);
+    }
+    assert_ne!(hold.sensor, take.sensor, "another view");
+
+    let model: Arc<dyn ShapeModel> = Arc::new(Dae::load_default().expect("the shipped DAE"));
+    let params = EvalParams {
+        benchmark: tosc::eval::Benchmark::Ycb(ycb::Split::Test),
+        count: 2,
+        scans: 2,
+        ablations: false,
+        ..EvalParams::default()
+    };
+    let report =
+        run(&params, &model, &AtomicBool::new(false), &mut |_, _| {}).expect("the benchmark runs");
+    assert_eq!(report.samples.len(), 2);
+    assert!(report.samples.iter().all(|s| s.group == "003_cracker_box"));
+    assert!(markdown(&report).contains("virtual scans of the YCB test meshes"));
+}
+
+/// The separations `docs/evaluation.md` reports for the procedural benchmark (22 samples,
+/// the default): the full method beats w/o TCG and w/o TSR on every metric in metres, as
+/// the paper says; w/o TOSC is not told apart at this size (the docs say so).
+#[test]
+fn the_procedural_table_separates_as_documented() {
+    use tosc::eval::stats::Verdict;
+    let model: Arc<dyn ShapeModel> = Arc::new(Dae::load_default().expect("the shipped DAE"));
+    let params = EvalParams::default();
+    let report = run(&params, &model, &AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    let sep = |v: Variant| {
+        let s = report.separation.iter().find(|s| s.variant == v).unwrap();
+        [s.cd_l2, s.fscore, s.dcd]
+    };
+    assert_eq!(sep(Variant::WithoutTcg), [Verdict::FullBetter; 3]);
+    assert_eq!(sep(Variant::WithoutTsr), [Verdict::FullBetter; 3]);
+    assert_eq!(sep(Variant::WithoutTosc), [Verdict::NotSeparated; 3]);
+    // Every method row stands above the floor, and the full method gets within 3x of it.
+    let metres = &report.tables[0];
+    let floor = metres.rows[0].overall.cd_l2.mean;
+    let full = metres.rows.last().unwrap().overall.cd_l2.mean;
+    assert!(
+        full > floor && full < 3.0 * floor,
+        "full {full} floor {floor}"
+    );
 }

@@ -1,33 +1,44 @@
 //! `tosc eval --benchmark procedural [--count N] [--ablations]`: completion quality of the
-//! full method and its ablations on a procedural benchmark (stage 10; `eval`).
+//! full method and its ablations on a procedural benchmark (stage 10; `eval`): metre and
+//! unit-sphere tables with a floor row and 95 % bootstrap intervals, the paired
+//! comparison of each ablation with the full method, per-category means.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::Context;
-use clap::Args;
+use clap::{Args, ValueEnum};
 
 use super::GlobalArgs;
 use super::common::{emit, load_dae, progress};
-use crate::eval::{EvalParams, markdown};
+use crate::eval::ycb::Split;
+use crate::eval::{Benchmark, EvalParams, markdown};
 use crate::pipeline::ShapeModel;
 
 /// Arguments of `tosc eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// The benchmark: `procedural` (procedural objects scanned by the virtual scanner,
-    /// with known complete shapes and task regions).
-    #[arg(long, default_value = "procedural")]
-    pub benchmark: String,
-    /// Samples (the 11 categories and 4 intents in turn).
-    #[arg(long, default_value_t = 22)]
-    pub count: usize,
-    /// Seed of the sample stream and the pipeline.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Control scales λ, comma-separated.
-    #[arg(long, default_value = "0.3,0.5,0.7,0.9", value_delimiter = ',')]
-    pub scales: Vec<f32>,
+    /// with known complete shapes and part-labelled task regions) or `ycb` (virtual scans
+    /// of the YCB meshes, `bash scripts/ycb.sh` installs them).
+    #[arg(long, value_enum, default_value_t = BenchmarkArg::Procedural)]
+    pub benchmark: BenchmarkArg,
+    /// The YCB split (`test`: the 18 objects of docs/evaluation.md).
+    #[arg(long, value_enum, default_value_t = SplitArg::Test)]
+    pub split: SplitArg,
+    /// YCB: scans per object (default 4).
+    #[arg(long)]
+    pub scans: Option<usize>,
+    /// Samples (procedural: the 11 categories and 4 intents in turn, default 22; YCB: at
+    /// most this many, default every object's scans).
+    #[arg(long)]
+    pub count: Option<usize>,
+    /// Seed of the sample stream and the pipeline (default 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Control scales λ, comma-separated (default: the pipeline's, 0.3,0.5,0.7,0.9).
+    #[arg(long, value_delimiter = ',')]
+    pub scales: Option<Vec<f32>>,
     /// Also run w/o TCG, w/o TSR and w/o TOSC.
     #[arg(long)]
     pub ablations: bool,
@@ -46,12 +57,25 @@ pub struct EvalArgs {
     pub output: Option<PathBuf>,
 }
 
+/// `--benchmark`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BenchmarkArg {
+    /// Procedural objects.
+    Procedural,
+    /// YCB meshes.
+    Ycb,
+}
+
+/// `--split`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SplitArg {
+    /// The 18 test objects.
+    Test,
+    /// The 60 others.
+    Train,
+}
+
 pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        a.benchmark == "procedural",
-        "--benchmark must be procedural, got {:?}",
-        a.benchmark
-    );
     // The folder first: a missing one must not cost the whole evaluation at the end.
     if let Some(dir) = a
         .output
@@ -63,16 +87,29 @@ pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
     }
     let dae = load_dae(a.model.as_deref(), &a.backend)?;
     let model: Arc<dyn ShapeModel> = Arc::new(dae);
+    let defaults = EvalParams::default();
+    let benchmark = match (a.benchmark, a.split) {
+        (BenchmarkArg::Procedural, _) => Benchmark::Procedural,
+        (BenchmarkArg::Ycb, SplitArg::Test) => Benchmark::Ycb(Split::Test),
+        (BenchmarkArg::Ycb, SplitArg::Train) => Benchmark::Ycb(Split::Train),
+    };
+    let count = a.count.unwrap_or(match benchmark {
+        Benchmark::Procedural => defaults.count,
+        Benchmark::Ycb(_) => usize::MAX,
+    });
     let params = EvalParams {
-        count: a.count,
-        seed: a.seed,
-        scales: a.scales.clone(),
+        benchmark,
+        scans: a.scans.unwrap_or(defaults.scans),
+        count,
+        seed: a.seed.unwrap_or(defaults.seed),
+        scales: a.scales.clone().unwrap_or(defaults.scales),
         ablations: a.ablations,
         sensor: a.sensor,
     };
-    let bar = progress(g, a.count as u64, "evaluating");
+    let bar = progress(g, params.count.min(10_000) as u64, "evaluating");
     let cancel = std::sync::atomic::AtomicBool::new(false);
-    let report = crate::eval::run(&params, &model, &cancel, &mut |done, _| {
+    let report = crate::eval::run(&params, &model, &cancel, &mut |done, total| {
+        bar.set_length(total as u64);
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();

@@ -20,10 +20,22 @@
 //!   in a generic completion network; ours differs from the full method only where the task
 //!   term moves the alignment, so expect the two rows to be close.)
 //!
-//! Metrics are computed after normalising both clouds by the ground truth's unit sphere
-//! (so the task-region figures share the object's units): CD-ℓ2 (×10⁴ in the table),
-//! F-Score@1 %, DCD, overall and on the task region (the predicted points whose nearest
-//! ground-truth point is in the task region, against those ground-truth points).
+//! Metrics (the conventions of the code the paper cites, `../shared/reference/METRICS.md`):
+//! CD-ℓ2 (the mean squared nearest distance one way plus the other, no ½; ×10⁴ in the
+//! tables), F-Score at 0.01 (linear), DCD with α = 1000 on squared distances; overall and
+//! on the task region (the predicted points whose nearest ground-truth point is in the
+//! task region, against those ground-truth points). In two frames, each labelled in every
+//! output ([`Frame`]): **metres in the object frame**, as the paper reports OakInk (F at
+//! 1 cm), and the **unit sphere** of the ground truth (F at 1 % of its radius). The ground
+//! truth is dense (the scanner's 16 384-point outer-surface sample), the prediction 2048
+//! points. Every table has a **floor** row: a second, independent 2048-point sample of the
+//! true surface, what a perfect completion scores; every cell is a mean with a 95 %
+//! bootstrap interval ([`stats`]), and each ablation is compared with the full method on
+//! the same samples (paired), separated or not ([`report`]).
+
+pub mod report;
+pub mod stats;
+pub mod ycb;
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -41,13 +53,32 @@ use crate::pipeline::{Pipeline, PipelineError, PipelineInput, PipelineParams, Sh
 use crate::shapes::OBJECT_SEED_BASE;
 use crate::shapes::lexicon::{Intent, intent_parts, task_sentence};
 use crate::shapes::scanner::{ScanParams, Viewpoints, scan};
+use crate::shapes::surface::sample_outer_surface;
+
 use crate::shapes::{Category, generate};
+pub use report::{Frame, Table, markdown};
+
+/// Which objects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Benchmark {
+    /// Held-out procedural objects of the 11 families, with part labels.
+    Procedural,
+    /// Virtual scans of the YCB meshes of a split ([`ycb`]).
+    Ycb(ycb::Split),
+}
 
 /// What to evaluate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EvalParams {
-    /// Samples (the categories in turn, the intents in turn).
+    /// The objects.
+    pub benchmark: Benchmark,
+    /// Samples: procedural, the categories in turn, the intents in turn; YCB, at most
+    /// this many of the split's objects × `scans`, object by object.
     pub count: usize,
+    /// YCB: scans per object (elevations 20°, 35°, 50°, 65° in turn, azimuths apart;
+    /// tasks `hold` and `use` in turn).
+    pub scans: usize,
     /// Seed of the sample stream (objects, scans) and of the pipeline.
     pub seed: u64,
     /// Control scales λ of the candidates.
@@ -62,7 +93,9 @@ pub struct EvalParams {
 impl Default for EvalParams {
     fn default() -> Self {
         Self {
+            benchmark: Benchmark::Procedural,
             count: 22,
+            scans: 4,
             seed: 0,
             scales: PipelineParams::default().generate.scales,
             ablations: true,
@@ -106,19 +139,39 @@ impl Variant {
     }
 }
 
-/// The metrics of one prediction.
+/// The metrics of one prediction in one frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Scores {
+pub struct FrameScores {
     /// Against the whole ground truth.
     pub overall: Figures,
     /// On the task region (`None` when the prediction has no point there).
     pub task: Option<Figures>,
 }
 
+/// The metrics of one prediction, in both frames.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Scores {
+    /// Metres, the object frame; F-Score at 1 cm.
+    pub metres: FrameScores,
+    /// The ground truth's unit sphere; F-Score at 1 % of its radius.
+    pub unit_sphere: FrameScores,
+}
+
+impl Scores {
+    /// The scores in `frame`.
+    #[must_use]
+    pub fn of(&self, frame: Frame) -> &FrameScores {
+        match frame {
+            Frame::Metres => &self.metres,
+            Frame::UnitSphere => &self.unit_sphere,
+        }
+    }
+}
+
 /// The three figures of the paper's completion table.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Figures {
-    /// CD-ℓ2 in normalised units (the table shows ×10⁴).
+    /// CD-ℓ2 in the frame's units squared (the tables show ×10⁴).
     pub cd_l2: f64,
     /// F-Score@1 %.
     pub fscore: f64,
@@ -141,7 +194,10 @@ impl From<&CompletionMetrics> for Figures {
 pub struct SampleResult {
     /// Its index in the stream.
     pub index: usize,
-    /// Category.
+    /// What the per-category table groups it by: the category (procedural) or the YCB
+    /// object id.
+    pub group: String,
+    /// Category (YCB: the stand-in prior family the pipeline was given).
     pub category: Category,
     /// Object seed.
     pub object_seed: u64,
@@ -151,21 +207,13 @@ pub struct SampleResult {
     pub task_parts: Vec<String>,
     /// The input alone against the ground truth (what completion starts from).
     pub input: Scores,
+    /// The floor: a second, independent sample of the true surface (what a perfect
+    /// completion scores).
+    pub floor: Scores,
     /// Per variant, in [`Variant::ALL`] order (only `Full` without ablations).
     pub variants: Vec<(Variant, Scores)>,
     /// The candidate the DAE chose (full method).
     pub chosen: usize,
-}
-
-/// Means over the samples of one row.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Row {
-    /// Overall.
-    pub overall: Figures,
-    /// Task region (over the samples where it is defined).
-    pub task: Figures,
-    /// Samples where the task-region figures were defined.
-    pub task_samples: usize,
 }
 
 /// The whole evaluation.
@@ -177,8 +225,12 @@ pub struct EvalReport {
     pub model: String,
     /// Every sample.
     pub samples: Vec<SampleResult>,
-    /// The input row, then one row per variant.
-    pub rows: Vec<(String, Row)>,
+    /// The tables: metres first, then the unit sphere ([`report::tables`]).
+    pub tables: Vec<Table>,
+    /// Each ablation against the full method on the same samples (metres).
+    pub separation: Vec<report::Separation>,
+    /// Per-category means (metres).
+    pub categories: Vec<report::CategoryRow>,
 }
 
 /// Why the evaluation failed.
@@ -221,6 +273,8 @@ pub enum EvalError {
 /// A benchmark sample: the partial scan, the ground truth and its task region.
 #[derive(Debug, Clone)]
 pub struct Sample {
+    /// The per-category table's group (category, or YCB id).
+    pub group: String,
     /// Category.
     pub category: Category,
     /// Object seed.
@@ -233,13 +287,20 @@ pub struct Sample {
     pub task_parts: Vec<String>,
     /// The partial scan (part labels kept).
     pub partial: PointCloud,
-    /// The complete surface sample.
+    /// The complete surface sample (16 384 points: dense ground truth).
     pub complete: Vec<[f32; 3]>,
+    /// A second, independent 2048-point sample of the same surface (the floor).
+    pub floor: Vec<[f32; 3]>,
     /// Where the scan camera was (object frame).
     pub sensor: [f32; 3],
     /// Which complete points are in the task region.
     pub task_mask: Vec<bool>,
 }
+
+/// Points of the floor sample (the prediction's size).
+pub const FLOOR_POINTS: usize = 2048;
+/// Mixed into the object seed for the floor sample's seed.
+const FLOOR_SEED: u64 = 0x00f1_0025_eed5;
 
 /// Sample `index` of the stream `seed`.
 ///
@@ -280,7 +341,13 @@ pub fn sample(seed: u64, index: usize) -> Result<Sample, EvalError> {
             .collect(),
         _ => return Err(fail("the complete cloud has no part labels".into())),
     };
+    // Another seed than the scan's complete cloud: an independent sample.
+    let floor = sample_outer_surface(&object.mesh, FLOOR_POINTS, object_seed ^ FLOOR_SEED)
+        .map_err(|e| fail(e.to_string()))?
+        .positions;
     Ok(Sample {
+        group: category.name().to_owned(),
+        floor,
         category,
         object_seed,
         intent,
@@ -293,29 +360,117 @@ pub fn sample(seed: u64, index: usize) -> Result<Sample, EvalError> {
     })
 }
 
-/// Scores `pred` against the sample's ground truth (see the module docs).
+/// YCB test object `obj`'s scan `j` (see [`EvalParams::scans`]): a virtual scan of the
+/// scanned mesh `mesh` (already in the y-up frame, [`ycb::load`]).
+///
+/// # Errors
+/// [`EvalError::Sample`] when the scan sees too little of the object.
+pub fn ycb_sample(
+    mesh: &crate::cloud::TriMesh,
+    obj: &ycb::TestObject,
+    j: usize,
+    seed: u64,
+    index: usize,
+) -> Result<Sample, EvalError> {
+    let fail = |detail: String| EvalError::Sample {
+        index,
+        detail: format!("{}: {detail}", obj.id),
+    };
+    let intent = if j.is_multiple_of(2) {
+        Intent::Hold
+    } else {
+        Intent::Use
+    };
+    let elevation = [20.0_f32, 35.0, 50.0, 65.0][j % 4].to_radians();
+    let azimuth = (37.0 + 97.0 * j as f32).to_radians();
+    let direction = [
+        elevation.cos() * azimuth.cos(),
+        elevation.sin(),
+        elevation.cos() * azimuth.sin(),
+    ];
+    // Apart from the procedural stream's seeds (those stay below 50 000 per stream).
+    let scan_seed = OBJECT_SEED_BASE + seed * 100_000 + 50_000 + index as u64;
+    let params = ScanParams {
+        views: 1,
+        seed: scan_seed,
+        viewpoints: Viewpoints::Directions(vec![direction]),
+        dropout: 0.05,
+        ..ScanParams::default()
+    };
+    let view = scan(mesh, &params)
+        .map_err(|e| fail(e.to_string()))?
+        .into_iter()
+        .next()
+        .ok_or_else(|| fail("the scanner made no view".into()))?;
+    let b = mesh
+        .bounds()
+        .ok_or_else(|| fail("the mesh has no extent".into()))?;
+    let task_mask = ycb::task_mask(&view.complete.positions, (b.min[1], b.max[1]), intent);
+    let rule = if intent == Intent::Hold {
+        ycb::HOLD
+    } else {
+        ycb::USE
+    };
+    let floor = sample_outer_surface(mesh, FLOOR_POINTS, scan_seed ^ FLOOR_SEED)
+        .map_err(|e| fail(e.to_string()))?
+        .positions;
+    Ok(Sample {
+        group: obj.id.to_owned(),
+        category: obj.prior,
+        object_seed: scan_seed,
+        intent,
+        task: if intent == Intent::Hold {
+            obj.hold
+        } else {
+            obj.use_task
+        }
+        .to_owned(),
+        task_parts: vec![format!(
+            "height band {:.2}-{:.2} (rule)",
+            rule.from, rule.to
+        )],
+        sensor: view.camera.pose.position,
+        partial: view.partial,
+        complete: view.complete.positions,
+        floor,
+        task_mask,
+    })
+}
+
+/// Scores `pred` against the sample's ground truth in both frames (see the module docs).
 ///
 /// # Errors
 /// [`GeomError`] on empty clouds.
 pub fn score(pred: &[[f32; 3]], s: &Sample) -> Result<Scores, GeomError> {
     let norm = Normalization::from_ground_truth(&s.complete, Normalize::UnitSphere)?;
-    let gt = norm.apply(&s.complete);
-    let pred = norm.apply(pred);
+    Ok(Scores {
+        metres: frame_scores(pred, &s.complete, &s.task_mask)?,
+        unit_sphere: frame_scores(&norm.apply(pred), &norm.apply(&s.complete), &s.task_mask)?,
+    })
+}
+
+/// The figures of `pred` against `gt`, as given (no normalisation), overall and on the
+/// task region `task_mask` of `gt`.
+fn frame_scores(
+    pred: &[[f32; 3]],
+    gt: &[[f32; 3]],
+    task_mask: &[bool],
+) -> Result<FrameScores, GeomError> {
     let params = MetricsParams {
         normalize: Normalize::None,
         ..MetricsParams::default()
     };
-    let overall = Figures::from(&completion_metrics(&pred, &gt, &params)?);
+    let overall = Figures::from(&completion_metrics(pred, gt, &params)?);
     let gt_task: Vec<[f32; 3]> = gt
         .iter()
-        .zip(&s.task_mask)
+        .zip(task_mask)
         .filter(|(_, m)| **m)
         .map(|(p, _)| *p)
         .collect();
-    let tree = KdTree::new(&gt);
+    let tree = KdTree::new(gt);
     let pred_task: Vec<[f32; 3]> = pred
         .iter()
-        .filter(|p| tree.nearest(p).is_some_and(|n| s.task_mask[n.index]))
+        .filter(|p| tree.nearest(p).is_some_and(|n| task_mask[n.index]))
         .copied()
         .collect();
     let task = if pred_task.is_empty() || gt_task.is_empty() {
@@ -325,7 +480,7 @@ pub fn score(pred: &[[f32; 3]], s: &Sample) -> Result<Scores, GeomError> {
             &pred_task, &gt_task, &params,
         )?))
     };
-    Ok(Scores { overall, task })
+    Ok(FrameScores { overall, task })
 }
 
 /// Runs the benchmark; `progress(done, total)` after each sample.
@@ -338,41 +493,62 @@ pub fn run(
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, EvalError> {
-    if params.count == 0 {
-        return Err(EvalError::Invalid("count must be at least 1".into()));
+    if params.count == 0 || params.scans == 0 {
+        return Err(EvalError::Invalid(
+            "count and scans must be at least 1".into(),
+        ));
     }
-    let mut samples = Vec::with_capacity(params.count);
-    for index in 0..params.count {
+    let ycb_objects = match params.benchmark {
+        Benchmark::Procedural => Vec::new(),
+        Benchmark::Ycb(split) => {
+            let dir = ycb::dir().map_err(|e| EvalError::Invalid(e.to_string()))?;
+            let ids = ycb::ids(&dir, split).map_err(|e| EvalError::Invalid(e.to_string()))?;
+            if split == ycb::Split::Train {
+                return Err(EvalError::Invalid(
+                    "the YCB train split has no task table: evaluate on --split test".into(),
+                ));
+            }
+            ids.into_iter().map(|id| (dir.clone(), id)).collect()
+        }
+    };
+    let total = match params.benchmark {
+        Benchmark::Procedural => params.count,
+        Benchmark::Ycb(_) => params.count.min(ycb_objects.len() * params.scans),
+    };
+    let mut samples = Vec::with_capacity(total);
+    let mut mesh: Option<(String, crate::cloud::TriMesh)> = None;
+    for index in 0..total {
         if cancel.load(std::sync::atomic::Ordering::Relaxed) {
             return Err(EvalError::Cancelled);
         }
-        samples.push(evaluate_sample(params, model, index)?);
-        progress(index + 1, params.count);
+        let s = if let Benchmark::Ycb(_) = params.benchmark {
+            let (dir, id) = &ycb_objects[index / params.scans];
+            let fail = |detail: String| EvalError::Sample { index, detail };
+            let obj = ycb::test_object(id).ok_or_else(|| fail(format!("{id} has no row")))?;
+            if mesh.as_ref().is_none_or(|(m, _)| m != id) {
+                let m = ycb::load(dir, id).map_err(|e| fail(e.to_string()))?;
+                mesh = Some((id.clone(), m));
+            }
+            let (_, m) = mesh.as_ref().ok_or_else(|| fail("no mesh".into()))?;
+            ycb_sample(m, obj, index % params.scans, params.seed, index)?
+        } else {
+            sample(params.seed, index)?
+        };
+        samples.push(evaluate_sample(params, model, index, &s)?);
+        progress(index + 1, total);
     }
-    let mut rows = vec![(
-        "input".to_owned(),
-        mean_row(samples.iter().map(|s| &s.input)),
-    )];
     let variants: &[Variant] = if params.ablations {
         &Variant::ALL
     } else {
         &[Variant::Full]
     };
-    for &v in variants {
-        rows.push((
-            v.label().to_owned(),
-            mean_row(
-                samples
-                    .iter()
-                    .filter_map(|s| s.variants.iter().find(|(w, _)| *w == v).map(|(_, r)| r)),
-            ),
-        ));
-    }
     Ok(EvalReport {
         params: params.clone(),
         model: model.name(),
+        tables: report::tables(&samples, variants),
+        separation: report::separation(&samples, variants),
+        categories: report::categories(&samples, variants),
         samples,
-        rows,
     })
 }
 
@@ -380,10 +556,10 @@ fn evaluate_sample(
     params: &EvalParams,
     model: &Arc<dyn ShapeModel>,
     index: usize,
+    s: &Sample,
 ) -> Result<SampleResult, EvalError> {
-    let s = sample(params.seed, index)?;
     let metrics =
-        |pred: &[[f32; 3]]| score(pred, &s).map_err(|source| EvalError::Metrics { index, source });
+        |pred: &[[f32; 3]]| score(pred, s).map_err(|source| EvalError::Metrics { index, source });
     let pipeline_error = |source| EvalError::Pipeline { index, source };
     let mut p = PipelineParams {
         seed: params.seed,
@@ -451,85 +627,14 @@ fn evaluate_sample(
     variants.push((Variant::Full, full));
     Ok(SampleResult {
         index,
+        group: s.group.clone(),
         category: s.category,
         object_seed: s.object_seed,
         task: s.task.clone(),
         task_parts: s.task_parts.clone(),
         input: metrics(&input)?,
+        floor: metrics(&s.floor)?,
         variants,
         chosen,
     })
-}
-
-fn mean_row<'a>(scores: impl Iterator<Item = &'a Scores>) -> Row {
-    let mut overall = [0.0; 3];
-    let mut task = [0.0; 3];
-    let (mut n, mut nt) = (0_usize, 0_usize);
-    for s in scores {
-        n += 1;
-        overall[0] += s.overall.cd_l2;
-        overall[1] += s.overall.fscore;
-        overall[2] += s.overall.dcd;
-        if let Some(t) = s.task {
-            nt += 1;
-            task[0] += t.cd_l2;
-            task[1] += t.fscore;
-            task[2] += t.dcd;
-        }
-    }
-    let mean = |v: [f64; 3], k: usize| {
-        let k = k.max(1) as f64;
-        Figures {
-            cd_l2: v[0] / k,
-            fscore: v[1] / k,
-            dcd: v[2] / k,
-        }
-    };
-    Row {
-        overall: mean(overall, n),
-        task: mean(task, nt),
-        task_samples: nt,
-    }
-}
-
-/// The report as a markdown table in the paper's form (Table 2's columns, Table 4's
-/// rows), with what ran under it.
-#[must_use]
-pub fn markdown(report: &EvalReport) -> String {
-    use std::fmt::Write as _;
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "| method | CD-ℓ2 ×10⁴ ↓ | F@1% ↑ | DCD ↓ | task CD-ℓ2 ×10⁴ ↓ | task F@1% ↑ | task DCD ↓ |"
-    );
-    let _ = writeln!(out, "| --- | --- | --- | --- | --- | --- | --- |");
-    for (name, r) in &report.rows {
-        let _ = writeln!(
-            out,
-            "| {name} | {:.2} | {:.3} | {:.3} | {:.2} | {:.3} | {:.3} |",
-            r.overall.cd_l2 * 1e4,
-            r.overall.fscore,
-            r.overall.dcd,
-            r.task.cd_l2 * 1e4,
-            r.task.fscore,
-            r.task.dcd,
-        );
-    }
-    let task_samples = report.rows.last().map_or(0, |(_, r)| r.task_samples);
-    let _ = writeln!(
-        out,
-        "\n{} procedural samples (stream seed {}; the 11 categories and 4 intents in turn), \
-         λ = {:?}, model {}; task-region figures over {task_samples} samples; the prior \
-         fitted {}. Clouds normalised by the ground truth's unit sphere.",
-        report.samples.len(),
-        report.params.seed,
-        report.params.scales,
-        report.model,
-        if report.params.sensor {
-            "from each scan's camera (--sensor)"
-        } else {
-            "from the estimated view"
-        }
-    );
-    out
 }

@@ -1,0 +1,388 @@
+//! The evaluation's tables: per frame, a row per method (the floor, the input, each
+//! variant) of means with 95 % bootstrap intervals; each ablation against the full method
+//! on the same samples; per-category means; the markdown form of all of it.
+
+use std::fmt::Write as _;
+
+use serde::Serialize;
+
+use super::stats::{Interval, Verdict, bootstrap_mean, paired};
+use super::{EvalReport, Figures, SampleResult, Scores, Variant};
+
+/// Seed of every bootstrap (the tables repeat exactly).
+const SEED: u64 = 0x7005_c0ff_ee00;
+
+/// The frame figures are in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Frame {
+    /// Metres in the object frame; F-Score at 1 cm; DCD on squared metres.
+    Metres,
+    /// Both clouds moved and scaled by the ground truth's centroid and radius; F-Score at
+    /// 1 % of the radius.
+    UnitSphere,
+}
+
+impl Frame {
+    /// Both, in table order.
+    pub const ALL: [Self; 2] = [Self::Metres, Self::UnitSphere];
+
+    /// What the frame's figures mean, for every output.
+    #[must_use]
+    pub fn description(self) -> &'static str {
+        match self {
+            Self::Metres => {
+                "metres, object frame: CD-l2 in m^2 (mean squared nearest distance both ways, \
+                 no 1/2), F-Score at 0.01 m, DCD alpha 1000 on m^2"
+            }
+            Self::UnitSphere => {
+                "unit sphere of the ground truth (centroid, radius 1): CD-l2 in radius^2, \
+                 F-Score at 0.01 radius, DCD alpha 1000"
+            }
+        }
+    }
+
+    /// The F-Score column's heading.
+    fn f_heading(self) -> &'static str {
+        match self {
+            Self::Metres => "F@1cm",
+            Self::UnitSphere => "F@1%",
+        }
+    }
+}
+
+/// The three figures of one row, each a mean with its interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Cells {
+    /// CD-ℓ2 (the frame's units squared).
+    pub cd_l2: Interval,
+    /// F-Score.
+    pub fscore: Interval,
+    /// DCD.
+    pub dcd: Interval,
+}
+
+impl Cells {
+    fn of(figures: &[Figures], seed: u64) -> Self {
+        let col = |f: fn(&Figures) -> f64, k: u64| {
+            bootstrap_mean(&figures.iter().map(f).collect::<Vec<_>>(), seed ^ k)
+        };
+        Self {
+            cd_l2: col(|f| f.cd_l2, 1),
+            fscore: col(|f| f.fscore, 2),
+            dcd: col(|f| f.dcd, 3),
+        }
+    }
+}
+
+/// One method's row.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    /// `floor`, `input` or the variant's label.
+    pub name: String,
+    /// Against the whole ground truth.
+    pub overall: Cells,
+    /// On the task region, over the samples where it is defined.
+    pub task: Cells,
+}
+
+/// One frame's table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Table {
+    /// The frame.
+    pub frame: Frame,
+    /// What its figures mean ([`Frame::description`]).
+    pub units: String,
+    /// The floor, the input, then the variants.
+    pub rows: Vec<Row>,
+}
+
+/// The rows of every sample for `name`: the floor, the input or a variant.
+fn scores_of<'a>(samples: &'a [SampleResult], name: &str) -> Vec<&'a Scores> {
+    samples
+        .iter()
+        .filter_map(|s| match name {
+            "floor" => Some(&s.floor),
+            "input" => Some(&s.input),
+            _ => s
+                .variants
+                .iter()
+                .find(|(v, _)| v.label() == name)
+                .map(|(_, r)| r),
+        })
+        .collect()
+}
+
+/// Row names in table order.
+fn names(variants: &[Variant]) -> Vec<String> {
+    ["floor", "input"]
+        .into_iter()
+        .map(str::to_owned)
+        .chain(variants.iter().map(|v| v.label().to_owned()))
+        .collect()
+}
+
+/// Both frames' tables.
+#[must_use]
+pub fn tables(samples: &[SampleResult], variants: &[Variant]) -> Vec<Table> {
+    Frame::ALL
+        .into_iter()
+        .map(|frame| Table {
+            frame,
+            units: frame.description().to_owned(),
+            rows: names(variants)
+                .into_iter()
+                .enumerate()
+                .map(|(k, name)| {
+                    let scores = scores_of(samples, &name);
+                    let overall: Vec<Figures> =
+                        scores.iter().map(|s| s.of(frame).overall).collect();
+                    let task: Vec<Figures> =
+                        scores.iter().filter_map(|s| s.of(frame).task).collect();
+                    let seed = SEED ^ ((k as u64) << 8);
+                    Row {
+                        overall: Cells::of(&overall, seed),
+                        task: Cells::of(&task, seed ^ 0x10),
+                        name,
+                    }
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// An ablation against the full method on the same samples, in metres.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Separation {
+    /// The ablation.
+    pub variant: Variant,
+    /// How much better the full method's CD-ℓ2 is (ablation − full, m²; positive: the full
+    /// method is closer), with its interval.
+    pub cd_l2_gain: Interval,
+    /// Its verdict.
+    pub cd_l2: Verdict,
+    /// F@1cm gain (full − ablation).
+    pub fscore_gain: Interval,
+    /// Its verdict.
+    pub fscore: Verdict,
+    /// DCD gain (ablation − full).
+    pub dcd_gain: Interval,
+    /// Its verdict.
+    pub dcd: Verdict,
+}
+
+/// Each ablation against the full method (paired differences over the samples).
+#[must_use]
+pub fn separation(samples: &[SampleResult], variants: &[Variant]) -> Vec<Separation> {
+    let full = scores_of(samples, Variant::Full.label());
+    variants
+        .iter()
+        .filter(|&&v| v != Variant::Full)
+        .enumerate()
+        .map(|(k, &v)| {
+            let other = scores_of(samples, v.label());
+            let gain = |f: fn(&Figures) -> f64, sign: f64| -> Vec<f64> {
+                other
+                    .iter()
+                    .zip(&full)
+                    .map(|(o, fu)| sign * (f(&o.metres.overall) - f(&fu.metres.overall)))
+                    .collect()
+            };
+            let seed = SEED ^ ((k as u64 + 1) << 16);
+            let (cd_l2_gain, cd_l2) = paired(&gain(|f| f.cd_l2, 1.0), seed);
+            let (fscore_gain, fscore) = paired(&gain(|f| f.fscore, -1.0), seed ^ 1);
+            let (dcd_gain, dcd) = paired(&gain(|f| f.dcd, 1.0), seed ^ 2);
+            Separation {
+                variant: v,
+                cd_l2_gain,
+                cd_l2,
+                fscore_gain,
+                fscore,
+                dcd_gain,
+                dcd,
+            }
+        })
+        .collect()
+}
+
+/// One category's means (metres).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CategoryRow {
+    /// The category.
+    pub category: String,
+    /// Its samples.
+    pub samples: usize,
+    /// Per row name (floor, input, variants): mean CD-ℓ2 (m²) and F@1cm.
+    pub rows: Vec<(String, f64, f64)>,
+}
+
+/// Per-category means, in metres.
+#[must_use]
+pub fn categories(samples: &[SampleResult], variants: &[Variant]) -> Vec<CategoryRow> {
+    let mut cats: Vec<String> = Vec::new();
+    for s in samples {
+        let c = s.group.clone();
+        if !cats.contains(&c) {
+            cats.push(c);
+        }
+    }
+    cats.into_iter()
+        .map(|c| {
+            let mine: Vec<SampleResult> =
+                samples.iter().filter(|s| s.group == c).cloned().collect();
+            let rows = names(variants)
+                .into_iter()
+                .map(|name| {
+                    let sc = scores_of(&mine, &name);
+                    let n = sc.len().max(1) as f64;
+                    let cd = sc.iter().map(|s| s.metres.overall.cd_l2).sum::<f64>() / n;
+                    let f = sc.iter().map(|s| s.metres.overall.fscore).sum::<f64>() / n;
+                    (name, cd, f)
+                })
+                .collect();
+            CategoryRow {
+                category: c,
+                samples: mine.len(),
+                rows,
+            }
+        })
+        .collect()
+}
+
+/// `mean [lo, hi]` with `digits` decimals.
+fn cell(i: Interval, digits: usize) -> String {
+    if i.n == 0 {
+        return "–".to_owned();
+    }
+    format!("{:.d$} [{:.d$}, {:.d$}]", i.mean, i.lo, i.hi, d = digits)
+}
+
+fn verdict(v: Verdict) -> &'static str {
+    match v {
+        Verdict::FullBetter => "full better",
+        Verdict::FullWorse => "full worse",
+        Verdict::NotSeparated => "not separated",
+    }
+}
+
+/// One frame's table as markdown.
+fn table_markdown(out: &mut String, t: &Table) {
+    let f = t.frame.f_heading();
+    let _ = writeln!(
+        out,
+        "| method | CD-ℓ2 ×10⁴ ↓ | {f} ↑ | DCD ↓ | task CD-ℓ2 ×10⁴ ↓ | task {f} ↑ | task DCD ↓ |"
+    );
+    let _ = writeln!(out, "| --- | --- | --- | --- | --- | --- | --- |");
+    for r in &t.rows {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            r.name,
+            cell(r.overall.cd_l2.scaled(1e4), 3),
+            cell(r.overall.fscore, 3),
+            cell(r.overall.dcd, 3),
+            cell(r.task.cd_l2.scaled(1e4), 3),
+            cell(r.task.fscore, 3),
+            cell(r.task.dcd, 3),
+        );
+    }
+}
+
+/// The report as markdown: the metre table, the unit-sphere table, the paired comparisons
+/// and the per-category table, with what ran under them.
+#[must_use]
+pub fn markdown(report: &EvalReport) -> String {
+    let mut out = String::new();
+    for t in &report.tables {
+        let title = match t.frame {
+            Frame::Metres => "Metres, object frame",
+            Frame::UnitSphere => "Unit sphere of the ground truth",
+        };
+        let _ = writeln!(out, "**{title}** ({})\n", t.units);
+        table_markdown(&mut out, t);
+        out.push('\n');
+    }
+    if !report.separation.is_empty() {
+        let _ = writeln!(
+            out,
+            "**Full method against each ablation** (metres, paired over the same samples: \
+             the ablation's figure minus the full method's, so positive is the full method \
+             better; F-Score the other way round)\n"
+        );
+        let _ = writeln!(out, "| ablation | ΔCD-ℓ2 ×10⁴ | ΔF@1cm | ΔDCD |");
+        let _ = writeln!(out, "| --- | --- | --- | --- |");
+        for s in &report.separation {
+            let _ = writeln!(
+                out,
+                "| {} | {}: {} | {}: {} | {}: {} |",
+                s.variant.label(),
+                cell(s.cd_l2_gain.scaled(1e4), 3),
+                verdict(s.cd_l2),
+                cell(s.fscore_gain, 3),
+                verdict(s.fscore),
+                cell(s.dcd_gain, 3),
+                verdict(s.dcd),
+            );
+        }
+        out.push('\n');
+    }
+    if let Some(first) = report.categories.first() {
+        let heads: Vec<&str> = first.rows.iter().map(|(n, _, _)| n.as_str()).collect();
+        let _ = writeln!(
+            out,
+            "**Per category** (metres: CD-ℓ2 ×10⁴ / F@1cm, means)\n\n| category | n | {} |",
+            heads.join(" | ")
+        );
+        let _ = writeln!(out, "| --- | --- |{}", " --- |".repeat(heads.len()));
+        for c in &report.categories {
+            let cells: Vec<String> = c
+                .rows
+                .iter()
+                .map(|(_, cd, f)| format!("{:.3} / {f:.3}", cd * 1e4))
+                .collect();
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} |",
+                c.category,
+                c.samples,
+                cells.join(" | ")
+            );
+        }
+        out.push('\n');
+    }
+    let what = match report.params.benchmark {
+        super::Benchmark::Procedural => format!(
+            "procedural samples, virtual scans (stream seed {}; the 11 categories and 4 \
+             intents in turn)",
+            report.params.seed
+        ),
+        super::Benchmark::Ycb(split) => format!(
+            "virtual scans of the YCB {} meshes ({} per object: elevations 20°-65°, noise, \
+             occlusion, 5 % dropout; tasks hold and use in turn, regions by the height \
+             rule; seed {})",
+            match split {
+                super::ycb::Split::Test => "test",
+                super::ycb::Split::Train => "train",
+            },
+            report.params.scans,
+            report.params.seed
+        ),
+    };
+    let _ = writeln!(
+        out,
+        "{} {what}, λ = {:?}, model {}; the prior fitted {}. Ground truth: 16 384 \
+         points of the true outer surface; predictions 2048 points; floor: a second, \
+         independent 2048-point sample of the true surface. Cells: mean [95 % bootstrap \
+         interval, {} resamples of the samples].",
+        report.samples.len(),
+        report.params.scales,
+        report.model,
+        if report.params.sensor {
+            "from each scan's camera (--sensor)"
+        } else {
+            "from the estimated view"
+        },
+        super::stats::RESAMPLES,
+    );
+    out
+}
