@@ -5,6 +5,7 @@
 //!
 //! Every output states its unit in its name (`_cm`, `_cm3`, `_percent`); inputs are metres.
 
+pub mod cloud_solid;
 pub mod metrics;
 pub mod object;
 pub mod physics;

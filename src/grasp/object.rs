@@ -5,12 +5,13 @@
 //!   (Bærentzen–Aanæs): the closest surface point and the sign of (q − p)·n̂ there give an
 //!   exact inside test on a watertight, consistently oriented mesh. The nearest-vertex
 //!   distance (the reference's penetration depth) uses a kd-tree over the vertices.
-//! - **Cloud**: a signed distance from oriented points: the nearest point p with normal n,
-//!   distance |q − p|, inside when (q − p)·n < 0. Unoriented normals are estimated by PCA and
-//!   turned away from the centroid (right for the near-convex shapes completions produce;
-//!   concave regions may flip). Its solid for the physics test is its convex hull.
+//! - **Cloud**: the distance to the nearest point, and the inside test of
+//!   [`super::cloud_solid`]: a voxel flood fill of the splatted points decides what is
+//!   enclosed (an open cavity is outside), and near the surface the nearest point's normal,
+//!   oriented towards the enclosed side, decides (a wall too thin to enclose anything is a
+//!   shell). Missing normals are estimated by PCA. Its solid for the physics test is its
+//!   convex hull.
 
-use glam::Vec3;
 use parry3d::bounding_volume::Aabb;
 use parry3d::math::Vector;
 use parry3d::query::PointQuery;
@@ -49,7 +50,7 @@ enum Kind {
     },
     Cloud {
         points: Vec<[f32; 3]>,
-        normals: Vec<[f32; 3]>,
+        solid: Box<super::cloud_solid::CloudSolid>,
     },
 }
 
@@ -138,9 +139,10 @@ impl ObjectShape {
         let pts: Vec<Vector> = points.iter().map(|&p| Vector::from(p)).collect();
         let aabb = Aabb::from_points(pts.iter().copied());
         let volume = SharedShape::convex_hull(&pts).map_or(0.0, |h| h.mass_properties(1.0).mass());
+        let solid = Box::new(super::cloud_solid::CloudSolid::new(&points, &normals));
         Ok(Self {
             vertices: KdTree::new(&points),
-            kind: Kind::Cloud { points, normals },
+            kind: Kind::Cloud { points, solid },
             aabb,
             volume,
         })
@@ -193,17 +195,17 @@ impl ObjectShape {
                     inside: proj.is_inside,
                 }
             }
-            Kind::Cloud { points, normals } => {
+            Kind::Cloud { points, solid } => {
                 let Some(nb) = self.vertices.nearest(&p) else {
                     return SurfaceQuery {
                         distance: f32::INFINITY,
                         inside: false,
                     };
                 };
-                let d = Vec3::from(p) - Vec3::from(points[nb.index]);
+                let distance = nb.dist2.sqrt();
                 SurfaceQuery {
-                    distance: nb.dist2.sqrt(),
-                    inside: d.dot(Vec3::from(normals[nb.index])) < 0.0,
+                    distance,
+                    inside: solid.contains(p, points, (nb.index, distance)),
                 }
             }
         }
