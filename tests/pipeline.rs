@@ -820,3 +820,50 @@ fn the_sensor_turns_the_readme_mug_upright() {
     );
     assert!(after < 0.7 * before, "{before:.3e} -> {after:.3e}");
 }
+
+/// The README's main job: the virtual scan of the YCB test split's mug
+/// (`assets/samples/ycb_025_mug_*`, `scripts/ycb_sample.sh`) with its scan camera. The
+/// restored shape stands upright (+y, the mesh's frame) and is far closer to the truth
+/// than the scan, in metres (`docs/evaluation.md`'s protocol).
+#[test]
+fn the_readme_main_job_restores_the_ycb_mug() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let read = |f: &str| {
+        tosc::cloud::io::read_cloud(Path::new(&format!("{root}/assets/samples/{f}"))).unwrap()
+    };
+    let (cloud, truth) = (
+        read("ycb_025_mug_partial.ply"),
+        read("ycb_025_mug_complete.npy"),
+    );
+    let scan: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(format!("{root}/assets/samples/ycb_025_mug_scan.json")).unwrap(),
+    )
+    .unwrap();
+    let sensor: [f32; 3] =
+        serde_json::from_value(scan["camera"]["pose"]["position"].clone()).unwrap();
+    let mut params = PipelineParams::default();
+    params.generate.generator = GeneratorSpec::Prior(PriorParams {
+        sensor: Some(sensor),
+        ..PriorParams::default()
+    });
+    let dae = tosc::models::Dae::load_default().expect("the shipped DAE");
+    let mut p = Pipeline::new(params, Some(Arc::new(dae)));
+    p.set_input(PipelineInput {
+        cloud: cloud.clone(),
+        category: Category::Mug,
+        task: "pour water from the mug".into(),
+    });
+    p.run_quiet(Stage::Restore).unwrap();
+    let up = p.generate_output().unwrap().prior.as_ref().unwrap().up();
+    assert!(up[1] > 0.95, "up {up:?}");
+    let restored = &p.restore_output().unwrap().restored.positions;
+    let (before, after) = (
+        chamfer_l2(&cloud.positions, &truth.positions).unwrap(),
+        chamfer_l2(restored, &truth.positions).unwrap(),
+    );
+    eprintln!(
+        "CD-l2 (m^2) scan {before:.3e} -> restored {after:.3e} ({:.1}x)",
+        before / after
+    );
+    assert!(after < 0.25 * before, "{before:.3e} -> {after:.3e}");
+}
