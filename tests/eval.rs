@@ -169,13 +169,35 @@ fn ycb_test_scans_are_virtual_scans_of_the_real_mesh() {
         count: 2,
         scans: 2,
         ablations: false,
+        grasps: 3,
         ..EvalParams::default()
     };
-    let report =
-        run(&params, &model, &AtomicBool::new(false), &mut |_, _| {}).expect("the benchmark runs");
+    let grasp_model: Arc<dyn tosc::pipeline::GraspModel> = Arc::new(
+        tosc::pipeline::FlowGraspModel::load(&tosc::pipeline::GraspModelSpec::default())
+            .expect("the shipped FlowGrasp"),
+    );
+    assert!(
+        run(&params, &model, &AtomicBool::new(false), &mut |_, _| {}).is_err(),
+        "grasps need a grasp model"
+    );
+    let report = tosc::eval::run_with_grasps(
+        &params,
+        &model,
+        Some(&grasp_model),
+        &AtomicBool::new(false),
+        &mut |_, _| {},
+    )
+    .expect("the benchmark runs");
     assert_eq!(report.samples.len(), 2);
     assert!(report.samples.iter().all(|s| s.group == "003_cracker_box"));
-    assert!(markdown(&report).contains("virtual scans of the YCB test meshes"));
+    let table = markdown(&report);
+    assert!(table.contains("virtual scans of the YCB test meshes"));
+    // Stage 9 on the restored shape, measured against the true mesh.
+    let g = report.grasps.expect("grasp figures");
+    assert_eq!((g.per_sample, g.depth_cm.n), (3, 2));
+    assert!(g.depth_cm.mean >= 0.0 && g.depth_cm.mean.is_finite());
+    assert!((0.0..=100.0).contains(&g.contact_percent.mean));
+    assert!(table.contains("Grasps on the full method's restored shape"));
 }
 
 /// The separations `docs/evaluation.md` reports for the procedural benchmark (22 samples,

@@ -42,6 +42,13 @@ pub struct EvalArgs {
     /// Also run w/o TCG, w/o TSR and w/o TOSC.
     #[arg(long)]
     pub ablations: bool,
+    /// FlowGrasp grasps per sample on the full method's restored shape, measured against
+    /// the true mesh (stage 9; default none).
+    #[arg(long, default_value_t = 0)]
+    pub grasps: usize,
+    /// The FlowGrasp model for `--grasps` (default: the shipped one).
+    #[arg(long)]
+    pub grasp_model: Option<PathBuf>,
     /// Give the prior generator each scan's camera position (`tosc run --sensor`).
     #[arg(long)]
     pub sensor: bool,
@@ -104,14 +111,28 @@ pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
         seed: a.seed.unwrap_or(defaults.seed),
         scales: a.scales.clone().unwrap_or(defaults.scales),
         ablations: a.ablations,
+        grasps: a.grasps,
         sensor: a.sensor,
+    };
+    let grasp_model: Option<Arc<dyn crate::pipeline::GraspModel>> = if a.grasps > 0 {
+        Some(Arc::new(super::run::load_grasp_model(
+            a.grasp_model.clone(),
+        )?))
+    } else {
+        None
     };
     let bar = progress(g, params.count.min(10_000) as u64, "evaluating");
     let cancel = std::sync::atomic::AtomicBool::new(false);
-    let report = crate::eval::run(&params, &model, &cancel, &mut |done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    })?;
+    let report = crate::eval::run_with_grasps(
+        &params,
+        &model,
+        grasp_model.as_ref(),
+        &cancel,
+        &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+    )?;
     bar.finish_and_clear();
     let table = markdown(&report);
     if let Some(path) = &a.output {

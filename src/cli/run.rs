@@ -394,7 +394,7 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
 
 /// The grasp model of `run` and `replay`: `FlowGrasp` (the shipped one, or `path`) with the
 /// Shadow hand, on the backend the DAE installed.
-fn load_grasp_model(path: Option<PathBuf>) -> anyhow::Result<FlowGraspModel> {
+pub(super) fn load_grasp_model(path: Option<PathBuf>) -> anyhow::Result<FlowGraspModel> {
     Ok(FlowGraspModel::load(&GraspModelSpec {
         model: path,
         backend: crate::models::runtime::active_backend().unwrap_or_default(),

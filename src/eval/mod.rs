@@ -49,7 +49,10 @@ use crate::geom::kdtree::KdTree;
 use crate::geom::metrics::{
     CompletionMetrics, MetricsParams, Normalization, Normalize, chamfer_l2, completion_metrics,
 };
-use crate::pipeline::{Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage};
+use crate::pipeline::{
+    GraspModel, GraspObject, Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel,
+    Stage,
+};
 use crate::shapes::OBJECT_SEED_BASE;
 use crate::shapes::lexicon::{Intent, intent_parts, task_sentence};
 use crate::shapes::scanner::{ScanParams, Viewpoints, scan};
@@ -85,6 +88,9 @@ pub struct EvalParams {
     pub scales: Vec<f32>,
     /// Whether to run the ablations besides the full method.
     pub ablations: bool,
+    /// FlowGrasp grasps per sample on the full method's restored shape (stage 9), measured
+    /// against the true mesh; 0: none.
+    pub grasps: usize,
     /// Give the prior generator the scan camera's position (`PriorParams::sensor`; the
     /// reference's `viewpoint.json` carries it too). Default false: the estimated view.
     pub sensor: bool,
@@ -99,6 +105,7 @@ impl Default for EvalParams {
             seed: 0,
             scales: PipelineParams::default().generate.scales,
             ablations: true,
+            grasps: 0,
             sensor: false,
         }
     }
@@ -214,6 +221,21 @@ pub struct SampleResult {
     pub variants: Vec<(Variant, Scores)>,
     /// The candidate the DAE chose (full method).
     pub chosen: usize,
+    /// The full method's grasps against the true mesh, when asked for.
+    pub grasps: Option<GraspFigures>,
+}
+
+/// The grasps of one sample, against the true mesh (means over its K grasps).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GraspFigures {
+    /// Grasps.
+    pub count: usize,
+    /// Mean penetration depth, cm.
+    pub depth_cm: f64,
+    /// Mean penetration volume, cm³.
+    pub volume_cm3: f64,
+    /// Share of grasps in contact, %.
+    pub contact_percent: f64,
 }
 
 /// The whole evaluation.
@@ -231,6 +253,8 @@ pub struct EvalReport {
     pub separation: Vec<report::Separation>,
     /// Per-category means (metres).
     pub categories: Vec<report::CategoryRow>,
+    /// The full method's grasps over the samples, when asked for.
+    pub grasps: Option<report::GraspRow>,
 }
 
 /// Why the evaluation failed.
@@ -287,6 +311,8 @@ pub struct Sample {
     pub task_parts: Vec<String>,
     /// The partial scan (part labels kept).
     pub partial: PointCloud,
+    /// The true mesh (object frame), what grasps are measured against.
+    pub mesh: crate::cloud::TriMesh,
     /// The complete surface sample (16 384 points: dense ground truth).
     pub complete: Vec<[f32; 3]>,
     /// A second, independent 2048-point sample of the same surface (the floor).
@@ -347,6 +373,7 @@ pub fn sample(seed: u64, index: usize) -> Result<Sample, EvalError> {
         .positions;
     Ok(Sample {
         group: category.name().to_owned(),
+        mesh: object.mesh,
         floor,
         category,
         object_seed,
@@ -416,6 +443,7 @@ pub fn ycb_sample(
         .positions;
     Ok(Sample {
         group: obj.id.to_owned(),
+        mesh: mesh.clone(),
         category: obj.prior,
         object_seed: scan_seed,
         intent,
@@ -493,6 +521,24 @@ pub fn run(
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, EvalError> {
+    run_with_grasps(params, model, None, cancel, progress)
+}
+
+/// [`run`] with a grasp model for [`EvalParams::grasps`].
+///
+/// # Errors
+/// [`EvalError`] naming the sample that failed; [`EvalError::Invalid`] when grasps are
+/// asked for without a model.
+pub fn run_with_grasps(
+    params: &EvalParams,
+    model: &Arc<dyn ShapeModel>,
+    grasp_model: Option<&Arc<dyn GraspModel>>,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, EvalError> {
+    if params.grasps > 0 && grasp_model.is_none() {
+        return Err(EvalError::Invalid("grasps need a grasp model".into()));
+    }
     if params.count == 0 || params.scans == 0 {
         return Err(EvalError::Invalid(
             "count and scans must be at least 1".into(),
@@ -534,7 +580,7 @@ pub fn run(
         } else {
             sample(params.seed, index)?
         };
-        samples.push(evaluate_sample(params, model, index, &s)?);
+        samples.push(evaluate_sample(params, model, grasp_model, index, &s)?);
         progress(index + 1, total);
     }
     let variants: &[Variant] = if params.ablations {
@@ -546,6 +592,7 @@ pub fn run(
         params: params.clone(),
         model: model.name(),
         tables: report::tables(&samples, variants),
+        grasps: report::grasps(&samples),
         separation: report::separation(&samples, variants),
         categories: report::categories(&samples, variants),
         samples,
@@ -555,6 +602,7 @@ pub fn run(
 fn evaluate_sample(
     params: &EvalParams,
     model: &Arc<dyn ShapeModel>,
+    grasp_model: Option<&Arc<dyn GraspModel>>,
     index: usize,
     s: &Sample,
 ) -> Result<SampleResult, EvalError> {
@@ -594,6 +642,29 @@ fn evaluate_sample(
         .ok_or_else(|| missing("restoration"))?;
     let chosen = restore.chosen;
     let full = metrics(&restore.restored.positions)?;
+    let grasps = match grasp_model {
+        Some(gm) if params.grasps > 0 => {
+            // Stage 9 on the restored shape, against the true mesh.
+            let object = GraspObject::new(s.mesh.clone(), s.group.clone()).map_err(|e| {
+                EvalError::Sample {
+                    index,
+                    detail: format!("the true mesh as a grasp object: {e}"),
+                }
+            })?;
+            pipeline.set_grasp_model(Some(Arc::clone(gm)));
+            pipeline.set_object(Some(Arc::new(object)));
+            pipeline.params.grasp.k = params.grasps;
+            pipeline.run_quiet(Stage::Grasp).map_err(pipeline_error)?;
+            let g = pipeline.grasp_output().ok_or_else(|| missing("grasps"))?;
+            Some(GraspFigures {
+                count: g.summary.grasps,
+                depth_cm: f64::from(g.summary.mean_penetration_depth_cm),
+                volume_cm3: f64::from(g.summary.mean_penetration_volume_cm3),
+                contact_percent: f64::from(g.summary.contact_ratio_percent),
+            })
+        }
+        _ => None,
+    };
     let mut variants = Vec::new();
     if params.ablations {
         // w/o TCG: the input is the only candidate.
@@ -634,6 +705,7 @@ fn evaluate_sample(
         task_parts: s.task_parts.clone(),
         input: metrics(&input)?,
         floor: metrics(&s.floor)?,
+        grasps,
         variants,
         chosen,
     })

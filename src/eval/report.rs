@@ -205,6 +205,38 @@ pub fn separation(samples: &[SampleResult], variants: &[Variant]) -> Vec<Separat
         .collect()
 }
 
+/// The full method's grasps over the samples (each sample's mean over its K grasps).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GraspRow {
+    /// Grasps per sample.
+    pub per_sample: usize,
+    /// Penetration depth, cm.
+    pub depth_cm: Interval,
+    /// Penetration volume, cm³.
+    pub volume_cm3: Interval,
+    /// Grasps in contact, %.
+    pub contact_percent: Interval,
+}
+
+/// The grasp row, when the samples have grasps.
+#[must_use]
+pub fn grasps(samples: &[SampleResult]) -> Option<GraspRow> {
+    let g: Vec<&super::GraspFigures> = samples.iter().filter_map(|s| s.grasps.as_ref()).collect();
+    let first = g.first()?;
+    let col = |f: fn(&super::GraspFigures) -> f64, k: u64| {
+        bootstrap_mean(
+            &g.iter().map(|x| f(x)).collect::<Vec<_>>(),
+            SEED ^ (0x6a00 + k),
+        )
+    };
+    Some(GraspRow {
+        per_sample: first.count,
+        depth_cm: col(|x| x.depth_cm, 1),
+        volume_cm3: col(|x| x.volume_cm3, 2),
+        contact_percent: col(|x| x.contact_percent, 3),
+    })
+}
+
 /// One category's means (metres).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CategoryRow {
@@ -326,6 +358,9 @@ pub fn markdown(report: &EvalReport) -> String {
         }
         out.push('\n');
     }
+    if let Some(g) = &report.grasps {
+        grasps_markdown(&mut out, g);
+    }
     if let Some(first) = report.categories.first() {
         let heads: Vec<&str> = first.rows.iter().map(|(n, _, _)| n.as_str()).collect();
         let _ = writeln!(
@@ -385,4 +420,23 @@ pub fn markdown(report: &EvalReport) -> String {
         super::stats::RESAMPLES,
     );
     out
+}
+
+/// The grasp row as markdown.
+fn grasps_markdown(out: &mut String, g: &GraspRow) {
+    let _ = writeln!(
+        out,
+        "**Grasps on the full method's restored shape** ({} FlowGrasp grasps per sample, \
+         the shipped model, measured against the true mesh; means over {} samples)\n\n\
+         | penetration depth (cm) ↓ | penetration volume (cm³) ↓ | contact (%) ↑ |\n\
+         | --- | --- | --- |\n| {} | {} | {} |\n\n\
+         For scale only (another benchmark, OakInk-PartialPC, the paper's table of grasps): \
+         the paper's method 0.090 cm, 6.87 cm³, 98.30 %; GraspTTA 0.159 cm, 16.39 cm³, \
+         96.25 %.\n",
+        g.per_sample,
+        g.depth_cm.n,
+        cell(g.depth_cm, 3),
+        cell(g.volume_cm3, 3),
+        cell(g.contact_percent, 1),
+    );
 }
