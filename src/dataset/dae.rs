@@ -32,6 +32,10 @@ use crate::shapes::{Category, Intent, ScanParams, Viewpoints, generate, scan};
 
 /// Points per candidate and per target (the paper's `N_can` = 2048).
 pub const N_POINTS: usize = 2048;
+/// Points of the pool every candidate is drawn from: 4 × [`N_POINTS`], so that a
+/// sabotaged candidate, which keeps at least a quarter of its pool, is still drawn without
+/// padding (no duplicate points in either class).
+const POOL: usize = 4 * N_POINTS;
 
 /// How a sample was made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -124,7 +128,11 @@ fn jitter(points: &mut [[f32; 3]], sigma: f32, rng: &mut ChaCha8Rng) {
     }
 }
 
-/// Exactly `n` of `(point, task)` pairs: a random subset, or all plus random duplicates.
+/// Exactly `n` of `(point, task)` pairs, drawn alike for every class: a subset weighted
+/// by a random smooth density (a gradient along a random direction, of random strength,
+/// so spacing varies within each class as it does between a scan's observed points and a
+/// generator's), or, for a pool smaller than `n` (never from [`dae_sample`]), all plus
+/// random duplicates.
 fn resize(
     points: &[[f32; 3]],
     task: &[bool],
@@ -133,10 +141,25 @@ fn resize(
 ) -> (Vec<[f32; 3]>, Vec<bool>) {
     let len = points.len();
     let mut idx: Vec<usize> = (0..len).collect();
-    idx.shuffle(rng);
     if len >= n {
-        idx.truncate(n);
+        // Weighted sampling without replacement (Efraimidis–Spirakis keys).
+        let (c, r) = frame(points);
+        let dir = glam::Vec3::new(gaussian(rng), gaussian(rng), gaussian(rng))
+            .normalize_or(glam::Vec3::Y);
+        let strength = rng.random_range(0.0f32..1.5);
+        let mut keyed: Vec<(f32, usize)> = idx
+            .iter()
+            .map(|&i| {
+                let t = dir.dot(glam::Vec3::from(points[i]) - glam::Vec3::from(c)) / r;
+                let w = (strength * t).exp();
+                let u: f32 = rng.random_range(f32::EPSILON..1.0);
+                (u.ln() / w, i)
+            })
+            .collect();
+        keyed.sort_by(|a, b| b.0.total_cmp(&a.0));
+        idx = keyed.into_iter().take(n).map(|(_, i)| i).collect();
     } else {
+        idx.shuffle(rng);
         idx.extend((len..n).map(|_| rng.random_range(0..len)));
     }
     (
@@ -180,7 +203,7 @@ pub fn dae_sample(seed: u64, index: u64) -> Result<DaeSample, DaeDataError> {
         fused_candidate(mesh, radius, &mut rng).map_err(fail)?
     } else {
         let cloud =
-            sample_outer_surface(mesh, N_POINTS, rng.random()).map_err(|e| fail(e.to_string()))?;
+            sample_outer_surface(mesh, POOL, rng.random()).map_err(|e| fail(e.to_string()))?;
         let labels = cloud
             .labels(crate::cloud::PART)
             .map_or_else(|| vec![0; cloud.len()], |(v, _)| v.to_vec());
@@ -258,7 +281,7 @@ fn fused_candidate(
         noise_std: rng.random_range(0.0005..0.002),
         occlusion: rng.random_range(0.0..0.3),
         n_points: N_POINTS,
-        complete_points: N_POINTS,
+        complete_points: POOL,
         ..ScanParams::default()
     };
     let scans = scan(mesh, &params).map_err(|e| e.to_string())?;
@@ -269,8 +292,17 @@ fn fused_candidate(
         c.labels(crate::cloud::PART)
             .map_or_else(|| vec![0; c.len()], |(v, _)| v.to_vec())
     };
-    let observed = view.partial.positions.clone();
-    let observed_labels = labels_of(&view.partial);
+    // The scanner pads a view with fewer pixels than points with duplicates: drop them, so
+    // no class carries duplicate points.
+    let mut seen = std::collections::HashSet::new();
+    let (observed, observed_labels): (Vec<[f32; 3]>, Vec<u32>) = view
+        .partial
+        .positions
+        .iter()
+        .zip(labels_of(&view.partial))
+        .filter(|(p, _)| seen.insert(p.map(f32::to_bits)))
+        .map(|(p, l)| (*p, l))
+        .unzip();
     let complete = &view.complete;
     let imperfection = Imperfection::draw(radius, rng);
     let tree = KdTree::new(&observed);
@@ -300,7 +332,8 @@ fn sabotaged(
     let n = points.len();
     let n_task = task.iter().filter(|&&t| t).count();
     let mut remove = vec![false; n];
-    if n_task > 0 && n - n_task >= n / 4 {
+    // Removing the segment must leave the points of a candidate (no padding).
+    if n_task > 0 && n - n_task >= (n / 4).max(N_POINTS) {
         remove.clone_from(&task);
     } else {
         // The segment is (nearly) the whole object, or absent: cut a ball of 30–50 % of
@@ -308,7 +341,8 @@ fn sabotaged(
         let candidates: Vec<usize> = (0..n).filter(|&i| n_task == 0 || task[i]).collect();
         let centre = points[candidates[rng.random_range(0..candidates.len())]];
         let tree = KdTree::new(&points);
-        let k = (n as f32 * rng.random_range(0.3..0.5)) as usize;
+        // At most what leaves a candidate's points (a thin object's fused pool is small).
+        let k = ((n as f32 * rng.random_range(0.3..0.5)) as usize).min(n.saturating_sub(N_POINTS));
         for nb in tree.knn(&centre, k) {
             remove[nb.index] = true;
         }
@@ -320,11 +354,13 @@ fn sabotaged(
         .filter(|(_, r)| !**r)
         .map(|(pt, _)| pt)
         .unzip();
-    if rng.random::<f32>() < 0.5 {
+    // Where little could be cut, the noise and the perturbed patches always come.
+    let weak_cut = remove.iter().filter(|&&r| r).count() < n / 10;
+    if weak_cut || rng.random::<f32>() < 0.5 {
         let sigma = radius * rng.random_range(0.01..0.03);
         jitter(&mut kept, sigma, rng);
     }
-    if rng.random::<f32>() < 0.5 && kept.len() > 64 {
+    if (weak_cut || rng.random::<f32>() < 0.5) && kept.len() > 64 {
         let tree = KdTree::new(&kept);
         for _ in 0..rng.random_range(1..=3) {
             let centre = kept[rng.random_range(0..kept.len())];
@@ -390,5 +426,74 @@ mod tests {
             far > N_POINTS / 50,
             "only {far} target points are far from the input"
         );
+    }
+}
+
+#[cfg(test)]
+mod trivia {
+    use super::*;
+
+    /// Area under the ROC curve of `score` for telling `positive` from `negative` (0.5:
+    /// no better than chance; either direction counts: max(auc, 1 − auc)).
+    fn auroc(positive: &[f64], negative: &[f64]) -> f64 {
+        let mut wins = 0.0;
+        for &p in positive {
+            for &n in negative {
+                wins += if p > n {
+                    1.0
+                } else if p == n {
+                    0.5
+                } else {
+                    0.0
+                };
+            }
+        }
+        let auc = wins / (positive.len() * negative.len()) as f64;
+        auc.max(1.0 - auc)
+    }
+
+    /// The trivial features: duplicate points, and the median and 10th-percentile
+    /// nearest-neighbour spacing relative to the cloud's radius (what the DAE sees after
+    /// its normalisation).
+    fn features(points: &[[f32; 3]]) -> [f64; 3] {
+        let tree = KdTree::new(points);
+        let mut d: Vec<f64> = crate::geom::spacing::nearest_other_dist2(points, &tree)
+            .into_iter()
+            .map(|d2| f64::from(d2.sqrt()))
+            .collect();
+        let dups = d.iter().filter(|&&v| v == 0.0).count() as f64;
+        d.sort_by(f64::total_cmp);
+        let (_, r) = frame(points);
+        let r = f64::from(r);
+        [dups, d[d.len() / 2] / r, d[d.len() / 10] / r]
+    }
+
+    /// Over 176 samples (88 a class): no duplicate points in either class (AUROC 0.50,
+    /// was 0.75 when sabotaged candidates were padded with duplicates); the spacing
+    /// statistics stay near 0.6 (0.60 and 0.61 measured: a candidate missing a part has
+    /// its points on less surface, so it is denser), held below 0.65 here.
+    #[test]
+    fn trivia_do_not_separate_the_classes() {
+        let (mut plausible, mut sabotaged) = (Vec::new(), Vec::new());
+        for index in 0..176 {
+            let s = dae_sample(5, index).unwrap();
+            let f = features(&s.input);
+            if s.plausible() {
+                plausible.push(f);
+            } else {
+                sabotaged.push(f);
+            }
+        }
+        for (k, name) in ["duplicates", "median spacing", "p10 spacing"]
+            .iter()
+            .enumerate()
+        {
+            let a: Vec<f64> = plausible.iter().map(|f| f[k]).collect();
+            let b: Vec<f64> = sabotaged.iter().map(|f| f[k]).collect();
+            let auc = auroc(&a, &b);
+            eprintln!("{name}: AUROC {auc:.3}");
+            let limit = if k == 0 { 0.55 } else { 0.65 };
+            assert!(auc < limit, "{name} separates the classes: AUROC {auc:.3}");
+        }
     }
 }
