@@ -98,9 +98,12 @@ pub struct Table {
 }
 
 /// The rows of every sample for `name`: the floor, the input or a variant.
-fn scores_of<'a>(samples: &'a [SampleResult], name: &str) -> Vec<&'a Scores> {
+fn scores_of<'a>(
+    samples: impl IntoIterator<Item = &'a SampleResult>,
+    name: &str,
+) -> Vec<&'a Scores> {
     samples
-        .iter()
+        .into_iter()
         .filter_map(|s| match name {
             "floor" => Some(&s.floor),
             "input" => Some(&s.input),
@@ -260,12 +263,11 @@ pub fn categories(samples: &[SampleResult], variants: &[Variant]) -> Vec<Categor
     }
     cats.into_iter()
         .map(|c| {
-            let mine: Vec<SampleResult> =
-                samples.iter().filter(|s| s.group == c).cloned().collect();
+            let mine: Vec<&SampleResult> = samples.iter().filter(|s| s.group == c).collect();
             let rows = names(variants)
                 .into_iter()
                 .map(|name| {
-                    let sc = scores_of(&mine, &name);
+                    let sc = scores_of(mine.iter().copied(), &name);
                     let n = sc.len().max(1) as f64;
                     let cd = sc.iter().map(|s| s.metres.overall.cd_l2).sum::<f64>() / n;
                     let f = sc.iter().map(|s| s.metres.overall.fscore).sum::<f64>() / n;

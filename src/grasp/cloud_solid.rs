@@ -51,19 +51,28 @@ pub struct CloudSolid {
 }
 
 impl CloudSolid {
-    /// From `points` with their (unoriented or roughly oriented) unit `normals`.
+    /// From `points` (indexed by `tree`) with their (unoriented or roughly oriented) unit
+    /// `normals`.
     #[must_use]
-    pub fn new(points: &[[f32; 3]], normals: &[[f32; 3]]) -> Self {
-        let spacing = crate::geom::spacing::median_spacing(points).max(1e-5);
-        let radius = 4.0 * spacing;
-        let tree = KdTree::new(points);
-        let radii: Vec<f32> = points
+    pub fn new(points: &[[f32; 3]], normals: &[[f32; 3]], tree: &KdTree) -> Self {
+        // One 9-NN query per point gives both the spacing (the nearest other point, as
+        // `geom::spacing::median_spacing`) and the sparse-sampling radius (the 8th).
+        let (mut nearest, far): (Vec<f32>, Vec<f32>) = points
             .iter()
             .map(|p| {
-                let far = tree.knn(p, 9).last().map_or(0.0, |n| n.dist2.sqrt());
-                radius.max(1.5 * far)
+                let nb = tree.knn(p, 9);
+                let d = |k: usize| nb.get(k).map_or(0.0, |n| n.dist2.sqrt());
+                (d(1), d(nb.len().saturating_sub(1)))
             })
-            .collect();
+            .unzip();
+        let mid = nearest.len() / 2;
+        let spacing = if nearest.len() < 2 {
+            0.0
+        } else {
+            *nearest.select_nth_unstable_by(mid, f32::total_cmp).1
+        };
+        let radius = 4.0 * spacing.max(1e-5);
+        let radii: Vec<f32> = far.iter().map(|&f| radius.max(1.5 * f)).collect();
         let widest = radii.iter().copied().fold(radius, f32::max);
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
         for &p in points {
@@ -210,9 +219,9 @@ impl CloudSolid {
     }
 }
 
-/// The solid's inside test for a cloud and its kd-tree (what `ObjectShape` queries).
-#[must_use]
-pub fn inside(solid: &CloudSolid, tree: &KdTree, points: &[[f32; 3]], q: [f32; 3]) -> bool {
+/// The solid's inside test for a cloud and its kd-tree (as `ObjectShape` queries it).
+#[cfg(test)]
+fn inside(solid: &CloudSolid, tree: &KdTree, points: &[[f32; 3]], q: [f32; 3]) -> bool {
     tree.nearest(&q)
         .is_some_and(|nb| solid.contains(q, points, (nb.index, nb.dist2.sqrt())))
 }
@@ -249,8 +258,8 @@ mod tests {
                 }
             })
             .collect();
-        let s = CloudSolid::new(&p, &flipped);
         let tree = KdTree::new(&p);
+        let s = CloudSolid::new(&p, &flipped, &tree);
         assert!(inside(&s, &tree, &p, [0.0, 0.0, 0.0]));
         assert!(
             inside(&s, &tree, &p, [0.0, 0.047, 0.0]),
@@ -287,8 +296,8 @@ mod tests {
                 n.push([0.0, -1.0, 0.0]);
             }
         }
-        let s = CloudSolid::new(&p, &n);
         let tree = KdTree::new(&p);
+        let s = CloudSolid::new(&p, &n, &tree);
         // The cavity (a finger in the cup) is outside; so is everything off the wall.
         assert!(!inside(&s, &tree, &p, [0.0, 0.05, 0.0]));
         assert!(!inside(&s, &tree, &p, [0.0, 0.02, 0.0]));
@@ -320,8 +329,8 @@ mod sparse_tests {
     fn an_unevenly_sampled_sphere_does_not_leak() {
         // Directions from a cube, normalised: 5 times sparser at the faces' centres.
         let (pts, n) = super::tests_sphere(4000);
-        let s = CloudSolid::new(&pts, &n);
         let tree = KdTree::new(&pts);
+        let s = CloudSolid::new(&pts, &n, &tree);
         assert!(inside(&s, &tree, &pts, [0.0, 0.0, 0.0]));
         assert!(inside(&s, &tree, &pts, [0.0, 0.0, 0.05]));
         assert!(!inside(&s, &tree, &pts, [0.0, 0.0, 0.15]));

@@ -139,9 +139,12 @@ impl ObjectShape {
         let pts: Vec<Vector> = points.iter().map(|&p| Vector::from(p)).collect();
         let aabb = Aabb::from_points(pts.iter().copied());
         let volume = SharedShape::convex_hull(&pts).map_or(0.0, |h| h.mass_properties(1.0).mass());
-        let solid = Box::new(super::cloud_solid::CloudSolid::new(&points, &normals));
+        let vertices = KdTree::new(&points);
+        let solid = Box::new(super::cloud_solid::CloudSolid::new(
+            &points, &normals, &vertices,
+        ));
         Ok(Self {
-            vertices: KdTree::new(&points),
+            vertices,
             kind: Kind::Cloud { points, solid },
             aabb,
             volume,

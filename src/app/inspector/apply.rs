@@ -213,32 +213,7 @@ impl InspectorApp {
                 ),
                 Err(e) => self.note(Level::Error, format!("cannot save the {what}: {e}")),
             },
-            Outcome::Picked { purpose, paths } => {
-                let Some(first) = paths.first().cloned() else {
-                    return;
-                };
-                self.queue(match purpose {
-                    DialogPurpose::Open => Command::Open(paths),
-                    DialogPurpose::Screenshot => Command::SaveScreenshot(first),
-                    DialogPurpose::SaveView => Command::SaveView(first),
-                    DialogPurpose::LoadView => Command::LoadView(first),
-                    DialogPurpose::SaveCloud => Command::SaveCloud(first),
-                    DialogPurpose::Record => Command::RecordTo(first),
-                    DialogPurpose::SaveSession => {
-                        Command::Pipeline(PipelineCommand::SaveSession(first))
-                    }
-                    DialogPurpose::GraspModel => {
-                        Command::Grasp(GraspCommand::SetModel(Some(first)))
-                    }
-                });
-            }
-            other => self.finish_panel(other),
-        }
-    }
-
-    /// A panel's finished job.
-    fn finish_panel(&mut self, outcome: Outcome) {
-        match outcome {
+            Outcome::Picked { purpose, paths } => self.dialog_chose(purpose, paths),
             Outcome::Model(result) => {
                 self.lend(|p| {
                     p.pipeline
@@ -257,11 +232,24 @@ impl InspectorApp {
             Outcome::Thumbnails { of, result } => {
                 self.lend(|p| p.pipeline.thumbnails_done(&of, result, &mut p.host));
             }
-            Outcome::Loaded { .. }
-            | Outcome::Sampled { .. }
-            | Outcome::Saved { .. }
-            | Outcome::Picked { .. } => {}
         }
+    }
+
+    /// A file dialog's choice becomes the command it was opened for.
+    fn dialog_chose(&mut self, purpose: DialogPurpose, paths: Vec<PathBuf>) {
+        let Some(first) = paths.first().cloned() else {
+            return;
+        };
+        self.queue(match purpose {
+            DialogPurpose::Open => Command::Open(paths),
+            DialogPurpose::Screenshot => Command::SaveScreenshot(first),
+            DialogPurpose::SaveView => Command::SaveView(first),
+            DialogPurpose::LoadView => Command::LoadView(first),
+            DialogPurpose::SaveCloud => Command::SaveCloud(first),
+            DialogPurpose::Record => Command::RecordTo(first),
+            DialogPurpose::SaveSession => Command::Pipeline(PipelineCommand::SaveSession(first)),
+            DialogPurpose::GraspModel => Command::Grasp(GraspCommand::SetModel(Some(first))),
+        });
     }
 
     /// Writes the camera as JSON (`tosc render --camera` reads it).
