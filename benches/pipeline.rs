@@ -50,7 +50,7 @@ fn setup(model: Option<Arc<dyn ShapeModel>>, until: Stage) -> Pipeline {
     let mut pipeline = Pipeline::new(p, model);
     pipeline.set_input(PipelineInput {
         cloud: s.partial,
-        category: Category::Mug,
+        category: Category::Mug.into(),
         task: "pour water from the mug".into(),
     });
     pipeline.run_quiet(until).expect("the first run");

@@ -44,7 +44,7 @@ fn pipe(app: &mut InspectorApp, c: PipelineCommand) {
 
 /// Category mug, the pouring task, two control scales.
 fn mug_params(app: &mut InspectorApp) {
-    pipe(app, PipelineCommand::SetCategory(Category::Mug));
+    pipe(app, PipelineCommand::SetCategory(Category::Mug.into()));
     pipe(
         app,
         PipelineCommand::SetTask("pour water from the mug".to_owned()),

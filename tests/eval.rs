@@ -11,7 +11,7 @@ use tosc::pipeline::ShapeModel;
 #[test]
 fn samples_have_a_task_region_on_the_intent_parts() {
     let s = sample(0, 0).expect("sample 0");
-    assert_eq!(s.category, tosc::shapes::Category::Mug);
+    assert_eq!(s.category, tosc::shapes::Category::Mug.into());
     assert_eq!(s.task, "use the mug");
     let n_task = s.task_mask.iter().filter(|&&m| m).count();
     assert!(n_task > 0 && n_task < s.complete.len(), "{n_task}");

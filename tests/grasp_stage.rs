@@ -29,7 +29,7 @@ fn mug_pipeline(k: usize) -> Pipeline {
     let mut p = Pipeline::new(params, Some(Arc::new(Dae::load_default().unwrap())));
     p.set_input(PipelineInput {
         cloud: read_cloud(&asset("samples/pybullet_mug_partial.ply")).unwrap(),
-        category: Category::Mug,
+        category: Category::Mug.into(),
         task: "pour water from the mug".into(),
     });
     p

@@ -55,7 +55,7 @@ fn pipeline(cloud: PointCloud, category: Category, task: &str, params: PipelineP
     let mut p = Pipeline::new(params, None);
     p.set_input(PipelineInput {
         cloud,
-        category,
+        category: category.into(),
         task: task.into(),
     });
     p
@@ -103,7 +103,7 @@ fn prior_candidates_differ_across_lambda_and_large_lambda_stays_close() {
     );
     assert!(d[0] > 1.5 * d[3], "{d:?}");
     let prior = g.prior.as_ref().unwrap();
-    assert_eq!(prior.category, Category::Mug);
+    assert_eq!(prior.category, Some(Category::Mug));
     assert!(!prior.symmetries.is_empty(), "a mug has a mirror plane");
 }
 
@@ -850,7 +850,7 @@ fn the_readme_main_job_restores_the_ycb_mug() {
     let mut p = Pipeline::new(params, Some(Arc::new(dae)));
     p.set_input(PipelineInput {
         cloud: cloud.clone(),
-        category: Category::Mug,
+        category: Category::Mug.into(),
         task: "pour water from the mug".into(),
     });
     p.run_quiet(Stage::Restore).unwrap();

@@ -22,8 +22,8 @@ use crate::pipeline::grasp::{
     FlowGraspModel, GraspModelSpec, GraspObject, GraspOutput, GraspParams, GraspTarget, grasp,
 };
 use crate::record::GraspLogger;
-use crate::shapes::Category;
 use crate::shapes::lexicon::task_parts;
+use crate::shapes::{Category, CategoryPrompt};
 
 /// Points a mesh SHAPE is sampled to (the model's `tosc.n_points`).
 const MESH_SAMPLES: usize = 2048;
@@ -248,7 +248,11 @@ fn task_region(
     }
     if let Some((values, names)) = shape.labels(crate::cloud::PART) {
         let category = match &a.category {
-            Some(c) => Some(c.parse::<Category>().map_err(|e| anyhow::anyhow!("{e}"))?),
+            Some(c) => c
+                .parse::<CategoryPrompt>()
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .family()
+                .or_else(|| infer_category(names)),
             None => infer_category(names),
         };
         if let Some(category) = category {

@@ -13,7 +13,7 @@ use crate::cloud::PointCloud;
 use crate::cloud::io::{Geometry, write_cloud};
 use crate::flowgrasp::UpFrame;
 use crate::generate::import::ImportParams;
-use crate::generate::{GeneratorSpec, PriorParams};
+use crate::generate::{FittedPrior, GeneratorSpec, PriorParams};
 use crate::geom::depth::write_depth;
 use crate::grasp::{Diversity, Summary};
 use crate::pipeline::grasp::{
@@ -26,17 +26,22 @@ use crate::plugin::CommandParams;
 use crate::record::{Recorder, StageLogger};
 use crate::regions::RegionMethod;
 use crate::session::Session;
-use crate::shapes::Category;
+use crate::shapes::CategoryPrompt;
 
 /// Arguments of `tosc run`.
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
     /// The partial cloud (any format `tosc` reads; a mesh is sampled).
     pub cloud: PathBuf,
-    /// Category prompt C (mug, cup, bowl, bottle, `cylinder_bottle`, knife, hammer,
-    /// fryingpan, spatula, `trigger_sprayer`, pen).
+    /// Category prompt C: any word or phrase. A procedural family's name or synonym (mug,
+    /// cup, bowl, bottle, `cylinder_bottle`, knife, hammer, fryingpan, spatula,
+    /// `trigger_sprayer`, pen; "coffee mug", "skillet", "spray bottle" …) fits that family's
+    /// prior; anything else ("cracker box", "power drill") the category-agnostic one.
     #[arg(long)]
     pub category: String,
+    /// Serve the prompt by the category-agnostic prior even when it names a family.
+    #[arg(long)]
+    pub generic: bool,
     /// Task text G, e.g. "pour water from the mug".
     #[arg(long, default_value = "")]
     pub task: String,
@@ -138,10 +143,12 @@ struct CandidateReport {
 #[derive(Serialize)]
 struct RunReport {
     input: PathBuf,
-    category: Category,
+    category: CategoryPrompt,
     task: String,
     input_points: usize,
     viewpoint: Option<[f32; 3]>,
+    /// Which prior served the run ("prior:mug template 3", "prior:generic (2 mirrors)").
+    prior: Option<String>,
     prior_template_seed: Option<u64>,
     task_parts: Vec<String>,
     task_points_input: usize,
@@ -277,7 +284,7 @@ fn parse_regions(spec: &str, timeout: Option<f64>) -> anyhow::Result<RegionMetho
 
 #[allow(clippy::too_many_lines)] // parse, configure stage 9, run, record, report, in order
 pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
-    let category: Category = a.category.parse()?;
+    let category: CategoryPrompt = a.category.parse()?;
     // Every flag given overrides the pipeline's defaults; the rest stay as they are.
     let mut params = PipelineParams::default();
     if let Some(seed) = a.seed {
@@ -303,6 +310,14 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
         };
         // In the cloud file's units, as the cloud is: `--scale` applies to both.
         prior.sensor = Some(parse_sensor(spec)?.map(|v| v * g.scale));
+    }
+    if a.generic {
+        let GeneratorSpec::Prior(prior) = &mut params.generate.generator else {
+            anyhow::bail!(
+                "--generic chooses the prior generator's prior; --generator is not prior"
+            );
+        };
+        prior.generic_only = true;
     }
     if let Some(scales) = &a.scales {
         params.generate.scales.clone_from(scales);
@@ -663,13 +678,18 @@ fn report(
     }
     let rep = RunReport {
         input: input.to_path_buf(),
-        category: inp.category,
+        category: inp.category.clone(),
         task: inp.task.clone(),
         input_points: p.input_output().map_or(0, |i| i.cloud.len()),
         viewpoint: p.viewpoint_output().map(|v| v.viewpoint.camera_pos),
+        prior: p
+            .generate_output()
+            .and_then(|g| g.prior.as_ref())
+            .map(FittedPrior::describe),
         prior_template_seed: p
             .generate_output()
             .and_then(|g| g.prior.as_ref())
+            .filter(|pr| pr.category.is_some())
             .map(|pr| pr.template_seed),
         task_parts: regions.map(|r| r.parts.clone()).unwrap_or_default(),
         task_points_input: regions.map_or(0, |r| r.input.iter().filter(|&&b| b).count()),
@@ -690,10 +710,11 @@ fn report(
     }
     emit(g, &rep, || {
         let mut s = format!(
-            "{} ({} points), category {}, task {:?} -> parts [{}] ({} input points)\n",
+            "{} ({} points), category {:?} ({}), task {:?} -> parts [{}] ({} input points)\n",
             rep.input.display(),
             rep.input_points,
-            rep.category,
+            rep.category.text(),
+            rep.prior.as_deref().unwrap_or("no prior"),
             rep.task,
             rep.task_parts.join(", "),
             rep.task_points_input

@@ -58,7 +58,7 @@ use crate::shapes::lexicon::{Intent, intent_parts, task_sentence};
 use crate::shapes::scanner::{ScanParams, Viewpoints, scan};
 use crate::shapes::surface::sample_outer_surface;
 
-use crate::shapes::{Category, generate};
+use crate::shapes::{Category, CategoryPrompt, generate};
 pub use report::{Frame, Table, markdown};
 
 /// Which objects.
@@ -204,8 +204,12 @@ pub struct SampleResult {
     /// What the per-category table groups it by: the category (procedural) or the YCB
     /// object id.
     pub group: String,
-    /// Category (YCB: the stand-in prior family the pipeline was given).
-    pub category: Category,
+    /// The category prompt the pipeline was given.
+    pub category: CategoryPrompt,
+    /// Which prior served it ([`crate::generate::FittedPrior::describe`]).
+    pub prior: Option<String>,
+    /// A family prior's up axis in the object frame (`None`: generic or no prior).
+    pub prior_up: Option<[f32; 3]>,
     /// Object seed.
     pub object_seed: u64,
     /// The task sentence.
@@ -253,6 +257,8 @@ pub struct EvalReport {
     pub separation: Vec<report::Separation>,
     /// Per-category means (metres).
     pub categories: Vec<report::CategoryRow>,
+    /// Per category: the full method against the input, and upside-down priors.
+    pub headline: report::Headline,
     /// The full method's grasps over the samples, when asked for.
     pub grasps: Option<report::GraspRow>,
 }
@@ -299,8 +305,8 @@ pub enum EvalError {
 pub struct Sample {
     /// The per-category table's group (category, or YCB id).
     pub group: String,
-    /// Category.
-    pub category: Category,
+    /// The category prompt.
+    pub category: CategoryPrompt,
     /// Object seed.
     pub object_seed: u64,
     /// Intent of the task.
@@ -375,7 +381,7 @@ pub fn sample(seed: u64, index: usize) -> Result<Sample, EvalError> {
         group: category.name().to_owned(),
         mesh: object.mesh,
         floor,
-        category,
+        category: category.into(),
         object_seed,
         intent,
         task: task_sentence(category, intent),
@@ -444,7 +450,7 @@ pub fn ycb_sample(
     Ok(Sample {
         group: obj.id.to_owned(),
         mesh: mesh.clone(),
-        category: obj.prior,
+        category: CategoryPrompt::new(obj.prompt).map_err(|e| fail(e.to_string()))?,
         object_seed: scan_seed,
         intent,
         task: if intent == Intent::Hold {
@@ -588,17 +594,21 @@ pub fn run_with_grasps(
     } else {
         &[Variant::Full]
     };
+    let categories = report::categories(&samples, variants);
+    let headline = report::headline(&samples, &categories);
     Ok(EvalReport {
         params: params.clone(),
         model: model.name(),
         tables: report::tables(&samples, variants),
         grasps: report::grasps(&samples),
         separation: report::separation(&samples, variants),
-        categories: report::categories(&samples, variants),
+        categories,
+        headline,
         samples,
     })
 }
 
+#[allow(clippy::too_many_lines)] // the pipeline, stage 9, then each ablation on its cache
 fn evaluate_sample(
     params: &EvalParams,
     model: &Arc<dyn ShapeModel>,
@@ -623,7 +633,7 @@ fn evaluate_sample(
     let mut pipeline = Pipeline::new(p, Some(Arc::clone(model)));
     pipeline.set_input(PipelineInput {
         cloud: s.partial.clone(),
-        category: s.category,
+        category: s.category.clone(),
         task: s.task.clone(),
     });
     pipeline.run_quiet(Stage::Restore).map_err(pipeline_error)?;
@@ -641,6 +651,11 @@ fn evaluate_sample(
         .restore_output()
         .ok_or_else(|| missing("restoration"))?;
     let chosen = restore.chosen;
+    let fitted = pipeline.generate_output().and_then(|g| g.prior.as_ref());
+    let prior = fitted.map(crate::generate::FittedPrior::describe);
+    let prior_up = fitted
+        .filter(|f| f.category.is_some())
+        .map(crate::generate::FittedPrior::up);
     let full = metrics(&restore.restored.positions)?;
     let grasps = match grasp_model {
         Some(gm) if params.grasps > 0 => {
@@ -699,7 +714,9 @@ fn evaluate_sample(
     Ok(SampleResult {
         index,
         group: s.group.clone(),
-        category: s.category,
+        category: s.category.clone(),
+        prior,
+        prior_up,
         object_seed: s.object_seed,
         task: s.task.clone(),
         task_parts: s.task_parts.clone(),

@@ -247,8 +247,68 @@ pub struct CategoryRow {
     pub category: String,
     /// Its samples.
     pub samples: usize,
+    /// The priors that served its samples (family names or `generic`, distinct, in order).
+    pub priors: Vec<String>,
     /// Per row name (floor, input, variants): mean CD-ℓ2 (m²) and F@1cm.
     pub rows: Vec<(String, f64, f64)>,
+}
+
+impl CategoryRow {
+    /// Mean CD-ℓ2 of a row by name.
+    #[must_use]
+    pub fn cd(&self, name: &str) -> Option<f64> {
+        self.rows.iter().find(|r| r.0 == name).map(|r| r.1)
+    }
+}
+
+/// The headline of a benchmark: per group (category or YCB object), how the full method's
+/// mean CD-ℓ2 compares with the input's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Headline {
+    /// Groups.
+    pub groups: usize,
+    /// Groups whose full-method CD-ℓ2 is at most half the input's.
+    pub twice_closer: usize,
+    /// Groups whose full-method CD-ℓ2 is above the input's.
+    pub worse: usize,
+    /// Median over groups of full-method CD-ℓ2 over the floor's.
+    pub median_over_floor: f64,
+    /// Samples whose family prior was fitted upside down (its up axis below the horizon of
+    /// the object frame's +y), and samples with a family prior.
+    pub upside_down: (usize, usize),
+}
+
+/// The headline of `samples` grouped as `categories` (see [`Headline`]).
+#[must_use]
+pub fn headline(samples: &[SampleResult], categories: &[CategoryRow]) -> Headline {
+    let full = Variant::Full.label();
+    let (mut twice, mut worse) = (0, 0);
+    let mut ratios = Vec::new();
+    for c in categories {
+        if let (Some(i), Some(f), Some(fl)) = (c.cd("input"), c.cd(full), c.cd("floor")) {
+            if f <= 0.5 * i {
+                twice += 1;
+            }
+            if f > i {
+                worse += 1;
+            }
+            ratios.push(f / fl.max(1e-12));
+        }
+    }
+    ratios.sort_by(f64::total_cmp);
+    let median_over_floor = ratios.get(ratios.len() / 2).copied().unwrap_or(f64::NAN);
+    let family: Vec<&SampleResult> = samples.iter().filter(|s| s.prior_up.is_some()).collect();
+    let down = family
+        .iter()
+        .filter(|s| s.prior_up.is_some_and(|u| u[1] < 0.0))
+        .count();
+    Headline {
+        groups: categories.len(),
+        twice_closer: twice,
+        worse,
+        median_over_floor,
+        upside_down: (down, family.len()),
+    }
 }
 
 /// Per-category means, in metres.
@@ -274,13 +334,30 @@ pub fn categories(samples: &[SampleResult], variants: &[Variant]) -> Vec<Categor
                     (name, cd, f)
                 })
                 .collect();
+            let mut priors: Vec<String> = Vec::new();
+            for s in &mine {
+                let name = prior_family(s.prior.as_deref());
+                if !priors.contains(&name) {
+                    priors.push(name);
+                }
+            }
             CategoryRow {
                 category: c,
                 samples: mine.len(),
+                priors,
                 rows,
             }
         })
         .collect()
+}
+
+/// "mug" of "prior:mug template 3", "generic" of "prior:generic (…)", "none".
+fn prior_family(describe: Option<&str>) -> String {
+    describe
+        .and_then(|d| d.strip_prefix("prior:"))
+        .and_then(|d| d.split([' ', '(']).next())
+        .unwrap_or("none")
+        .to_owned()
 }
 
 /// `mean [lo, hi]` with `digits` decimals.
@@ -325,6 +402,7 @@ fn table_markdown(out: &mut String, t: &Table) {
 /// The report as markdown: the metre table, the unit-sphere table, the paired comparisons
 /// and the per-category table, with what ran under them.
 #[must_use]
+#[allow(clippy::too_many_lines)] // the report's sections, in the order they print
 pub fn markdown(report: &EvalReport) -> String {
     let mut out = String::new();
     for t in &report.tables {
@@ -367,10 +445,11 @@ pub fn markdown(report: &EvalReport) -> String {
         let heads: Vec<&str> = first.rows.iter().map(|(n, _, _)| n.as_str()).collect();
         let _ = writeln!(
             out,
-            "**Per category** (metres: CD-ℓ2 ×10⁴ / F@1cm, means)\n\n| category | n | {} |",
+            "**Per category** (metres: CD-ℓ2 ×10⁴ / F@1cm, means; prior: which served \
+             its samples)\n\n| category | prior | n | {} |",
             heads.join(" | ")
         );
-        let _ = writeln!(out, "| --- | --- |{}", " --- |".repeat(heads.len()));
+        let _ = writeln!(out, "| --- | --- | --- |{}", " --- |".repeat(heads.len()));
         for c in &report.categories {
             let cells: Vec<String> = c
                 .rows
@@ -379,13 +458,28 @@ pub fn markdown(report: &EvalReport) -> String {
                 .collect();
             let _ = writeln!(
                 out,
-                "| {} | {} | {} |",
+                "| {} | {} | {} | {} |",
                 c.category,
+                c.priors.join(", "),
                 c.samples,
                 cells.join(" | ")
             );
         }
         out.push('\n');
+        let h = &report.headline;
+        let _ = writeln!(
+            out,
+            "**Headline**: the full method is at least 2× closer (mean CD-ℓ2, metres) than \
+             the input on {} of {} categories and farther than the input on {}; median \
+             over categories of its CD-ℓ2 over the floor's: {:.1}×. Family priors fitted \
+             upside down (up axis below the horizon): {} of {} samples.\n",
+            h.twice_closer,
+            h.groups,
+            h.worse,
+            h.median_over_floor,
+            h.upside_down.0,
+            h.upside_down.1
+        );
     }
     let what = match report.params.benchmark {
         super::Benchmark::Procedural => format!(

@@ -7,15 +7,15 @@
 //! frame to the project's y-up object frame (metres, origin kept), scanned by the virtual
 //! scanner from a table-top view (noise, a foreground occluder, dropout), with one of two
 //! tasks. YCB has no part annotations, so the task region is a documented rule on the
-//! object's height in that frame ([`TaskRule`]). The pipeline is prompted with the stand-in
-//! prior family of [`TestObject::prior`] until the category-agnostic generator exists.
+//! object's height in that frame ([`TaskRule`]). The pipeline is prompted with the object's
+//! category as a user would type it ([`TestObject::prompt`]); the prompt alone decides the
+//! prior (a procedural family it names, else the category-agnostic one).
 
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
 use crate::cloud::TriMesh;
-use crate::shapes::Category;
 use crate::shapes::lexicon::Intent;
 
 /// The fixed test split (never in any training set, of any model).
@@ -75,9 +75,6 @@ pub struct TestObject {
     pub id: &'static str,
     /// The category prompt, as a user would type it.
     pub prompt: &'static str,
-    /// The procedural family the pipeline's prior fits (the nearest in shape: a stand-in
-    /// until any category has its own generator).
-    pub prior: Category,
     /// The `hold` task's sentence.
     pub hold: &'static str,
     /// The `use` task's sentence.
@@ -87,148 +84,118 @@ pub struct TestObject {
 const fn obj(
     id: &'static str,
     prompt: &'static str,
-    prior: Category,
     hold: &'static str,
     use_task: &'static str,
 ) -> TestObject {
     TestObject {
         id,
         prompt,
-        prior,
         hold,
         use_task,
     }
 }
 
-/// The test objects with their prompts, stand-in priors and task sentences (the table
+/// The test objects with their prompts and task sentences (the table
 /// in `docs/evaluation.md`).
 pub const TEST_OBJECTS: [TestObject; 18] = [
     obj(
         "003_cracker_box",
         "cracker box",
-        Category::CylinderBottle,
         "hold the cracker box",
         "open the top of the cracker box",
     ),
     obj(
         "006_mustard_bottle",
         "mustard bottle",
-        Category::Bottle,
         "hold the mustard bottle",
         "open the cap of the mustard bottle",
     ),
     obj(
         "011_banana",
         "banana",
-        Category::Pen,
         "hold the banana",
         "peel the top of the banana",
     ),
     obj(
         "013_apple",
         "apple",
-        Category::CylinderBottle,
         "hold the apple",
         "pick the stem of the apple",
     ),
     obj(
         "014_lemon",
         "lemon",
-        Category::CylinderBottle,
         "hold the lemon",
         "squeeze the top of the lemon",
     ),
     obj(
         "019_pitcher_base",
         "pitcher",
-        Category::Mug,
         "hold the pitcher",
         "pour water from the pitcher",
     ),
     obj(
         "022_windex_bottle",
         "spray bottle",
-        Category::TriggerSprayer,
         "hold the spray bottle",
         "press the trigger of the spray bottle",
     ),
     obj(
         "024_bowl",
         "bowl",
-        Category::Bowl,
         "hold the bowl",
         "pour from the rim of the bowl",
     ),
     obj(
         "025_mug",
         "mug",
-        Category::Mug,
         "hold the mug",
         "drink from the rim of the mug",
     ),
     obj(
         "028_skillet_lid",
         "skillet lid",
-        Category::Fryingpan,
         "hold the skillet lid",
         "lift the knob of the skillet lid",
     ),
     obj(
         "033_spatula",
         "spatula",
-        Category::Spatula,
         "hold the spatula",
         "flip with the spatula",
     ),
     obj(
         "035_power_drill",
         "power drill",
-        Category::TriggerSprayer,
         "hold the power drill",
         "press the trigger of the power drill",
     ),
     obj(
         "036_wood_block",
         "wood block",
-        Category::CylinderBottle,
         "hold the wood block",
         "stack on top of the wood block",
     ),
     obj(
         "037_scissors",
         "scissors",
-        Category::Knife,
         "hold the scissors",
         "cut with the scissors",
     ),
     obj(
         "042_adjustable_wrench",
         "wrench",
-        Category::Hammer,
         "hold the wrench",
         "turn a bolt with the wrench",
     ),
     obj(
         "048_hammer",
         "hammer",
-        Category::Hammer,
         "hold the hammer",
         "hammer a nail with the hammer",
     ),
-    obj(
-        "065-c_cups",
-        "cup",
-        Category::Cup,
-        "hold the cup",
-        "drink from the cup",
-    ),
-    obj(
-        "065-h_cups",
-        "cup",
-        Category::Cup,
-        "hold the cup",
-        "drink from the cup",
-    ),
+    obj("065-c_cups", "cup", "hold the cup", "drink from the cup"),
+    obj("065-h_cups", "cup", "hold the cup", "drink from the cup"),
 ];
 
 /// Why the YCB meshes are not there.

@@ -4,12 +4,16 @@
 //! Three generators implement [`Generator`]:
 //! - [`prior`] (built-in, offline): the category's procedural shape model fitted to the
 //!   observation, completed by the object's symmetries; λ trades faithfulness to the
-//!   observed points (and their holes) against the prior, like the paper's `ControlNet` scale;
+//!   observed points (and their holes) against the prior, like the paper's `ControlNet` scale.
+//!   A prompt that names no procedural family ("cracker box", "power drill") is served by
+//!   the category-agnostic prior of [`generic`] (symmetries and free space detected on the
+//!   observation, the rest filled by its carved convex hull), under the same λ rule;
 //! - [`command`]: the external command protocol (`job.json` in, files and `result.json`
 //!   out), for `ControlNet` + `Hunyuan3D` or anything else (`docs/plugins.md`);
 //! - [`import`]: a directory of precomputed candidates, or the reference's per-sample files.
 
 pub mod command;
+pub mod generic;
 pub mod import;
 pub mod prior;
 
@@ -23,8 +27,9 @@ use crate::cloud::{PointCloud, TriMesh};
 use crate::geom::GeomError;
 use crate::geom::camera::Camera;
 use crate::geom::depth::DepthImage;
-use crate::shapes::Category;
+use crate::shapes::CategoryPrompt;
 
+pub use generic::{GenericFit, GenericParams, fit_generic};
 pub use prior::{FittedPrior, PriorGenerator, PriorParams, Symmetry, fit_prior};
 
 /// Everything a generator may use (stages 0–2's outputs and the parameters of stage 3).
@@ -36,8 +41,9 @@ pub struct GenerateRequest<'a> {
     pub depth: &'a DepthImage,
     /// The camera of `depth`.
     pub camera: &'a Camera,
-    /// The category prompt C.
-    pub category: Category,
+    /// The category prompt C (any word or phrase; the family it names, if any, picks the
+    /// prior).
+    pub category: &'a CategoryPrompt,
     /// The task text G (generators may ignore it; the paper's `ControlNet` does).
     pub task: &'a str,
     /// Control scales λ, one candidate each.

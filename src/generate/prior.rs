@@ -15,14 +15,18 @@
 //!    show surface where the camera saw none. The best-scoring template is the prior `Q`
 //!    (in the input frame, with its part labels).
 //!
-//!    With the sensor's position known (`PriorParams::sensor`), `T_vis` is seen from there,
-//!    and each template's fit is also tried turned upside down (180° about either of its
-//!    horizontal axes through its centroid, then refined): the better score wins. The depth
-//!    view's camera is the paper's estimated HPR viewpoint, often close to the horizon; a
-//!    vessel's open end and its bottom look alike from there, and the point-to-surface
-//!    distances alone cannot tell them apart. On the README's mug every template fitted
-//!    upside down and scored 1.2× better so than upright; seen from the sensor the upright
-//!    fit scores 3.8× better (`the_sensor_turns_the_readme_mug_upright`).
+//!    With the sensor's position known (`PriorParams::sensor`), `T_vis` is seen from there.
+//!    Each template's fit is also tried turned upside down (180° about either of its
+//!    horizontal axes through its centroid, then refined), and of the fits whose up axis
+//!    stands above the horizon of gravity's up (`PriorParams::gravity_up`, the object
+//!    frame's +y by default) the best score wins (the best of all when none stands). The
+//!    depth view's camera is the paper's estimated HPR viewpoint, often close to the
+//!    horizon; a vessel's open end and its bottom look alike from there, and the
+//!    point-to-surface distances alone cannot tell them apart. On the README's mug every
+//!    template fitted upside down and scored 1.2× better so than upright; seen from the
+//!    sensor the upright fit scores 3.8× better (`the_sensor_turns_the_readme_mug_upright`);
+//!    gravity makes the upside-down fit rare without a sensor too (`docs/evaluation.md`, the
+//!    YCB headline).
 //! 2. **Symmetry.** Mirror planes (the template's x, y, z planes) and rotations (about its
 //!    x, y, z axes; continuous if three test angles agree, then 8 images 45° apart) are
 //!    detected on the template itself: a transform is a symmetry when under 1.5 % of the
@@ -43,6 +47,11 @@
 //! Every generated point keeps the `part` label of its template point and a `supported`
 //! mask (whether evidence was within `r`). The candidates are in the input frame
 //! ([`ShapeFrame::Input`]), so alignment only refines them.
+//!
+//! A prompt that names no family ([`crate::shapes::prompt`]), or any prompt with
+//! `generic_only`, replaces step 1 and 2 by the category-agnostic prior of
+//! [`super::generic`] (the evidence from symmetries detected on the observation, the prior
+//! the evidence with its free-space-carved hull); step 3 is the same.
 
 use std::sync::atomic::AtomicBool;
 
@@ -66,6 +75,8 @@ use crate::geom::umeyama::Similarity;
 use crate::shapes::surface::sample_outer_surface;
 use crate::shapes::{Category, generate};
 
+use super::generic::{GenericParams, fit_generic};
+
 /// Parameters of the prior generator; every field has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -86,6 +97,18 @@ pub struct PriorParams {
     /// the depth view's camera, and each template is also tried upside down (see the module
     /// docs, step 1).
     pub sensor: Option<[f32; 3]>,
+    /// Gravity's "up" in the cloud's frame (default +y, the object frame's convention:
+    /// the scanner, the benchmarks and the grasp stage's default share it); `None`: unknown.
+    /// A template (standing along its +y) is never fitted with its up axis below this
+    /// horizon unless every fit is: without it, a vessel seen from near the horizon fits
+    /// upside down as well as upright (module docs, step 1).
+    pub gravity_up: Option<[f32; 3]>,
+    /// The category-agnostic prior, for prompts that name no family (see
+    /// [`super::generic`]).
+    pub generic: GenericParams,
+    /// Serve every prompt by the category-agnostic prior, even one that names a family
+    /// (default false).
+    pub generic_only: bool,
 }
 
 impl Default for PriorParams {
@@ -97,6 +120,9 @@ impl Default for PriorParams {
             support_radius: None,
             icp: IcpParams::default(),
             sensor: None,
+            gravity_up: Some([0.0, 1.0, 0.0]),
+            generic: GenericParams::default(),
+            generic_only: false,
         }
     }
 }
@@ -159,8 +185,9 @@ pub struct TemplateFit {
 /// The category prior fitted to an observation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FittedPrior {
-    /// The category model used.
-    pub category: Category,
+    /// The category model used; `None` for the category-agnostic prior
+    /// ([`super::generic`]: no template, `transform` the identity, `templates` empty).
+    pub category: Option<Category>,
     /// Seed of the chosen template.
     pub template_seed: u64,
     /// The similarity taking template coordinates into the observation's frame.
@@ -176,6 +203,38 @@ pub struct FittedPrior {
 }
 
 impl FittedPrior {
+    /// Which prior this is, for logs and the UI: "prior:mug template 3", or
+    /// "prior:generic (2 mirrors, rotation)".
+    #[must_use]
+    pub fn describe(&self) -> String {
+        if let Some(c) = self.category {
+            return format!("prior:{c} template {}", self.template_seed);
+        }
+        let mirrors = self
+            .symmetries
+            .iter()
+            .filter(|s| matches!(s, Symmetry::Mirror { .. }))
+            .count();
+        let rotation = self
+            .symmetries
+            .iter()
+            .any(|s| matches!(s, Symmetry::Rotation { .. }));
+        let mut what = Vec::new();
+        if mirrors > 0 {
+            what.push(format!(
+                "{mirrors} mirror{}",
+                if mirrors == 1 { "" } else { "s" }
+            ));
+        }
+        if rotation {
+            what.push("rotation".to_owned());
+        }
+        if what.is_empty() {
+            what.push("no symmetry".to_owned());
+        }
+        format!("prior:generic ({})", what.join(", "))
+    }
+
     /// The template's up axis (+y, along which every category model stands) in the
     /// observation's frame: where the object's "up" is, for stages that need an upright
     /// object (the grasp model's [`crate::flowgrasp::UpFrame`]).
@@ -222,7 +281,8 @@ pub fn fit_prior(
         target_tree: &target_tree,
         eye: params.sensor.or(camera.map(|c| c.pose.position)),
         icp: &icp_params,
-        try_upside_down: params.sensor.is_some(),
+        try_upside_down: params.sensor.is_some() || params.gravity_up.is_some(),
+        gravity_up: params.gravity_up.map(glam::Vec3::from),
         cancel,
     };
     let fits: Vec<Result<(TemplateFit, PointCloud, Similarity), GenerateError>> =
@@ -287,7 +347,7 @@ pub fn fit_prior(
         }
     }
     Ok(FittedPrior {
-        category,
+        category: Some(category),
         template_seed: chosen.seed,
         transform,
         cloud,
@@ -306,6 +366,8 @@ struct TemplateView<'a> {
     eye: Option<[f32; 3]>,
     icp: &'a IcpParams,
     try_upside_down: bool,
+    /// Fits with the template's up below this horizon lose to any upright fit.
+    gravity_up: Option<glam::Vec3>,
     cancel: &'a AtomicBool,
 }
 
@@ -344,25 +406,37 @@ impl TemplateView<'_> {
     }
 
     /// The template's best fit and its score: the multi-start search, and with
-    /// `try_upside_down` its two half-turns, refined.
+    /// `try_upside_down` its two half-turns, refined; with `gravity_up`, the best of the
+    /// upright fits (the best of all when none is).
     fn fit(&self, template: &[[f32; 3]]) -> Result<(f64, IcpResult), FitError> {
         let fit =
             icp(template, self.target, None, self.icp).map_err(|e| FitError::Geom("fitting", e))?;
         let search = fit.transform;
-        let mut best = (self.score(&fit, template)?, fit);
+        let mut fits = vec![(self.score(&fit, template)?, fit)];
         if self.try_upside_down {
             for turn in upside_down(template) {
                 check_cancel(self.cancel).map_err(FitError::Cancelled)?;
                 let start = search.compose(&turn);
                 let flipped = icp_from(template, self.target, None, &start, self.icp)
                     .map_err(|e| FitError::Geom("turning upside down and fitting", e))?;
-                let score = self.score(&flipped, template)?;
-                if score < best.0 {
-                    best = (score, flipped);
-                }
+                fits.push((self.score(&flipped, template)?, flipped));
             }
         }
-        Ok(best)
+        let upright = |f: &IcpResult| {
+            self.gravity_up.is_none_or(|g| {
+                let r = &f.transform.rotation;
+                #[allow(clippy::cast_possible_truncation)]
+                let up = glam::Vec3::new(r[0][1] as f32, r[1][1] as f32, r[2][1] as f32);
+                up.dot(g) >= 0.0
+            })
+        };
+        let any_upright = fits.iter().any(|(_, f)| upright(f));
+        let best = fits
+            .into_iter()
+            .filter(|(_, f)| !any_upright || upright(f))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        // `fits` holds the search's own fit, so there is a best (invariant).
+        best.ok_or_else(|| FitError::Visibility("no template fit".into()))
     }
 }
 
@@ -474,6 +548,23 @@ impl PriorGenerator {
     pub fn new(params: PriorParams) -> Self {
         Self { params }
     }
+
+    /// `r`: the set radius, else `max(3 × spacing, 1.5 × fit rmse)`.
+    fn support_radius(&self, spacing: f32, rmse: f64) -> Result<f32, GenerateError> {
+        #[allow(clippy::cast_possible_truncation)]
+        let r = self
+            .params
+            .support_radius
+            .unwrap_or_else(|| (3.0 * spacing).max(1.5 * rmse as f32));
+        if r.is_finite() && r > 0.0 {
+            Ok(r)
+        } else {
+            Err(GenerateError::InvalidParameter {
+                name: "prior.support_radius",
+                detail: format!("must be positive and finite, got {r}"),
+            })
+        }
+    }
 }
 
 impl Generator for PriorGenerator {
@@ -481,6 +572,7 @@ impl Generator for PriorGenerator {
         "prior".into()
     }
 
+    #[allow(clippy::too_many_lines)] // fit (family or generic), then one candidate per λ
     fn generate(
         &self,
         req: &GenerateRequest<'_>,
@@ -499,28 +591,45 @@ impl Generator for PriorGenerator {
             });
         }
         let input = &req.input.positions;
-        let prior = fit_prior(
-            req.category,
-            input,
-            Some(req.camera),
-            &self.params,
-            req.seed,
-            cancel,
-        )?;
+        // Stage 0 pads a small scan with duplicates, whose spacing is 0.
+        let distinct = distinct_points(input);
+        let spacing = median_spacing(&distinct);
+        let family = req.category.family().filter(|_| !self.params.generic_only);
+        let (prior, evidence, r) = if let Some(category) = family {
+            let prior = fit_prior(
+                category,
+                input,
+                Some(req.camera),
+                &self.params,
+                req.seed,
+                cancel,
+            )?;
+            let r = self.support_radius(spacing, prior.rmse)?;
+            let evidence = symmetric_evidence(input, &prior, r, spacing);
+            (prior, evidence, r)
+        } else {
+            let eye = self.params.sensor.unwrap_or(req.camera.pose.position);
+            let fit = fit_generic(&distinct, eye, &self.params.generic, req.seed)?;
+            tracing::info!(
+                "generic prior for {:?}: {} symmetries, {} evidence points, {} hull points",
+                req.category.text(),
+                fit.symmetries.len(),
+                fit.evidence.len(),
+                fit.hull_points
+            );
+            let r = self.support_radius(spacing, 0.0)?;
+            let prior = FittedPrior {
+                category: None,
+                template_seed: 0,
+                transform: Similarity::default(),
+                cloud: fit.cloud,
+                rmse: 0.0,
+                templates: Vec::new(),
+                symmetries: fit.symmetries,
+            };
+            (prior, fit.evidence, r)
+        };
         check_cancel(cancel)?;
-
-        let spacing = median_spacing(input);
-        let r = self
-            .params
-            .support_radius
-            .unwrap_or_else(|| (3.0 * spacing).max(1.5 * prior.rmse as f32));
-        if !(r.is_finite() && r > 0.0) {
-            return Err(GenerateError::InvalidParameter {
-                name: "prior.support_radius",
-                detail: format!("must be positive and finite, got {r}"),
-            });
-        }
-        let evidence = symmetric_evidence(input, &prior, r, spacing);
         let evidence_tree = KdTree::new(&evidence);
 
         // The prior at N_gen points; every λ perturbs the same sample.
@@ -573,7 +682,7 @@ impl Generator for PriorGenerator {
                     mesh: None,
                     image: None,
                     frame: ShapeFrame::Input,
-                    source: format!("prior:{} template {}", prior.category, prior.template_seed),
+                    source: prior.describe(),
                 }
             })
             .collect();
@@ -582,6 +691,16 @@ impl Generator for PriorGenerator {
             prior: Some(prior),
         })
     }
+}
+
+/// The points without exact duplicates, in order.
+fn distinct_points(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    let mut seen = std::collections::HashSet::with_capacity(points.len());
+    points
+        .iter()
+        .copied()
+        .filter(|p| seen.insert(p.map(f32::to_bits)))
+        .collect()
 }
 
 /// `P_in` and its symmetric images that the prior confirms (within `r` of it) and that add

@@ -55,7 +55,7 @@ pub fn run(
         input: &input.cloud,
         depth: &depth.image,
         camera: &depth.camera,
-        category: inp.category,
+        category: &inp.category,
         task: &inp.task,
         scales: &params.scales,
         seed,

@@ -47,7 +47,7 @@ use crate::generate::{GenerateError, GenerateOutput};
 use crate::geom::GeomError;
 use crate::geom::hpr::HprError;
 use crate::regions::{Regions, RegionsError, RegionsParams};
-use crate::shapes::Category;
+use crate::shapes::CategoryPrompt;
 
 pub use align::{AlignOutput, AlignParams, AlignedCandidate};
 pub use depth::{DepthOutput, DepthParams};
@@ -229,8 +229,9 @@ pub struct PipelineInput {
     /// The partial cloud, metres, object frame (attributes such as a "selection" mask are
     /// kept).
     pub cloud: PointCloud,
-    /// Category C (the prompt).
-    pub category: Category,
+    /// Category C (the prompt: any word or phrase; a procedural family's name or synonym
+    /// picks that family's prior, anything else the category-agnostic one).
+    pub category: CategoryPrompt,
     /// Task text G.
     pub task: String,
 }

@@ -23,7 +23,7 @@ pub fn run(
         input: &input.cloud,
         source_indices: &input.source_indices,
         generated,
-        category: inp.category,
+        category: &inp.category,
         task: &inp.task,
         camera: &depth.camera,
         depth: &depth.image,

@@ -65,7 +65,7 @@ fn write_job(dir: &Path, req: &RegionsRequest<'_>) -> Result<(), RegionsError> {
             depth: req.depth,
             camera: req.camera,
             input: req.input,
-            category: req.category.name(),
+            category: req.category.text(),
             task: req.task,
             seed: req.seed,
         },

@@ -27,7 +27,7 @@ use crate::cloud::PointCloud;
 use crate::cloud::io::IoError;
 use crate::generate::{GenerateError, GenerateOutput, PriorParams};
 use crate::geom::camera::Camera;
-use crate::shapes::Category;
+use crate::shapes::CategoryPrompt;
 
 /// Which detector makes the masks.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -164,8 +164,8 @@ pub struct RegionsRequest<'a> {
     pub source_indices: &'a [u32],
     /// Stage 3's output.
     pub generated: &'a GenerateOutput,
-    /// Category C.
-    pub category: Category,
+    /// Category C (the prompt; its family, if any, picks the lexicon).
+    pub category: &'a CategoryPrompt,
     /// Task text G.
     pub task: &'a str,
     /// The depth stage's camera.

@@ -5,6 +5,10 @@
 //! the prior). A candidate with a `part` label attribute (the prior generator's) is masked
 //! directly; any other candidate gets the prior fitted to it (complete-shape fit) and takes
 //! its nearest prior labels. The per-category table is in `shapes::lexicon`'s docs.
+//!
+//! A prompt that names no family uses the generic lexicon (`shapes::lexicon::task_parts_for`),
+//! whose parts are height bands along the frame's up axis: every cloud is labelled by the
+//! bands of its own height ([`crate::shapes::prompt::height_band`]), no prior fitted.
 
 use std::sync::atomic::AtomicBool;
 
@@ -12,7 +16,8 @@ use super::{Regions, RegionsError, RegionsParams, RegionsRequest};
 use crate::cloud::PointCloud;
 use crate::generate::fit_prior;
 use crate::geom::kdtree::KdTree;
-use crate::shapes::task_parts;
+use crate::shapes::prompt::height_band;
+use crate::shapes::{TaskParts, prompt::GENERIC_PARTS, task_parts_for};
 
 /// The part masks (see the module docs).
 ///
@@ -23,13 +28,26 @@ pub fn detect(
     req: &RegionsRequest<'_>,
     cancel: &AtomicBool,
 ) -> Result<Regions, RegionsError> {
-    let task = task_parts(req.category, req.task);
+    let task = task_parts_for(req.category, req.task);
+    let Some(category) = req.category.family() else {
+        return Ok(by_height(&task, req));
+    };
+    let generic_labels = req
+        .generated
+        .prior
+        .as_ref()
+        .is_some_and(|p| p.category.is_none());
     let fitted;
-    let prior = if let Some(p) = &req.generated.prior {
+    let prior = if let Some(p) = req
+        .generated
+        .prior
+        .as_ref()
+        .filter(|p| p.category.is_some())
+    {
         &p.cloud
     } else {
         fitted = fit_prior(
-            req.category,
+            category,
             &req.input.positions,
             Some(req.camera),
             &params.prior,
@@ -41,11 +59,15 @@ pub fn detect(
     let input = transfer(prior, &task.parts, &req.input.positions);
     let mut candidates = Vec::with_capacity(req.generated.candidates.len());
     for c in &req.generated.candidates {
-        let mask = if let Some(m) = label_mask(&c.cloud, &task.parts) {
+        // The generic prior's band labels do not name this family's parts.
+        let own = (!generic_labels)
+            .then(|| label_mask(&c.cloud, &task.parts))
+            .flatten();
+        let mask = if let Some(m) = own {
             m
         } else {
             let fit = fit_prior(
-                req.category,
+                category,
                 &c.cloud.positions,
                 None,
                 &params.prior,
@@ -87,4 +109,45 @@ fn transfer(prior: &PointCloud, parts: &[String], points: &[[f32; 3]]) -> Vec<bo
         .iter()
         .map(|p| tree.nearest(p).is_some_and(|nb| prior_mask[nb.index]))
         .collect()
+}
+
+/// The generic detector: each cloud's points in the wanted height bands of its own extent
+/// along +y (a candidate with the generic prior's `part` labels keeps them).
+fn by_height(task: &TaskParts, req: &RegionsRequest<'_>) -> Regions {
+    let wanted: Vec<bool> = GENERIC_PARTS
+        .iter()
+        .map(|p| task.parts.iter().any(|t| t == p))
+        .collect();
+    let mask = |points: &[[f32; 3]]| -> Vec<bool> {
+        let (lo, hi) = points
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p[1]), hi.max(p[1]))
+            });
+        let h = (hi - lo).max(1e-9);
+        points
+            .iter()
+            .map(|p| wanted[height_band((p[1] - lo) / h) as usize])
+            .collect()
+    };
+    let candidates = req
+        .generated
+        .candidates
+        .iter()
+        .map(|c| {
+            Some(label_mask(&c.cloud, &task.parts).unwrap_or_else(|| mask(&c.cloud.positions)))
+        })
+        .collect();
+    // The input is partial: its bands are those of the prior's extent when there is one.
+    let input = match &req.generated.prior {
+        Some(p) => transfer(&p.cloud, &task.parts, &req.input.positions),
+        None => mask(&req.input.positions),
+    };
+    Regions {
+        parts: task.parts.clone(),
+        intent: Some(task.intent.name().into()),
+        fallback: task.fallback,
+        input,
+        candidates,
+    }
 }

@@ -20,7 +20,7 @@ use crate::pipeline::grasp::{GraspModel, load_object};
 use crate::pipeline::{
     Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError,
 };
-use crate::shapes::Category;
+use crate::shapes::CategoryPrompt;
 
 /// `format` of a session file.
 pub const SESSION_FORMAT: &str = "tosc-session";
@@ -99,8 +99,8 @@ pub struct Session {
     pub machine: Option<String>,
     /// The input cloud.
     pub input: InputRef,
-    /// Category C.
-    pub category: Category,
+    /// Category C (the prompt as typed; a family's name in older sessions reads the same).
+    pub category: CategoryPrompt,
     /// Task text G.
     pub task: String,
     /// Every parameter and seed, with the user's choices.
@@ -204,7 +204,7 @@ impl Session {
             tosc_version: env!("CARGO_PKG_VERSION").into(),
             machine: Some(machine_class()),
             input: file_ref(input_path)?,
-            category: input.category,
+            category: input.category.clone(),
             task: input.task.clone(),
             params: pipeline.params.clone(),
             model: pipeline.model_name(),
@@ -278,7 +278,7 @@ impl Session {
             path,
             PipelineInput {
                 cloud,
-                category: self.category,
+                category: self.category.clone(),
                 task: self.task.clone(),
             },
         ))

@@ -406,6 +406,49 @@ const PEN: Lexicon = Lexicon {
     ],
 };
 
+/// The category-agnostic vocabulary (prompts that name no family): parts are the height
+/// bands of [`super::prompt::GENERIC_PARTS`]. Every family's use verbs are use verbs here, and
+/// use grasps the top (where rims, caps, triggers, heads and spouts are on a standing
+/// object), hold and lift the middle, hand-over the base (leaving the top to the receiver).
+const GENERIC_LEX: Lexicon = Lexicon {
+    defaults: [&["top"], &["middle"], &["middle"], &["base"]],
+    verbs: &[Verb {
+        phrases: &[
+            "drink", "drank", "drunk", "sip", "pour", "fill", "open", "unscrew", "uncap", "close",
+            "twist", "screw", "unseal", "cut", "slice", "chop", "peel", "squeeze", "spray",
+            "squirt", "press", "push", "pull", "turn", "flip", "stir", "scoop", "hammer", "hit",
+            "strike", "pound", "write", "draw", "drill", "stack", "eat", "serve", "shake", "wipe",
+            "clean",
+        ],
+        intent: Intent::Use,
+        parts: None,
+    }],
+    synonyms: &[
+        ("top", "top"),
+        ("rim", "top"),
+        ("cap", "top"),
+        ("lid", "top"),
+        ("head", "top"),
+        ("tip", "top"),
+        ("spout", "top"),
+        ("mouth", "top"),
+        ("knob", "top"),
+        ("trigger", "top"),
+        ("stem", "top"),
+        ("middle", "middle"),
+        ("body", "middle"),
+        ("side", "middle"),
+        ("waist", "middle"),
+        ("handle", "middle"),
+        ("grip", "middle"),
+        ("neck", "shoulder"),
+        ("shoulder", "shoulder"),
+        ("bottom", "base"),
+        ("base", "base"),
+        ("foot", "base"),
+    ],
+};
+
 fn lexicon(category: Category) -> &'static Lexicon {
     match category {
         Category::Mug => &MUG,
@@ -539,12 +582,37 @@ fn find_phrase(stems: &[String], phrase: &str) -> Vec<usize> {
 /// intent (see the module docs for the table and the matching rules).
 #[must_use]
 pub fn task_parts(category: Category, sentence: &str) -> TaskParts {
-    let lex = lexicon(category);
+    let noun = category.name();
+    task_parts_in(lexicon(category), category.parts(), noun, sentence)
+}
+
+/// [`task_parts`] for any prompt: its family's lexicon, or for a prompt that names none the
+/// category-agnostic one (the height bands `base`, `middle`, `shoulder`, `top`: use → top,
+/// hold and lift → middle, hand-over → base; a named part — rim, cap, handle, bottom … —
+/// picks its band).
+#[must_use]
+pub fn task_parts_for(prompt: &super::CategoryPrompt, sentence: &str) -> TaskParts {
+    if let Some(c) = prompt.family() {
+        return task_parts(c, sentence);
+    }
+    let noun = prompt.noun();
+    let head = noun.rsplit(' ').next().unwrap_or_default();
+    task_parts_in(&GENERIC_LEX, &super::prompt::GENERIC_PARTS, head, sentence)
+}
+
+fn task_parts_in(lex: &Lexicon, all_parts: &[&str], noun: &str, sentence: &str) -> TaskParts {
     let raw = words(sentence);
     let stems: Vec<String> = raw.iter().map(|w| stem(w)).collect();
+    let defaults = |intent: Intent| {
+        let i = Intent::ALL
+            .iter()
+            .position(|&x| x == intent)
+            .unwrap_or_default();
+        lex.defaults[i]
+    };
 
     // (position in the sentence, entry text, intent, parts)
-    let noun = stem(category.name());
+    let noun = stem(noun);
     let mut hits: Vec<(usize, String, Intent, &'static [&'static str])> = Vec::new();
     for verb in lex.verbs.iter().chain(GENERIC) {
         for phrase in verb.phrases {
@@ -555,9 +623,7 @@ pub fn task_parts(category: Category, sentence: &str) -> TaskParts {
                 if is_noun {
                     continue;
                 }
-                let parts = verb
-                    .parts
-                    .unwrap_or_else(|| intent_parts(category, verb.intent));
+                let parts = verb.parts.unwrap_or_else(|| defaults(verb.intent));
                 hits.push((at, (*phrase).to_owned(), verb.intent, parts));
             }
         }
@@ -581,7 +647,7 @@ pub fn task_parts(category: Category, sentence: &str) -> TaskParts {
         let Some(&(_, part)) = lex
             .synonyms
             .iter()
-            .find(|(w, p)| stem(w) == *s && category.parts().contains(p))
+            .find(|(w, p)| stem(w) == *s && all_parts.contains(p))
         else {
             continue;
         };
@@ -607,15 +673,14 @@ pub fn task_parts(category: Category, sentence: &str) -> TaskParts {
     let wanted: Vec<&str> = if !named.is_empty() {
         named
     } else if fallback {
-        intent_parts(category, Intent::Use).to_vec()
+        defaults(Intent::Use).to_vec()
     } else {
         hits.iter()
             .filter(|h| h.2 == intent)
             .flat_map(|h| h.3.iter().copied())
             .collect()
     };
-    let parts = category
-        .parts()
+    let parts = all_parts
         .iter()
         .filter(|p| wanted.contains(p))
         .map(|p| (*p).to_owned())

@@ -6,6 +6,7 @@
 //! - [`objects`]: the object library — one parameter struct per [`Category`], randomised
 //!   from a seed, built as a union of labelled closed parts;
 //! - [`lexicon`]: which parts serve a task sentence (OakInk intents and verbs);
+//! - [`prompt`]: the category prompt C as free text, and the family it names, if any;
 //! - [`scanner`]: the paper's dataset recipe (§Experimental Dataset): viewpoints around the
 //!   object, depth with noise and foreground occlusion, back-projection, resampling;
 //! - [`surface`]: the outer surface of a union of overlapping parts, for complete clouds.
@@ -16,6 +17,7 @@
 pub mod build;
 pub mod lexicon;
 pub mod objects;
+pub mod prompt;
 pub mod scanner;
 pub mod surface;
 
@@ -26,8 +28,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::cloud::TriMesh;
 
-pub use lexicon::{Intent, TaskParts, task_parts};
+pub use lexicon::{Intent, TaskParts, task_parts, task_parts_for};
 pub use objects::ShapeParams;
+pub use prompt::CategoryPrompt;
 pub use scanner::{Scan, ScanError, ScanParams, ScanStats, Viewpoints, scan, write_scan};
 
 /// Object seeds of the benchmark start here: far from the prior's template seeds (the

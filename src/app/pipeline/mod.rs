@@ -36,7 +36,7 @@ use super::command::Command;
 use super::scene::Overlay;
 use crate::pipeline::{Pipeline, PipelineParams, ShapeModel, Stage, StageResult, Worker};
 use crate::record::StageLogger;
-use crate::shapes::Category;
+use crate::shapes::{Category, CategoryPrompt};
 
 /// Name of the scalar attribute: each candidate point's distance to the nearest input
 /// point, metres.
@@ -68,7 +68,7 @@ pub mod names {
 #[serde(default)]
 pub struct PipelineSettings {
     /// Category C.
-    pub category: Category,
+    pub category: CategoryPrompt,
     /// Task text G.
     pub task: String,
     /// Every parameter of the pipeline (stage 9's are the Grasp panel's).
@@ -80,7 +80,7 @@ pub struct PipelineSettings {
 impl Default for PipelineSettings {
     fn default() -> Self {
         Self {
-            category: Category::Mug,
+            category: Category::Mug.into(),
             task: String::new(),
             params: PipelineParams::default(),
             auto_rerun: true,
@@ -104,7 +104,7 @@ pub enum PipelineCommand {
     /// Show or hide the panel.
     Show(bool),
     /// Category C.
-    SetCategory(Category),
+    SetCategory(CategoryPrompt),
     /// Task text G.
     SetTask(String),
     /// Every pipeline parameter at once (the panel's editors change a copy); what changed

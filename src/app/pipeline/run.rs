@@ -227,7 +227,7 @@ impl PipelinePanel {
         pipeline.set_model(model);
         pipeline.set_input(PipelineInput {
             cloud,
-            category: s.category,
+            category: s.category.clone(),
             task: s.task.clone(),
         });
         // A new source cloud: hide it (the input layer shows the same points).

@@ -10,7 +10,7 @@ use crate::app::jobs::DialogPurpose;
 use crate::generate::{GeneratorSpec, PriorParams};
 use crate::pipeline::{PipelineParams, Stage, StageResult};
 use crate::regions::RegionMethod;
-use crate::shapes::Category;
+use crate::shapes::{Category, CategoryPrompt};
 
 /// A one-line text field that commits on focus loss; `Some(text)` when it did.
 fn path_field(ui: &mut egui::Ui, path: &std::path::Path, hover: &str) -> Option<PathBuf> {
@@ -33,18 +33,21 @@ pub(super) fn parameters(
     egui::Grid::new("pipeline-params")
         .num_columns(2)
         .show(ui, |ui| {
-            let name = ui.label("category").id;
-            egui::ComboBox::from_id_salt("pipeline-category")
-                .selected_text(s.category.name())
-                .show_ui(ui, |ui| {
-                    for c in Category::ALL {
-                        if ui.selectable_label(c == s.category, c.name()).clicked() {
-                            push(out, PipelineCommand::SetCategory(c));
-                        }
-                    }
-                })
-                .response
-                .labelled_by(name);
+            ui.label("category");
+            category_field(ui, &s.category, out);
+            ui.end_row();
+            ui.label("prior");
+            let served = panel
+                .pipeline
+                .as_ref()
+                .and_then(|p| p.generate_output())
+                .and_then(|g| g.prior.as_ref())
+                .map(crate::generate::FittedPrior::describe);
+            ui.label(served.unwrap_or_else(|| format!("prior:{}", s.category.prior_name())))
+                .on_hover_text(
+                    "Which prior serves the prompt: a procedural family's template, or the \
+                     category-agnostic prior (symmetries and free space of the observation)",
+                );
             ui.end_row();
             ui.label("task");
             task_field(ui, &s.task, out);
@@ -78,6 +81,49 @@ pub(super) fn parameters(
 }
 
 /// Task text G, committed when the field loses focus.
+/// The category prompt: free text (committed when the field loses focus), with the families
+/// one click away.
+fn category_field(ui: &mut egui::Ui, prompt: &CategoryPrompt, out: &mut Vec<Command>) {
+    ui.horizontal(|ui| {
+        let id = ui.make_persistent_id("pipeline-category");
+        let mut text = ui
+            .data(|d| d.get_temp::<String>(id))
+            .unwrap_or_else(|| prompt.text().to_owned());
+        let r = ui.add(
+            egui::TextEdit::singleline(&mut text)
+                .hint_text("mug, cracker box, power drill …")
+                .desired_width(160.0),
+        );
+        if r.lost_focus()
+            && text != prompt.text()
+            && let Ok(p) = CategoryPrompt::new(&text)
+        {
+            push(out, PipelineCommand::SetCategory(p));
+        }
+        if r.has_focus() {
+            ui.data_mut(|d| d.insert_temp(id, text));
+        } else {
+            ui.data_mut(|d| d.remove::<String>(id));
+        }
+        r.on_hover_text(
+            "Category C: any word or phrase (applied when the field loses focus or on Enter)",
+        );
+        ui.menu_button("families", |ui| {
+            for c in Category::ALL {
+                if ui
+                    .selectable_label(prompt.family() == Some(c), c.name())
+                    .clicked()
+                {
+                    push(out, PipelineCommand::SetCategory(c.into()));
+                    ui.close();
+                }
+            }
+        })
+        .response
+        .on_hover_text("The procedural families");
+    });
+}
+
 fn task_field(ui: &mut egui::Ui, task: &str, out: &mut Vec<Command>) {
     let id = ui.make_persistent_id("pipeline-task");
     let mut text = ui

@@ -1,0 +1,651 @@
+//! The category-agnostic prior: a completion built from the observation alone, for prompts
+//! that name no procedural family ([`crate::shapes::prompt`]).
+//!
+//! Shape from symmetry and free space (after Thrun & Wegbreit, *Shape from symmetry*,
+//! ICCV 2005), in three steps:
+//!
+//! 1. **Free space.** The observation is splatted into a depth map seen from the sensor
+//!    (else the depth view's camera), discs of 1.5 × the median spacing so that dropout and
+//!    sparse sampling leave no gaps. A point is in *free space* when it lies more than a
+//!    margin (2 × spacing) in front of the observed depth, or projects onto background — an
+//!    empty pixel joined to the image's border by empty pixels: the camera saw through it,
+//!    so no surface can be there. Empty pixels the object encloses (an occluder segmented
+//!    away, dropout, a handle's hole) prove nothing.
+//! 2. **Symmetries.** Hypotheses are tested on the observation itself:
+//!    - mirror planes with normals along the frame's up axis, 12 horizontal directions 15°
+//!      apart and the three principal axes, each at 32 offsets across the cloud's extent,
+//!      then refined. A plane scores by its *overlap* (the share of mirrored points, among
+//!      those not within the support radius of the plane, that land on observed surface)
+//!      and its *violation* (the share that land in free space); it is accepted when the
+//!      violation is at most [`GenericParams::max_violation`] (0.2) and the overlap at least
+//!      [`GenericParams::min_overlap`]. Up to three planes at least 30° apart, best first;
+//!    - a rotation axis (the up axis or a principal axis) through the median centre of
+//!      circles fitted to ten slices across it (algebraic least squares), accepted when
+//!      80 % of the points lie within max(2 × support radius, 8 %) of their slice's median
+//!      radius and the turns by 60°, 120° … 300° put at most `max_violation` of the points
+//!      in free space: then turns 30° apart complete the observation.
+//!
+//!    The accepted symmetries are applied in turn to the growing evidence (so two mirror
+//!    planes give the four quarters of a box); an image is kept only outside free space and
+//!    where it adds a point (farther than the spacing from the evidence).
+//! 3. **Hull.** What no symmetry reaches is filled by the convex hull of the evidence,
+//!    sampled at the evidence's density and carved by the free space (a mug's opening seen
+//!    from above, the gap between scissor blades): those points are the prior's *holes*,
+//!    which the candidates keep with probability 1 − λ.
+//!
+//! The prior `Q` is evidence ∪ hull, labelled with the height bands of
+//! [`crate::shapes::prompt::GENERIC_PARTS`] along the frame's up axis (+y), so the task
+//! regions of an unknown category follow the generic lexicon.
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use super::{GenerateError, Symmetry, geom};
+use crate::cloud::{Attribute, PART, PointCloud, TriMesh};
+use crate::geom::camera::{Camera, Intrinsics};
+use crate::geom::depth::DepthImage;
+use crate::geom::depth::splat::{SplatParams, SplatRadius, render_cloud};
+use crate::geom::kdtree::KdTree;
+use crate::geom::pca::PrincipalFrame;
+use crate::geom::sampling::sample_mesh;
+use crate::geom::spacing::median_spacing;
+use crate::shapes::prompt::{GENERIC_PARTS, height_band};
+
+/// Width and height of the free-space depth map, pixels.
+const FREE_SPACE_PX: u32 = 192;
+/// Mirror-plane offsets tried per direction, before refinement.
+const MIRROR_STEPS: usize = 32;
+/// Slices across a rotation axis candidate, each fitted with a circle.
+const SLICES: usize = 10;
+
+/// Parameters of the category-agnostic prior; every field has a default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct GenericParams {
+    /// Complete by detected symmetries (default true).
+    pub symmetry: bool,
+    /// Fill what symmetries leave by the free-space-carved convex hull (default true).
+    pub hull: bool,
+    /// Largest share of a symmetry's images allowed in free space (default 0.2: an
+    /// occluder segmented away at the object's border reads as background, 15 % of a true
+    /// box plane's images in `tests/generic_prior.rs`).
+    pub max_violation: f32,
+    /// Smallest share of a mirror's images that must land on observed surface (default 0.3).
+    pub min_overlap: f32,
+}
+
+impl Default for GenericParams {
+    fn default() -> Self {
+        Self {
+            symmetry: true,
+            hull: true,
+            max_violation: 0.2,
+            min_overlap: 0.3,
+        }
+    }
+}
+
+/// What the generic prior found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GenericFit {
+    /// The prior `Q` (evidence ∪ carved hull) with generic part labels.
+    pub cloud: PointCloud,
+    /// `P_in` and its accepted symmetric images.
+    pub evidence: Vec<[f32; 3]>,
+    /// The accepted symmetries.
+    pub symmetries: Vec<Symmetry>,
+    /// Hull points kept (the prior's holes).
+    pub hull_points: usize,
+}
+
+/// The free space seen from one eye (module docs, step 1).
+struct FreeSpace {
+    camera: Camera,
+    depth: DepthImage,
+    /// Empty pixels that an empty path joins to the image's border (the background); an
+    /// empty pixel enclosed by the object is a hole of unknown cause (an occluder segmented
+    /// away, dropout, or a see-through hole) and proves nothing.
+    background: Vec<bool>,
+    margin: f32,
+}
+
+impl FreeSpace {
+    fn new(points: &[[f32; 3]], eye: [f32; 3], spacing: f32) -> Self {
+        let c = centroid(points);
+        let eye_v = Vec3::from(eye);
+        let fwd = (c - eye_v).normalize_or(Vec3::NEG_Z);
+        // The widest angle of a point from the view axis sets the focal length so the cloud
+        // fills 90 % of a 192-pixel image.
+        let tan_max = points
+            .iter()
+            .map(|&p| {
+                let d = Vec3::from(p) - eye_v;
+                let z = d.dot(fwd).max(1e-6);
+                (d - z * fwd).length() / z
+            })
+            .fold(1e-3f32, f32::max);
+        #[allow(clippy::cast_precision_loss)]
+        let focal = 0.45 * FREE_SPACE_PX as f32 / tan_max;
+        // Any up not parallel to the view: the image's roll does not matter here.
+        let up = if fwd.y.abs() < 0.95 { Vec3::Y } else { Vec3::X };
+        let camera = Camera {
+            intrinsics: Intrinsics::centered(FREE_SPACE_PX, FREE_SPACE_PX, focal),
+            pose: crate::geom::camera::Pose::look_at(eye, c.to_array(), up.to_array()),
+        };
+        let depth = render_cloud(
+            points,
+            &camera,
+            &SplatParams {
+                radius: SplatRadius::Metres(1.5 * spacing),
+            },
+        );
+        let background = background(&depth);
+        Self {
+            camera,
+            depth,
+            background,
+            margin: 2.0 * spacing,
+        }
+    }
+
+    /// Whether the camera saw through `p` (see the module docs).
+    fn is_free(&self, p: [f32; 3]) -> bool {
+        let Some((u, v, z)) = self.camera.project(Vec3::from(p)) else {
+            return true;
+        };
+        let (w, h) = (self.depth.width, self.depth.height);
+        #[allow(clippy::cast_precision_loss)]
+        if !(u >= 0.0 && v >= 0.0 && u < w as f32 && v < h as f32) {
+            return true;
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let (x, y) = (u as u32, v as u32);
+        let d = self.depth.at(x, y);
+        if d.is_finite() && d > 0.0 {
+            z < d - self.margin
+        } else {
+            let i = (y * w + x) as usize;
+            self.background[i]
+        }
+    }
+}
+
+/// The empty pixels joined to the border by empty pixels (4-connected flood fill).
+fn background(depth: &DepthImage) -> Vec<bool> {
+    let (w, h) = (depth.width as usize, depth.height as usize);
+    let empty = |i: usize| !(depth.depth[i].is_finite() && depth.depth[i] > 0.0);
+    let mut seen = vec![false; w * h];
+    let mut stack: Vec<usize> = (0..w)
+        .flat_map(|x| [x, (h - 1) * w + x])
+        .chain((0..h).flat_map(|y| [y * w, y * w + w - 1]))
+        .filter(|&i| empty(i))
+        .collect();
+    while let Some(i) = stack.pop() {
+        if seen[i] {
+            continue;
+        }
+        seen[i] = true;
+        let (x, y) = (i % w, i / w);
+        let mut push = |j: usize| {
+            if !seen[j] && empty(j) {
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            push(i - 1);
+        }
+        if x + 1 < w {
+            push(i + 1);
+        }
+        if y > 0 {
+            push(i - w);
+        }
+        if y + 1 < h {
+            push(i + w);
+        }
+    }
+    seen
+}
+
+fn centroid(points: &[[f32; 3]]) -> Vec3 {
+    #[allow(clippy::cast_precision_loss)]
+    let n = points.len().max(1) as f32;
+    points.iter().map(|&p| Vec3::from(p)).sum::<Vec3>() / n
+}
+
+/// How a symmetry's images sit against the observation.
+#[derive(Debug, Clone, Copy)]
+struct Evidence {
+    overlap: f32,
+    violation: f32,
+    /// Share of points whose image moved farther than the support radius.
+    moved: f32,
+}
+
+struct Observation<'a> {
+    points: &'a [[f32; 3]],
+    tree: KdTree,
+    free: FreeSpace,
+    r: f32,
+}
+
+impl Observation<'_> {
+    fn test(&self, s: &Symmetry) -> Evidence {
+        let r2 = self.r * self.r;
+        let (mut moved, mut overlap, mut violation) = (0usize, 0usize, 0usize);
+        for &p in self.points {
+            let q = s.apply(p);
+            let d2: f32 = (0..3).map(|k| (q[k] - p[k]).powi(2)).sum();
+            if d2 <= r2 {
+                continue;
+            }
+            moved += 1;
+            if self.tree.nearest(&q).is_some_and(|nb| nb.dist2 <= r2) {
+                overlap += 1;
+            }
+            if self.free.is_free(q) {
+                violation += 1;
+            }
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let m = moved.max(1) as f32;
+        #[allow(clippy::cast_precision_loss)]
+        Evidence {
+            overlap: overlap as f32 / m,
+            violation: violation as f32 / m,
+            moved: moved as f32 / self.points.len().max(1) as f32,
+        }
+    }
+}
+
+fn unit(v: Vec3) -> [f32; 3] {
+    v.normalize_or(Vec3::Y).to_array()
+}
+
+/// Candidate directions: up, 12 horizontal ones, the principal axes (near-duplicates
+/// dropped).
+fn directions(frame: Option<&PrincipalFrame>, horizontal: bool) -> Vec<Vec3> {
+    let mut dirs = vec![Vec3::Y];
+    if horizontal {
+        for k in 0..12 {
+            let a = (15.0f32 * k as f32).to_radians();
+            dirs.push(Vec3::new(a.cos(), 0.0, a.sin()));
+        }
+    }
+    if let Some(f) = frame {
+        for i in 0..3 {
+            #[allow(clippy::cast_possible_truncation)]
+            let a = Vec3::new(
+                f.axes[(i, 0)] as f32,
+                f.axes[(i, 1)] as f32,
+                f.axes[(i, 2)] as f32,
+            );
+            if dirs.iter().all(|d| d.dot(a).abs() < 0.996) {
+                dirs.push(a.normalize_or(Vec3::Y));
+            }
+        }
+    }
+    dirs
+}
+
+fn quantiles(mut v: Vec<f32>, qs: &[f32]) -> Vec<f32> {
+    v.sort_by(f32::total_cmp);
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        clippy::cast_precision_loss
+    )]
+    qs.iter()
+        .map(|q| v[((v.len() - 1) as f32 * q).round() as usize])
+        .collect()
+}
+
+/// The best-scoring mirror plane along `n`, with its evidence.
+fn best_mirror(obs: &Observation<'_>, n: Vec3) -> (f32, Symmetry, Evidence) {
+    let t: Vec<f32> = obs.points.iter().map(|&p| Vec3::from(p).dot(n)).collect();
+    let q = quantiles(t, &[0.01, 0.99]);
+    let (lo, hi) = (q[0], q[1]);
+    let plane = |d: f32| Symmetry::Mirror {
+        point: (n * d).to_array(),
+        normal: n.to_array(),
+    };
+    let score = |e: &Evidence| e.overlap - 3.0 * e.violation;
+    let consider = |best: &mut Option<(f32, f32, Evidence)>, d: f32| {
+        let e = obs.test(&plane(d));
+        let s = score(&e);
+        if best.as_ref().is_none_or(|b| s > b.0) {
+            *best = Some((s, d, e));
+        }
+    };
+    #[allow(clippy::cast_precision_loss)]
+    let step = (hi - lo) / MIRROR_STEPS as f32;
+    let mut best = None;
+    for i in 0..=MIRROR_STEPS {
+        #[allow(clippy::cast_precision_loss)]
+        consider(&mut best, lo + step * i as f32);
+    }
+    let centre = best.as_ref().map_or(0.5 * (lo + hi), |b| b.1);
+    for i in -4i32..=4 {
+        #[allow(clippy::cast_precision_loss)]
+        consider(&mut best, centre + step * i as f32 / 4.0);
+    }
+    // `consider` ran at least once, so `best` is set (invariant).
+    let (s, d, e) = best.unwrap_or((f32::NEG_INFINITY, centre, obs.test(&plane(centre))));
+    (s, plane(d), e)
+}
+
+/// An orthonormal pair perpendicular to unit `a`.
+fn basis(a: Vec3) -> (Vec3, Vec3) {
+    let b1 = a.any_orthonormal_vector();
+    (b1, a.cross(b1))
+}
+
+/// Algebraic (Kåsa) circle fit: centre and radius of 2-D points, `None` when degenerate.
+fn circle_fit(pts: &[(f32, f32)]) -> Option<((f64, f64), f64)> {
+    // Minimise Σ (x² + y² + D x + E y + F)²: normal equations, 3×3.
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    let mut b = nalgebra::Vector3::<f64>::zeros();
+    for &(x, y) in pts {
+        let (x, y) = (f64::from(x), f64::from(y));
+        let row = nalgebra::Vector3::new(x, y, 1.0);
+        m += row * row.transpose();
+        b -= row * (x * x + y * y);
+    }
+    let sol = m.lu().solve(&b)?;
+    let (cx, cy) = (-sol[0] / 2.0, -sol[1] / 2.0);
+    let r2 = cx * cx + cy * cy - sol[2];
+    (r2 > 0.0).then(|| ((cx, cy), r2.sqrt()))
+}
+
+/// A rotation axis along `a` when the observation is a surface of revolution about it.
+fn rotation_axis(obs: &Observation<'_>, a: Vec3, max_violation: f32) -> Option<(f32, Vec3)> {
+    let (b1, b2) = basis(a);
+    let h: Vec<f32> = obs.points.iter().map(|&p| Vec3::from(p).dot(a)).collect();
+    let q = quantiles(h.clone(), &[0.02, 0.98]);
+    let (lo, hi) = (q[0], q[1]);
+    if hi - lo <= 0.0 {
+        return None;
+    }
+    let slice_of = |hv: f32| {
+        #[allow(
+            clippy::cast_possible_truncation,
+            clippy::cast_sign_loss,
+            clippy::cast_precision_loss
+        )]
+        let s = (((hv - lo) / (hi - lo)) * SLICES as f32).floor().max(0.0) as usize;
+        s.min(SLICES - 1)
+    };
+    let mut slices: Vec<Vec<(f32, f32)>> = vec![Vec::new(); SLICES];
+    for (p, &hv) in obs.points.iter().zip(&h) {
+        let v = Vec3::from(*p);
+        slices[slice_of(hv)].push((v.dot(b1), v.dot(b2)));
+    }
+    let fits: Vec<(f64, f64)> = slices
+        .iter()
+        .filter(|s| s.len() >= 15)
+        .filter_map(|s| circle_fit(s))
+        .map(|(c, _)| c)
+        .collect();
+    if fits.len() < 3 {
+        return None;
+    }
+    #[allow(clippy::cast_possible_truncation)]
+    let med = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2] as f32
+    };
+    let cx = med(fits.iter().map(|c| c.0).collect());
+    let cy = med(fits.iter().map(|c| c.1).collect());
+    // Radial consistency per slice.
+    let mut consistent = 0usize;
+    for s in &slices {
+        if s.is_empty() {
+            continue;
+        }
+        let rho: Vec<f32> = s
+            .iter()
+            .map(|&(x, y)| ((x - cx).powi(2) + (y - cy).powi(2)).sqrt())
+            .collect();
+        let m = quantiles(rho.clone(), &[0.5])[0];
+        let tol = (2.0 * obs.r).max(0.08 * m);
+        consistent += rho.iter().filter(|&&v| (v - m).abs() <= tol).count();
+    }
+    #[allow(clippy::cast_precision_loss)]
+    if (consistent as f32) < 0.8 * obs.points.len() as f32 {
+        return None;
+    }
+    let point = b1 * cx + b2 * cy;
+    let mut worst = 0.0f32;
+    for k in 1..6 {
+        #[allow(clippy::cast_precision_loss)]
+        let s = Symmetry::Rotation {
+            point: point.to_array(),
+            axis: a.to_array(),
+            angle_deg: 60.0 * k as f32,
+        };
+        worst = worst.max(obs.test(&s).violation);
+        if worst > max_violation {
+            return None;
+        }
+    }
+    Some((worst, point))
+}
+
+/// Mirror planes and a rotation axis of the observation (module docs, step 2).
+fn detect_symmetries(
+    obs: &Observation<'_>,
+    frame: Option<&PrincipalFrame>,
+    params: &GenericParams,
+) -> Vec<Symmetry> {
+    let mut symmetries = Vec::new();
+    // Mirrors: the best plane per direction, accepted best first.
+    let mut planes: Vec<(f32, Symmetry, Evidence, Vec3)> = directions(frame, true)
+        .into_iter()
+        .map(|n| {
+            let (s, sym, e) = best_mirror(obs, n);
+            (s, sym, e, n)
+        })
+        .filter(|(_, _, e, _)| {
+            e.violation <= params.max_violation && e.overlap >= params.min_overlap && e.moved >= 0.2
+        })
+        .collect();
+    planes.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut normals: Vec<Vec3> = Vec::new();
+    for (score, sym, e, n) in planes {
+        if normals.len() >= 3 || normals.iter().any(|m| m.dot(n).abs() > 0.866) {
+            continue;
+        }
+        tracing::debug!(
+            "generic prior: mirror {:?} score {score:.3} overlap {:.2} violation {:.2}",
+            n.to_array(),
+            e.overlap,
+            e.violation
+        );
+        normals.push(n);
+        symmetries.push(sym);
+    }
+    // A rotation axis: the least violated of the candidates that pass.
+    let axis = directions(frame, false)
+        .into_iter()
+        .filter_map(|a| rotation_axis(obs, a, params.max_violation).map(|(v, p)| (v, p, a)))
+        .min_by(|x, y| x.0.total_cmp(&y.0));
+    if let Some((v, point, a)) = axis {
+        tracing::debug!(
+            "generic prior: rotation about {:?} worst violation {v:.2}",
+            a.to_array()
+        );
+        for k in 1..12 {
+            #[allow(clippy::cast_precision_loss)]
+            symmetries.push(Symmetry::Rotation {
+                point: point.to_array(),
+                axis: unit(a),
+                angle_deg: 30.0 * k as f32,
+            });
+        }
+    }
+    symmetries
+}
+
+/// Fits the category-agnostic prior to `input` seen from `eye` (module docs).
+///
+/// # Errors
+/// [`GenerateError::InvalidParameter`] for fewer than 16 input points.
+pub fn fit_generic(
+    input: &[[f32; 3]],
+    eye: [f32; 3],
+    params: &GenericParams,
+    seed: u64,
+) -> Result<GenericFit, GenerateError> {
+    if input.len() < 16 {
+        return Err(GenerateError::InvalidParameter {
+            name: "input",
+            detail: format!(
+                "the generic prior needs at least 16 points, got {}",
+                input.len()
+            ),
+        });
+    }
+    let spacing = median_spacing(input).max(1e-6);
+    let obs = Observation {
+        points: input,
+        tree: KdTree::new(input),
+        free: FreeSpace::new(input, eye, spacing),
+        r: 3.0 * spacing,
+    };
+    let frame = PrincipalFrame::of(input).ok();
+
+    let symmetries = if params.symmetry {
+        detect_symmetries(&obs, frame.as_ref(), params)
+    } else {
+        Vec::new()
+    };
+
+    // The evidence, grown by each symmetry in turn (rotations as one group).
+    let mut evidence = input.to_vec();
+    let s2 = spacing * spacing;
+    let apply_group = |group: &[Symmetry], evidence: &mut Vec<[f32; 3]>| {
+        let tree = KdTree::new(evidence);
+        let mut added: Vec<[f32; 3]> = Vec::new();
+        for s in group {
+            added.extend(
+                evidence
+                    .iter()
+                    .map(|&p| s.apply(p))
+                    .filter(|q| tree.nearest(q).is_none_or(|nb| nb.dist2 > s2))
+                    .filter(|&q| !obs.free.is_free(q)),
+            );
+        }
+        // Images of different group members may coincide: thin them to the spacing.
+        added = thin(&added, spacing);
+        evidence.extend(added);
+    };
+    let (mirrors, rotations): (Vec<Symmetry>, Vec<Symmetry>) = symmetries
+        .iter()
+        .partition(|s| matches!(s, Symmetry::Mirror { .. }));
+    for m in &mirrors {
+        apply_group(std::slice::from_ref(m), &mut evidence);
+    }
+    if !rotations.is_empty() {
+        apply_group(&rotations, &mut evidence);
+    }
+
+    let hull = if params.hull {
+        carved_hull(&evidence, &obs.free, 3.0 * spacing, spacing, seed)?
+    } else {
+        Vec::new()
+    };
+    let hull_points = hull.len();
+    let mut positions = evidence.clone();
+    positions.extend(hull);
+    let labels = height_labels(&positions);
+    let mut cloud = PointCloud::from_positions(positions);
+    cloud.attributes.insert(
+        PART.into(),
+        Attribute::Label {
+            values: labels,
+            names: GENERIC_PARTS.iter().map(|s| (*s).to_owned()).collect(),
+        },
+    );
+    Ok(GenericFit {
+        cloud,
+        evidence,
+        symmetries,
+        hull_points,
+    })
+}
+
+/// Points at least `spacing` apart (a greedy pass in order; deterministic).
+fn thin(points: &[[f32; 3]], spacing: f32) -> Vec<[f32; 3]> {
+    // A voxel grid of cell `spacing`: one point per cell keeps the density of the evidence.
+    let mut seen = std::collections::HashSet::new();
+    points
+        .iter()
+        .copied()
+        .filter(|p| {
+            #[allow(clippy::cast_possible_truncation)]
+            let key = p.map(|c| (c / spacing).floor() as i64);
+            seen.insert(key)
+        })
+        .collect()
+}
+
+/// Generic part labels: height bands along +y over the points' extent.
+fn height_labels(points: &[[f32; 3]]) -> Vec<u32> {
+    let (lo, hi) = points
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p[1]), hi.max(p[1]))
+        });
+    let h = (hi - lo).max(1e-9);
+    points
+        .iter()
+        .map(|p| height_band((p[1] - lo) / h))
+        .collect()
+}
+
+/// The convex hull of `evidence` sampled at its density, without the points in free space
+/// or within `r` of the evidence.
+fn carved_hull(
+    evidence: &[[f32; 3]],
+    free: &FreeSpace,
+    r: f32,
+    spacing: f32,
+    seed: u64,
+) -> Result<Vec<[f32; 3]>, GenerateError> {
+    let pts: Vec<parry3d::math::Vector> = evidence
+        .iter()
+        .map(|p| parry3d::math::Vector::new(p[0], p[1], p[2]))
+        .collect();
+    let Ok((verts, faces)) = parry3d::transformation::try_convex_hull(&pts) else {
+        // A flat or degenerate evidence has no volume to fill.
+        return Ok(Vec::new());
+    };
+    let mesh = TriMesh {
+        vertices: verts.iter().map(|v| [v.x, v.y, v.z]).collect(),
+        faces,
+        normals: None,
+        face_parts: None,
+        part_names: Vec::new(),
+    };
+    let total: f32 = mesh.faces.iter().map(|f| mesh.face_area(f)).sum();
+    // A uniform sample of density ρ has median nearest-neighbour distance ≈ 0.5/√ρ.
+    let density = 0.25 / (spacing * spacing);
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let count = ((total * density) as usize).min(200_000);
+    if count == 0 || !total.is_finite() {
+        return Ok(Vec::new());
+    }
+    let sample = match sample_mesh(&mesh, count, seed ^ 0x4875_6c6c) {
+        Ok(s) => s,
+        Err(crate::geom::GeomError::ZeroArea) => return Ok(Vec::new()),
+        Err(e) => return Err(geom("sampling the generic prior's hull")(e)),
+    };
+    let tree = KdTree::new(evidence);
+    let r2 = r * r;
+    let out = sample
+        .positions
+        .into_iter()
+        .filter(|p| tree.nearest(p).is_some_and(|nb| nb.dist2 > r2) && !free.is_free(*p))
+        .collect();
+    Ok(out)
+}

@@ -1,0 +1,142 @@
+//! The category-agnostic prior (`generate::generic`) on shapes with known answers: a box
+//! (two vertical mirror planes and a horizontal one), a cylinder (a rotation about +y), and
+//! the pipeline run on a prompt no family names.
+#![allow(clippy::unwrap_used)]
+
+use glam::Vec3;
+use tosc::cloud::{PointCloud, TriMesh};
+use tosc::generate::{GenericParams, Symmetry, fit_generic};
+use tosc::geom::metrics::chamfer_l2;
+use tosc::pipeline::{Pipeline, PipelineInput, PipelineParams, Stage};
+use tosc::shapes::build::{Edges, revolve, rounded_box};
+use tosc::shapes::surface::sample_outer_surface;
+use tosc::shapes::{CategoryPrompt, ScanParams, Viewpoints, scan};
+
+/// One view of `mesh` from `direction` (object → camera), with the scanner's noise, dropout
+/// and occluder: (partial, its sensor position, dense truth).
+fn view(mesh: &TriMesh, direction: [f32; 3], seed: u64) -> (PointCloud, [f32; 3], Vec<[f32; 3]>) {
+    let params = ScanParams {
+        views: 1,
+        seed,
+        viewpoints: Viewpoints::Directions(vec![direction]),
+        ..ScanParams::default()
+    };
+    let s = scan(mesh, &params).unwrap().into_iter().next().unwrap();
+    let truth = sample_outer_surface(mesh, 8192, seed + 1)
+        .unwrap()
+        .positions;
+    (s.partial, s.camera.pose.position, truth)
+}
+
+fn elevated(azimuth_deg: f32, elevation_deg: f32) -> [f32; 3] {
+    let (a, e) = (azimuth_deg.to_radians(), elevation_deg.to_radians());
+    [e.cos() * a.cos(), e.sin(), e.cos() * a.sin()]
+}
+
+fn mirrors(s: &[Symmetry]) -> Vec<Vec3> {
+    s.iter()
+        .filter_map(|s| match s {
+            Symmetry::Mirror { normal, .. } => Some(Vec3::from(*normal)),
+            Symmetry::Rotation { .. } => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_box_is_completed_by_its_mirror_planes() {
+    let mesh = rounded_box(Vec3::new(0.08, 0.05, 0.03), Edges::Sharp).unwrap();
+    let (partial, eye, truth) = view(&mesh, elevated(35.0, 30.0), 3);
+    let fit = fit_generic(&partial.positions, eye, &GenericParams::default(), 0).unwrap();
+    let normals = mirrors(&fit.symmetries);
+    // The box's planes are x, y and z; at least the two vertical ones are found, each
+    // within 5° of its axis.
+    for axis in [Vec3::X, Vec3::Z] {
+        assert!(
+            normals.iter().any(|n| n.dot(axis).abs() > 0.996),
+            "no mirror plane along {axis:?}: {normals:?}"
+        );
+    }
+    let input = chamfer_l2(&partial.positions, &truth).unwrap();
+    let prior = chamfer_l2(&fit.cloud.positions, &truth).unwrap();
+    assert!(
+        prior < 0.25 * input,
+        "the generic prior {prior:.2e} is not 4x closer to the box than the scan {input:.2e}"
+    );
+}
+
+#[test]
+fn a_cylinder_is_completed_by_its_rotation() {
+    // A tumbler-like solid of revolution, 12 cm tall, radius 3.5-4 cm.
+    let profile = [[0.0, 0.0], [0.035, 0.0], [0.04, 0.12], [0.0, 0.12]];
+    let mesh = revolve(&profile, 64).unwrap();
+    let (partial, eye, truth) = view(&mesh, elevated(10.0, 25.0), 5);
+    let fit = fit_generic(&partial.positions, eye, &GenericParams::default(), 0).unwrap();
+    let axis = fit.symmetries.iter().find_map(|s| match s {
+        Symmetry::Rotation { axis, .. } => Some(Vec3::from(*axis)),
+        Symmetry::Mirror { .. } => None,
+    });
+    let axis = axis.expect("no rotation found on a solid of revolution");
+    assert!(axis.dot(Vec3::Y).abs() > 0.99, "rotation axis {axis:?}");
+    let input = chamfer_l2(&partial.positions, &truth).unwrap();
+    let prior = chamfer_l2(&fit.cloud.positions, &truth).unwrap();
+    assert!(
+        prior < 0.25 * input,
+        "the generic prior {prior:.2e} is not 4x closer to the cylinder than the scan {input:.2e}"
+    );
+}
+
+#[test]
+fn free_space_rejects_a_false_symmetry() {
+    // An L-shaped block seen from the open side of the L: mirroring the long arm onto the
+    // short one would put surface where the camera saw through.
+    let a = rounded_box(Vec3::new(0.08, 0.02, 0.02), Edges::Sharp).unwrap();
+    let b = tosc::shapes::build::translated(
+        &rounded_box(Vec3::new(0.02, 0.05, 0.02), Edges::Sharp).unwrap(),
+        Vec3::new(-0.06, 0.07, 0.0),
+    );
+    let mesh = tosc::shapes::build::merge(&[a, b]);
+    let (partial, eye, _) = view(&mesh, elevated(90.0, 20.0), 7);
+    let fit = fit_generic(&partial.positions, eye, &GenericParams::default(), 0).unwrap();
+    // No mirror with an x normal (which would copy the upright arm to +x).
+    assert!(
+        mirrors(&fit.symmetries)
+            .iter()
+            .all(|n| n.dot(Vec3::X).abs() < 0.9),
+        "{:?}",
+        fit.symmetries
+    );
+}
+
+#[test]
+fn any_category_word_runs_the_pipeline_on_the_generic_prior() {
+    let mesh = rounded_box(Vec3::new(0.07, 0.1, 0.03), Edges::Sharp).unwrap();
+    let (partial, _, truth) = view(&mesh, elevated(30.0, 35.0), 11);
+    let mut p = Pipeline::new(PipelineParams::default(), None);
+    p.set_input(PipelineInput {
+        cloud: partial.clone(),
+        category: CategoryPrompt::new("cracker box").unwrap(),
+        task: "open the top of the cracker box".into(),
+    });
+    p.run_quiet(Stage::Fuse).unwrap();
+    let g = p.generate_output().unwrap();
+    let prior = g.prior.as_ref().unwrap();
+    assert_eq!(prior.category, None);
+    assert!(
+        prior.describe().starts_with("prior:generic"),
+        "{}",
+        prior.describe()
+    );
+    // The generic lexicon: "open the top" is a use, on the top band.
+    let r = p.regions_output().unwrap();
+    assert_eq!(r.parts, ["top"]);
+    assert!(r.input.iter().any(|&b| b) && !r.input.iter().all(|&b| b));
+    // Every fused candidate is closer to the truth than the scan.
+    let input = chamfer_l2(&partial.positions, &truth).unwrap();
+    for (i, c) in p.fuse_output().unwrap().candidates.iter().enumerate() {
+        let cd = chamfer_l2(&c.positions, &truth).unwrap();
+        assert!(
+            cd < input,
+            "candidate {i}: {cd:.2e} vs the scan's {input:.2e}"
+        );
+    }
+}
