@@ -208,7 +208,8 @@ pub struct SampleResult {
     pub category: CategoryPrompt,
     /// Which prior served it ([`crate::generate::FittedPrior::describe`]).
     pub prior: Option<String>,
-    /// A family prior's up axis in the object frame (`None`: generic or no prior).
+    /// A family prior's up axis in the object frame (`None`: generic, no prior, or a family
+    /// whose +y is not its top at rest).
     pub prior_up: Option<[f32; 3]>,
     /// Object seed.
     pub object_seed: u64,
@@ -654,7 +655,7 @@ fn evaluate_sample(
     let fitted = pipeline.generate_output().and_then(|g| g.prior.as_ref());
     let prior = fitted.map(crate::generate::FittedPrior::describe);
     let prior_up = fitted
-        .filter(|f| f.category.is_some())
+        .filter(|f| f.category.is_some_and(Category::rests_upright))
         .map(crate::generate::FittedPrior::up);
     let full = metrics(&restore.restored.positions)?;
     let grasps = match grasp_model {

@@ -99,8 +99,8 @@ pub struct PriorParams {
     pub sensor: Option<[f32; 3]>,
     /// Gravity's "up" in the cloud's frame (default +y, the object frame's convention:
     /// the scanner, the benchmarks and the grasp stage's default share it); `None`: unknown.
-    /// A template (standing along its +y) is never fitted with its up axis below this
-    /// horizon unless every fit is: without it, a vessel seen from near the horizon fits
+    /// A template whose +y is its top at rest ([`Category::rests_upright`]: all but the
+    /// hammer) is never fitted with its up axis below this horizon unless every fit is: without it, a vessel seen from near the horizon fits
     /// upside down as well as upright (module docs, step 1).
     pub gravity_up: Option<[f32; 3]>,
     /// The category-agnostic prior, for prompts that name no family (see
@@ -282,7 +282,11 @@ pub fn fit_prior(
         eye: params.sensor.or(camera.map(|c| c.pose.position)),
         icp: &icp_params,
         try_upside_down: params.sensor.is_some() || params.gravity_up.is_some(),
-        gravity_up: params.gravity_up.map(glam::Vec3::from),
+        // The hammer's model stands on its handle; at rest its +y is horizontal.
+        gravity_up: params
+            .gravity_up
+            .filter(|_| category.rests_upright())
+            .map(glam::Vec3::from),
         cancel,
     };
     let fits: Vec<Result<(TemplateFit, PointCloud, Similarity), GenerateError>> =

@@ -119,6 +119,14 @@ impl Category {
         }
     }
 
+    /// Whether the model's +y is where the object's top is when it rests on a table (every
+    /// family but the hammer, which stands on its handle's end along +y and rests on its
+    /// side).
+    #[must_use]
+    pub fn rests_upright(self) -> bool {
+        self != Self::Hammer
+    }
+
     /// Part names of the generated meshes, in label order (`TriMesh::part_names`).
     #[must_use]
     pub fn parts(self) -> &'static [&'static str] {
