@@ -33,6 +33,16 @@ fn elevated(azimuth_deg: f32, elevation_deg: f32) -> [f32; 3] {
     [e.cos() * a.cos(), e.sin(), e.cos() * a.sin()]
 }
 
+/// The generic prior is at least 4× closer (CD-ℓ2) to the truth than the scan.
+fn assert_four_times_closer(what: &str, prior: &PointCloud, scan: &PointCloud, truth: &[[f32; 3]]) {
+    let input = chamfer_l2(&scan.positions, truth).unwrap();
+    let prior = chamfer_l2(&prior.positions, truth).unwrap();
+    assert!(
+        prior < 0.25 * input,
+        "the generic prior {prior:.2e} is not 4x closer to the {what} than the scan {input:.2e}"
+    );
+}
+
 fn mirrors(s: &[Symmetry]) -> Vec<Vec3> {
     s.iter()
         .filter_map(|s| match s {
@@ -56,12 +66,7 @@ fn a_box_is_completed_by_its_mirror_planes() {
             "no mirror plane along {axis:?}: {normals:?}"
         );
     }
-    let input = chamfer_l2(&partial.positions, &truth).unwrap();
-    let prior = chamfer_l2(&fit.cloud.positions, &truth).unwrap();
-    assert!(
-        prior < 0.25 * input,
-        "the generic prior {prior:.2e} is not 4x closer to the box than the scan {input:.2e}"
-    );
+    assert_four_times_closer("box", &fit.cloud, &partial, &truth);
 }
 
 #[test]
@@ -77,12 +82,7 @@ fn a_cylinder_is_completed_by_its_rotation() {
     });
     let axis = axis.expect("no rotation found on a solid of revolution");
     assert!(axis.dot(Vec3::Y).abs() > 0.99, "rotation axis {axis:?}");
-    let input = chamfer_l2(&partial.positions, &truth).unwrap();
-    let prior = chamfer_l2(&fit.cloud.positions, &truth).unwrap();
-    assert!(
-        prior < 0.25 * input,
-        "the generic prior {prior:.2e} is not 4x closer to the cylinder than the scan {input:.2e}"
-    );
+    assert_four_times_closer("cylinder", &fit.cloud, &partial, &truth);
 }
 
 #[test]

@@ -49,7 +49,7 @@ use crate::geom::kdtree::KdTree;
 use crate::geom::pca::PrincipalFrame;
 use crate::geom::sampling::sample_mesh;
 use crate::geom::spacing::median_spacing;
-use crate::shapes::prompt::{GENERIC_PARTS, height_band};
+use crate::shapes::prompt::{GENERIC_PARTS, height_bands};
 
 /// Width and height of the free-space depth map, pixels.
 const FREE_SPACE_PX: u32 = 192;
@@ -557,7 +557,7 @@ pub fn fit_generic(
     let hull_points = hull.len();
     let mut positions = evidence.clone();
     positions.extend(hull);
-    let labels = height_labels(&positions);
+    let labels = height_bands(&positions);
     let mut cloud = PointCloud::from_positions(positions);
     cloud.attributes.insert(
         PART.into(),
@@ -574,7 +574,7 @@ pub fn fit_generic(
     })
 }
 
-/// Points at least `spacing` apart (a greedy pass in order; deterministic).
+/// One point per `spacing`-sized voxel, the first in order (deterministic).
 fn thin(points: &[[f32; 3]], spacing: f32) -> Vec<[f32; 3]> {
     // A voxel grid of cell `spacing`: one point per cell keeps the density of the evidence.
     let mut seen = std::collections::HashSet::new();
@@ -586,20 +586,6 @@ fn thin(points: &[[f32; 3]], spacing: f32) -> Vec<[f32; 3]> {
             let key = p.map(|c| (c / spacing).floor() as i64);
             seen.insert(key)
         })
-        .collect()
-}
-
-/// Generic part labels: height bands along +y over the points' extent.
-fn height_labels(points: &[[f32; 3]]) -> Vec<u32> {
-    let (lo, hi) = points
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p[1]), hi.max(p[1]))
-        });
-    let h = (hi - lo).max(1e-9);
-    points
-        .iter()
-        .map(|p| height_band((p[1] - lo) / h))
         .collect()
 }
 

@@ -16,7 +16,7 @@ use super::{Regions, RegionsError, RegionsParams, RegionsRequest};
 use crate::cloud::PointCloud;
 use crate::generate::fit_prior;
 use crate::geom::kdtree::KdTree;
-use crate::shapes::prompt::height_band;
+use crate::shapes::prompt::height_bands;
 use crate::shapes::{TaskParts, prompt::GENERIC_PARTS, task_parts_for};
 
 /// The part masks (see the module docs).
@@ -119,15 +119,9 @@ fn by_height(task: &TaskParts, req: &RegionsRequest<'_>) -> Regions {
         .map(|p| task.parts.iter().any(|t| t == p))
         .collect();
     let mask = |points: &[[f32; 3]]| -> Vec<bool> {
-        let (lo, hi) = points
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p[1]), hi.max(p[1]))
-            });
-        let h = (hi - lo).max(1e-9);
-        points
-            .iter()
-            .map(|p| wanted[height_band((p[1] - lo) / h) as usize])
+        height_bands(points)
+            .into_iter()
+            .map(|b| wanted[b as usize])
             .collect()
     };
     let candidates = req

@@ -76,6 +76,21 @@ pub fn height_band(t: f32) -> u32 {
     }
 }
 
+/// Each point's [`height_band`] over the points' own extent along +y.
+#[must_use]
+pub fn height_bands(points: &[[f32; 3]]) -> Vec<u32> {
+    let (lo, hi) = points
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p[1]), hi.max(p[1]))
+        });
+    let h = (hi - lo).max(1e-9);
+    points
+        .iter()
+        .map(|p| height_band((p[1] - lo) / h))
+        .collect()
+}
+
 /// A category prompt: the text as given and the family it names (module docs).
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct CategoryPrompt {
