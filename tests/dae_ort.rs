@@ -55,7 +55,7 @@ fn onnxruntime_matches_tract() {
 
     let out_dir = dir.path().join("restored");
     let output = Command::new(env!("CARGO_BIN_EXE_tosc"))
-        .args(["score", "--json", "--full", "--backend"])
+        .args(["score", "--json", "--full", "--as-given", "--backend"])
         .arg(format!("ort:{}", lib.display()))
         .arg("--restored")
         .arg(&out_dir)

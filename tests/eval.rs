@@ -190,6 +190,31 @@ fn ycb_test_scans_are_virtual_scans_of_the_real_mesh() {
     .expect("the benchmark runs");
     assert_eq!(report.samples.len(), 2);
     assert!(report.samples.iter().all(|s| s.group == "003_cracker_box"));
+    // Every candidate measured against the truth, and the DAE's logit beside it: the
+    // ranking line says how the choice compares with a random candidate.
+    for s in &report.samples {
+        assert_eq!(s.candidates.len(), params.scales.len());
+        assert_eq!(s.logits.len(), s.candidates.len());
+        assert!(s.candidates.iter().all(|c| c.is_finite() && *c > 0.0));
+        let best =
+            (0..s.logits.len()).fold(0, |b, i| if s.logits[i] > s.logits[b] { i } else { b });
+        assert_eq!(s.chosen, best, "the DAE chose the highest logit");
+    }
+    // --objects picks objects by id and names an unknown one.
+    let only = EvalParams {
+        objects: vec!["no_such_object".into()],
+        grasps: 0,
+        ..params.clone()
+    };
+    let e = run(&only, &model, &AtomicBool::new(false), &mut |_, _| {}).unwrap_err();
+    assert!(e.to_string().contains("no_such_object"), "{e}");
+    let ranking = report.ranking.expect("a ranking");
+    assert_eq!(ranking.samples, 2);
+    assert!((0.0..=1.0).contains(&ranking.beats_random.mean));
+    assert!(
+        (ranking.closest_by_chance - 0.5).abs() < 1e-9,
+        "1/4 per sample"
+    );
     let table = markdown(&report);
     assert!(table.contains("virtual scans of the YCB test meshes"));
     // Stage 9 on the restored shape, measured against the true mesh.

@@ -140,3 +140,39 @@ fn any_category_word_runs_the_pipeline_on_the_generic_prior() {
         );
     }
 }
+
+#[test]
+fn the_support_plane_fills_what_the_camera_cannot_see() {
+    // A box lying on a table seen from above: its top and two sides are in view, the
+    // corner behind and the bottom face are not. Without symmetries, only the support
+    // (the plane under the lowest observed point, gravity +y) fills them.
+    let mesh = rounded_box(Vec3::new(0.05, 0.02, 0.035), Edges::Sharp).unwrap();
+    let (partial, eye, truth) = view(&mesh, elevated(30.0, 55.0), 7);
+    let bare = GenericParams {
+        symmetry: false,
+        support: false,
+        ..GenericParams::default()
+    };
+    let supported = GenericParams {
+        support: true,
+        ..bare
+    };
+    let without = fit_generic(&partial.positions, eye, &bare, 0).unwrap();
+    let with = fit_generic(&partial.positions, eye, &supported, 0).unwrap();
+    let cd = |c: &PointCloud| chamfer_l2(&c.positions, &truth).unwrap();
+    assert!(
+        cd(&with.cloud) < 0.7 * cd(&without.cloud),
+        "with the support {:.2e}, without {:.2e}",
+        cd(&with.cloud),
+        cd(&without.cloud)
+    );
+    assert!(with.hull_points > without.hull_points);
+    // The box's bottom (y = -0.02) is where the support put the hull's floor.
+    let floor = with
+        .cloud
+        .positions
+        .iter()
+        .map(|p| p[1])
+        .fold(f32::INFINITY, f32::min);
+    assert!((floor + 0.02).abs() < 0.004, "floor at {floor}");
+}

@@ -52,6 +52,16 @@ pub struct EvalArgs {
     /// Give the prior generator each scan's camera position (`tosc run --sensor`).
     #[arg(long)]
     pub sensor: bool,
+    /// Serve every prompt by the category-agnostic prior (`tosc run --generic`).
+    #[arg(long)]
+    pub generic: bool,
+    /// The prior generator's parameters, a JSON file of `PriorParams` (fields left out
+    /// keep their defaults; `--sensor` and `--generic` apply on top).
+    #[arg(long, value_name = "FILE")]
+    pub prior: Option<PathBuf>,
+    /// YCB: only these objects, comma-separated ids (`025_mug,048_hammer`).
+    #[arg(long, value_delimiter = ',')]
+    pub objects: Vec<String>,
     /// The DAE model (default: the shipped assets/models/dae.onnx).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -104,16 +114,29 @@ pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
         Benchmark::Procedural => defaults.count,
         Benchmark::Ycb(_) => usize::MAX,
     });
-    let params = EvalParams {
-        benchmark,
-        scans: a.scans.unwrap_or(defaults.scans),
-        count,
-        seed: a.seed.unwrap_or(defaults.seed),
-        scales: a.scales.clone().unwrap_or(defaults.scales),
-        ablations: a.ablations,
-        grasps: a.grasps,
-        sensor: a.sensor,
-    };
+    let params =
+        EvalParams {
+            benchmark,
+            scans: a.scans.unwrap_or(defaults.scans),
+            count,
+            seed: a.seed.unwrap_or(defaults.seed),
+            scales: a.scales.clone().unwrap_or(defaults.scales),
+            ablations: a.ablations,
+            grasps: a.grasps,
+            sensor: a.sensor,
+            generic: a.generic,
+            objects: a.objects.clone(),
+            prior: match &a.prior {
+                Some(path) => {
+                    let text = std::fs::read_to_string(path)
+                        .with_context(|| format!("cannot read {}", path.display()))?;
+                    Some(serde_json::from_str(&text).with_context(|| {
+                        format!("{} is not a prior parameter file", path.display())
+                    })?)
+                }
+                None => None,
+            },
+        };
     let grasp_model: Option<Arc<dyn crate::pipeline::GraspModel>> = if a.grasps > 0 {
         Some(Arc::new(super::run::load_grasp_model(
             a.grasp_model.clone(),

@@ -1,6 +1,8 @@
 //! `tosc score CLOUD... [--model M] [--backend tract|ort:LIB] [--restored OUT.ply]`: DAE
 //! plausibility (the paper's Eq. 7) of candidate clouds, with the per-dimension terms, and
-//! the restored cloud on request (stages 7–8).
+//! the restored cloud on request (stages 7–8). Each cloud is scored in the canonical frame
+//! the model finds for it (`pipeline::find_frame`: the most plausible of 48 axis-aligned
+//! orientations), printed with its up axis; `--as-given` scores it as it lies.
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +14,7 @@ use super::GlobalArgs;
 use super::common::{emit, load_dae, load_points};
 use crate::cloud::PointCloud;
 use crate::cloud::io;
+use crate::pipeline::score::turn;
 
 /// Arguments of `tosc score`.
 #[derive(Debug, Args)]
@@ -32,6 +35,22 @@ pub struct ScoreArgs {
     /// Print every `μ_j` and `σ_j`, not only a summary of the terms.
     #[arg(long)]
     pub full: bool,
+    /// Score each cloud as it lies, without looking for its canonical frame.
+    #[arg(long)]
+    pub as_given: bool,
+}
+
+/// The frame a cloud was scored in.
+#[derive(Serialize)]
+struct FrameOut {
+    /// `"given"` or `"principal"`: the axes the orientation is built on.
+    basis: String,
+    /// The model's up (+y) in the cloud's frame.
+    up: [f64; 3],
+    /// The rotation R (row-major): the cloud's p was scored as Rᵀp.
+    rotation: [[f64; 3]; 3],
+    /// The plausibility of the cloud as it lies, for comparison.
+    plausibility_as_given: f32,
 }
 
 #[derive(Serialize)]
@@ -57,6 +76,8 @@ struct Scored {
     sigma: Option<Vec<f32>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     restored: Option<PathBuf>,
+    /// The canonical frame it was scored in (`None` with `--as-given`).
+    frame: Option<FrameOut>,
 }
 
 #[derive(Serialize)]
@@ -78,6 +99,25 @@ fn restored_path(out: &Path, cloud: &Path, many: bool) -> PathBuf {
     }
 }
 
+/// Each cloud's canonical frame (none with `--as-given`).
+fn found_frames(
+    dae: &crate::models::dae::Dae,
+    a: &ScoreArgs,
+    clouds: &[Vec<[f32; 3]>],
+) -> anyhow::Result<Vec<crate::pipeline::FoundFrame>> {
+    if a.as_given {
+        return Ok(Vec::new());
+    }
+    a.clouds
+        .iter()
+        .zip(clouds)
+        .map(|(path, c)| {
+            crate::pipeline::find_frame(dae, c)
+                .with_context(|| format!("cannot find a canonical frame for {}", path.display()))
+        })
+        .collect()
+}
+
 pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
     let dae = load_dae(a.model.as_deref(), &a.backend)?;
     let clouds: Vec<Vec<[f32; 3]>> = a
@@ -85,11 +125,20 @@ pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| load_points(g, p, dae.n_points()).map(|c| c.positions))
         .collect::<anyhow::Result<_>>()?;
+    let frames = found_frames(&dae, a, &clouds)?;
+    let turned: Vec<Vec<[f32; 3]>> = clouds
+        .iter()
+        .enumerate()
+        .map(|(i, c)| match frames.get(i) {
+            Some(f) => c.iter().map(|&p| turn(&f.rotation, p, true)).collect(),
+            None => c.clone(),
+        })
+        .collect();
     // Without `--restored` the decoder is not needed: the graph cut down to μ and σ.
     let outputs = if a.restored.is_some() {
-        dae.run_batch(&clouds)
+        dae.run_batch(&turned)
     } else {
-        dae.score_batch(&clouds)
+        dae.score_batch(&turned)
     }
     .with_context(|| format!("cannot run {}", dae.path().display()))?;
     let many = a.clouds.len() > 1;
@@ -97,7 +146,8 @@ pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     }
     let mut candidates = Vec::with_capacity(outputs.len());
-    for ((path, cloud), o) in a.clouds.iter().zip(&clouds).zip(&outputs) {
+    for (i, ((path, cloud), o)) in a.clouds.iter().zip(&clouds).zip(&outputs).enumerate() {
+        let frame = frames.get(i);
         let terms = o.terms();
         let mut ranked: Vec<(usize, f32)> = terms.iter().copied().enumerate().collect();
         ranked.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
@@ -106,7 +156,13 @@ pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
         let restored = match &a.restored {
             Some(out) => {
                 let dest = restored_path(out, path, many);
-                io::write_cloud(&dest, &PointCloud::from_positions(o.restored.clone()))?;
+                // Back from the canonical frame into the cloud's own.
+                let back = o
+                    .restored
+                    .iter()
+                    .map(|&p| frame.map_or(p, |f| turn(&f.rotation, p, false)))
+                    .collect();
+                io::write_cloud(&dest, &PointCloud::from_positions(back))?;
                 Some(dest)
             }
             None => None,
@@ -126,6 +182,13 @@ pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
             mu: a.full.then(|| o.mu.clone()),
             sigma: a.full.then(|| o.sigma.clone()),
             restored,
+            frame: frame.map(|f| FrameOut {
+                basis: f.basis.clone(),
+                up: f.up(),
+                rotation: f.rotation,
+                #[allow(clippy::cast_possible_truncation)]
+                plausibility_as_given: (1.0 / (1.0 + (-f.logit_as_given).exp())) as f32,
+            }),
         });
     }
     let best = candidates
@@ -139,31 +202,41 @@ pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
         best,
         candidates,
     };
-    emit(g, &out, || {
-        let mut lines = Vec::new();
-        for (i, c) in out.candidates.iter().enumerate() {
-            let lowest: Vec<String> = c
-                .terms
-                .lowest
-                .iter()
-                .map(|(j, t)| format!("{j}:{t:+.2}"))
-                .collect();
+    emit(g, &out, || text(&out))
+}
+
+/// The human-readable report.
+fn text(out: &ScoreOut) -> String {
+    let mut lines = Vec::new();
+    for (i, c) in out.candidates.iter().enumerate() {
+        let lowest: Vec<String> = c
+            .terms
+            .lowest
+            .iter()
+            .map(|(j, t)| format!("{j}:{t:+.2}"))
+            .collect();
+        lines.push(format!(
+            "{}{}: plausibility {:.4} (Σ(½−μ) = {:+.3}; terms min {:+.3} mean {:+.3} max {:+.3}; lowest {})",
+            if i == out.best { "* " } else { "  " },
+            c.cloud.display(),
+            c.plausibility,
+            c.terms.sum,
+            c.terms.min,
+            c.terms.mean,
+            c.terms.max,
+            lowest.join(" ")
+        ));
+        if let Some(f) = &c.frame {
             lines.push(format!(
-                "{}{}: plausibility {:.4} (Σ(½−μ) = {:+.3}; terms min {:+.3} mean {:+.3} max {:+.3}; lowest {})",
-                if i == out.best { "* " } else { "  " },
-                c.cloud.display(),
-                c.plausibility,
-                c.terms.sum,
-                c.terms.min,
-                c.terms.mean,
-                c.terms.max,
-                lowest.join(" ")
+                "    canonical frame: up = [{:+.2}, {:+.2}, {:+.2}] on the {} axes \
+                 (as it lies: plausibility {:.4})",
+                f.up[0], f.up[1], f.up[2], f.basis, f.plausibility_as_given
             ));
-            if let Some(r) = &c.restored {
-                lines.push(format!("    restored -> {}", r.display()));
-            }
         }
-        lines.push(format!("model {} on {}", out.model.display(), out.backend));
-        lines.join("\n")
-    })
+        if let Some(r) = &c.restored {
+            lines.push(format!("    restored -> {}", r.display()));
+        }
+    }
+    lines.push(format!("model {} on {}", out.model.display(), out.backend));
+    lines.join("\n")
 }

@@ -94,6 +94,14 @@ pub struct EvalParams {
     /// Give the prior generator the scan camera's position (`PriorParams::sensor`; the
     /// reference's `viewpoint.json` carries it too). Default false: the estimated view.
     pub sensor: bool,
+    /// Serve every prompt by the category-agnostic prior (`PriorParams::generic_only`,
+    /// `tosc run --generic`). Default false: the prompt chooses.
+    pub generic: bool,
+    /// YCB: only these object ids (empty: every object of the split).
+    pub objects: Vec<String>,
+    /// The prior generator's parameters (`None`: its defaults); `sensor` and `generic`
+    /// apply on top.
+    pub prior: Option<PriorParams>,
 }
 
 impl Default for EvalParams {
@@ -107,6 +115,9 @@ impl Default for EvalParams {
             ablations: true,
             grasps: 0,
             sensor: false,
+            generic: false,
+            objects: Vec::new(),
+            prior: None,
         }
     }
 }
@@ -226,6 +237,12 @@ pub struct SampleResult {
     pub variants: Vec<(Variant, Scores)>,
     /// The candidate the DAE chose (full method).
     pub chosen: usize,
+    /// Each fused candidate's CD-ℓ2 against the truth (metres, object frame), before
+    /// restoration: how the DAE's choice ranks among them ([`report::Ranking`]).
+    pub candidates: Vec<f64>,
+    /// Each candidate's logit `Σ(½ − μ_j)` from the shape model (the plausibility before its
+    /// sigmoid, which saturates), in the same order.
+    pub logits: Vec<f64>,
     /// The full method's grasps against the true mesh, when asked for.
     pub grasps: Option<GraspFigures>,
 }
@@ -260,6 +277,8 @@ pub struct EvalReport {
     pub categories: Vec<report::CategoryRow>,
     /// Per category: the full method against the input, and upside-down priors.
     pub headline: report::Headline,
+    /// How the DAE's choice ranks among the candidates ([`report::ranking`]).
+    pub ranking: Option<report::Ranking>,
     /// The full method's grasps over the samples, when asked for.
     pub grasps: Option<report::GraspRow>,
 }
@@ -561,7 +580,19 @@ pub fn run_with_grasps(
                     "the YCB train split has no task table: evaluate on --split test".into(),
                 ));
             }
-            ids.into_iter().map(|id| (dir.clone(), id)).collect()
+            if let Some(bad) = params.objects.iter().find(|o| !ids.contains(o)) {
+                return Err(EvalError::Invalid(format!(
+                    "{bad} is not an object of this YCB split (it has {})",
+                    ids.join(", ")
+                )));
+            }
+            // Each object keeps its place in the whole split, so its scans (seeded by
+            // sample index) are the same with `objects` as without.
+            ids.into_iter()
+                .enumerate()
+                .filter(|(_, id)| params.objects.is_empty() || params.objects.contains(id))
+                .map(|(place, id)| (dir.clone(), id, place))
+                .collect()
         }
     };
     let total = match params.benchmark {
@@ -575,7 +606,9 @@ pub fn run_with_grasps(
             return Err(EvalError::Cancelled);
         }
         let s = if let Benchmark::Ycb(_) = params.benchmark {
-            let (dir, id) = &ycb_objects[index / params.scans];
+            let (dir, id, place) = &ycb_objects[index / params.scans];
+            let scan = index % params.scans;
+            let stream = place * params.scans + scan;
             let fail = |detail: String| EvalError::Sample { index, detail };
             let obj = ycb::test_object(id).ok_or_else(|| fail(format!("{id} has no row")))?;
             if mesh.as_ref().is_none_or(|(m, _)| m != id) {
@@ -583,7 +616,7 @@ pub fn run_with_grasps(
                 mesh = Some((id.clone(), m));
             }
             let (_, m) = mesh.as_ref().ok_or_else(|| fail("no mesh".into()))?;
-            ycb_sample(m, obj, index % params.scans, params.seed, index)?
+            ycb_sample(m, obj, scan, params.seed, stream)?
         } else {
             sample(params.seed, index)?
         };
@@ -605,6 +638,7 @@ pub fn run_with_grasps(
         separation: report::separation(&samples, variants),
         categories,
         headline,
+        ranking: report::ranking(&samples),
         samples,
     })
 }
@@ -625,10 +659,16 @@ fn evaluate_sample(
         ..PipelineParams::default()
     };
     p.generate.scales.clone_from(&params.scales);
-    if params.sensor {
+    if params.sensor || params.generic || params.prior.is_some() {
+        let base = params.prior.clone().unwrap_or_default();
         p.generate.generator = GeneratorSpec::Prior(PriorParams {
-            sensor: Some(s.sensor),
-            ..PriorParams::default()
+            sensor: if params.sensor {
+                Some(s.sensor)
+            } else {
+                base.sensor
+            },
+            generic_only: params.generic || base.generic_only,
+            ..base
         });
     }
     let mut pipeline = Pipeline::new(p, Some(Arc::clone(model)));
@@ -658,6 +698,20 @@ fn evaluate_sample(
         .filter(|f| f.category.is_some_and(Category::rests_upright))
         .map(crate::generate::FittedPrior::up);
     let full = metrics(&restore.restored.positions)?;
+    let candidates = pipeline
+        .fuse_output()
+        .ok_or_else(|| missing("fused candidates"))?
+        .candidates
+        .iter()
+        .map(|c| metrics(&c.positions).map(|m| m.metres.overall.cd_l2))
+        .collect::<Result<Vec<_>, _>>()?;
+    let logits = pipeline
+        .score_output()
+        .ok_or_else(|| missing("scores"))?
+        .kl_terms
+        .iter()
+        .map(|t| t.iter().map(|&v| f64::from(v)).sum())
+        .collect();
     let grasps = match grasp_model {
         Some(gm) if params.grasps > 0 => {
             // Stage 9 on the restored shape, against the true mesh.
@@ -726,5 +780,7 @@ fn evaluate_sample(
         grasps,
         variants,
         chosen,
+        candidates,
+        logits,
     })
 }

@@ -311,6 +311,57 @@ pub fn headline(samples: &[SampleResult], categories: &[CategoryRow]) -> Headlin
     }
 }
 
+/// How the DAE's choice ranks among a sample's fused candidates by their distance to the
+/// truth (CD-ℓ2, metres), over the samples with at least two candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Ranking {
+    /// The share of the other candidates that are farther from the truth than the chosen
+    /// one (ties count half), per sample: the chance that the choice beats a candidate
+    /// drawn at random from the rest. Chance level 0.5.
+    pub beats_random: Interval,
+    /// Samples whose chosen candidate is the closest of all.
+    pub closest: usize,
+    /// The expected count of that by chance (the sum of 1 / candidates).
+    pub closest_by_chance: f64,
+    /// Samples ranked.
+    pub samples: usize,
+}
+
+/// The DAE's ranking over `samples` (see [`Ranking`]); `None` when no sample has two
+/// candidates.
+#[must_use]
+pub fn ranking(samples: &[SampleResult]) -> Option<Ranking> {
+    let (mut beats, mut closest, mut chance) = (Vec::new(), 0, 0.0);
+    for s in samples.iter().filter(|s| s.candidates.len() >= 2) {
+        let Some(&mine) = s.candidates.get(s.chosen) else {
+            continue;
+        };
+        let others = s.candidates.len() - 1;
+        let score: f64 = s
+            .candidates
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != s.chosen)
+            .map(|(_, &c)| match c.total_cmp(&mine) {
+                std::cmp::Ordering::Greater => 1.0,
+                std::cmp::Ordering::Equal => 0.5,
+                std::cmp::Ordering::Less => 0.0,
+            })
+            .sum();
+        beats.push(score / others as f64);
+        if s.candidates.iter().all(|&c| c >= mine) {
+            closest += 1;
+        }
+        chance += 1.0 / s.candidates.len() as f64;
+    }
+    (!beats.is_empty()).then(|| Ranking {
+        beats_random: bootstrap_mean(&beats, 7),
+        closest,
+        closest_by_chance: chance,
+        samples: beats.len(),
+    })
+}
+
 /// Per-category means, in metres.
 #[must_use]
 pub fn categories(samples: &[SampleResult], variants: &[Variant]) -> Vec<CategoryRow> {
@@ -481,6 +532,17 @@ pub fn markdown(report: &EvalReport) -> String {
             h.upside_down.1
         );
     }
+    if let Some(r) = &report.ranking {
+        let b = r.beats_random;
+        let _ = writeln!(
+            out,
+            "**The DAE's choice** among the fused candidates, by their CD-ℓ2 to the truth \
+             (metres): it beats a candidate drawn at random from the others {:.2} [{:.2}, \
+             {:.2}] of the time (chance 0.50) and is the closest of all on {} of {} samples \
+             (chance {:.1}).\n",
+            b.mean, b.lo, b.hi, r.closest, r.samples, r.closest_by_chance
+        );
+    }
     let what = match report.params.benchmark {
         super::Benchmark::Procedural => format!(
             "procedural samples, virtual scans (stream seed {}; the 11 categories and 4 \
@@ -501,13 +563,22 @@ pub fn markdown(report: &EvalReport) -> String {
     };
     let _ = writeln!(
         out,
-        "{} {what}, λ = {:?}, model {}; the prior fitted {}. Ground truth: 16 384 \
+        "{} {what}, λ = {:?}, model {}; {}the prior fitted {}. Ground truth: 16 384 \
          points of the true outer surface; predictions 2048 points; floor: a second, \
          independent 2048-point sample of the true surface. Cells: mean [95 % bootstrap \
          interval, {} resamples of the samples].",
         report.samples.len(),
         report.params.scales,
         report.model,
+        match (report.params.generic, report.params.prior.is_some()) {
+            (true, true) => {
+                "every prompt served by the category-agnostic prior (--generic), prior \
+                 parameters from --prior (in the JSON); "
+            }
+            (true, false) => "every prompt served by the category-agnostic prior (--generic); ",
+            (false, true) => "prior parameters from --prior (in the JSON); ",
+            (false, false) => "",
+        },
         if report.params.sensor {
             "from each scan's camera (--sensor)"
         } else {

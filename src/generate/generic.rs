@@ -31,7 +31,10 @@
 //! 3. **Hull.** What no symmetry reaches is filled by the convex hull of the evidence,
 //!    sampled at the evidence's density and carved by the free space (a mug's opening seen
 //!    from above, the gap between scissor blades): those points are the prior's *holes*,
-//!    which the candidates keep with probability 1 − λ.
+//!    which the candidates keep with probability 1 − λ. Under gravity (+y) the object rests
+//!    on a support at its lowest observed point ([`GenericParams::support`]): the hull spans
+//!    the evidence and its drop onto that plane, so a box's hidden corner and the underside
+//!    of a tool lying flat are filled.
 //!
 //! The prior `Q` is evidence ∪ hull, labelled with the height bands of
 //! [`crate::shapes::prompt::GENERIC_PARTS`] along the frame's up axis (+y), so the task
@@ -72,6 +75,10 @@ pub struct GenericParams {
     pub max_violation: f32,
     /// Smallest share of a mirror's images that must land on observed surface (default 0.3).
     pub min_overlap: f32,
+    /// The object rests on a support under its lowest observed point (gravity along +y):
+    /// the hull reaches down to that plane, so the unseen underside of a box or a tool
+    /// lying flat is filled (default true).
+    pub support: bool,
 }
 
 impl Default for GenericParams {
@@ -81,6 +88,7 @@ impl Default for GenericParams {
             hull: true,
             max_violation: 0.2,
             min_overlap: 0.3,
+            support: true,
         }
     }
 }
@@ -99,7 +107,7 @@ pub struct GenericFit {
 }
 
 /// The free space seen from one eye (module docs, step 1).
-struct FreeSpace {
+pub(crate) struct FreeSpace {
     camera: Camera,
     depth: DepthImage,
     /// Empty pixels that an empty path joins to the image's border (the background); an
@@ -110,7 +118,7 @@ struct FreeSpace {
 }
 
 impl FreeSpace {
-    fn new(points: &[[f32; 3]], eye: [f32; 3], spacing: f32) -> Self {
+    pub(crate) fn new(points: &[[f32; 3]], eye: [f32; 3], spacing: f32) -> Self {
         let c = centroid(points);
         let eye_v = Vec3::from(eye);
         let fwd = (c - eye_v).normalize_or(Vec3::NEG_Z);
@@ -149,7 +157,7 @@ impl FreeSpace {
     }
 
     /// Whether the camera saw through `p` (see the module docs).
-    fn is_free(&self, p: [f32; 3]) -> bool {
+    pub(crate) fn is_free(&self, p: [f32; 3]) -> bool {
         let Some((u, v, z)) = self.camera.project(Vec3::from(p)) else {
             return true;
         };
@@ -550,7 +558,15 @@ pub fn fit_generic(
     }
 
     let hull = if params.hull {
-        carved_hull(&evidence, &obs.free, 3.0 * spacing, spacing, seed)?
+        let mut outline = evidence.clone();
+        if params.support {
+            // The evidence dropped onto the support plane (its lowest point along +y):
+            // the hull then spans the object's footprint down to the table.
+            let floor = evidence.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min);
+            let dropped: Vec<[f32; 3]> = evidence.iter().map(|p| [p[0], floor, p[2]]).collect();
+            outline.extend(thin(&dropped, spacing));
+        }
+        carved_hull(&outline, &evidence, &obs.free, 3.0 * spacing, spacing, seed)?
     } else {
         Vec::new()
     };
@@ -589,16 +605,17 @@ fn thin(points: &[[f32; 3]], spacing: f32) -> Vec<[f32; 3]> {
         .collect()
 }
 
-/// The convex hull of `evidence` sampled at its density, without the points in free space
-/// or within `r` of the evidence.
+/// The convex hull of `outline` sampled at the evidence's density, without the points in
+/// free space or within `r` of the evidence.
 fn carved_hull(
+    outline: &[[f32; 3]],
     evidence: &[[f32; 3]],
     free: &FreeSpace,
     r: f32,
     spacing: f32,
     seed: u64,
 ) -> Result<Vec<[f32; 3]>, GenerateError> {
-    let pts: Vec<parry3d::math::Vector> = evidence
+    let pts: Vec<parry3d::math::Vector> = outline
         .iter()
         .map(|p| parry3d::math::Vector::new(p[0], p[1], p[2]))
         .collect();

@@ -609,6 +609,29 @@ impl Generator for PriorGenerator {
                 cancel,
             )?;
             let r = self.support_radius(spacing, prior.rmse)?;
+            let eye = self.params.sensor.unwrap_or(req.camera.pose.position);
+            let free = super::generic::FreeSpace::new(&distinct, eye, spacing);
+            let placed = &prior.cloud.positions;
+            let violation = placed.iter().filter(|&&p| free.is_free(p)).count() as f64
+                / placed.len().max(1) as f64;
+            let prior_tree = KdTree::new(placed);
+            let r2 = r * r;
+            let covered = distinct
+                .iter()
+                .filter(|p| prior_tree.nearest(p).is_some_and(|nb| nb.dist2 <= r2))
+                .count() as f64
+                / distinct.len().max(1) as f64;
+            tracing::debug!(
+                "{}: violation {violation:.3}, covered {covered:.3}, fit rmse {:.4} m over a {:.4} m spacing, score {:.3e}",
+                prior.describe(),
+                prior.rmse,
+                spacing,
+                prior
+                    .templates
+                    .iter()
+                    .map(|t| t.score)
+                    .fold(f64::INFINITY, f64::min)
+            );
             let evidence = symmetric_evidence(input, &prior, r, spacing);
             (prior, evidence, r)
         } else {

@@ -59,7 +59,7 @@ pub use grasp::{
 };
 pub use input::{InputOutput, InputParams};
 pub use restore::{RestoreOutput, RestoreParams};
-pub use score::{Evaluation, ScoreOutput, ShapeModel};
+pub use score::{Evaluation, FoundFrame, ScoreFrame, ScoreOutput, ShapeModel, find_frame};
 pub use viewpoint::ViewpointOutput;
 
 /// The one table of stages: the [`Stage`] enum, its names and labels, [`StageResult`], the
@@ -594,8 +594,11 @@ impl Pipeline {
                 k7,
                 StageResult::Score,
                 || {
-                    let frame = s3.prior.as_ref().map(|p| p.transform.rotation);
-                    score::run(model.as_deref(), &s6, frame.as_ref())
+                    let rotation = s3.prior.as_ref().map(|p| p.transform.rotation);
+                    let frame = rotation
+                        .as_ref()
+                        .map_or(score::ScoreFrame::Search, score::ScoreFrame::Prior);
+                    score::run(model.as_deref(), &s6, frame)
                 },
             )?;
             if until == Stage::Score {

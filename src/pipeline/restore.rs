@@ -58,7 +58,8 @@ pub fn run(
             "candidate {chosen} chosen, but there are {n}"
         )));
     };
-    let frame = score.frame.as_ref();
+    let frame = score.frame_of(chosen);
+    let frame = frame.as_ref();
     let cloud: Vec<[f32; 3]> = match frame {
         Some(r) => source.positions.iter().map(|&p| turn(r, p, true)).collect(),
         None => source.positions.clone(),
@@ -146,6 +147,7 @@ mod tests {
             kl_terms: vec![vec![0.5]; n],
             best,
             frame,
+            frames: Vec::new(),
         }
     }
 

@@ -71,21 +71,47 @@ pub struct ScoreOutput {
     /// The most plausible candidate (first on ties).
     pub best: usize,
     /// The rotation R (row-major) of the canonical frame the candidates were scored in
-    /// (the fitted prior's; a candidate p was evaluated as Rᵀp), `None` when scored as given.
+    /// (the fitted prior's; a candidate p was evaluated as Rᵀp), `None` when scored as given
+    /// or each in its own found frame ([`ScoreOutput::frames`]).
     #[serde(default)]
     pub frame: Option<[[f64; 3]; 3]>,
+    /// Without a prior, each candidate's own canonical frame ([`find_frame`]), in order;
+    /// empty otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub frames: Vec<FoundFrame>,
+}
+
+impl ScoreOutput {
+    /// The rotation candidate `i` was scored in (and is restored in), if any.
+    #[must_use]
+    pub fn frame_of(&self, i: usize) -> Option<[[f64; 3]; 3]> {
+        self.frame
+            .or_else(|| self.frames.get(i).map(|f| f.rotation))
+    }
+}
+
+/// Which frame stage 7 scores the candidates in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ScoreFrame<'a> {
+    /// The fitted prior's rotation R (module docs).
+    Prior(&'a [[f64; 3]; 3]),
+    /// No prior: each candidate in the frame the model finds for it ([`find_frame`]).
+    Search,
+    /// As given.
+    AsGiven,
 }
 
 /// `R p` for a row-major rotation, `Rᵀ p` with `transpose`.
-pub(super) fn turn(r: &[[f64; 3]; 3], p: [f32; 3], transpose: bool) -> [f32; 3] {
+#[must_use]
+pub fn turn(r: &[[f64; 3]; 3], p: [f32; 3], transpose: bool) -> [f32; 3] {
     let v = [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])];
     let m = |i: usize, j: usize| if transpose { r[j][i] } else { r[i][j] };
     std::array::from_fn(|i| (m(i, 0) * v[0] + m(i, 1) * v[1] + m(i, 2) * v[2]) as f32)
 }
 
-/// Scores every fused candidate, in the canonical frame `frame` (the fitted prior's
-/// rotation, see the module docs) when given and the model wants it
-/// ([`ShapeModel::canonical`]).
+/// Scores every fused candidate in `frame` (the fitted prior's rotation, see the module
+/// docs, or each candidate's found frame) when the model wants a canonical frame
+/// ([`ShapeModel::canonical`]), else as given.
 ///
 /// # Errors
 /// [`StageError::NoModel`] without a model; the model's errors; [`StageError::Model`] when
@@ -93,17 +119,36 @@ pub(super) fn turn(r: &[[f64; 3]; 3], p: [f32; 3], transpose: bool) -> [f32; 3] 
 pub fn run(
     model: Option<&dyn ShapeModel>,
     fused: &FuseOutput,
-    frame: Option<&[[f64; 3]; 3]>,
+    frame: ScoreFrame<'_>,
 ) -> Result<ScoreOutput, StageError> {
     let model = model.ok_or(StageError::NoModel)?;
-    let frame = frame.filter(|_| model.canonical());
+    let frame = if model.canonical() {
+        frame
+    } else {
+        ScoreFrame::AsGiven
+    };
+    let frames = match frame {
+        ScoreFrame::Search => fused
+            .candidates
+            .iter()
+            .map(|c| find_frame(model, &c.positions))
+            .collect::<Result<Vec<_>, _>>()?,
+        _ => Vec::new(),
+    };
+    let prior = match frame {
+        ScoreFrame::Prior(r) => Some(*r),
+        _ => None,
+    };
     let clouds: Vec<Vec<[f32; 3]>> = fused
         .candidates
         .iter()
-        .map(|c| match frame {
-            Some(r) => c.positions.iter().map(|&p| turn(r, p, true)).collect(),
-            None => c.positions.clone(),
-        })
+        .enumerate()
+        .map(
+            |(i, c)| match prior.or_else(|| frames.get(i).map(|f| f.rotation)) {
+                Some(r) => c.positions.iter().map(|&p| turn(&r, p, true)).collect(),
+                None => c.positions.clone(),
+            },
+        )
         .collect();
     let evaluations = model.evaluate(&clouds)?;
     if evaluations.len() != clouds.len() {
@@ -136,7 +181,127 @@ pub fn run(
         evaluations,
         kl_terms,
         best,
-        frame: frame.copied(),
+        frame: prior,
+        frames,
+    })
+}
+
+/// A canonical frame found for a cloud by the model itself ([`find_frame`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FoundFrame {
+    /// The rotation R (row-major): the cloud's point p is evaluated as Rᵀp, so R's middle
+    /// column is the model's up (+y) in the cloud's frame.
+    pub rotation: [[f64; 3]; 3],
+    /// The logit `Σ(½ − μ_j)` in that frame.
+    pub logit: f64,
+    /// The logit of the cloud as given, for comparison.
+    pub logit_as_given: f64,
+    /// Which axes the winning frame is built on: `"given"` (the cloud's own axes) or
+    /// `"principal"` (its principal axes).
+    pub basis: String,
+}
+
+impl FoundFrame {
+    /// The model's up (+y) in the cloud's frame.
+    #[must_use]
+    pub fn up(&self) -> [f64; 3] {
+        [
+            self.rotation[0][1],
+            self.rotation[1][1],
+            self.rotation[2][1],
+        ]
+    }
+}
+
+/// The 24 rotations of a cube (signed permutation matrices of determinant +1), the
+/// identity first.
+fn cube_rotations() -> Vec<[[f64; 3]; 3]> {
+    const PERMS: [[usize; 3]; 6] = [
+        [0, 1, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [0, 2, 1],
+        [2, 1, 0],
+        [1, 0, 2],
+    ];
+    let mut out = Vec::with_capacity(24);
+    for (k, perm) in PERMS.iter().enumerate() {
+        // Odd permutations (the last three) need an odd number of sign flips.
+        let parity = if k < 3 { 1.0 } else { -1.0 };
+        for signs in 0..8u8 {
+            let sign = |i: usize| if signs >> i & 1 == 1 { -1.0 } else { 1.0 };
+            if sign(0) * sign(1) * sign(2) * parity < 0.0 {
+                continue;
+            }
+            let mut m = [[0.0; 3]; 3];
+            for (i, &j) in perm.iter().enumerate() {
+                m[i][j] = sign(i);
+            }
+            out.push(m);
+        }
+    }
+    out
+}
+
+fn mat_mul(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+}
+
+fn transpose(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| a[j][i]))
+}
+
+/// The canonical frame of a cloud that comes with no fitted prior (`tosc score`, an
+/// imported or external candidate): the orientation, among the 24 axis-aligned turns of the
+/// cloud's own axes and the 24 of its principal axes, in which the model finds it most
+/// plausible. A learned model knows its data's pose (standing along +y), so the search asks
+/// it which way the cloud stands; 48 orientations cover every up direction along either
+/// set of axes and four headings about each. A shape that is implausible in every pose
+/// stays implausible; what the search removes is the pose's effect on the score.
+///
+/// # Errors
+/// The model's errors; [`StageError::Invalid`] for an empty cloud.
+pub fn find_frame(model: &dyn ShapeModel, cloud: &[[f32; 3]]) -> Result<FoundFrame, StageError> {
+    if cloud.is_empty() {
+        return Err(StageError::Invalid(
+            "a canonical frame needs at least one point".into(),
+        ));
+    }
+    let identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let principal = crate::geom::pca::PrincipalFrame::of(cloud).map_or(identity, |f| {
+        std::array::from_fn(|i| std::array::from_fn(|j| f.axes[(i, j)]))
+    });
+    // Evaluated as C·B·p for each cube turn C of the basis B (rows: the axes), so the
+    // rotation recorded is R = (C·B)ᵀ.
+    let mut frames = Vec::with_capacity(48);
+    for (name, base) in [("given", identity), ("principal", principal)] {
+        for c in cube_rotations() {
+            frames.push((name, transpose(&mat_mul(&c, &base))));
+        }
+    }
+    let clouds: Vec<Vec<[f32; 3]>> = frames
+        .iter()
+        .map(|(_, r)| cloud.iter().map(|&p| turn(r, p, true)).collect())
+        .collect();
+    let evaluations = model.evaluate(&clouds)?;
+    let logits: Vec<f64> = evaluations
+        .iter()
+        .map(|e| e.mu.iter().map(|&m| 0.5 - f64::from(m)).sum())
+        .collect();
+    if logits.len() != frames.len() || logits.iter().any(|l| !l.is_finite()) {
+        return Err(StageError::Model(format!(
+            "{} gave {} finite scores for {} orientations",
+            model.name(),
+            logits.iter().filter(|l| l.is_finite()).count(),
+            frames.len()
+        )));
+    }
+    let best = (0..logits.len()).fold(0, |b, i| if logits[i] > logits[b] { i } else { b });
+    Ok(FoundFrame {
+        rotation: frames[best].1,
+        logit: logits[best],
+        logit_as_given: logits[0],
+        basis: frames[best].0.to_owned(),
     })
 }
 
@@ -237,7 +402,7 @@ mod tests {
             fill_distance: 0.0,
         };
         let model = Echo(std::sync::Mutex::new(Vec::new()));
-        let out = run(Some(&model), &fused, Some(&r)).unwrap();
+        let out = run(Some(&model), &fused, ScoreFrame::Prior(&r)).unwrap();
         // The model saw the scan's up (+z) as its own up (+y).
         assert_eq!(
             model.0.lock().unwrap()[0],
@@ -245,13 +410,99 @@ mod tests {
         );
         assert_eq!(out.frame, Some(r));
         // Without a frame the clouds go as given.
-        let out = run(Some(&model), &fused, None).unwrap();
+        let out = run(Some(&model), &fused, ScoreFrame::AsGiven).unwrap();
         assert_eq!(model.0.lock().unwrap()[1], pts);
         assert_eq!(out.frame, None);
         // So they do for a model that works in the observation's frame.
         let observed = Observed(Echo(std::sync::Mutex::new(Vec::new())));
-        let out = run(Some(&observed), &fused, Some(&r)).unwrap();
+        let out = run(Some(&observed), &fused, ScoreFrame::Prior(&r)).unwrap();
         assert_eq!(observed.0.0.lock().unwrap()[0], pts);
         assert_eq!(out.frame, None);
+    }
+
+    /// Likes clouds that stand tall along +y with their mass at the bottom (a thin top).
+    struct Upright;
+
+    impl ShapeModel for Upright {
+        fn name(&self) -> String {
+            "upright".into()
+        }
+        fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError> {
+            Ok(clouds
+                .iter()
+                .map(|c| {
+                    let n = c.len() as f32;
+                    let mean_y = c.iter().map(|p| p[1]).sum::<f32>() / n;
+                    let var = |k: usize| c.iter().map(|p| p[k] * p[k]).sum::<f32>() / n;
+                    let skew = c.iter().map(|p| (p[1] - mean_y).powi(3)).sum::<f32>() / n;
+                    // logit = ½ − μ: tall along y and skewed upwards is plausible.
+                    let mu = 0.5 - (var(1) - var(0).max(var(2)) + skew);
+                    Evaluation {
+                        mu: vec![mu],
+                        sigma: vec![1.0],
+                        plausibility: plausibility_from_mu(&[mu]),
+                    }
+                })
+                .collect())
+        }
+        fn restore(&self, cloud: &[[f32; 3]]) -> Result<Vec<[f32; 3]>, StageError> {
+            Ok(cloud.to_vec())
+        }
+    }
+
+    #[test]
+    fn the_cube_turns_are_the_24_rotations() {
+        let turns = cube_rotations();
+        assert_eq!(turns.len(), 24);
+        assert_eq!(
+            turns[0],
+            [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        );
+        for (i, a) in turns.iter().enumerate() {
+            let det = a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+                - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+                + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]);
+            assert!((det - 1.0).abs() < 1e-12, "turn {i} has det {det}");
+            assert!(turns[..i].iter().all(|b| b != a), "turn {i} repeats");
+        }
+    }
+
+    #[test]
+    fn the_found_frame_stands_the_cloud_up() {
+        // A cone along the scan's −z, its apex at z = −2, its points as dense per area as
+        // a surface sample (so its mass sits at the base): the model wants the apex up.
+        let mut cloud = Vec::new();
+        for i in 0..40 {
+            let t = i as f32 / 40.0; // 0 at the base, towards 1 at the apex
+            let ring = (48.0 * (1.0 - t)).ceil() as usize;
+            for j in 0..ring {
+                let a = j as f32 * std::f32::consts::TAU / ring as f32;
+                let r = 0.5 * (1.0 - t);
+                cloud.push([r * a.cos(), r * a.sin(), -2.0 * t]);
+            }
+        }
+        let found = find_frame(&Upright, &cloud).unwrap();
+        let up = found.up();
+        assert!(up[2] < -0.99, "up {up:?}");
+        assert!(found.logit > found.logit_as_given);
+        // Turned into the found frame, the apex end is the top.
+        let turned: Vec<[f32; 3]> = cloud
+            .iter()
+            .map(|&p| turn(&found.rotation, p, true))
+            .collect();
+        let top = turned.iter().map(|p| p[1]).fold(f32::MIN, f32::max);
+        let apex = turned[cloud.len() - 1][1];
+        assert!(top - apex < 0.1, "apex at {apex}, top {top}");
+        // Stage 7 without a prior scores each candidate in its found frame, and says so.
+        let fused = FuseOutput {
+            candidates: vec![PointCloud::from_positions(cloud)],
+            fill_distance: 0.0,
+        };
+        let out = run(Some(&Upright), &fused, ScoreFrame::Search).unwrap();
+        assert_eq!(out.frame, None);
+        assert_eq!(out.frames.len(), 1);
+        assert_eq!(out.frame_of(0), Some(found.rotation));
+        assert!(out.evaluations[0].plausibility > 0.5);
+        assert!(find_frame(&Upright, &[]).is_err());
     }
 }
