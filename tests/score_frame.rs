@@ -84,8 +84,8 @@ fn true_ycb_shapes_score_plausible_in_any_pose() {
     }
     println!("plausible: {plausible} of {total} in the found frame, {as_given} as they lie");
     // Measured at the shipped DAE (assets/models/dae.md): 32 of 54 in the found frame, 3 as
-    // they lie; the objects it never finds plausible (the cracker box, apple, lemon, bowl,
-    // skillet lid, power drill) are shapes the procedural training data lacks.
+    // they lie; the objects it never finds plausible (the cracker box, apple, lemon, spray
+    // bottle, bowl, skillet lid, power drill) are shapes the procedural data lacks.
     assert!(
         plausible >= 30,
         "{plausible} of {total} plausible in the found frame"
