@@ -1228,7 +1228,8 @@ fn accumulate(set: &PairSet, pairs: &[Pair], w: f64) -> (PairMoments, f64) {
 
 /// The proper signed permutation matrices: the 4 sign flips of the identity permutation
 /// first, then (with `permutations`) the 20 others — the rotation group of the cube.
-fn axis_maps(permutations: bool) -> Vec<Matrix3<f64>> {
+#[must_use]
+pub fn axis_maps(permutations: bool) -> Vec<Matrix3<f64>> {
     const PERMS: [[usize; 3]; 6] = [
         [0, 1, 2],
         [0, 2, 1],

@@ -213,44 +213,6 @@ impl FoundFrame {
     }
 }
 
-/// The 24 rotations of a cube (signed permutation matrices of determinant +1), the
-/// identity first.
-fn cube_rotations() -> Vec<[[f64; 3]; 3]> {
-    const PERMS: [[usize; 3]; 6] = [
-        [0, 1, 2],
-        [1, 2, 0],
-        [2, 0, 1],
-        [0, 2, 1],
-        [2, 1, 0],
-        [1, 0, 2],
-    ];
-    let mut out = Vec::with_capacity(24);
-    for (k, perm) in PERMS.iter().enumerate() {
-        // Odd permutations (the last three) need an odd number of sign flips.
-        let parity = if k < 3 { 1.0 } else { -1.0 };
-        for signs in 0..8u8 {
-            let sign = |i: usize| if signs >> i & 1 == 1 { -1.0 } else { 1.0 };
-            if sign(0) * sign(1) * sign(2) * parity < 0.0 {
-                continue;
-            }
-            let mut m = [[0.0; 3]; 3];
-            for (i, &j) in perm.iter().enumerate() {
-                m[i][j] = sign(i);
-            }
-            out.push(m);
-        }
-    }
-    out
-}
-
-fn mat_mul(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
-}
-
-fn transpose(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    std::array::from_fn(|i| std::array::from_fn(|j| a[j][i]))
-}
-
 /// The canonical frame of a cloud that comes with no fitted prior (`tosc score`, an
 /// imported or external candidate): the orientation, among the 24 axis-aligned turns of the
 /// cloud's own axes and the 24 of its principal axes, in which the model finds it most
@@ -267,16 +229,21 @@ pub fn find_frame(model: &dyn ShapeModel, cloud: &[[f32; 3]]) -> Result<FoundFra
             "a canonical frame needs at least one point".into(),
         ));
     }
-    let identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    let principal = crate::geom::pca::PrincipalFrame::of(cloud).map_or(identity, |f| {
-        std::array::from_fn(|i| std::array::from_fn(|j| f.axes[(i, j)]))
-    });
+    let principal = crate::geom::pca::PrincipalFrame::of(cloud)
+        .map_or_else(|_| nalgebra::Matrix3::identity(), |f| f.axes);
     // Evaluated as C·B·p for each cube turn C of the basis B (rows: the axes), so the
     // rotation recorded is R = (C·B)ᵀ.
     let mut frames = Vec::with_capacity(48);
-    for (name, base) in [("given", identity), ("principal", principal)] {
-        for c in cube_rotations() {
-            frames.push((name, transpose(&mat_mul(&c, &base))));
+    for (name, base) in [
+        ("given", nalgebra::Matrix3::identity()),
+        ("principal", principal),
+    ] {
+        for c in crate::geom::icp::axis_maps(true) {
+            let r = (c * base).transpose();
+            frames.push((
+                name,
+                std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])),
+            ));
         }
     }
     let clouds: Vec<Vec<[f32; 3]>> = frames
@@ -452,7 +419,11 @@ mod tests {
 
     #[test]
     fn the_cube_turns_are_the_24_rotations() {
-        let turns = cube_rotations();
+        // The cube group the search turns the axes by (`geom::icp::axis_maps`), row-major.
+        let turns: Vec<[[f64; 3]; 3]> = crate::geom::icp::axis_maps(true)
+            .iter()
+            .map(|m| std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)])))
+            .collect();
         assert_eq!(turns.len(), 24);
         assert_eq!(
             turns[0],
