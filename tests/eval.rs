@@ -250,3 +250,38 @@ fn the_procedural_table_separates_as_documented() {
         "full {full} floor {floor}"
     );
 }
+
+/// Carving at fusion (`FuseParams::carve`, `support`; off by default) on the YCB mustard bottle's second
+/// scan, where the bottle template is fitted wrong outright: the points the scan proves
+/// empty go, and the restored shape comes out much closer to the truth (measured at
+/// 44.1 ×10⁻⁴ m² without carving, 14.5 with; docs/evaluation.md).
+#[test]
+fn carving_drops_what_the_scan_disproves_on_a_misfit_template() {
+    let model: Arc<dyn ShapeModel> = Arc::new(Dae::load_default().expect("the shipped DAE"));
+    let off = EvalParams {
+        benchmark: tosc::eval::Benchmark::Ycb(tosc::eval::ycb::Split::Test),
+        objects: vec!["006_mustard_bottle".into()],
+        count: 2,
+        ablations: false,
+        ..EvalParams::default()
+    };
+    let base = EvalParams {
+        fuse: Some(tosc::pipeline::FuseParams {
+            carve: tosc::pipeline::Carve::Full,
+            support: true,
+            ..Default::default()
+        }),
+        ..off.clone()
+    };
+    let full_cd = |p: &EvalParams| {
+        let r = run(p, &model, &AtomicBool::new(false), &mut |_, _| {}).expect("the run");
+        let s = &r.samples[1];
+        assert_eq!(s.group, "006_mustard_bottle");
+        s.variants[0].1.metres.overall.cd_l2
+    };
+    let (carved, uncarved) = (full_cd(&base), full_cd(&off));
+    assert!(
+        carved < 0.5 * uncarved,
+        "carved {carved:.3e} vs uncarved {uncarved:.3e}"
+    );
+}

@@ -62,6 +62,14 @@ pub struct EvalArgs {
     /// YCB: only these objects, comma-separated ids (`025_mug,048_hammer`).
     #[arg(long, value_delimiter = ',')]
     pub objects: Vec<String>,
+    /// Stage 6's parameters, a JSON file of `FuseParams` (fields left out keep their
+    /// defaults): `docs/params/fuse-carve.json` measures the fusion with carving.
+    #[arg(long, value_name = "FILE")]
+    pub fuse: Option<PathBuf>,
+    /// Write each sample's clouds (scan, truth, fused candidates, restored; PLY) under
+    /// this folder, one sub-folder per sample.
+    #[arg(long, value_name = "DIR")]
+    pub dump: Option<PathBuf>,
     /// The DAE model (default: the shipped assets/models/dae.onnx).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -126,6 +134,17 @@ pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
             sensor: a.sensor,
             generic: a.generic,
             objects: a.objects.clone(),
+            fuse: match &a.fuse {
+                Some(path) => {
+                    let text = std::fs::read_to_string(path)
+                        .with_context(|| format!("cannot read {}", path.display()))?;
+                    Some(serde_json::from_str(&text).with_context(|| {
+                        format!("{} is not a fusion parameter file", path.display())
+                    })?)
+                }
+                None => None,
+            },
+            dump: a.dump.clone(),
             prior: match &a.prior {
                 Some(path) => {
                     let text = std::fs::read_to_string(path)

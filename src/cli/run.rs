@@ -64,6 +64,11 @@ pub struct RunArgs {
     /// `w_task` of Eq. 1 (default 1).
     #[arg(long)]
     pub w_task: Option<f64>,
+    /// Carve the fused candidates by what the scan disproves (`FuseParams`): `off` (the
+    /// default), `front` (points the camera saw through in front of the surface, and under
+    /// the support) or `full` (also points on background rays).
+    #[arg(long, value_enum)]
+    pub carve: Option<CarveArg>,
     /// Seed of every random choice (default 0).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -123,6 +128,17 @@ fn shape_model() -> Option<Arc<dyn ShapeModel>> {
     }
 }
 
+/// `tosc run --carve`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CarveArg {
+    /// No carving.
+    Off,
+    /// In front of the observed surface, and under the support.
+    Front,
+    /// Also on background rays.
+    Full,
+}
+
 #[derive(Serialize)]
 struct CandidateReport {
     index: usize,
@@ -135,6 +151,9 @@ struct CandidateReport {
     icp_task_rmse_m: Option<f64>,
     icp_iterations: usize,
     observed_in_fused: usize,
+    /// Generated points carved away at fusion (seen through by the camera, or under the
+    /// support).
+    carved_in_fused: usize,
     plausibility: Option<f32>,
     /// Eq. 7's logit `Σ_j(½ − μ_j)`, which ranks the candidates (the plausibility saturates).
     logit: Option<f32>,
@@ -324,6 +343,14 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
     }
     if let Some(spec) = &a.regions {
         params.regions.method = parse_regions(spec, a.timeout)?;
+    }
+    if let Some(c) = a.carve {
+        params.fuse.carve = match c {
+            CarveArg::Off => crate::pipeline::Carve::Off,
+            CarveArg::Front => crate::pipeline::Carve::Front,
+            CarveArg::Full => crate::pipeline::Carve::Full,
+        };
+        params.fuse.support = c != CarveArg::Off;
     }
     if let Some(w) = a.w_task {
         params.align.icp.w_task = w;
@@ -667,6 +694,7 @@ fn report(
                 observed_in_fused: f
                     .mask(crate::cloud::OBSERVED)
                     .map_or(0, |m| m.iter().filter(|&&b| b).count()),
+                carved_in_fused: fu.carved.get(i).copied().unwrap_or(0),
                 plausibility: scores
                     .and_then(|s| s.evaluations.get(i))
                     .map(|e| e.plausibility),
@@ -721,7 +749,7 @@ fn report(
         );
         for c in &rep.candidates {
             s += &format!(
-                "  candidate {} λ={:.2}: {} generated points ({} task), ICP scale {:.3} rmse {:.2} mm{} in {} it, fused: {} observed{}\n",
+                "  candidate {} λ={:.2}: {} generated points ({} task), ICP scale {:.3} rmse {:.2} mm{} in {} it, fused: {} observed, {} carved{}\n",
                 c.index,
                 c.scale,
                 c.generated_points,
@@ -733,6 +761,7 @@ fn report(
                     .unwrap_or_default(),
                 c.icp_iterations,
                 c.observed_in_fused,
+                c.carved_in_fused,
                 c.plausibility
                     .zip(c.logit)
                     .map(|(p, l)| format!(", plausibility {p:.3} (logit {l:.2})"))

@@ -50,8 +50,8 @@ use crate::geom::metrics::{
     CompletionMetrics, MetricsParams, Normalization, Normalize, chamfer_l2, completion_metrics,
 };
 use crate::pipeline::{
-    GraspModel, GraspObject, Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel,
-    Stage,
+    FuseParams, GraspModel, GraspObject, Pipeline, PipelineError, PipelineInput, PipelineParams,
+    ShapeModel, Stage,
 };
 use crate::shapes::OBJECT_SEED_BASE;
 use crate::shapes::lexicon::{Intent, intent_parts, task_sentence};
@@ -102,6 +102,13 @@ pub struct EvalParams {
     /// The prior generator's parameters (`None`: its defaults); `sensor` and `generic`
     /// apply on top.
     pub prior: Option<PriorParams>,
+    /// Stage 6's parameters (`None`: its defaults, no carving), to measure carving.
+    pub fuse: Option<FuseParams>,
+    /// Write each sample's clouds here (`NNN_GROUP/`: the scan, the truth, every fused
+    /// candidate and the restored shape, PLY, and `sample.json` saying what it is).
+    /// Not part of the report (a path of this machine).
+    #[serde(skip)]
+    pub dump: Option<std::path::PathBuf>,
 }
 
 impl Default for EvalParams {
@@ -118,6 +125,8 @@ impl Default for EvalParams {
             generic: false,
             objects: Vec::new(),
             prior: None,
+            fuse: None,
+            dump: None,
         }
     }
 }
@@ -659,6 +668,9 @@ fn evaluate_sample(
         ..PipelineParams::default()
     };
     p.generate.scales.clone_from(&params.scales);
+    if let Some(fuse) = params.fuse {
+        p.fuse = fuse;
+    }
     if params.sensor || params.generic || params.prior.is_some() {
         let base = params.prior.clone().unwrap_or_default();
         p.generate.generator = GeneratorSpec::Prior(PriorParams {
@@ -712,6 +724,14 @@ fn evaluate_sample(
         .iter()
         .map(|t| t.iter().map(|&v| f64::from(v)).sum())
         .collect();
+    if let Some(dir) = &params.dump {
+        dump_sample(dir, index, s, &pipeline, &input, &restore.restored).map_err(|e| {
+            EvalError::Sample {
+                index,
+                detail: format!("dumping its clouds: {e}"),
+            }
+        })?;
+    }
     let grasps = match grasp_model {
         Some(gm) if params.grasps > 0 => {
             // Stage 9 on the restored shape, against the true mesh.
@@ -783,4 +803,42 @@ fn evaluate_sample(
         candidates,
         logits,
     })
+}
+
+/// Writes sample `index`'s clouds under `dir/NNN_GROUP/` (see [`EvalParams::dump`]).
+fn dump_sample(
+    dir: &std::path::Path,
+    index: usize,
+    s: &Sample,
+    pipeline: &Pipeline,
+    input: &[[f32; 3]],
+    restored: &PointCloud,
+) -> Result<(), crate::cloud::io::IoError> {
+    use crate::cloud::io::{IoError, atomic_write, write_cloud};
+    let case = dir.join(format!("{index:03}_{}", s.group.replace(['/', ' '], "_")));
+    std::fs::create_dir_all(&case).map_err(|e| IoError::new(&case, e))?;
+    write_cloud(
+        &case.join("input.ply"),
+        &PointCloud::from_positions(input.to_vec()),
+    )?;
+    write_cloud(
+        &case.join("truth.ply"),
+        &PointCloud::from_positions(s.complete.clone()),
+    )?;
+    write_cloud(&case.join("restored.ply"), restored)?;
+    if let Some(fused) = pipeline.fuse_output() {
+        for (i, c) in fused.candidates.iter().enumerate() {
+            write_cloud(&case.join(format!("candidate_{i}.ply")), c)?;
+        }
+    }
+    let about = serde_json::json!({
+        "what": "a virtual scan of the object's mesh by the project's scanner (not a real scan)",
+        "group": s.group,
+        "category": s.category.text(),
+        "task": s.task,
+        "sensor": s.sensor,
+        "object_seed": s.object_seed,
+    });
+    let text = serde_json::to_string_pretty(&about).unwrap_or_default();
+    atomic_write(&case.join("sample.json"), |w| w.write_all(text.as_bytes()))
 }

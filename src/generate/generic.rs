@@ -158,13 +158,19 @@ impl FreeSpace {
 
     /// Whether the camera saw through `p` (see the module docs).
     pub(crate) fn is_free(&self, p: [f32; 3]) -> bool {
+        self.seen_through(p, true)
+    }
+
+    /// Whether `p` lies more than the margin in front of the observed surface, or, when
+    /// `background` is set, on a background ray (outside the image counts as background).
+    pub(crate) fn seen_through(&self, p: [f32; 3], background: bool) -> bool {
         let Some((u, v, z)) = self.camera.project(Vec3::from(p)) else {
-            return true;
+            return background;
         };
         let (w, h) = (self.depth.width, self.depth.height);
         #[allow(clippy::cast_precision_loss)]
         if !(u >= 0.0 && v >= 0.0 && u < w as f32 && v < h as f32) {
-            return true;
+            return background;
         }
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let (x, y) = (u as u32, v as u32);
@@ -173,7 +179,7 @@ impl FreeSpace {
             z < d - self.margin
         } else {
             let i = (y * w + x) as usize;
-            self.background[i]
+            background && self.background[i]
         }
     }
 }

@@ -51,7 +51,7 @@ use crate::shapes::CategoryPrompt;
 
 pub use align::{AlignOutput, AlignParams, AlignedCandidate};
 pub use depth::{DepthOutput, DepthParams};
-pub use fuse::{FuseOutput, FuseParams};
+pub use fuse::{Carve, FuseOutput, FuseParams};
 pub use generate::GenerateParams;
 pub use grasp::{
     EvaluatedGrasp, FlowGraspModel, GraspModel, GraspModelSpec, GraspObject, GraspOrigin,
@@ -581,7 +581,25 @@ impl Pipeline {
                 &mut cache.slots.fuse,
                 k6,
                 StageResult::Fuse,
-                || fuse::run(&s0, &s4, &s5, &params.fuse),
+                || {
+                    let (sensor, up) = match &params.generate.generator {
+                        crate::generate::GeneratorSpec::Prior(p) => (p.sensor, p.gravity_up),
+                        // The object frame's convention, as `PriorParams::gravity_up`: +y up.
+                        _ => (None, Some([0.0, 1.0, 0.0])),
+                    };
+                    // The category-agnostic prior builds the support into its hull and
+                    // completes undersides by validated symmetries: a second cut here
+                    // only removed a banana's mirrored underside (docs/evaluation.md).
+                    let generic = s3.prior.as_ref().is_some_and(|p| p.category.is_none());
+                    let viewing = fuse::Viewing {
+                        eye: sensor.unwrap_or(s2.camera.pose.position),
+                        up: up
+                            .filter(|_| !generic)
+                            .map(|u| glam::Vec3::from(u).normalize_or_zero().to_array()),
+                        symmetries: s3.prior.as_ref().map_or(&[], |p| &p.symmetries[..]),
+                    };
+                    fuse::run(&s0, &s4, &s5, &params.fuse, viewing)
+                },
             )?;
             if until == Stage::Fuse {
                 return Ok(());

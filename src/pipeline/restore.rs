@@ -162,6 +162,7 @@ mod tests {
         let fused = FuseOutput {
             candidates: vec![b, a],
             fill_distance: 0.0,
+            carved: Vec::new(),
         };
         let model = Shift(std::sync::Mutex::new(Vec::new()));
         let out = run(

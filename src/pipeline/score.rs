@@ -367,6 +367,7 @@ mod tests {
         let fused = FuseOutput {
             candidates: vec![PointCloud::from_positions(pts.clone())],
             fill_distance: 0.0,
+            carved: Vec::new(),
         };
         let model = Echo(std::sync::Mutex::new(Vec::new()));
         let out = run(Some(&model), &fused, ScoreFrame::Prior(&r)).unwrap();
@@ -468,6 +469,7 @@ mod tests {
         let fused = FuseOutput {
             candidates: vec![PointCloud::from_positions(cloud)],
             fill_distance: 0.0,
+            carved: Vec::new(),
         };
         let out = run(Some(&Upright), &fused, ScoreFrame::Search).unwrap();
         assert_eq!(out.frame, None);
