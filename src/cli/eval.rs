@@ -122,40 +122,21 @@ pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
         Benchmark::Procedural => defaults.count,
         Benchmark::Ycb(_) => usize::MAX,
     });
-    let params =
-        EvalParams {
-            benchmark,
-            scans: a.scans.unwrap_or(defaults.scans),
-            count,
-            seed: a.seed.unwrap_or(defaults.seed),
-            scales: a.scales.clone().unwrap_or(defaults.scales),
-            ablations: a.ablations,
-            grasps: a.grasps,
-            sensor: a.sensor,
-            generic: a.generic,
-            objects: a.objects.clone(),
-            fuse: match &a.fuse {
-                Some(path) => {
-                    let text = std::fs::read_to_string(path)
-                        .with_context(|| format!("cannot read {}", path.display()))?;
-                    Some(serde_json::from_str(&text).with_context(|| {
-                        format!("{} is not a fusion parameter file", path.display())
-                    })?)
-                }
-                None => None,
-            },
-            dump: a.dump.clone(),
-            prior: match &a.prior {
-                Some(path) => {
-                    let text = std::fs::read_to_string(path)
-                        .with_context(|| format!("cannot read {}", path.display()))?;
-                    Some(serde_json::from_str(&text).with_context(|| {
-                        format!("{} is not a prior parameter file", path.display())
-                    })?)
-                }
-                None => None,
-            },
-        };
+    let params = EvalParams {
+        benchmark,
+        scans: a.scans.unwrap_or(defaults.scans),
+        count,
+        seed: a.seed.unwrap_or(defaults.seed),
+        scales: a.scales.clone().unwrap_or(defaults.scales),
+        ablations: a.ablations,
+        grasps: a.grasps,
+        sensor: a.sensor,
+        generic: a.generic,
+        objects: a.objects.clone(),
+        fuse: read_params(a.fuse.as_deref(), "fusion")?,
+        dump: a.dump.clone(),
+        prior: read_params(a.prior.as_deref(), "prior")?,
+    };
     let grasp_model: Option<Arc<dyn crate::pipeline::GraspModel>> = if a.grasps > 0 {
         Some(Arc::new(super::run::load_grasp_model(
             a.grasp_model.clone(),
@@ -186,4 +167,19 @@ pub(super) fn run(g: &GlobalArgs, a: &EvalArgs) -> anyhow::Result<()> {
             .with_context(|| format!("cannot write {}", json.display()))?;
     }
     emit(g, &report, || table.clone())
+}
+
+/// A JSON parameter file (`--prior`, `--fuse`): fields left out keep their defaults.
+fn read_params<T: serde::de::DeserializeOwned>(
+    path: Option<&std::path::Path>,
+    what: &str,
+) -> anyhow::Result<Option<T>> {
+    let Some(path) = path else {
+        return Ok(None);
+    };
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let params = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a {what} parameter file", path.display()))?;
+    Ok(Some(params))
 }

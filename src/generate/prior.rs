@@ -721,7 +721,7 @@ impl Generator for PriorGenerator {
 }
 
 /// The points without exact duplicates, in order.
-fn distinct_points(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
+pub(crate) fn distinct_points(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
     let mut seen = std::collections::HashSet::with_capacity(points.len());
     points
         .iter()

@@ -112,12 +112,7 @@ impl Carver {
         let background = params.carve == Carve::Full;
         let free = (params.carve != Carve::Off).then(|| {
             // Stage 0 pads a small scan with duplicates, whose spacing is 0.
-            let mut seen = std::collections::HashSet::with_capacity(observed.len());
-            let distinct: Vec<[f32; 3]> = observed
-                .iter()
-                .copied()
-                .filter(|p| seen.insert(p.map(f32::to_bits)))
-                .collect();
+            let distinct = crate::generate::prior::distinct_points(observed);
             FreeSpace::new(&distinct, viewing.eye, median_spacing(&distinct))
         });
         let free = free.map(|f| (f, background));
