@@ -10,8 +10,8 @@ fn main() -> ExitCode {
     match tosc::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
-            // `{:#}` prints the whole context chain on one line: "cannot read X: malformed ...".
-            eprintln!("error: {err:#}");
+            // The whole context chain on one line: "cannot read X: malformed ...".
+            eprintln!("error: {}", tosc::cli::error_message(&err));
             ExitCode::FAILURE
         }
     }

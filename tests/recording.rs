@@ -226,12 +226,17 @@ fn finished_stages_are_on_disk_before_the_end() {
         .expect("cloud");
     // Moving on flushes stage 0: what a crash from here on would leave behind.
     rec.set_stage(1, "viewpoint").expect("stage");
-    let midway = read_rrd(&file);
+    // Until finished, the recording is beside its name: nothing half-written under it.
+    let part = dir.path().join("partial.rrd.part");
+    assert!(!file.exists());
+    let midway = read_rrd(&part);
     assert_eq!(
         midway.entity(paths::INPUT).instances["Points3D:positions"],
         500
     );
-    drop(rec);
+    let status = rec.finish();
+    assert_eq!(status.file_error, None);
+    assert!(!part.exists());
     let done = read_rrd(&file);
     assert_eq!(done.entity(paths::STAGE).rows, 2);
 }

@@ -123,7 +123,7 @@ impl Stream {
         self.path = None;
         statuses
             .iter()
-            .filter_map(RecorderStatus::problem)
+            .flat_map(|s| s.file_error.clone().into_iter().chain(s.problem()))
             .collect()
     }
 

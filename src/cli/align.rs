@@ -128,7 +128,7 @@ pub(super) fn run(g: &GlobalArgs, a: &AlignArgs) -> anyhow::Result<()> {
     let result = icp(&source.positions, &target.positions, task, &params)?;
     rec.set_stage(5, "align")?;
     rec.log_alignment(0, &source.positions, &result, label_color(1))?;
-    finish_recording(rec);
+    finish_recording(rec)?;
     if let Some(out) = &a.output {
         let mut moved = source.clone();
         moved.positions = result.transform.apply_all(&source.positions);

@@ -96,6 +96,31 @@ pub fn load_points(g: &GlobalArgs, path: &Path, samples: usize) -> anyhow::Resul
     }
 }
 
+/// Refuses a cloud that is no shape for `what` (a command's step, e.g. "scoring"): fewer
+/// than 16 points, or points that coincide or lie on one line. A plane is let through: a
+/// thin plate scored or grasped is a shape, if a flat one.
+///
+/// # Errors
+/// Naming `path` and what is wrong.
+pub fn check_shape(path: &Path, cloud: &PointCloud, what: &str) -> anyhow::Result<()> {
+    use crate::geom::pca::{Degeneracy, PrincipalFrame};
+    anyhow::ensure!(
+        cloud.len() >= 16,
+        "{}: {what} needs at least 16 points, the cloud has {}",
+        path.display(),
+        cloud.len()
+    );
+    let frame = PrincipalFrame::of(&cloud.positions)?;
+    if let Some(d @ (Degeneracy::Coincident | Degeneracy::Collinear)) = frame.degeneracy() {
+        anyhow::bail!(
+            "{}: {what} needs a surface, but {d} ({} points)",
+            path.display(),
+            cloud.len()
+        );
+    }
+    Ok(())
+}
+
 /// Prints `value` as one JSON object with `--json`, else the human text.
 pub fn emit<T: Serialize>(
     g: &GlobalArgs,
@@ -212,6 +237,12 @@ impl RecordArgs {
     /// created is an error.
     ///
     /// # Errors
+    /// The `--rrd` file, for [`prepare_outputs`].
+    #[must_use]
+    pub fn file(&self) -> Option<&Path> {
+        self.rrd.as_deref()
+    }
+
     /// An invalid `--connect` address or an `--rrd` file that cannot be created.
     pub fn recorder(&self) -> anyhow::Result<crate::record::Recorder> {
         use crate::record::{APP_ID, RecordError, Recorder, Sink};
@@ -234,19 +265,88 @@ impl RecordArgs {
     }
 }
 
-/// Finishes a recording: writes the file's footer and warns when the viewer never got the
-/// data.
-pub fn finish_recording(rec: crate::record::Recorder) {
+/// Finishes a recording: writes the file's footer (the file appears under its name only
+/// now, complete) and warns when the viewer never got the data.
+///
+/// # Errors
+/// The `.rrd` file could not be written whole (a full disk): nothing is left under its
+/// name, and an earlier file there is kept.
+pub fn finish_recording(rec: crate::record::Recorder) -> anyhow::Result<()> {
     if !rec.is_enabled() {
-        return;
+        return Ok(());
     }
     let status = rec.finish();
     if let Some(problem) = status.problem() {
         tracing::warn!("{problem}");
     }
+    if let Some(err) = status.file_error {
+        anyhow::bail!(err);
+    }
     if let Some(file) = &status.file {
         tracing::info!("recording written to {}", file.display());
     }
+    Ok(())
+}
+
+/// Checks every output folder in `dirs` and every output file's folder in `files`, then
+/// makes the missing ones: all before any work, so that a path under a regular file (or a
+/// file that is a folder) fails at once and makes nothing. A missing folder is made, as
+/// `-o DIR` always has.
+///
+/// # Errors
+/// Naming the path and why.
+pub fn prepare_outputs(dirs: &[&Path], files: &[&Path]) -> anyhow::Result<()> {
+    let parent = |f: &Path| -> Option<std::path::PathBuf> {
+        f.parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .map(Path::to_path_buf)
+    };
+    let mut folders: Vec<(std::path::PathBuf, &Path)> =
+        dirs.iter().map(|d| (d.to_path_buf(), *d)).collect();
+    for f in files {
+        if f.is_dir() {
+            anyhow::bail!("cannot write {}: it is a folder", f.display());
+        }
+        folders.extend(parent(f).map(|d| (d, *f)));
+    }
+    for (dir, output) in &folders {
+        // The nearest existing ancestor must be a folder.
+        if let Some(blocker) = dir.ancestors().find(|a| a.exists())
+            && !blocker.is_dir()
+        {
+            anyhow::bail!(
+                "cannot write {}: {} is a file, not a folder",
+                output.display(),
+                blocker.display()
+            );
+        }
+    }
+    for (dir, output) in &folders {
+        std::fs::create_dir_all(dir).with_context(|| {
+            format!(
+                "cannot write {}: cannot make the folder {}",
+                output.display(),
+                dir.display()
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// [`prepare_outputs`] for one output folder.
+///
+/// # Errors
+/// Naming `dir` and why.
+pub fn prepare_dir(dir: &Path) -> anyhow::Result<()> {
+    prepare_outputs(&[dir], &[])
+}
+
+/// [`prepare_outputs`] for one output file.
+///
+/// # Errors
+/// Naming `path` and why.
+pub fn prepare_parent(path: &Path) -> anyhow::Result<()> {
+    prepare_outputs(&[], &[path])
 }
 
 /// The DAE of `--model` (default: the shipped `assets/models/dae.onnx`) on `--backend`

@@ -28,8 +28,10 @@ struct Converted<'a> {
 }
 
 pub(super) fn run(g: &GlobalArgs, a: &ConvertArgs) -> anyhow::Result<()> {
-    let geometry = load(g, &a.input)?;
+    // What the output can be, before reading the input.
     let out_format = Format::of(&a.output)?;
+    super::common::prepare_parent(&a.output)?;
+    let geometry = load(g, &a.input)?;
     let (kind, points, faces) = match geometry {
         Geometry::Mesh(m) if out_format.holds_meshes() => {
             io::write_mesh(&a.output, &m)?;

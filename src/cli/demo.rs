@@ -180,7 +180,7 @@ pub(super) fn run(g: &GlobalArgs, a: &DemoArgs) -> anyhow::Result<()> {
         &paths::metric("rotation_error_deg"),
         residual.rotation_angle().to_degrees(),
     )?;
-    finish_recording(rec);
+    finish_recording(rec)?;
 
     io::write_cloud(&out("partial.ply"), &s.partial)?;
     io::write_cloud(&out("complete.ply"), truth)?;

@@ -105,7 +105,7 @@ pub(super) fn run(g: &GlobalArgs, a: &DepthArgs) -> anyhow::Result<()> {
     rec.set_stage(2, "depth")?;
     rec.log_camera(paths::VIEWPOINT, &camera)?;
     rec.log_depth(paths::VIEWPOINT_DEPTH, &image)?;
-    finish_recording(rec);
+    finish_recording(rec)?;
     let out = DepthOut {
         output: &a.output,
         sidecar: sidecar_path(&a.output),

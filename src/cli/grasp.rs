@@ -171,14 +171,16 @@ struct Report {
 
 /// SHAPE as points (a mesh sampled) and the mesh when it is one.
 fn load_shape(g: &GlobalArgs, path: &Path) -> anyhow::Result<(PointCloud, Option<TriMesh>)> {
-    Ok(match load(g, path)? {
+    let shape = match load(g, path)? {
         Geometry::Cloud(c) => (c, None),
         Geometry::Mesh(m) => {
             let c = sample_mesh(&m, MESH_SAMPLES, 0)
                 .with_context(|| format!("cannot sample the mesh {}", path.display()))?;
             (c, Some(m))
         }
-    })
+    };
+    super::common::check_shape(path, &shape.0, "grasping")?;
+    Ok(shape)
 }
 
 /// The category whose parts are exactly the label names present in the cloud's `part`.
@@ -306,7 +308,7 @@ fn write_npy(path: &Path, shape: &[u64], values: &[f32]) -> anyhow::Result<()> {
 }
 
 fn write_outputs(dir: &Path, out: &GraspOutput, report: &Report) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    super::common::prepare_dir(dir)?;
     let hand = out.hand.as_ref();
     let flow: &Flow = &out.flow;
     let dims = hand.layout().dims();
@@ -357,6 +359,8 @@ fn object(
 
 pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.k != Some(0), "-k must be at least 1");
+    // The outputs' folders before any work (see `prepare_dir`).
+    super::common::prepare_outputs(a.output.as_deref().as_slice(), a.record.file().as_slice())?;
     let backend: Backend = a.backend.parse()?;
     let model = FlowGraspModel::load(&GraspModelSpec {
         model: a.model.clone(),
@@ -428,7 +432,7 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     if let Err(e) = logged {
         tracing::warn!("recording the grasps: {e}");
     }
-    finish_recording(rec);
+    finish_recording(rec)?;
     if let Some(dir) = &a.output {
         write_outputs(dir, &out, &report)?;
     }

@@ -157,7 +157,7 @@ pub(super) fn run_viewpoint(g: &GlobalArgs, a: &ViewpointArgs) -> anyhow::Result
     rec.log_camera(paths::VIEWPOINT, &vp.camera(params.intrinsics))?;
     let visible: Vec<[f32; 3]> = vp.visible.iter().map(|&i| cloud.positions[i]).collect();
     rec.log_positions(paths::INPUT_VISIBLE, &visible, MASK_SELECTED, None)?;
-    finish_recording(rec);
+    finish_recording(rec)?;
     let out = ViewpointOut {
         camera: vp.camera_pos,
         target: vp.target,

@@ -108,6 +108,26 @@ pub enum Command {
     Eval(eval::EvalArgs),
 }
 
+/// The one line `tosc` prints for a failed command: the error and its causes, outermost
+/// first, joined by ": ", leaving out a cause whose text an outer link already shows (many
+/// errors, ours and other crates', print their source in their own message too; anyhow's
+/// `{:#}` would then repeat it: "x: x").
+#[must_use]
+pub fn error_message(err: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for link in err.chain() {
+        let text = link.to_string();
+        if text.is_empty() || out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
 /// Runs a parsed command line.
 ///
 /// # Errors
@@ -139,5 +159,34 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Dataset(a) => dataset::run(g, &a),
         Command::Score(a) => score::run(g, &a),
         Command::Eval(a) => eval::run(g, &a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_message;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("stage input failed: {0}")]
+    struct Outer(#[source] Inner);
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("the cloud has 1 point")]
+    struct Inner;
+
+    #[test]
+    fn error_message_leaves_out_causes_already_shown() {
+        // The outer error prints its source and returns it: anyhow's `{:#}` repeats it.
+        let err = anyhow::Error::new(Outer(Inner)).context("one.xyz");
+        assert_eq!(
+            format!("{err:#}"),
+            "one.xyz: stage input failed: the cloud has 1 point: the cloud has 1 point"
+        );
+        assert_eq!(
+            error_message(&err),
+            "one.xyz: stage input failed: the cloud has 1 point"
+        );
+        let plain = anyhow::anyhow!("no such file").context("cannot read a.ply");
+        assert_eq!(error_message(&plain), "cannot read a.ply: no such file");
     }
 }

@@ -384,10 +384,27 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
     } else {
         Stage::Restore
     };
+    // Every output's folder before any work: a path under a regular file fails now, not
+    // after the pipeline ran.
+    let files: Vec<&Path> = [a.session.as_deref(), a.record.file()]
+        .into_iter()
+        .flatten()
+        .collect();
+    super::common::prepare_outputs(a.output.as_deref().as_slice(), &files)?;
     let rec = a.record.recorder()?;
     let (stages, error) = execute(&mut pipeline, &rec, until);
-    finish_recording(rec);
-    let stopped = check_stop(error)?;
+    if error
+        .as_ref()
+        .is_some_and(|e| !matches!(*e.source, StageError::NoModel))
+    {
+        // A failed run does not replace an earlier recording: its own stays beside it.
+        if let Some(part) = rec.abandon() {
+            tracing::warn!("the failed run's recording: {}", part.display());
+        }
+    } else {
+        finish_recording(rec)?;
+    }
+    let stopped = check_stop(error).with_context(|| a.cloud.display().to_string())?;
     let session = match &a.session {
         Some(path) => {
             let s = Session::record(
@@ -497,12 +514,12 @@ pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
     } else {
         None
     };
+    if let Some(dir) = &a.output {
+        super::common::prepare_dir(dir)?;
+    }
     let r = session.replay(&a.session, shape_model(), grasp_model)?;
-    let stopped = check_stop(r.error)?;
-    let outputs = match &a.output {
-        Some(dir) => write_outputs(&r.pipeline, dir)?,
-        None => Vec::new(),
-    };
+    let stopped = check_stop(r.error).with_context(|| a.session.display().to_string())?;
+    // A replay that differs is a failed command: it writes nothing over earlier outputs.
     if !r.mismatched.is_empty() {
         let here = crate::session::machine_class();
         // Only the model's stages differing, on another CPU class: say why.
@@ -531,6 +548,10 @@ pub(super) fn replay(g: &GlobalArgs, a: &ReplayArgs) -> anyhow::Result<()> {
                 .join(", ")
         );
     }
+    let outputs = match &a.output {
+        Some(dir) => write_outputs(&r.pipeline, dir)?,
+        None => Vec::new(),
+    };
     if !g.json {
         eprintln!(
             "replay of {}: {} stage results identical to the recording",
@@ -601,7 +622,7 @@ fn check_stop(error: Option<PipelineError>) -> anyhow::Result<Option<String>> {
 
 /// Writes every stage's clouds as PLY (with their masks), the depth image and nothing else.
 fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    super::common::prepare_dir(dir)?;
     let mut out = Vec::new();
     let mut put = |name: String, cloud: &PointCloud| -> anyhow::Result<()> {
         let path = dir.join(name);

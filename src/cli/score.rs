@@ -11,7 +11,7 @@ use clap::Args;
 use serde::Serialize;
 
 use super::GlobalArgs;
-use super::common::{emit, load_dae, load_points};
+use super::common::{check_shape, emit, load_dae, load_points};
 use crate::cloud::PointCloud;
 use crate::cloud::io;
 use crate::pipeline::score::turn;
@@ -123,7 +123,11 @@ pub(super) fn run(g: &GlobalArgs, a: &ScoreArgs) -> anyhow::Result<()> {
     let clouds: Vec<Vec<[f32; 3]>> = a
         .clouds
         .iter()
-        .map(|p| load_points(g, p, dae.n_points()).map(|c| c.positions))
+        .map(|p| {
+            let c = load_points(g, p, dae.n_points())?;
+            check_shape(p, &c, "scoring")?;
+            Ok(c.positions)
+        })
         .collect::<anyhow::Result<_>>()?;
     let frames = found_frames(&dae, a, &clouds)?;
     let turned: Vec<Vec<[f32; 3]>> = clouds

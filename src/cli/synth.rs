@@ -229,7 +229,7 @@ pub(super) fn run_scan(g: &GlobalArgs, a: &ScanArgs) -> anyhow::Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    finish_recording(rec);
+    finish_recording(rec)?;
     emit(g, &views, || {
         views
             .iter()

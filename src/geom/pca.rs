@@ -73,6 +73,46 @@ impl PrincipalFrame {
     pub fn is_planar(&self, rel: f64) -> bool {
         self.variances[2] <= rel * self.variances[0]
     }
+
+    /// How the cloud fails to span 3D, if it does: every point at one place (within
+    /// f32 rounding of the centroid, or a micrometre), on one line, or in one plane (a
+    /// spread across the axis below 10⁻⁴ of the spread along the first: far under any
+    /// scanner's noise on a real object, and above f32 rounding of printed coordinates).
+    #[must_use]
+    pub fn degeneracy(&self) -> Option<Degeneracy> {
+        const REL_VARIANCE: f64 = 1e-8;
+        let at_one_place = 1e-6_f64.max(1e-6 * self.centroid.norm());
+        if self.rms_radius <= at_one_place {
+            Some(Degeneracy::Coincident)
+        } else if self.is_collinear(REL_VARIANCE) {
+            Some(Degeneracy::Collinear)
+        } else if self.is_planar(REL_VARIANCE) {
+            Some(Degeneracy::Planar)
+        } else {
+            None
+        }
+    }
+}
+
+/// How a cloud fails to span 3D ([`PrincipalFrame::degeneracy`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Degeneracy {
+    /// Every point at one place.
+    Coincident,
+    /// Every point on one line.
+    Collinear,
+    /// Every point in one plane.
+    Planar,
+}
+
+impl std::fmt::Display for Degeneracy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Coincident => "all its points coincide",
+            Self::Collinear => "all its points lie on one line",
+            Self::Planar => "all its points lie in one plane",
+        })
+    }
 }
 
 #[cfg(test)]
@@ -98,5 +138,33 @@ mod tests {
         assert!(!f.is_collinear(1e-6) && !f.is_planar(1e-6));
         let line: Vec<[f32; 3]> = (0..5).map(|i| [i as f32, 2.0 * i as f32, 0.0]).collect();
         assert!(PrincipalFrame::of(&line).unwrap().is_collinear(1e-9));
+    }
+
+    #[test]
+    fn degeneracy_of_points_lines_planes_and_a_thin_plate() {
+        let of = |pts: &[[f32; 3]]| PrincipalFrame::of(pts).unwrap().degeneracy();
+        // Far from the origin, as a scan in a robot's base frame may be.
+        let at = [0.3_f32, 1.2, -0.7];
+        assert_eq!(of(&[at; 50]), Some(Degeneracy::Coincident));
+        let line: Vec<[f32; 3]> = (0..50)
+            .map(|i| {
+                let t = i as f32 * 0.01;
+                [at[0] + t, at[1] + 2.0 * t, at[2]]
+            })
+            .collect();
+        assert_eq!(of(&line), Some(Degeneracy::Collinear));
+        let grid = |depth: f32| -> Vec<[f32; 3]> {
+            (0..400)
+                .map(|i| {
+                    let (u, v) = ((i % 20) as f32 * 0.005, (i / 20) as f32 * 0.005);
+                    // A checkerboard of ±depth: a 10 cm plate `2 depth` thick.
+                    let w = if (i + i / 20) % 2 == 0 { depth } else { -depth };
+                    [at[0] + u, at[1] + v, at[2] + w]
+                })
+                .collect()
+        };
+        assert_eq!(of(&grid(0.0)), Some(Degeneracy::Planar));
+        // A millimetre of scanner noise on a 10 cm plate is a shape.
+        assert_eq!(of(&grid(0.0005)), None);
     }
 }

@@ -40,7 +40,8 @@ pub struct InputOutput {
 /// Resamples the input.
 ///
 /// # Errors
-/// [`StageError::Invalid`] for a cloud under 16 points or with non-finite coordinates.
+/// [`StageError::Invalid`] for a cloud under 16 points, with non-finite coordinates, or
+/// whose points coincide or lie on one line or in one plane.
 pub fn run(
     input: &PipelineInput,
     params: &InputParams,
@@ -57,6 +58,15 @@ pub fn run(
         return Err(StageError::Invalid(
             "the input cloud has non-finite coordinates".into(),
         ));
+    }
+    // Caught here, with what is wrong, rather than as a kernel's precondition stages later
+    // (a point cloud of one place used to fail the viewpoint's distance check).
+    if let Some(d) = crate::geom::pca::PrincipalFrame::of(&c.positions)?.degeneracy() {
+        return Err(StageError::Invalid(format!(
+            "the input cloud of {} points is degenerate: {d}; hidden point removal and the \
+             depth view need a surface that spans three dimensions",
+            c.len()
+        )));
     }
     let picks: Vec<usize> = if params.points == 0 {
         (0..c.len()).collect()

@@ -8,9 +8,12 @@
 //! **Robustness.** A missing viewer never stops or slows the program: data is held for it
 //! for a few seconds ([`viewer`]'s grace period), then dropped, and [`Recorder::status`]
 //! says so ([`RecorderStatus::problem`] has a sentence to show). A file recording is flushed
-//! at every [`Recorder::set_stage`] (so a crash keeps every finished stage) and finished,
-//! with its footer, when the recorder is dropped or [`Recorder::finish`]ed. Recordings
-//! are written in place, not through `atomic_write`, so a viewer can follow them live.
+//! at every [`Recorder::set_stage`] (so a crash keeps every finished stage). It is written
+//! as `NAME.part` beside its name and, once [`Recorder::finish`]ed, read back whole with
+//! Rerun's decoder and renamed into place: a full disk, a failed command or a killed
+//! process never leaves a truncated file under the name, nor replaces an earlier one there
+//! (their `NAME.part` keeps the finished stages and opens in the viewer like any
+//! recording; a recorder dropped or [`Recorder::abandon`]ed gets its footer there too).
 //!
 //! ```no_run
 //! use tosc::record::{Recorder, Sink, paths};
@@ -194,6 +197,9 @@ pub struct RecorderStatus {
     pub viewer: Option<ViewerStatus>,
     /// The `.rrd` file, when recording to one.
     pub file: Option<PathBuf>,
+    /// Why the `.rrd` file could not be written whole ([`Recorder::finish`] only; nothing
+    /// is then left under its name).
+    pub file_error: Option<String>,
 }
 
 impl RecorderStatus {
@@ -237,6 +243,44 @@ struct Inner {
     rec: rerun::RecordingStream,
     viewer: Option<(String, Arc<viewer::Link>)>,
     file: Option<PathBuf>,
+}
+
+/// Where a recording to `path` is written until it is finished.
+fn part_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".part");
+    path.with_file_name(name)
+}
+
+/// Checks the finished `part` by decoding every message (a footer cut short by a full disk
+/// is only logged by the SDK's writer thread) and renames it to `path`; removes it when it
+/// is not whole.
+fn commit_recording(part: &Path, path: &Path) -> Result<(), String> {
+    let fail = |why: String| {
+        // A partial file on a full disk only takes space: the error says what happened.
+        let _ = std::fs::remove_file(part);
+        Err(format!(
+            "cannot write the recording {}: {why}",
+            path.display()
+        ))
+    };
+    let file = match std::fs::File::open(part) {
+        Ok(f) => f,
+        Err(e) => return fail(e.to_string()),
+    };
+    let mut messages = 0_usize;
+    for msg in re_log_encoding::DecoderApp::decode_lazy(std::io::BufReader::new(file)) {
+        if let Err(e) = msg {
+            return fail(format!(
+                "it does not read back whole ({e}; is the disk full?)"
+            ));
+        }
+        messages += 1;
+    }
+    if messages == 0 {
+        return fail("it holds no message (is the disk full?)".to_owned());
+    }
+    std::fs::rename(part, path).or_else(|e| fail(e.to_string()))
 }
 
 /// Logs pipeline data to Rerun. Cheap to call when disabled: every method returns at once.
@@ -310,7 +354,7 @@ impl Recorder {
                     reason: e.to_string(),
                 })?;
             }
-            let file = FileSink::new(path.clone()).map_err(|e| RecordError::File {
+            let file = FileSink::new(part_path(path)).map_err(|e| RecordError::File {
                 path: path.clone(),
                 reason: e.to_string(),
             })?;
@@ -387,6 +431,7 @@ impl Recorder {
                 dropped_messages: link.dropped(),
             }),
             file: inner.file.clone(),
+            file_error: None,
         }
     }
 
@@ -684,19 +729,34 @@ impl Recorder {
         self.log(entity, &rerun::Clear::recursive())
     }
 
-    /// Flushes, closes the file (writing its footer) and the viewer link, and returns the
-    /// final status. Dropping the recorder does the same, silently.
+    /// Flushes, closes the file (writing its footer) and the viewer link, reads the file
+    /// back and renames it into place, and returns the final status. Dropping the recorder
+    /// closes it too but leaves the file at `NAME.part` ([`Self::abandon`]).
     #[must_use]
     pub fn finish(mut self) -> RecorderStatus {
-        if let Err(err) = self.flush() {
-            tracing::warn!("{err}");
-        }
+        let flushed = self.flush();
         let Some(Inner { rec, viewer, file }) = self.inner.take() else {
             return RecorderStatus::default();
         };
         // Closing the stream drops its sinks: the file gets its footer, and the viewer link
         // waits out its grace period, so the state below is final.
         drop(rec);
+        let file_error = file.as_deref().and_then(|path| {
+            let part = part_path(path);
+            match &flushed {
+                Err(err) => {
+                    let _ = std::fs::remove_file(&part);
+                    Some(format!(
+                        "cannot write the recording {}: {err}",
+                        path.display()
+                    ))
+                }
+                Ok(()) => commit_recording(&part, path).err(),
+            }
+        });
+        if let (Err(err), None) = (&flushed, &file) {
+            tracing::warn!("{err}");
+        }
         RecorderStatus {
             enabled: true,
             viewer: viewer.as_ref().map(|(url, link)| ViewerStatus {
@@ -705,7 +765,19 @@ impl Recorder {
                 dropped_messages: link.dropped(),
             }),
             file,
+            file_error,
         }
+    }
+
+    /// Closes the recording without putting it in place (for a failed command, whose
+    /// recording must not replace an earlier one): the file stays, whole, at the returned
+    /// `NAME.part`. Dropping a recorder does the same.
+    #[must_use]
+    pub fn abandon(mut self) -> Option<PathBuf> {
+        let inner = self.inner.take()?;
+        let part = inner.file.as_deref().map(part_path);
+        drop(inner);
+        part
     }
 
     /// [`Self::finish`] on a named background thread, for a UI: closing the link to a

@@ -42,8 +42,15 @@ pub enum SessionError {
         detail: String,
     },
     /// The input file changed since the session was saved.
-    #[error("the input {path} has SHA-256 {found}, the session recorded {expected}")]
+    #[error(
+        "{}: its input {} changed since it was recorded (SHA-256 {found}, recorded \
+         {expected})",
+        session.display(),
+        path.display()
+    )]
     InputChanged {
+        /// The session file.
+        session: PathBuf,
         /// The input.
         path: PathBuf,
         /// Recorded hash.
@@ -52,8 +59,17 @@ pub enum SessionError {
         found: String,
     },
     /// The input file is not where the session says.
-    #[error("the session's input is missing: tried {0:?}")]
-    InputMissing(Vec<PathBuf>),
+    #[error(
+        "{}: its input is missing (tried {})",
+        session.display(),
+        tried.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    )]
+    InputMissing {
+        /// The session file.
+        session: PathBuf,
+        /// Where the input was looked for.
+        tried: Vec<PathBuf>,
+    },
     /// The recorded object mesh cannot be prepared for the grasp metrics.
     #[error("the session's object: {0}")]
     Object(#[source] StageError),
@@ -246,12 +262,23 @@ impl Session {
             serde_json::from_slice(&text).map_err(|e| IoError::malformed(path, "JSON", e))?;
         let format = value.get("format").and_then(serde_json::Value::as_str);
         let version = value.get("version").and_then(serde_json::Value::as_u64);
-        if format != Some(SESSION_FORMAT) || version != Some(u64::from(SESSION_VERSION)) {
+        let wrong = if format != Some(SESSION_FORMAT) {
+            Some(format!(
+                "not a TOSC session (its \"format\" is {}, expected \"{SESSION_FORMAT}\")",
+                format.map_or_else(|| "missing".to_owned(), |f| format!("\"{f}\""))
+            ))
+        } else if version != Some(u64::from(SESSION_VERSION)) {
+            Some(format!(
+                "a session of version {}; this tosc reads version {SESSION_VERSION}",
+                version.map_or_else(|| "(missing)".to_owned(), |v| v.to_string())
+            ))
+        } else {
+            None
+        };
+        if let Some(detail) = wrong {
             return Err(SessionError::Format {
                 path: path.to_path_buf(),
-                detail: format!(
-                    "expected format {SESSION_FORMAT:?} version {SESSION_VERSION}, got {format:?} version {version:?}"
-                ),
+                detail,
             });
         }
         serde_json::from_value(value).map_err(|e| SessionError::Format {
@@ -338,14 +365,16 @@ impl InputRef {
         if !path_is_empty(&self.absolute) {
             tried.push(self.absolute.clone());
         }
-        let path = tried
-            .iter()
-            .find(|p| p.is_file())
-            .cloned()
-            .ok_or_else(|| SessionError::InputMissing(tried.clone()))?;
+        let path = tried.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
+            SessionError::InputMissing {
+                session: session_path.to_path_buf(),
+                tried: tried.clone(),
+            }
+        })?;
         let found = file_sha256(&path)?;
         if found != self.sha256 {
             return Err(SessionError::InputChanged {
+                session: session_path.to_path_buf(),
                 path,
                 expected: self.sha256.clone(),
                 found,

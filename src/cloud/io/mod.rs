@@ -454,6 +454,49 @@ pub fn atomic_write(
     Ok(())
 }
 
+/// One warning for a mesh with many degenerate faces (a repeated vertex or zero area) or
+/// non-manifold edges (shared by more than two faces): both read and sample fine (a
+/// zero-area face gets no samples), but inside tests, as the grasp metrics make them, may
+/// misjudge near such edges.
+fn warn_topology(path: &Path, mesh: &TriMesh) {
+    let v = |i: u32| glam::Vec3::from(mesh.vertices[i as usize]).as_dvec3();
+    let degenerate = mesh
+        .faces
+        .iter()
+        .filter(|&&[a, b, c]| {
+            a == b || b == c || a == c || (v(b) - v(a)).cross(v(c) - v(a)).length_squared() == 0.0
+        })
+        .count();
+    let mut uses: std::collections::HashMap<(u32, u32), u32> =
+        std::collections::HashMap::with_capacity(mesh.faces.len() * 3 / 2);
+    for &[a, b, c] in &mesh.faces {
+        for (p, q) in [(a, b), (b, c), (c, a)] {
+            if p != q {
+                *uses.entry((p.min(q), p.max(q))).or_default() += 1;
+            }
+        }
+    }
+    let non_manifold = uses.values().filter(|&&n| n > 2).count();
+    // Real meshes have a few of each, which the metrics shrug off (YCB's scans: 0.04 %
+    // of edges; robosuite's bottle: 3 %): only more than one face or edge in twenty is
+    // worth the user's attention.
+    let (faces, edges) = (mesh.faces.len(), uses.len());
+    if degenerate * 20 > faces || non_manifold * 20 > edges {
+        tracing::warn!(
+            "{degenerate} of {} faces are degenerate (zero area) and {non_manifold} edges are \
+             shared by more than two faces; sampling skips the former, inside tests (the grasp \
+             metrics') may misjudge near the latter: {}",
+            mesh.faces.len(),
+            path.display()
+        );
+    } else if degenerate > 0 || non_manifold > 0 {
+        tracing::debug!(
+            "{degenerate} degenerate faces, {non_manifold} non-manifold edges: {}",
+            path.display()
+        );
+    }
+}
+
 fn finite(p: &[f32; 3]) -> bool {
     p.iter().all(|c| c.is_finite())
 }
@@ -580,6 +623,7 @@ fn sanitize(path: &Path, geometry: Geometry) -> Result<Geometry, IoError> {
                 ));
             }
             attrs::complete_part_names(&mut mesh);
+            warn_topology(path, &mesh);
             Geometry::Mesh(mesh)
         }
     };
