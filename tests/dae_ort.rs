@@ -3,8 +3,8 @@
 //! `ort` holds one backend per process, so tract runs here and ONNX Runtime runs in the
 //! `tosc score --backend ort:LIB` child process, on the same PLY files. The library comes
 //! from `TOSC_ONNXRUNTIME_LIB` (scripts/test.sh installs the `PyPI` `onnxruntime` 1.31 wheel
-//! and sets it); without it the test fails on CI (`CI` set) and is skipped, loudly,
-//! elsewhere.
+//! and sets it); without it the test fails: it never passes unchecked.
+#![allow(clippy::expect_used)] // the test panics with the reason it cannot run
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -14,27 +14,20 @@ use tosc::cloud::io::{read_cloud, write_cloud};
 use tosc::dataset::dae::dae_sample;
 use tosc::models::Dae;
 
-fn library() -> Option<PathBuf> {
-    match std::env::var_os("TOSC_ONNXRUNTIME_LIB") {
-        Some(p) if !p.is_empty() => Some(PathBuf::from(p)),
-        _ => {
-            assert!(
-                std::env::var_os("CI").is_none(),
-                "TOSC_ONNXRUNTIME_LIB is not set on CI: scripts/test.sh installs onnxruntime \
-                 1.31 and sets it; this test must not be skipped there"
-            );
-            eprintln!(
-                "SKIPPED: set TOSC_ONNXRUNTIME_LIB to a libonnxruntime.so (pip install \
-                 onnxruntime==1.31.1) to compare ONNX Runtime with tract"
-            );
-            None
-        }
-    }
+fn library() -> PathBuf {
+    std::env::var_os("TOSC_ONNXRUNTIME_LIB")
+        .filter(|p| !p.is_empty())
+        .map(PathBuf::from)
+        .expect(
+            "TOSC_ONNXRUNTIME_LIB is not set: run the tests through scripts/test.sh (it \
+             installs the onnxruntime 1.31 wheel and sets it), or point it at a \
+             libonnxruntime.so (pip install onnxruntime==1.31.1)",
+        )
 }
 
 #[test]
 fn onnxruntime_matches_tract() {
-    let Some(lib) = library() else { return };
+    let lib = library();
     let dir = tempfile::tempdir().expect("tempdir");
     let clouds: Vec<Vec<[f32; 3]>> = (0..3)
         .map(|i| dae_sample(77, i).expect("sample").input)

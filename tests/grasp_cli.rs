@@ -447,12 +447,9 @@ fn a_mesh_shape_is_sampled_and_is_the_object_with_physics() {
 
 #[test]
 fn the_default_model_runs_when_it_ships() {
-    // `assets/models/flowgrasp_{encoder,velocity}.onnx`: absent until the trained model is
-    // committed; then `tosc grasp` without --model must find and run it.
-    if tosc::flowgrasp::FlowGrasp::default_path().is_err() {
-        eprintln!("no shipped FlowGrasp model; skipped");
-        return;
-    }
+    // `assets/models/flowgrasp_{encoder,velocity}.onnx` ship: `tosc grasp` without
+    // --model must find and run them.
+    tosc::flowgrasp::FlowGrasp::default_path().expect("the shipped FlowGrasp model");
     let shape = mug_partial();
     let j = json_of(&tosc(&[
         "grasp",

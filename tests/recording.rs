@@ -251,15 +251,22 @@ fn asset(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// The `rerun` CLI, when installed (`pip install rerun-sdk==0.36.3`) or named by `RERUN_BIN`.
-fn rerun_cli() -> Option<PathBuf> {
+/// The `rerun` CLI: `RERUN_BIN` (scripts/test.sh installs `rerun-sdk==0.36.3` and sets
+/// it) or `rerun` on `PATH`. Missing, the viewer tests fail rather than pass unchecked.
+fn rerun_cli() -> PathBuf {
     if let Some(p) = std::env::var_os("RERUN_BIN") {
-        return Some(PathBuf::from(p));
+        return PathBuf::from(p);
     }
-    let path = std::env::var_os("PATH")?;
-    std::env::split_paths(&path)
-        .map(|d| d.join("rerun"))
-        .find(|p| p.is_file())
+    std::env::var_os("PATH")
+        .and_then(|path| {
+            std::env::split_paths(&path)
+                .map(|d| d.join("rerun"))
+                .find(|p| p.is_file())
+        })
+        .expect(
+            "no `rerun` viewer: run the tests through scripts/test.sh, or pip install \
+             rerun-sdk==0.36.3 and set RERUN_BIN",
+        )
 }
 
 #[test]
@@ -330,8 +337,9 @@ fn demo_records_every_stage() {
     assert_eq!(rrd.entity(paths::STAGE).rows, 6);
     assert!(rrd.blueprint.contains("viewport"));
 
-    // Cross-check with the viewer's own reader where it is installed.
-    if let Some(rerun) = rerun_cli() {
+    // Cross-check with the viewer's own reader.
+    {
+        let rerun = rerun_cli();
         let verify = Command::new(&rerun)
             .args(["rrd", "verify"])
             .arg(&file)
@@ -414,14 +422,11 @@ fn absent_viewer_status_is_polled_and_logging_goes_on() {
     assert!(end.viewer.expect("a link").dropped_messages > 0);
 }
 
-/// Needs the `rerun` binary (skipped without it, so CI's required checks are the tests
-/// above): a gRPC server that goes away mid-stream is reported and logging goes on.
+/// A gRPC server (the `rerun` viewer's) that goes away mid-stream is reported and logging
+/// goes on.
 #[test]
 fn viewer_that_goes_away_is_reported() {
-    let Some(bin) = rerun_cli() else {
-        eprintln!("skipped: no `rerun` on PATH (pip install rerun-sdk==0.36.3)");
-        return;
-    };
+    let bin = rerun_cli();
     let port = free_port();
     // pip's `rerun` is a Python launcher that runs the real binary as a child: give them a
     // process group of their own so both can be stopped.
