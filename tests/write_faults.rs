@@ -20,6 +20,21 @@ const TOSC: &str = env!("CARGO_BIN_EXE_tosc");
 const TASK: &str = "pour water from the mug";
 const EARLIER: &str = "an earlier result\n";
 
+/// `tosc run` on the bundled partial mug, quiet, then `extra`.
+fn run_args<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
+        "run",
+        MUG_PARTIAL,
+        "--category",
+        "mug",
+        "--task",
+        TASK,
+        "-q",
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -138,42 +153,14 @@ fn a_full_disk_while_writing_a_cloud() {
 #[test]
 fn a_full_disk_while_writing_a_session() {
     // The session (about 6 kB) onto one free page beside the earlier one.
-    let r = on_full_disk(
-        "8k",
-        "s.json",
-        &[
-            "run",
-            MUG_PARTIAL,
-            "--category",
-            "mug",
-            "--task",
-            TASK,
-            "-q",
-            "--session",
-            "{DIR}/s.json",
-        ],
-    );
+    let r = on_full_disk("8k", "s.json", &run_args(&["--session", "{DIR}/s.json"]));
     check_full_disk(&r, "s.json", "s.json");
 }
 
 #[test]
 fn a_full_disk_while_writing_a_recording() {
     // The run's recording (megabytes) onto 128 kB.
-    let r = on_full_disk(
-        "128k",
-        "run.rrd",
-        &[
-            "run",
-            MUG_PARTIAL,
-            "--category",
-            "mug",
-            "--task",
-            TASK,
-            "-q",
-            "--rrd",
-            "{DIR}/run.rrd",
-        ],
-    );
+    let r = on_full_disk("128k", "run.rrd", &run_args(&["--rrd", "{DIR}/run.rrd"]));
     check_full_disk(&r, "run.rrd", "run.rrd");
 }
 
@@ -250,17 +237,7 @@ fn a_process_killed_mid_write_leaves_the_earlier_file_or_the_whole_new_one() {
 
     // A recording killed mid-run: the earlier one stays, the new one is beside it.
     let rrd = d.path().join("run.rrd");
-    let args = [
-        "run",
-        MUG_PARTIAL,
-        "--category",
-        "mug",
-        "--task",
-        TASK,
-        "-q",
-        "--rrd",
-        s(&rrd),
-    ];
+    let args = run_args(&["--rrd", s(&rrd)]);
     let whole = duration(&args);
     std::fs::write(&rrd, EARLIER).unwrap();
     assert!(!killed_after(&args, whole / 2));
@@ -278,16 +255,7 @@ fn output_paths_that_cannot_be_written_fail_before_any_work() {
     let rrd = d.path().join("would_be_written.rrd");
     let out_dir = d.path().join("would_be_made");
     let run = |extra: &[&str]| {
-        let mut args = vec![
-            "run",
-            MUG_PARTIAL,
-            "--category",
-            "mug",
-            "--task",
-            TASK,
-            "-q",
-        ];
-        args.extend_from_slice(extra);
+        let args = run_args(extra);
         Command::new(TOSC).args(&args).output().unwrap()
     };
     let (o, sess, r) = (under("out"), under("s.json"), under("r.rrd"));

@@ -307,8 +307,8 @@ fn write_npy(path: &Path, shape: &[u64], values: &[f32]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `dir` was made before the work (`prepare_outputs`).
 fn write_outputs(dir: &Path, out: &GraspOutput, report: &Report) -> anyhow::Result<()> {
-    super::common::prepare_dir(dir)?;
     let hand = out.hand.as_ref();
     let flow: &Flow = &out.flow;
     let dims = hand.layout().dims();
@@ -359,7 +359,7 @@ fn object(
 
 pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.k != Some(0), "-k must be at least 1");
-    // The outputs' folders before any work (see `prepare_dir`).
+    // The outputs' folders before any work (see `prepare_outputs`).
     super::common::prepare_outputs(a.output.as_deref().as_slice(), a.record.file().as_slice())?;
     let backend: Backend = a.backend.parse()?;
     let model = FlowGraspModel::load(&GraspModelSpec {

@@ -621,8 +621,8 @@ fn check_stop(error: Option<PipelineError>) -> anyhow::Result<Option<String>> {
 }
 
 /// Writes every stage's clouds as PLY (with their masks), the depth image and nothing else.
+/// `dir` was made before the work (`prepare_outputs`).
 fn write_outputs(p: &Pipeline, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    super::common::prepare_dir(dir)?;
     let mut out = Vec::new();
     let mut put = |name: String, cloud: &PointCloud| -> anyhow::Result<()> {
         let path = dir.join(name);
