@@ -7,6 +7,7 @@
 
 pub mod app;
 pub mod base;
+pub mod batch;
 pub mod cli;
 pub mod cloud;
 pub mod dataset;

@@ -6,6 +6,7 @@
 //! the file and the problem.
 
 mod align;
+mod batch;
 mod common;
 mod convert;
 mod dataset;
@@ -106,6 +107,11 @@ pub enum Command {
     /// Completion quality of the full method and its ablations on a procedural benchmark
     /// (CD-ℓ2, F@1%, DCD, overall and on the task region; a markdown table).
     Eval(eval::EvalArgs),
+    /// Many cases through the pipeline into one run directory: per-case reports, sessions,
+    /// thumbnails, failure flags and an HTML report (docs/batch.md).
+    Batch(Box<batch::BatchArgs>),
+    /// Per-case deltas between two batch runs: regressions and improvements ranked.
+    Compare(batch::CompareArgs),
 }
 
 /// The one line `tosc` prints for a failed command: the error and its causes, outermost
@@ -159,6 +165,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Dataset(a) => dataset::run(g, &a),
         Command::Score(a) => score::run(g, &a),
         Command::Eval(a) => eval::run(g, &a),
+        Command::Batch(a) => batch::run(g, &a),
+        Command::Compare(a) => batch::compare(g, &a),
     }
 }
 

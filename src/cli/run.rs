@@ -39,39 +39,12 @@ pub struct RunArgs {
     /// prior; anything else ("cracker box", "power drill") the category-agnostic one.
     #[arg(long)]
     pub category: String,
-    /// Serve the prompt by the category-agnostic prior even when it names a family.
-    #[arg(long)]
-    pub generic: bool,
     /// Task text G, e.g. "pour water from the mug".
     #[arg(long, default_value = "")]
     pub task: String,
-    // Flags left out keep `PipelineParams::default()`'s value, named in each help text.
-    /// Control scales λ, comma-separated (default 0.3,0.5,0.7,0.9).
-    #[arg(long, value_delimiter = ',')]
-    pub scales: Option<Vec<f32>>,
-    /// Candidate generator: `prior` (default), `command:PROG` (the external protocol,
-    /// docs/plugins.md) or `import:DIR`.
-    #[arg(long)]
-    pub generator: Option<String>,
-    /// Time limit of a `command:` generator or regions program, seconds (default 600).
-    #[arg(long)]
-    pub timeout: Option<f64>,
-    /// Task regions: `parts` (default: prior part labels + task lexicon), `manual` (the
-    /// input's "selection" mask), `import:DIR` or `command:PROG` (the external protocol,
-    /// docs/plugins.md).
-    #[arg(long)]
-    pub regions: Option<String>,
-    /// `w_task` of Eq. 1 (default 1).
-    #[arg(long)]
-    pub w_task: Option<f64>,
-    /// Carve the fused candidates by what the scan disproves (`FuseParams`): `off` (the
-    /// default), `front` (points the camera saw through in front of the surface, and under
-    /// the support) or `full` (also points on background rays).
-    #[arg(long, value_enum)]
-    pub carve: Option<CarveArg>,
-    /// Seed of every random choice (default 0).
-    #[arg(long)]
-    pub seed: Option<u64>,
+    /// The pipeline's parameters.
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
     /// Where the sensor that took the cloud was, in the cloud's frame: `X,Y,Z` (metres) or
     /// a JSON file with a camera (`tosc scan`'s `scan.json`, the sample's
     /// `pybullet_mug_scan.json`: `camera.pose.position`). The prior generator's template
@@ -104,6 +77,84 @@ pub struct RunArgs {
     /// Rerun: every stage as it finishes (docs/recording.md).
     #[command(flatten)]
     pub record: RecordArgs,
+}
+
+/// The pipeline's parameters on the command line, shared by `tosc run` and `tosc batch`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PipelineArgs {
+    /// Serve the prompt by the category-agnostic prior even when it names a family.
+    #[arg(long)]
+    pub generic: bool,
+    // Flags left out keep `PipelineParams::default()`'s value, named in each help text.
+    /// Control scales λ, comma-separated (default 0.3,0.5,0.7,0.9).
+    #[arg(long, value_delimiter = ',')]
+    pub scales: Option<Vec<f32>>,
+    /// Candidate generator: `prior` (default), `command:PROG` (the external protocol,
+    /// docs/plugins.md) or `import:DIR`.
+    #[arg(long)]
+    pub generator: Option<String>,
+    /// Time limit of a `command:` generator or regions program, seconds (default 600).
+    #[arg(long)]
+    pub timeout: Option<f64>,
+    /// Task regions: `parts` (default: prior part labels + task lexicon), `manual` (the
+    /// input's "selection" mask), `import:DIR` or `command:PROG` (the external protocol,
+    /// docs/plugins.md).
+    #[arg(long)]
+    pub regions: Option<String>,
+    /// `w_task` of Eq. 1 (default 1).
+    #[arg(long)]
+    pub w_task: Option<f64>,
+    /// Carve the fused candidates by what the scan disproves (`FuseParams`): `off` (the
+    /// default), `front` (points the camera saw through in front of the surface, and under
+    /// the support) or `full` (also points on background rays).
+    #[arg(long, value_enum)]
+    pub carve: Option<CarveArg>,
+    /// Seed of every random choice (default 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+impl PipelineArgs {
+    /// The pipeline's defaults with every flag given applied.
+    ///
+    /// # Errors
+    /// A flag's bad value, named.
+    pub fn params(&self) -> anyhow::Result<PipelineParams> {
+        let mut params = PipelineParams::default();
+        if let Some(seed) = self.seed {
+            params.seed = seed;
+            params.grasp.seed = seed;
+        }
+        if let Some(spec) = &self.generator {
+            params.generate.generator = parse_generator(spec, self.timeout)?;
+        }
+        if self.generic {
+            let GeneratorSpec::Prior(prior) = &mut params.generate.generator else {
+                anyhow::bail!(
+                    "--generic chooses the prior generator's prior; --generator is not prior"
+                );
+            };
+            prior.generic_only = true;
+        }
+        if let Some(scales) = &self.scales {
+            params.generate.scales.clone_from(scales);
+        }
+        if let Some(spec) = &self.regions {
+            params.regions.method = parse_regions(spec, self.timeout)?;
+        }
+        if let Some(c) = self.carve {
+            params.fuse.carve = match c {
+                CarveArg::Off => crate::pipeline::Carve::Off,
+                CarveArg::Front => crate::pipeline::Carve::Front,
+                CarveArg::Full => crate::pipeline::Carve::Full,
+            };
+            params.fuse.support = c != CarveArg::Off;
+        }
+        if let Some(w) = self.w_task {
+            params.align.icp.w_task = w;
+        }
+        Ok(params)
+    }
 }
 
 /// Arguments of `tosc replay`.
@@ -305,11 +356,7 @@ fn parse_regions(spec: &str, timeout: Option<f64>) -> anyhow::Result<RegionMetho
 pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
     let category: CategoryPrompt = a.category.parse()?;
     // Every flag given overrides the pipeline's defaults; the rest stay as they are.
-    let mut params = PipelineParams::default();
-    if let Some(seed) = a.seed {
-        params.seed = seed;
-        params.grasp.seed = seed;
-    }
+    let mut params = a.pipeline.params()?;
     let cloud = match load(g, &a.cloud)? {
         Geometry::Cloud(c) => c,
         Geometry::Mesh(m) => {
@@ -317,43 +364,15 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("cannot sample the mesh {}", a.cloud.display()))?
         }
     };
-    if let Some(spec) = &a.generator {
-        params.generate.generator = parse_generator(spec, a.timeout)?;
-    }
     if let Some(spec) = &a.sensor {
         let GeneratorSpec::Prior(prior) = &mut params.generate.generator else {
             anyhow::bail!(
                 "--sensor informs the prior generator's fit; --generator is {}",
-                a.generator.as_deref().unwrap_or_default()
+                a.pipeline.generator.as_deref().unwrap_or_default()
             );
         };
         // In the cloud file's units, as the cloud is: `--scale` applies to both.
         prior.sensor = Some(parse_sensor(spec)?.map(|v| v * g.scale));
-    }
-    if a.generic {
-        let GeneratorSpec::Prior(prior) = &mut params.generate.generator else {
-            anyhow::bail!(
-                "--generic chooses the prior generator's prior; --generator is not prior"
-            );
-        };
-        prior.generic_only = true;
-    }
-    if let Some(scales) = &a.scales {
-        params.generate.scales.clone_from(scales);
-    }
-    if let Some(spec) = &a.regions {
-        params.regions.method = parse_regions(spec, a.timeout)?;
-    }
-    if let Some(c) = a.carve {
-        params.fuse.carve = match c {
-            CarveArg::Off => crate::pipeline::Carve::Off,
-            CarveArg::Front => crate::pipeline::Carve::Front,
-            CarveArg::Full => crate::pipeline::Carve::Full,
-        };
-        params.fuse.support = c != CarveArg::Off;
-    }
-    if let Some(w) = a.w_task {
-        params.align.icp.w_task = w;
     }
     if let Some(k) = a.grasps {
         anyhow::ensure!(k > 0, "--grasps must be at least 1");
