@@ -45,6 +45,9 @@ pub(super) struct Link {
     created: Instant,
     pending: Mutex<Vec<LogMsg>>,
     dropped: AtomicU64,
+    /// Why a flush to a connected viewer failed: the connection can break between the
+    /// state check and the flush, before the SDK's own status says so.
+    severed: Mutex<Option<String>>,
 }
 
 impl Link {
@@ -54,10 +57,19 @@ impl Link {
             created: Instant::now(),
             pending: Mutex::new(Vec::new()),
             dropped: AtomicU64::new(0),
+            severed: Mutex::new(None),
         })
     }
 
     pub(super) fn state(&self) -> ViewerState {
+        if let Some(reason) = self
+            .severed
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+        {
+            return ViewerState::Disconnected { reason };
+        }
         match self.grpc.status() {
             GrpcSinkConnectionState::Connected => ViewerState::Connected,
             GrpcSinkConnectionState::Connecting { .. } => {
@@ -127,12 +139,25 @@ impl LogSink for WatchedGrpcSink {
 
     fn flush_blocking(&self, timeout: Duration) -> Result<(), SinkFlushError> {
         // Only a live connection is worth waiting for; otherwise the status says why.
-        if self.0.state() == ViewerState::Connected {
-            self.0.forward_pending();
-            self.0.grpc.flush_blocking(timeout)
-        } else {
-            Ok(())
+        let link = &self.0;
+        if link.state() == ViewerState::Connected {
+            link.forward_pending();
+            // A viewer that goes away is a state to report, not an error of the recording:
+            // the file sink (if any) must not fail with it.
+            match link.grpc.flush_blocking(timeout) {
+                Ok(()) => {}
+                // A slow viewer still has the data queued.
+                Err(SinkFlushError::Timeout) => {
+                    tracing::warn!("the Rerun viewer did not take everything within {timeout:?}");
+                }
+                Err(err) => {
+                    tracing::warn!("the Rerun viewer link broke: {err}");
+                    *link.severed.lock().unwrap_or_else(PoisonError::into_inner) =
+                        Some(err.to_string());
+                }
+            }
         }
+        Ok(())
     }
 
     fn default_batcher_config(&self) -> ChunkBatcherConfig {
