@@ -384,12 +384,7 @@ fn point(v: &serde_json::Value, base: &Path) -> Result<[f32; 3], String> {
         .map_err(|e| format!("neither x,y,z nor a readable file {}: {e}", path.display()))?;
     let json: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let pos = ["/camera/pose/position", "/pose/position", "/position"]
-        .iter()
-        .find_map(|p| json.pointer(p))
-        .ok_or_else(|| format!("{} has no camera.pose.position", path.display()))?;
-    serde_json::from_value::<[f32; 3]>(pos.clone())
-        .map_err(|_| format!("{}: the position is not three numbers", path.display()))
+    crate::geom::camera::sensor_position(&json).map_err(|why| format!("{}: {why}", path.display()))
 }
 
 /// `[x, y, z]`, `"x,y,z"` or an axis name, as a unit vector.

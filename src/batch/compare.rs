@@ -6,6 +6,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use super::html::esc;
 use super::{BatchError, CaseReport, Status, read_manifest, read_reports};
 
 /// Relative change of the restored CD-ℓ2 below which a case counts as unchanged.
@@ -179,13 +180,6 @@ pub fn compare(a: &Path, b: &Path) -> Result<Comparison, BatchError> {
         only_a,
         only_b,
     })
-}
-
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
 }
 
 /// The comparison as one self-contained page.

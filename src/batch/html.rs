@@ -9,7 +9,7 @@ use std::path::Path;
 use super::{BatchManifest, CaseReport, Status, Summary};
 
 /// Escapes text for HTML.
-fn esc(s: &str) -> String {
+pub(super) fn esc(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
         match c {

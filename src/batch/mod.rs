@@ -355,6 +355,13 @@ pub struct BatchManifest {
     pub cases: Vec<CaseSpec>,
 }
 
+impl BatchManifest {
+    /// The cases' ids, in order: what makes two manifests one batch (with the parameters).
+    fn case_ids(&self) -> Vec<&str> {
+        self.cases.iter().map(|c| c.id.as_str()).collect()
+    }
+}
+
 /// Format tag of `batch.json`.
 pub const BATCH_FORMAT: &str = "tosc-batch";
 
@@ -486,12 +493,11 @@ pub fn run(
         cases: cases.to_vec(),
     };
     let manifest_path = run_dir.join("batch.json");
-    let ids = |m: &BatchManifest| m.cases.iter().map(|c| c.id.clone()).collect::<Vec<_>>();
     match read_manifest(run_dir) {
         Ok(old) if old == manifest => {}
         // The same batch: the same cases by id (a case's fields may have been edited: its key
         // tells), the same parameters. Shards of one batch share the directory.
-        Ok(old) if ids(&old) == ids(&manifest) && old.params == manifest.params => {
+        Ok(old) if old.case_ids() == manifest.case_ids() && old.params == manifest.params => {
             write_json(&manifest_path, &manifest)?;
         }
         Ok(_) if !options.resume && options.shard.is_none() => {
@@ -612,12 +618,11 @@ pub fn finish(run_dir: &Path, rules: &Rules) -> Result<Summary, BatchError> {
 pub fn merge(shards: &[PathBuf], run_dir: &Path, rules: &Rules) -> Result<Summary, BatchError> {
     let first = shards.first().ok_or(BatchError::Empty)?;
     let manifest = read_manifest(first)?;
-    let ids = |m: &BatchManifest| m.cases.iter().map(|c| c.id.clone()).collect::<Vec<_>>();
     for s in &shards[1..] {
         let m = read_manifest(s)?;
         // Shards in their own directories hold their own copies of a benchmark's scans:
         // the same cases by id, at other paths.
-        if ids(&m) != ids(&manifest) || m.params != manifest.params {
+        if m.case_ids() != manifest.case_ids() || m.params != manifest.params {
             return Err(run_error(
                 &s.join("batch.json"),
                 format!("another batch than {}'s", first.display()),

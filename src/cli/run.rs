@@ -277,27 +277,8 @@ fn parse_sensor(spec: &str) -> anyhow::Result<[f32; 3]> {
         .with_context(|| format!("--sensor {spec}: neither X,Y,Z nor a readable JSON file"))?;
     let json: serde_json::Value = serde_json::from_str(&text)
         .with_context(|| format!("--sensor: {} is not JSON", path.display()))?;
-    let position = ["/camera/pose/position", "/pose/position", "/position"]
-        .iter()
-        .find_map(|p| json.pointer(p))
-        .with_context(|| {
-            format!(
-                "--sensor: {} has no camera.pose.position, pose.position or position",
-                path.display()
-            )
-        })?;
-    let v: [f32; 3] = serde_json::from_value(position.clone()).with_context(|| {
-        format!(
-            "--sensor: {}: the position is not three numbers",
-            path.display()
-        )
-    })?;
-    anyhow::ensure!(
-        v.iter().all(|x| x.is_finite()),
-        "--sensor: {}: the position is not finite",
-        path.display()
-    );
-    Ok(v)
+    crate::geom::camera::sensor_position(&json)
+        .map_err(|why| anyhow::anyhow!("--sensor: {}: {why}", path.display()))
 }
 
 /// `command:PROG ARGS…` after its prefix: the program, its arguments and the time limit

@@ -109,6 +109,26 @@ pub struct Camera {
     pub pose: Pose,
 }
 
+/// The sensor position a camera JSON gives: `camera.pose.position` (`tosc scan`'s
+/// `scan.json`), `pose.position` or `position`, in that order. The error is the reason,
+/// for the caller to prefix with the file.
+///
+/// # Errors
+/// When none is there, or it is not three finite numbers.
+pub fn sensor_position(json: &serde_json::Value) -> Result<[f32; 3], &'static str> {
+    let position = ["/camera/pose/position", "/pose/position", "/position"]
+        .iter()
+        .find_map(|p| json.pointer(p))
+        .ok_or("has no camera.pose.position, pose.position or position")?;
+    let v: [f32; 3] = serde_json::from_value(position.clone())
+        .map_err(|_| "the position is not three numbers")?;
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(v)
+    } else {
+        Err("the position is not finite")
+    }
+}
+
 impl Camera {
     /// A camera with the default intrinsics at `eye` looking at `target`, world up +y.
     #[must_use]
