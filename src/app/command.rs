@@ -103,4 +103,6 @@ pub enum Command {
     Pipeline(PipelineCommand),
     /// A Grasp panel action.
     Grasp(super::grasp::GraspCommand),
+    /// A Cases panel action.
+    Cases(super::cases::CasesCommand),
 }

@@ -84,6 +84,8 @@ pub enum DialogPurpose {
     SaveSession,
     /// Choose a FlowGrasp model (its encoder file).
     GraspModel,
+    /// Choose a `tosc batch` run directory.
+    OpenBatch,
 }
 
 /// A message a job logged.

@@ -15,7 +15,8 @@
 //! - [`jobs`]: loading, sampling, screenshots and file dialogs on worker threads.
 //! - [`pipeline`]: the Pipeline panel, the completion pipeline on the active cloud (a
 //!   worker thread, the stepper, stage results as layers, the candidate gallery and
-//!   plots); [`grasp`]: the Grasp panel (stage 9). Each is a struct that owns its state,
+//!   plots); [`grasp`]: the Grasp panel (stage 9); [`cases`]: the Cases panel (a `tosc
+//!   batch` run's cases, stepped failure by failure). Each is a struct that owns its state,
 //!   draws itself returning [`Command`]s and applies its own commands.
 //! - [`tiles`]: the dockable tiles (`egui_tiles`): the 3D views and the panels as tabs.
 //! - `panels`, `viewport`: the menu, status bar, layer and log panels, the 3D views'
@@ -23,6 +24,7 @@
 //!
 //! egui and wgpu types stay inside this module and `render`.
 
+pub mod cases;
 pub mod command;
 pub mod grasp;
 pub mod host;
@@ -38,8 +40,6 @@ pub mod state;
 pub mod stream;
 pub mod tiles;
 mod viewport;
-
-use std::path::PathBuf;
 
 pub use command::Command;
 pub use inspector::{InspectorApp, Picked};
@@ -59,12 +59,13 @@ pub enum AppError {
     Window(String),
 }
 
-/// Opens the inspector window, loading `files` into layers, and returns when it closes.
+/// Opens the inspector window, applying `start` first (files to open, a batch), and returns
+/// when it closes.
 ///
 /// # Errors
 /// [`AppError::Window`] when no window or GPU surface can be had (no display, no GPU
 /// adapter: `tosc render` works without either).
-pub fn run(files: Vec<PathBuf>) -> Result<(), AppError> {
+pub fn run(start: Vec<Command>) -> Result<(), AppError> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("TOSC Inspector")
@@ -81,8 +82,8 @@ pub fn run(files: Vec<PathBuf>) -> Result<(), AppError> {
         options,
         Box::new(move |cc| {
             let mut app = InspectorApp::from_creation(cc);
-            if !files.is_empty() {
-                app.push(Command::Open(files));
+            for c in start {
+                app.push(c);
             }
             Ok(Box::new(app))
         }),

@@ -4,6 +4,7 @@
 
 use egui::{Key, KeyboardShortcut, Modifiers, RichText};
 
+use super::cases::CasesCommand;
 use super::command::Command;
 use super::inspector::InspectorApp;
 use super::jobs::DialogPurpose;
@@ -46,6 +47,10 @@ pub enum Action {
     Pipeline,
     /// Show or hide the Grasp panel.
     Grasps,
+    /// Open the next failure of the open batch (the Cases panel).
+    NextFailure,
+    /// Open the previous failure (before the next: its shortcut adds Shift).
+    PreviousFailure,
 }
 
 /// The shortcut of `action`.
@@ -66,6 +71,9 @@ pub fn shortcut(action: Action) -> KeyboardShortcut {
         Action::Record => (cmd, Key::R),
         Action::Pipeline => (cmd, Key::P),
         Action::Grasps => (cmd, Key::G),
+        // As an IDE steps through its problems.
+        Action::NextFailure => (Modifiers::NONE, Key::F8),
+        Action::PreviousFailure => (Modifiers::SHIFT, Key::F8),
         Action::Preset(p) => (
             Modifiers::NONE,
             match p {
@@ -99,6 +107,8 @@ fn actions() -> Vec<Action> {
     let mut v = vec![
         Action::Screenshot,
         Action::Redo,
+        Action::PreviousFailure,
+        Action::NextFailure,
         Action::Stream,
         Action::Record,
         Action::Pipeline,
@@ -127,6 +137,8 @@ fn command_of(action: Action, app: &InspectorApp) -> Command {
             !app.state.show_pipeline,
         )),
         Action::Grasps => Command::Grasp(super::grasp::GraspCommand::Show(!app.state.show_grasps)),
+        Action::NextFailure => Command::Cases(CasesCommand::NextFailure),
+        Action::PreviousFailure => Command::Cases(CasesCommand::PreviousFailure),
         Action::Open => Command::Dialog(DialogPurpose::Open),
         Action::SaveCloud => Command::Dialog(DialogPurpose::SaveCloud),
         Action::Screenshot => Command::Dialog(DialogPurpose::Screenshot),
@@ -220,6 +232,16 @@ fn file_menu(app: &mut InspectorApp, ui: &mut egui::Ui) {
                 app.queue(Command::ClearRecent);
             }
         });
+        if ui
+            .button("Open batch…")
+            .on_hover_text(
+                "List the cases of a `tosc batch` run directory in the Cases panel; \
+                 F8 opens the next failure",
+            )
+            .clicked()
+        {
+            app.queue(Command::Dialog(DialogPurpose::OpenBatch));
+        }
         ui.separator();
         let cloud = app.active_layer().is_some_and(|l| l.selection.is_some());
         if item(ui, "Save cloud with selection…", Action::SaveCloud, cloud) {
@@ -325,6 +347,14 @@ fn view_menu(app: &mut InspectorApp, ui: &mut egui::Ui) {
             .changed()
         {
             app.queue(Command::Grasp(super::grasp::GraspCommand::Show(on)));
+        }
+        let mut on = app.state.show_cases;
+        if ui
+            .checkbox(&mut on, "Cases panel")
+            .on_hover_text("The cases of a batch run (File > Open batch…), failure by failure")
+            .changed()
+        {
+            app.queue(Command::Cases(CasesCommand::Show(on)));
         }
         ui.separator();
         if ui
@@ -653,4 +683,12 @@ pub fn grasp_tab(app: &mut InspectorApp, ui: &mut egui::Ui) -> Vec<Command> {
         params: &app.state.pipeline.params.grasp,
     };
     app.grasp.ui(ui, &cx)
+}
+
+/// The Cases tab: the panel's own drawing.
+pub fn cases_tab(app: &mut InspectorApp, ui: &mut egui::Ui) -> Vec<Command> {
+    let cx = super::cases::PanelContext {
+        deterministic: app.is_deterministic(),
+    };
+    app.cases.ui(ui, &cx)
 }

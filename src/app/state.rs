@@ -45,6 +45,8 @@ pub struct AppState {
     pub show_pipeline: bool,
     /// Show the Grasp panel.
     pub show_grasps: bool,
+    /// Show the Cases panel.
+    pub show_cases: bool,
     /// The Grasp panel's parameters.
     pub grasp: super::grasp::GraspSettings,
     /// The Pipeline panel's parameters.
@@ -67,6 +69,7 @@ impl Default for AppState {
             rerun_url: crate::record::DEFAULT_URL.to_owned(),
             show_pipeline: false,
             show_grasps: false,
+            show_cases: false,
             grasp: super::grasp::GraspSettings::default(),
             pipeline: super::pipeline::PipelineSettings::default(),
         }

@@ -1,5 +1,5 @@
 //! The window's tiles (`egui_tiles`, as Rerun's viewer lays out its views): the 3D view,
-//! the second 3D view, the layers, the log and the Pipeline and Grasp tabs, which a user
+//! the second 3D view, the layers, the log and the Pipeline, Grasp and Cases tabs, which a user
 //! can split, stack and resize by dragging their tabs. The layout persists (eframe
 //! storage, [`STORAGE_KEY`]); the View menu shows and hides the tabs and resets the
 //! layout.
@@ -7,6 +7,7 @@
 use egui_tiles::{Behavior, SimplificationOptions, TileId, Tiles, Tree, UiResponse};
 use serde::{Deserialize, Serialize};
 
+use super::cases::CasesCommand;
 use super::command::Command;
 use super::grasp::GraspCommand;
 use super::inspector::InspectorApp;
@@ -30,17 +31,20 @@ pub enum Pane {
     Pipeline,
     /// The Grasp panel.
     Grasps,
+    /// The Cases panel (a batch's cases).
+    Cases,
 }
 
 impl Pane {
     /// Every pane.
-    pub const ALL: [Self; 6] = [
+    pub const ALL: [Self; 7] = [
         Self::View,
         Self::SecondView,
         Self::Layers,
         Self::Log,
         Self::Pipeline,
         Self::Grasps,
+        Self::Cases,
     ];
 
     /// The command that hides it (the main view stays).
@@ -52,6 +56,7 @@ impl Pane {
             Self::Log => Command::ShowLog(false),
             Self::Pipeline => Command::Pipeline(PipelineCommand::Show(false)),
             Self::Grasps => Command::Grasp(GraspCommand::Show(false)),
+            Self::Cases => Command::Cases(CasesCommand::Show(false)),
         })
     }
 }
@@ -63,9 +68,9 @@ pub struct Layout {
 }
 
 impl Default for Layout {
-    /// Layers on the left; the two 3D views side by side over the log in the middle; the
-    /// Pipeline and Grasp panels stacked as tabs on the right, so opening both leaves the
-    /// views their width.
+    /// Layers over the Cases panel on the left; the two 3D views side by side over the log
+    /// in the middle; the Pipeline and Grasp panels stacked as tabs on the right, so opening
+    /// both leaves the views their width (and a case's list stays beside its stages).
     fn default() -> Self {
         let mut tiles = Tiles::default();
         let view = tiles.insert_pane(Pane::View);
@@ -73,12 +78,15 @@ impl Default for Layout {
         let views = tiles.insert_horizontal_tile(vec![view, second]);
         let log = tiles.insert_pane(Pane::Log);
         let centre = tiles.insert_vertical_tile(vec![views, log]);
-        let layers = tiles.insert_pane(Pane::Layers);
+        let layer_pane = tiles.insert_pane(Pane::Layers);
+        let cases = tiles.insert_pane(Pane::Cases);
+        let layers = tiles.insert_vertical_tile(vec![layer_pane, cases]);
         let pipeline = tiles.insert_pane(Pane::Pipeline);
         let grasps = tiles.insert_pane(Pane::Grasps);
         let side = tiles.insert_tab_tile(vec![pipeline, grasps]);
         let root = tiles.insert_horizontal_tile(vec![layers, centre, side]);
         share(&mut tiles, centre, &[(views, 5.0), (log, 1.0)]);
+        share(&mut tiles, layers, &[(layer_pane, 1.0), (cases, 1.6)]);
         share(
             &mut tiles,
             root,
@@ -130,6 +138,7 @@ pub(super) fn wanted(app: &InspectorApp, pane: Pane) -> bool {
         Pane::Log => app.state.show_log,
         Pane::Pipeline => app.state.show_pipeline,
         Pane::Grasps => app.state.show_grasps,
+        Pane::Cases => app.state.show_cases,
     }
 }
 
@@ -171,6 +180,11 @@ impl Behavior<Pane> for Tabs<'_> {
                     app.queue(c);
                 }
             }
+            Pane::Cases => {
+                for c in super::panels::cases_tab(app, ui) {
+                    app.queue(c);
+                }
+            }
         }
         UiResponse::None
     }
@@ -186,6 +200,7 @@ impl Behavior<Pane> for Tabs<'_> {
             Pane::Log => "Log".into(),
             Pane::Pipeline => "Pipeline".into(),
             Pane::Grasps => "Grasps".into(),
+            Pane::Cases => "Cases".into(),
         }
     }
 
@@ -256,16 +271,29 @@ mod tests {
         app.push(Command::ShowLog(false));
         app.push(Command::Pipeline(PipelineCommand::Show(true)));
         app.push(Command::Grasp(GraspCommand::Show(true)));
+        app.push(Command::Cases(CasesCommand::Show(true)));
         app.apply_commands(false);
         frame(&mut app);
         // Pipeline and Grasps are stacked as tabs: the 3D view keeps its width.
         assert_eq!(
             shown(&app),
-            [Pane::View, Pane::Layers, Pane::Pipeline, Pane::Grasps]
+            [
+                Pane::View,
+                Pane::Layers,
+                Pane::Pipeline,
+                Pane::Grasps,
+                Pane::Cases
+            ]
         );
         let tiles = &app.layout().tree.tiles;
         let parent = |p: Pane| tiles.parent_of(tiles.find_pane(&p).unwrap());
         assert_eq!(parent(Pane::Pipeline), parent(Pane::Grasps));
+        // The cases stay beside the stages: below the layers (each in its own tab, in one
+        // column), not behind the Pipeline tab.
+        let column = |p: Pane| parent(p).and_then(|t| tiles.parent_of(t));
+        assert_ne!(parent(Pane::Layers), parent(Pane::Cases));
+        assert_eq!(column(Pane::Layers), column(Pane::Cases));
+        assert_ne!(parent(Pane::Pipeline), parent(Pane::Cases));
         // Closing a tab hides it (the tile stays, to come back where it was).
         let hide = Pane::Pipeline.hide().unwrap();
         app.push(hide);

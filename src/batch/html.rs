@@ -309,8 +309,10 @@ pub fn page(
     s += "<th>thumbnails</th><th>open</th></tr></thead><tbody></tbody></table></section>";
     let _ = write!(
         s,
-        "<footer>Written by <code>tosc batch</code> into {}. Replay a case, every stage \
-         checked bit for bit, with <code>tosc replay cases/ID/session.json</code>.</footer>",
+        "<footer>Written by <code>tosc batch</code> into {}. Open a case in the app, at \
+         its first flagged stage, with <code>tosc view --batch . --case ID</code> in this \
+         folder; replay it, every stage checked bit for bit, with <code>tosc replay \
+         cases/ID/session.json</code>.</footer>",
         esc(&run_dir
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -395,7 +397,7 @@ function render(){const s=state();
   const op=document.createElement('td');
   if(r.rrd){const a=document.createElement('a');a.href=r.rrd;a.textContent='case.rrd';op.appendChild(a);op.appendChild(document.createTextNode(' '));}
   if(r.session){const a=document.createElement('a');a.href=r.session;a.textContent='session';op.appendChild(a);
-   const c=document.createElement('code');c.textContent=' tosc replay '+r.session;op.appendChild(c);}
+   const c=document.createElement('code');c.textContent=' tosc view --batch . --case '+r.id;c.title='opens the case in the app at its first flagged stage (run it in this folder)';op.appendChild(c);}
   tr.appendChild(op);tbody.appendChild(tr);}
  el('shown').textContent=shown.length+' of '+rows.length+' cases';}
 document.querySelectorAll('th[data-key]').forEach(th=>th.addEventListener('click',()=>{const s=state();

@@ -1,4 +1,5 @@
-//! `tosc view [FILE...]`: the inspector window (also what `tosc` alone runs).
+//! `tosc view [FILE...] [--batch RUN_DIR [--case ID]]`: the inspector window (also what
+//! `tosc` alone runs).
 
 use std::path::PathBuf;
 
@@ -6,12 +7,19 @@ use anyhow::Context;
 use clap::Args;
 
 use super::GlobalArgs;
+use crate::app::cases::CasesCommand;
 
 /// Arguments of `tosc view`.
 #[derive(Debug, Clone, Default, Args)]
 pub struct ViewArgs {
     /// Clouds and meshes to open, one layer each.
     pub files: Vec<PathBuf>,
+    /// A `tosc batch` run directory to list in the Cases panel.
+    #[arg(long, value_name = "RUN_DIR")]
+    pub batch: Option<PathBuf>,
+    /// The batch's case to open (its session, at its first flagged stage).
+    #[arg(long, value_name = "ID", requires = "batch")]
+    pub case: Option<String>,
 }
 
 /// Opens the window and returns when it closes.
@@ -19,6 +27,18 @@ pub struct ViewArgs {
 /// # Errors
 /// When no window can be opened (no display or GPU), with the reason.
 pub fn run(_g: &GlobalArgs, args: &ViewArgs) -> anyhow::Result<()> {
-    crate::app::run(args.files.clone())
+    let mut start = Vec::new();
+    if !args.files.is_empty() {
+        start.push(crate::app::Command::Open(args.files.clone()));
+    }
+    if let Some(dir) = &args.batch {
+        start.push(crate::app::Command::Cases(CasesCommand::OpenBatch(
+            dir.clone(),
+        )));
+    }
+    if let Some(id) = &args.case {
+        start.push(crate::app::Command::Cases(CasesCommand::Open(id.clone())));
+    }
+    crate::app::run(start)
         .context("`tosc view` needs a display; `tosc render` draws pictures without one")
 }

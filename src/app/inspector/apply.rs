@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use super::{InspectorApp, file_name};
+use crate::app::cases::CasesCommand;
 use crate::app::command::Command;
 use crate::app::grasp::GraspCommand;
 use crate::app::jobs::{Captured, DialogPurpose, Outcome};
@@ -132,6 +133,12 @@ impl InspectorApp {
             Command::Grasp(c) => {
                 self.lend(|p| p.grasp.apply(c, p.state, p.pipeline, &mut p.host));
             }
+            Command::Cases(c) => {
+                let then = self.lend(|p| p.cases.apply(c, &mut p.state.show_cases, &mut p.host));
+                for c in then {
+                    self.queue(c);
+                }
+            }
             Command::ResetLayout => self.layout = crate::app::tiles::Layout::default(),
         }
     }
@@ -249,6 +256,7 @@ impl InspectorApp {
             DialogPurpose::Record => Command::RecordTo(first),
             DialogPurpose::SaveSession => Command::Pipeline(PipelineCommand::SaveSession(first)),
             DialogPurpose::GraspModel => Command::Grasp(GraspCommand::SetModel(Some(first))),
+            DialogPurpose::OpenBatch => Command::Cases(CasesCommand::OpenBatch(first)),
         });
     }
 

@@ -74,6 +74,7 @@ impl InspectorApp {
                     .save_file()
                     .into_iter()
                     .collect(),
+                DialogPurpose::OpenBatch => d.pick_folder().into_iter().collect(),
                 DialogPurpose::GraspModel => d
                     .add_filter("FlowGrasp encoder ONNX", &["onnx"])
                     .pick_file()

@@ -16,6 +16,7 @@ mod select;
 use std::path::Path;
 use std::sync::Arc;
 
+use super::cases::CasesPanel;
 use super::command::Command;
 use super::grasp::GraspPanel;
 use super::host::Host;
@@ -69,6 +70,8 @@ pub struct InspectorApp {
     pub(super) pipeline: PipelinePanel,
     /// The Grasp tab.
     pub(super) grasp: GraspPanel,
+    /// The Cases tab.
+    pub(super) cases: CasesPanel,
     /// The tiles (persisted apart from [`AppState`], under [`super::tiles::STORAGE_KEY`]).
     pub(super) layout: Layout,
 }
@@ -88,6 +91,7 @@ pub(super) struct Parts<'a> {
     pub(super) state: &'a mut AppState,
     pub(super) pipeline: &'a mut PipelinePanel,
     pub(super) grasp: &'a mut GraspPanel,
+    pub(super) cases: &'a mut CasesPanel,
 }
 
 impl InspectorApp {
@@ -124,6 +128,7 @@ impl InspectorApp {
             stream: Stream::default(),
             pipeline: PipelinePanel::default(),
             grasp: GraspPanel::default(),
+            cases: CasesPanel::default(),
             layout: Layout::default(),
         }
     }
@@ -215,18 +220,32 @@ impl InspectorApp {
             state: &mut self.state,
             pipeline: &mut self.pipeline,
             grasp: &mut self.grasp,
+            cases: &mut self.cases,
         }
     }
 
-    /// Polls the pipeline's worker and hands stage 9's outcomes to the Grasp panel.
+    /// Polls the pipeline's worker and hands stage 9's outcomes to the Grasp panel; once
+    /// a case the Cases panel opened at stage 9 is restored, asks for its grasps.
     fn poll_pipeline(&mut self, wait: bool) -> bool {
-        self.lend(|p| {
+        let any = self.lend(|p| {
             let any = p.pipeline.poll(wait, &p.state.pipeline, &mut p.host);
             for out in p.pipeline.take_grasp_outcomes() {
                 p.grasp.stage_done(out, &mut p.host);
             }
             any
-        })
+        });
+        // Not before the queued run (opening the case queues it) has started.
+        if self.cases.grasp_pending() && self.commands.is_empty() && !self.pipeline.running() {
+            self.cases.take_grasp_pending();
+            let restored = matches!(
+                self.pipeline.steps()[crate::pipeline::Stage::Restore.index()],
+                super::pipeline::StepStatus::Done { .. }
+            );
+            if restored {
+                self.queue(Command::Grasp(super::grasp::GraspCommand::Run));
+            }
+        }
+        any
     }
 
     fn auto_rerun(&mut self) {
@@ -277,6 +296,12 @@ impl InspectorApp {
     #[must_use]
     pub fn grasp_run(&self) -> &GraspPanel {
         &self.grasp
+    }
+
+    /// The Cases panel's state.
+    #[must_use]
+    pub fn cases(&self) -> &CasesPanel {
+        &self.cases
     }
 
     /// The tile layout.
@@ -455,7 +480,7 @@ impl eframe::App for InspectorApp {
 }
 
 /// The file name of `path` (the whole path when it has none).
-fn file_name(path: &Path) -> String {
+pub(in crate::app) fn file_name(path: &Path) -> String {
     path.file_name().map_or_else(
         || path.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
