@@ -396,6 +396,150 @@ fn the_report_sorts_and_filters_in_chromium() {
     assert!(white < total * 98 / 100, "the screenshot is blank");
 }
 
+/// A case's reference grasps (another method's) are measured beside ours on the same mesh,
+/// the same way: our own grasps given as the reference measure exactly as ours; the best of
+/// ours repeated measures better and raises `worse_than_reference` at zero margins; 61-value
+/// MANO vectors without a MANO hand leave a note, and the case stands.
+#[test]
+#[allow(clippy::too_many_lines)] // two batches, then three cases checked in turn
+fn reference_grasps_are_measured_beside_ours_and_flag_ours_when_worse() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let root = env!("CARGO_MANIFEST_DIR");
+    let row = |id: &str, refs: Option<&Path>| {
+        serde_json::json!({
+            "id": id,
+            "input": format!("{root}/assets/samples/ycb_025_mug_partial.ply"),
+            "category": "mug",
+            "task": "pour water from the mug",
+            "sensor": format!("{root}/assets/samples/ycb_025_mug_scan.json"),
+            "object": format!("{root}/assets/objects/ycb_025_mug.stl"),
+            "reference_grasps": refs,
+        })
+        .to_string()
+    };
+    let one = d.join("one.jsonl");
+    std::fs::write(&one, row("mug", None) + "\n").unwrap();
+    let run1 = d.join("run1");
+    let batch = |manifest: &Path, run: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "batch",
+            s(manifest),
+            "-o",
+            s(run),
+            "--grasps",
+            "4",
+            "--no-thumbnails",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        ok_json(&args)
+    };
+    batch(&one, &run1, &[]);
+    let first = report(&run1, "mug");
+    assert_eq!(first["status"], "ok", "{first}");
+    let ours: Value =
+        serde_json::from_str(&std::fs::read_to_string(run1.join("cases/mug/grasps.json")).unwrap())
+            .unwrap();
+    let vectors = ours["grasps"].as_array().unwrap();
+    assert_eq!(vectors.len(), 4);
+    let best = usize::try_from(
+        first["figures"]["grasps"]["best"]
+            .as_u64()
+            .expect("a best grasp"),
+    )
+    .unwrap();
+
+    let equal = d.join("equal.json");
+    std::fs::write(&equal, ours.to_string()).unwrap();
+    let best_file = d.join("best.json");
+    std::fs::write(
+        &best_file,
+        serde_json::json!({"normalised": false, "grasps": vec![vectors[best].clone(); 4]})
+            .to_string(),
+    )
+    .unwrap();
+    let mano = d.join("mano.json");
+    std::fs::write(&mano, serde_json::json!([vec![0.0; 61]]).to_string()).unwrap();
+    let rules = d.join("rules.toml");
+    std::fs::write(
+        &rules,
+        "[worse_than_reference]\ndepth_margin_cm = 0.0\ncontact_margin_percent = 0.0\n",
+    )
+    .unwrap();
+    let two = d.join("two.jsonl");
+    std::fs::write(
+        &two,
+        [
+            row("equal", Some(&equal)),
+            row("best", Some(&best_file)),
+            row("mano", Some(&mano)),
+        ]
+        .join("\n"),
+    )
+    .unwrap();
+    let run2 = d.join("run2");
+    batch(&two, &run2, &["--rules", s(&rules)]);
+    let flagged = |r: &Value| {
+        r["flags"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f["rule"] == "worse_than_reference")
+    };
+    let num = |v: &Value| v.as_f64().unwrap();
+
+    let e = report(&run2, "equal");
+    assert_eq!(e["status"], "ok", "{e}");
+    let c = &e["figures"]["reference"];
+    assert_eq!(c["against"], "mesh", "{c}");
+    assert_eq!(c["hand"], "shadow");
+    // The same grasps, measured the same way on the same mesh: the same figures, and the
+    // same as the grasp stage's own.
+    assert_eq!(c["ours"], c["reference"], "{c}");
+    assert_eq!(c["ours"]["count"], 4);
+    assert!(
+        (num(&c["ours"]["depth_cm"]) - num(&first["figures"]["grasps"]["depth_cm"])).abs() < 1e-4,
+        "{c} vs {}",
+        first["figures"]["grasps"]
+    );
+    assert!(!flagged(&e), "{}", e["flags"]);
+
+    let b = report(&run2, "best");
+    let c = &b["figures"]["reference"];
+    assert!(
+        (num(&c["reference"]["contact_percent"]) - 100.0).abs() < 1e-9,
+        "{c}"
+    );
+    assert!(
+        num(&c["reference"]["depth_cm"]) <= num(&c["ours"]["depth_cm"]),
+        "{c}"
+    );
+    let worse = num(&c["ours"]["depth_cm"]) > num(&c["reference"]["depth_cm"])
+        || num(&c["ours"]["contact_percent"]) < 100.0;
+    assert!(worse, "four grasps as good as their best: {c}");
+    assert!(flagged(&b), "{}", b["flags"]);
+    let flag = b["flags"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["rule"] == "worse_than_reference")
+        .unwrap();
+    assert_eq!(flag["stage"], "grasp");
+
+    let m = report(&run2, "mano");
+    assert_eq!(m["status"], "ok", "{m}");
+    assert!(m["figures"]["reference"].is_null());
+    let note = m["figures"]["reference_note"].as_str().unwrap();
+    assert!(
+        note.contains("mano.json") && note.contains("--reference-hand mano:"),
+        "{note}"
+    );
+
+    let page = std::fs::read_to_string(run2.join("index.html")).unwrap();
+    assert!(page.contains("ref. pen. cm"));
+}
+
 /// `ray stop` when the test ends, however it ends.
 struct RayCluster {
     ray: PathBuf,

@@ -119,6 +119,8 @@ fn write(dir: &Path, id: &str, s: &Sample, origin: &str) -> Result<CaseSpec, Bat
         up: Some([0.0, 1.0, 0.0]),
         object: Some(dir.join("mesh.ply")),
         truth: Some(dir.join("truth.ply")),
+        reference_grasps: None,
+        reference_key: None,
         origin: origin.to_owned(),
     };
     // The sidecar names its files relative to itself, so the folder can move.

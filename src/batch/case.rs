@@ -8,14 +8,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use super::{
-    BatchParams, CaseError, CaseReport, CaseSpec, Figures, GraspFigures, IcpFigures, Models,
-    RrdMode, StageTime, Status, TruthFigures, case_dir,
+    BatchParams, CaseError, CaseReport, CaseSpec, Figures, GraspFigures, GraspSetFigures,
+    IcpFigures, Models, ReferenceFigures, RrdMode, StageTime, Status, TruthFigures, case_dir,
 };
 use crate::cloud::PointCloud;
 use crate::cloud::io::{Geometry, read_geometry};
 use crate::generate::{FittedPrior, GeneratorSpec};
 use crate::geom::metrics::{MetricsParams, Normalize, completion_metrics};
-use crate::pipeline::grasp::{GraspObject, GraspOrigin};
+use crate::grasp::{ObjectShape, summarise};
+use crate::hand::{GraspFile, load_hand};
+use crate::pipeline::grasp::{GraspObject, GraspOrigin, evaluate_grasps};
 use crate::pipeline::{Event, Pipeline, PipelineInput, Stage, view};
 use crate::record::{APP_ID, Recorder, Sink, StageLogger};
 use crate::render::camera::CameraSpec;
@@ -40,21 +42,35 @@ pub fn key(spec: &CaseSpec, params: &BatchParams) -> String {
             .map(|b| crate::base::key_of(&[&b]).to_vec())
             .unwrap_or_default()
     };
-    let k = crate::base::key_of(&[
+    // The case's fields but not where its files are: a moved run directory resumes.
+    let fields = crate::base::json_bytes(&CaseSpec {
+        input: PathBuf::new(),
+        object: spec.object.as_ref().map(|_| PathBuf::new()),
+        truth: spec.truth.as_ref().map(|_| PathBuf::new()),
+        reference_grasps: spec.reference_grasps.as_ref().map(|_| PathBuf::new()),
+        ..spec.clone()
+    });
+    let (input, object, truth) = (
+        bytes(&Some(spec.input.clone())),
+        bytes(&spec.object),
+        bytes(&spec.truth),
+    );
+    let reference = bytes(&spec.reference_grasps);
+    let run = crate::base::json_bytes(params);
+    let mut parts: Vec<&[u8]> = vec![
         b"tosc-batch-case-1",
         env!("CARGO_PKG_VERSION").as_bytes(),
-        // The case's fields but not where its files are: a moved run directory resumes.
-        &crate::base::json_bytes(&CaseSpec {
-            input: PathBuf::new(),
-            object: spec.object.as_ref().map(|_| PathBuf::new()),
-            truth: spec.truth.as_ref().map(|_| PathBuf::new()),
-            ..spec.clone()
-        }),
-        &bytes(&Some(spec.input.clone())),
-        &bytes(&spec.object),
-        &bytes(&spec.truth),
-        &crate::base::json_bytes(params),
-    ]);
+        &fields,
+        &input,
+        &object,
+        &truth,
+        &run,
+    ];
+    // Only where there are reference grasps: other cases keep the keys they had.
+    if spec.reference_grasps.is_some() {
+        parts.push(&reference);
+    }
+    let k = crate::base::key_of(&parts);
     crate::base::hex(&k)
 }
 
@@ -125,6 +141,22 @@ impl Worker {
                     });
                 }
                 Err(message) => tracing::warn!("{}: {message}", spec.id),
+            }
+            if let Some(g) = p.grasp_output() {
+                match g.write_json(&dir.join("grasps.json")) {
+                    Ok(()) => files.push("grasps.json".into()),
+                    Err(e) => tracing::warn!("{}: {e}", spec.id),
+                }
+            }
+            if spec.reference_grasps.is_some() {
+                match reference_figures(p, spec, params) {
+                    Ok(r) => figures.reference = Some(r),
+                    // Not a failure of the case: ours stand; the comparison says why not.
+                    Err(note) => {
+                        tracing::warn!("{}: reference grasps: {note}", spec.id);
+                        figures.reference_note = Some(note);
+                    }
+                }
             }
             if params.thumbnails {
                 files.extend(self.thumbnails(p, &figures, &dir));
@@ -551,7 +583,87 @@ fn pipeline_figures(p: &Pipeline, spec: &CaseSpec) -> Figures {
             .unwrap_or_default(),
         truth: None,
         grasps,
+        reference: None,
+        reference_note: None,
     }
+}
+
+/// Our `FlowGrasp` grasps and the case's reference grasps, measured the same way (the
+/// grasp stage's metric parameters, no simulation) against the same object: the case's
+/// mesh, else its ground truth. The reference's vectors are taken as physical, in the
+/// frame of that object (as the reference's sampler writes them for its `complete.npy`).
+fn reference_figures(
+    p: &Pipeline,
+    spec: &CaseSpec,
+    params: &BatchParams,
+) -> Result<ReferenceFigures, String> {
+    let Some(path) = &spec.reference_grasps else {
+        return Err("no reference grasps".into());
+    };
+    let g = p
+        .grasp_output()
+        .ok_or("no grasps of ours to compare with (run the batch with --grasps K)")?;
+    let (against, object_path) = match (&spec.object, &spec.truth) {
+        (Some(o), _) => ("mesh", o),
+        (None, Some(t)) => ("truth", t),
+        (None, None) => {
+            return Err("the case has neither an object mesh nor a ground truth to \
+                        measure both sets on"
+                .into());
+        }
+    };
+    let mut geometry = read_geometry(object_path).map_err(|e| e.to_string())?;
+    if (params.scale - 1.0).abs() > f32::EPSILON {
+        geometry.scale(params.scale);
+    }
+    let object = match geometry {
+        Geometry::Mesh(m) => ObjectShape::from_mesh(&m),
+        Geometry::Cloud(c) => ObjectShape::from_cloud(&c),
+    }
+    .map_err(|e| format!("{}: {e}", object_path.display()))?;
+    let hand_spec = params.reference_hand.as_deref().unwrap_or("shadow");
+    let hand = load_hand(hand_spec).map_err(|e| e.to_string())?;
+    let file = GraspFile::read(path).map_err(|e| e.to_string())?;
+    let theirs = file.physical(hand.as_ref(), false).map_err(|e| {
+        let hint = if hand_spec == "shadow" && file.vectors.first().is_some_and(|v| v.len() == 61) {
+            " (61 values are the reference's MANO layout: give --reference-hand mano:FILE.npz, \
+             docs/hands.md)"
+        } else {
+            ""
+        };
+        format!("{}: {e}{hint}", path.display())
+    })?;
+    let ours: Vec<Vec<f32>> = g
+        .grasps
+        .iter()
+        .filter(|gr| gr.origin == GraspOrigin::FlowGrasp)
+        .map(|gr| gr.vector.clone())
+        .collect();
+    let metric = &params.pipeline.grasp.metrics;
+    let measure = |hand: &dyn crate::hand::HandModel,
+                   xs: &[Vec<f32>]|
+     -> Result<GraspSetFigures, String> {
+        // The grasp stage's own evaluation, so both sets are measured as ours were.
+        let m: Vec<_> = evaluate_grasps(hand, &object, xs, GraspOrigin::FlowGrasp, metric, None)
+            .map_err(|e| e.to_string())?
+            .into_iter()
+            .map(|e| e.metrics)
+            .collect();
+        let s = summarise(&m);
+        Ok(GraspSetFigures {
+            count: m.len(),
+            depth_cm: f64::from(s.mean_penetration_depth_cm),
+            volume_cm3: f64::from(s.mean_penetration_volume_cm3),
+            contact_percent: f64::from(s.contact_ratio_percent),
+        })
+    };
+    Ok(ReferenceFigures {
+        against: against.to_owned(),
+        hand: hand.name().to_owned(),
+        ours: measure(g.hand.as_ref(), &ours).map_err(|e| format!("our grasps: {e}"))?,
+        reference: measure(hand.as_ref(), &theirs)
+            .map_err(|e| format!("{}: {e}", path.display()))?,
+    })
 }
 
 /// Figures against the truth (`spec.truth`, else the object mesh), in metres.

@@ -39,6 +39,15 @@ pub struct CaseSpec {
     /// What the sample is: "file", "virtual scan of …", "OakInk-PartialPC sample".
     #[serde(default)]
     pub origin: String,
+    /// Another method's grasps on this case (the reference's `sample_qpos`, converted by
+    /// `scripts/convert_reference_grasps.py`; any file [`crate::hand::GraspFile`] reads),
+    /// measured beside ours on the same object.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_grasps: Option<PathBuf>,
+    /// The key the reference's sampler files this case's grasps under
+    /// (`{cat}-{intent}-{oid}`, OakInk-PartialPC samples only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_key: Option<String>,
 }
 
 /// The fields a sidecar (`SCAN.json` beside `SCAN.ply`) or a manifest row may give; paths
@@ -66,6 +75,8 @@ struct Fields {
     truth: Option<PathBuf>,
     #[serde(default)]
     origin: Option<String>,
+    #[serde(default)]
+    reference_grasps: Option<PathBuf>,
 }
 
 /// Formats of partial clouds a folder is searched for.
@@ -229,6 +240,8 @@ struct CsvRow {
     truth: Option<PathBuf>,
     #[serde(default)]
     origin: Option<String>,
+    #[serde(default)]
+    reference_grasps: Option<PathBuf>,
 }
 
 fn manifest_csv(path: &Path) -> Result<Vec<CaseSpec>, BatchError> {
@@ -256,6 +269,7 @@ fn manifest_csv(path: &Path) -> Result<Vec<CaseSpec>, BatchError> {
             object: nonempty(row.object),
             truth: nonempty(row.truth),
             origin: row.origin.filter(|s| !s.is_empty()),
+            reference_grasps: nonempty(row.reference_grasps),
         };
         out.push(spec(fields, base, path, "file").map_err(|e| at_line(e, i + 2))?);
     }
@@ -306,7 +320,13 @@ fn oakink_case(partial: &Path) -> Result<CaseSpec, BatchError> {
         .split_once("_CATE_")
         .map(|(_, rest)| rest.split("_OBJ").next().unwrap_or(rest).to_owned());
     let complete = dir.join("complete.npy");
+    let own = ["reference_grasps.npz", "reference_grasps.json"]
+        .iter()
+        .map(|f| dir.join(f))
+        .find(|p| p.is_file());
     Ok(CaseSpec {
+        reference_key: oakink_reference_key(&ident),
+        reference_grasps: own,
         id: sanitize(&name),
         input: partial.to_path_buf(),
         category,
@@ -353,7 +373,41 @@ fn spec(fields: Fields, base: &Path, source: &Path, origin: &str) -> Result<Case
         object: fields.object.map(rel),
         truth: fields.truth.map(rel),
         origin: fields.origin.unwrap_or_else(|| origin.to_owned()),
+        reference_grasps: fields.reference_grasps.map(rel),
+        reference_key: None,
     })
+}
+
+/// `{cat}-{intent}-{oid}` of an OakInk-PartialPC sample id
+/// (`OIShape_partial_{split}_CATE_{cat}_OBJ({oid})_INT({intent})_…`): the key of the
+/// reference's `res_diffuser.pkl`.
+fn oakink_reference_key(ident: &str) -> Option<String> {
+    let between = |open: &str| -> Option<&str> {
+        let (_, rest) = ident.split_once(open)?;
+        rest.split_once(')').map(|(v, _)| v)
+    };
+    let (_, rest) = ident.split_once("_CATE_")?;
+    let cat = rest.split_once("_OBJ(")?.0;
+    Some(format!("{cat}-{}-{}", between("_INT(")?, between("_OBJ(")?))
+}
+
+/// Gives each case without reference grasps the file of `dir` that holds its own: for an
+/// OakInk-PartialPC sample `{cat}-{intent}-{oid}.npz` (what
+/// `scripts/convert_reference_grasps.py` writes), else `ID.npz` or `ID.json`. Returns how
+/// many cases got one.
+pub fn attach_reference_grasps(cases: &mut [CaseSpec], dir: &Path) -> usize {
+    let mut n = 0;
+    for c in cases.iter_mut().filter(|c| c.reference_grasps.is_none()) {
+        let mut names = Vec::new();
+        if let Some(k) = &c.reference_key {
+            names.push(format!("{k}.npz"));
+        }
+        names.push(format!("{}.npz", c.id));
+        names.push(format!("{}.json", c.id));
+        c.reference_grasps = names.iter().map(|f| dir.join(f)).find(|p| p.is_file());
+        n += usize::from(c.reference_grasps.is_some());
+    }
+    n
 }
 
 fn three(s: &str) -> Option<[f32; 3]> {
@@ -507,5 +561,19 @@ mod tests {
         assert_eq!(cases[0].task, "drink from the mug");
         assert!(cases[0].truth.is_some());
         assert!(!cases[0].id.contains('('));
+        assert_eq!(cases[0].reference_key.as_deref(), Some("mug-use-o1"));
+        assert_eq!(cases[0].reference_grasps, None);
+
+        // The converter's folder: by the reference's key, else by id.
+        let refs = d.join("refs");
+        std::fs::create_dir_all(&refs).unwrap();
+        std::fs::write(refs.join("mug-use-o1.npz"), "").unwrap();
+        let mut cases = collect(&[d.join("tree")]).unwrap();
+        assert_eq!(attach_reference_grasps(&mut cases, &refs), 1);
+        assert_eq!(cases[0].reference_grasps, Some(refs.join("mug-use-o1.npz")));
+        let mut cases = collect(&[d.join("m.csv")]).unwrap();
+        std::fs::write(refs.join("a-2.json"), "").unwrap();
+        assert_eq!(attach_reference_grasps(&mut cases, &refs), 1);
+        assert_eq!(cases[1].reference_grasps, Some(refs.join("a-2.json")));
     }
 }

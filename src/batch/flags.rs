@@ -35,6 +35,19 @@ pub struct Bound {
     pub threshold: f64,
 }
 
+/// The rule that compares our grasps with the reference's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Margins {
+    /// Whether the rule flags.
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// How much deeper (cm, mean penetration depth) ours may go than the reference's.
+    pub depth_margin_cm: f64,
+    /// How many points of contact ratio (%) ours may fall below the reference's.
+    pub contact_margin_percent: f64,
+}
+
 fn yes() -> bool {
     true
 }
@@ -78,6 +91,8 @@ pub struct Rules {
     pub contact_ratio_percent: Bound,
     /// The grasps' mean simulated displacement exceeds `threshold` cm (when simulated).
     pub displacement_cm: Bound,
+    /// Our grasps are worse than the case's reference grasps on the same object.
+    pub worse_than_reference: Margins,
 }
 
 impl Default for Rules {
@@ -95,6 +110,11 @@ impl Default for Rules {
             penetration_depth_cm: bound(1.0),
             contact_ratio_percent: bound(90.0),
             displacement_cm: bound(2.0),
+            worse_than_reference: Margins {
+                enabled: true,
+                depth_margin_cm: 0.1,
+                contact_margin_percent: 5.0,
+            },
         }
     }
 }
@@ -340,6 +360,45 @@ pub fn evaluate(case: &CaseReport, rules: &Rules) -> Vec<Flag> {
             );
         }
     }
+    let r = &rules.worse_than_reference;
+    if r.enabled
+        && let Some(cmp) = &f.reference
+    {
+        let deeper = cmp.ours.depth_cm - cmp.reference.depth_cm;
+        let fewer = cmp.reference.contact_percent - cmp.ours.contact_percent;
+        let mut why = Vec::new();
+        if deeper > r.depth_margin_cm {
+            why.push(format!(
+                "{:.2} cm deep against the reference's {:.2} cm",
+                cmp.ours.depth_cm, cmp.reference.depth_cm
+            ));
+        }
+        if fewer > r.contact_margin_percent {
+            why.push(format!(
+                "{:.0} % in contact against the reference's {:.0} %",
+                cmp.ours.contact_percent, cmp.reference.contact_percent
+            ));
+        }
+        if !why.is_empty() {
+            // The value and threshold of the first criterion that failed.
+            let (value, threshold) = if deeper > r.depth_margin_cm {
+                (deeper, r.depth_margin_cm)
+            } else {
+                (fewer, r.contact_margin_percent)
+            };
+            raise(
+                "worse_than_reference",
+                "grasp",
+                value,
+                threshold,
+                format!(
+                    "our grasps are worse than the reference's on the {}: {}",
+                    cmp.against,
+                    why.join(", ")
+                ),
+            );
+        }
+    }
     out
 }
 
@@ -365,6 +424,75 @@ mod tests {
         assert!(
             e.contains("r.toml") && e.contains("worse_than_inptu"),
             "{e}"
+        );
+    }
+
+    fn with_reference(ours: (f64, f64), theirs: (f64, f64)) -> CaseReport {
+        let set = |(depth_cm, contact_percent): (f64, f64)| super::super::GraspSetFigures {
+            count: 4,
+            depth_cm,
+            volume_cm3: 0.0,
+            contact_percent,
+        };
+        CaseReport {
+            id: "c".into(),
+            key: String::new(),
+            spec: super::super::CaseSpec {
+                id: "c".into(),
+                input: "c.ply".into(),
+                category: None,
+                task: String::new(),
+                sensor: None,
+                up: None,
+                object: None,
+                truth: None,
+                origin: String::new(),
+                reference_grasps: None,
+                reference_key: None,
+            },
+            status: Status::Ok,
+            error: None,
+            seconds: 0.0,
+            time_limit_s: None,
+            stages: Vec::new(),
+            figures: super::super::Figures {
+                reference: Some(super::super::ReferenceFigures {
+                    against: "mesh".into(),
+                    hand: "shadow".into(),
+                    ours: set(ours),
+                    reference: set(theirs),
+                }),
+                ..Default::default()
+            },
+            flags: Vec::new(),
+            files: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn worse_than_reference_flags_past_either_margin() {
+        let rules = Rules::default();
+        let rule = |c: &CaseReport| {
+            evaluate(c, &rules)
+                .into_iter()
+                .find(|f| f.rule == "worse_than_reference")
+        };
+        // Within both margins (0.1 cm, 5 points): no flag.
+        assert_eq!(rule(&with_reference((0.55, 96.0), (0.5, 100.0))), None);
+        let f = rule(&with_reference((0.8, 100.0), (0.5, 100.0))).unwrap();
+        assert!((f.value - 0.3).abs() < 1e-9 && (f.threshold - 0.1).abs() < 1e-12);
+        assert_eq!(f.stage, "grasp");
+        let f = rule(&with_reference((0.5, 80.0), (0.5, 95.0))).unwrap();
+        assert!((f.value - 15.0).abs() < 1e-9, "{f:?}");
+        assert!(f.message.contains("80 %"), "{}", f.message);
+        // Better than the reference: no flag; off: no flag.
+        assert_eq!(rule(&with_reference((0.1, 100.0), (0.5, 90.0))), None);
+        let mut off = rules.clone();
+        off.worse_than_reference.enabled = false;
+        assert!(
+            evaluate(&with_reference((2.0, 0.0), (0.1, 100.0)), &off)
+                .iter()
+                .all(|f| f.rule != "worse_than_reference")
         );
     }
 }

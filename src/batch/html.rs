@@ -47,6 +47,8 @@ struct Row<'a> {
     fscore: Option<f64>,
     depth: Option<f64>,
     contact: Option<f64>,
+    /// The reference grasps' mean penetration depth on the same object.
+    ref_depth: Option<f64>,
     displacement: Option<f64>,
     success: Option<f64>,
     seconds: f64,
@@ -90,6 +92,7 @@ fn row<'a>(r: &'a CaseReport, fallback_category: Option<&str>) -> Row<'a> {
         fscore: t.and_then(|t| t.restored_fscore),
         depth: f.grasps.as_ref().map(|g| g.depth_cm),
         contact: f.grasps.as_ref().map(|g| g.contact_percent),
+        ref_depth: f.reference.as_ref().map(|c| c.reference.depth_cm),
         displacement: f.grasps.as_ref().and_then(|g| g.displacement_cm),
         success: f.grasps.as_ref().and_then(|g| g.success_percent),
         seconds: r.seconds,
@@ -327,7 +330,7 @@ pub fn page(
 }
 
 /// Sortable columns: the row field, the header, its tooltip.
-const COLUMNS: [(&str, &str, &str); 15] = [
+const COLUMNS: [(&str, &str, &str); 16] = [
     ("id", "case", "case id"),
     ("category", "category", "category prompt"),
     ("status", "status", "ok, failed or timed out"),
@@ -345,6 +348,11 @@ const COLUMNS: [(&str, &str, &str); 15] = [
     ("fscore", "F@1cm", "restored F-Score at 1 cm"),
     ("depth", "pen. cm", "grasps' mean penetration depth"),
     ("contact", "contact %", "grasps in contact"),
+    (
+        "ref_depth",
+        "ref. pen. cm",
+        "the reference grasps' mean penetration depth on the same object",
+    ),
     ("success", "success %", "six-direction simulated success"),
     ("seconds", "s", "wall time"),
 ];
@@ -387,7 +395,7 @@ function render(){const s=state();
  document.querySelectorAll('th[data-key]').forEach(th=>{th.classList.toggle('sorted',th.dataset.key===s.sort);th.classList.toggle('desc',th.dataset.key===s.sort&&s.desc);});
  tbody.textContent='';
  for(const r of shown){const tr=document.createElement('tr');tr.dataset.id=r.id;tr.className=r.status;
-  const cells=[r.id,r.category,r.status,null,r.prior,fmt(r.chosen),fmt(r.closest),fmt(r.plausibility,3),fmt(r.cd,3),fmt(r.ratio,2),fmt(r.fscore,3),fmt(r.depth,2),fmt(r.contact,0),fmt(r.success,0),fmt(r.seconds,1)];
+  const cells=[r.id,r.category,r.status,null,r.prior,fmt(r.chosen),fmt(r.closest),fmt(r.plausibility,3),fmt(r.cd,3),fmt(r.ratio,2),fmt(r.fscore,3),fmt(r.depth,2),fmt(r.contact,0),fmt(r.ref_depth,2),fmt(r.success,0),fmt(r.seconds,1)];
   cells.forEach((c,i)=>{const td=document.createElement('td');
    if(i===3){r.flags.forEach((f,j)=>{const sp=document.createElement('span');sp.className='flag';sp.textContent=f;sp.title=r.messages[j];td.appendChild(sp);});}
    else{td.textContent=c===null||c===undefined?'–':c;}

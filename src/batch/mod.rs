@@ -156,6 +156,33 @@ pub struct GraspFigures {
     pub worst: Option<usize>,
 }
 
+/// One set of grasps measured against an object (no simulation).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspSetFigures {
+    /// Grasps measured.
+    pub count: usize,
+    /// Mean penetration depth, cm.
+    pub depth_cm: f64,
+    /// Mean penetration volume, cm³.
+    pub volume_cm3: f64,
+    /// Share in contact, %.
+    pub contact_percent: f64,
+}
+
+/// Our grasps beside the reference's on the same object, measured the same way.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceFigures {
+    /// What both sets were measured against: `mesh` (the case's object) or `truth` (its
+    /// ground truth, a cloud or mesh).
+    pub against: String,
+    /// The hand that poses the reference's vectors (`--reference-hand`).
+    pub hand: String,
+    /// Our `FlowGrasp` grasps.
+    pub ours: GraspSetFigures,
+    /// The reference's.
+    pub reference: GraspSetFigures,
+}
+
 /// Everything measured of a case.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Figures {
@@ -181,6 +208,13 @@ pub struct Figures {
     pub truth: Option<TruthFigures>,
     /// Stage 9, when grasps were asked for.
     pub grasps: Option<GraspFigures>,
+    /// Our grasps against the reference's, when the case imports them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferenceFigures>,
+    /// Why a case with reference grasps has no comparison (no object, a bad file, a hand
+    /// that does not fit the vectors).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_note: Option<String>,
 }
 
 /// A case's `report.json`.
@@ -249,6 +283,10 @@ pub struct BatchParams {
     pub thumbnails: bool,
     /// Unit scale applied to every file read.
     pub scale: f32,
+    /// The hand of the cases' reference grasps (`shadow`, or `mano:FILE.npz` for the
+    /// reference's 61-value MANO vectors); `None`: the Shadow hand.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_hand: Option<String>,
 }
 
 impl Default for BatchParams {
@@ -262,6 +300,7 @@ impl Default for BatchParams {
             rrd: RrdMode::None,
             thumbnails: true,
             scale: 1.0,
+            reference_hand: None,
         }
     }
 }

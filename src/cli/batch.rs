@@ -47,6 +47,17 @@ pub struct BatchArgs {
     /// Simulate the grasps (displacement and the six-direction test).
     #[arg(long, requires = "grasps")]
     pub physics: bool,
+    /// A folder of reference grasps (another method's, measured beside ours on the same
+    /// object and flagged by `worse_than_reference`): `{cat}-{intent}-{oid}.npz` for
+    /// OakInk-PartialPC samples (`scripts/convert_reference_grasps.py res_diffuser.pkl DIR`),
+    /// else `ID.npz` / `ID.json`. Sidecars and manifests may name a case's own file
+    /// (`reference_grasps`).
+    #[arg(long, value_name = "DIR", requires = "grasps")]
+    pub reference_grasps: Option<PathBuf>,
+    /// The hand that poses the reference grasps: `shadow`, or `mano:FILE.npz` for the
+    /// reference's 61-value MANO vectors (MANO cannot ship; see docs/hands.md).
+    #[arg(long, value_name = "HAND")]
+    pub reference_hand: Option<String>,
     /// Seconds per case before it is stopped and recorded as timed out.
     #[arg(long, value_name = "S")]
     pub time_limit: Option<f64>,
@@ -132,6 +143,24 @@ pub(super) fn run(g: &GlobalArgs, a: &BatchArgs) -> anyhow::Result<()> {
         );
         batch::cases::collect(&a.inputs)?
     };
+    let mut cases = cases;
+    if let Some(dir) = &a.reference_grasps {
+        anyhow::ensure!(
+            dir.is_dir(),
+            "--reference-grasps {}: not a folder",
+            dir.display()
+        );
+        let n = batch::cases::attach_reference_grasps(&mut cases, dir);
+        tracing::info!(
+            "reference grasps for {n} of {} case(s) in {}",
+            cases.len(),
+            dir.display()
+        );
+    }
+    if let Some(h) = &a.reference_hand {
+        // A hand that cannot load fails before any case runs.
+        crate::hand::load_hand(h).with_context(|| format!("--reference-hand {h}"))?;
+    }
     let params = BatchParams {
         pipeline,
         category: a.category.clone(),
@@ -144,6 +173,7 @@ pub(super) fn run(g: &GlobalArgs, a: &BatchArgs) -> anyhow::Result<()> {
         },
         thumbnails: !a.no_thumbnails,
         scale: g.scale,
+        reference_hand: a.reference_hand.clone(),
     };
     let shape = match crate::models::dae::Dae::load_default() {
         Ok(d) => Some(Arc::new(d) as Arc<dyn crate::pipeline::ShapeModel>),

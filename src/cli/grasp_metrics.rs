@@ -9,13 +9,12 @@ use serde::Serialize;
 
 use super::GlobalArgs;
 use super::common::{emit, load, progress};
-use super::hand::{physical, read_grasps};
 use crate::cloud::io::Geometry;
 use crate::grasp::{
     DepthMode, Diversity, GraspMetrics, MetricParams, ObjectShape, PhysicsObject, PhysicsParams,
     Summary, diversity, evaluate_with_physics, summarise,
 };
-use crate::hand::load_hand;
+use crate::hand::{GraspFile, load_hand};
 
 /// Depth measure, as on the command line.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -76,12 +75,8 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspMetricsArgs) -> anyhow::Result<()> {
         Geometry::Cloud(c) => ObjectShape::from_cloud(&c),
     }
     .with_context(|| format!("object {}", a.object.display()))?;
-    let (raw, file_norm) = read_grasps(&a.grasps)?;
-    let normalised = file_norm.unwrap_or(a.normalised);
-    let grasps = raw
-        .into_iter()
-        .map(|x| physical(hand.as_ref(), x, normalised))
-        .collect::<anyhow::Result<Vec<_>>>()
+    let grasps = GraspFile::read(&a.grasps)?
+        .physical(hand.as_ref(), a.normalised)
         .with_context(|| format!("grasps {}", a.grasps.display()))?;
     let params = MetricParams {
         contact_threshold: a.contact_threshold,

@@ -11,10 +11,10 @@ use serde::Serialize;
 
 use super::GlobalArgs;
 use super::common::emit;
-use crate::cloud::io::{atomic_write, read_arrays, write_mesh};
+use crate::cloud::io::{atomic_write, write_mesh};
 use crate::hand::export::kinematics;
 use crate::hand::shadow::ShadowHand;
-use crate::hand::{HandModel, load_hand, random_vector};
+use crate::hand::{load_hand, random_vector};
 
 /// Which pose when no `--grasp` is given.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -65,78 +65,6 @@ struct HandReport<'a> {
     names: &'a [String],
 }
 
-/// Grasp vectors of a file: JSON (`[[…], …]`, `[…]`, or `{"grasps": [[…]], "normalised":
-/// bool}`) or NPY/NPZ (a K×D or D array; in an NPZ the key `grasps`, else `sample_qpos`,
-/// else the first array). Returns the vectors and whether the file says they are normalised.
-pub(super) fn read_grasps(path: &Path) -> anyhow::Result<(Vec<Vec<f32>>, Option<bool>)> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-        .unwrap_or_default();
-    if ext == "json" {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
-        let (list, normalised) = match &v {
-            serde_json::Value::Object(o) => (
-                o.get("grasps").cloned().unwrap_or(serde_json::Value::Null),
-                o.get("normalised").and_then(serde_json::Value::as_bool),
-            ),
-            other => (other.clone(), None),
-        };
-        let grasps: Vec<Vec<f32>> = match serde_json::from_value::<Vec<Vec<f32>>>(list.clone()) {
-            Ok(g) => g,
-            Err(_) => vec![serde_json::from_value::<Vec<f32>>(list).with_context(|| {
-                format!("{}: expected a list of grasp vectors", path.display())
-            })?],
-        };
-        return Ok((grasps, normalised));
-    }
-    let arrays = read_arrays(path)?;
-    let a = ["grasps", "sample_qpos"]
-        .iter()
-        .find_map(|k| arrays.iter().find(|a| a.name == *k))
-        .or_else(|| arrays.first())
-        .with_context(|| format!("{}: no numeric array", path.display()))?;
-    let d = match a.shape.as_slice() {
-        [d] | [_, d] => *d,
-        s => bail!("{}: grasp array must be K×D or D, is {s:?}", path.display()),
-    };
-    if d == 0 {
-        bail!("{}: empty grasp array", path.display());
-    }
-    Ok((
-        a.values
-            .chunks_exact(d)
-            .map(|c| c.iter().map(|&v| v as f32).collect())
-            .collect(),
-        None,
-    ))
-}
-
-/// De-normalises when asked and checks the length against the hand's layout.
-pub(super) fn physical(
-    hand: &dyn HandModel,
-    x: Vec<f32>,
-    normalised: bool,
-) -> anyhow::Result<Vec<f32>> {
-    let dims = hand.layout().dims();
-    if x.len() != dims {
-        bail!(
-            "grasp vector has {} values, the {} hand takes {dims}",
-            x.len(),
-            hand.name()
-        );
-    }
-    Ok(if normalised {
-        hand.layout().denormalise(&x)
-    } else {
-        x
-    })
-}
-
 fn write_kinematics(g: &GlobalArgs, a: &HandArgs, path: &Path) -> anyhow::Result<()> {
     if a.hand != "shadow" {
         bail!(
@@ -183,13 +111,12 @@ pub(super) fn run(g: &GlobalArgs, a: &HandArgs) -> anyhow::Result<()> {
     };
     let hand = load_hand(&a.hand)?;
     let x = if let Some(path) = &a.grasp {
-        let (grasps, file_norm) = read_grasps(path)?;
+        let grasps = crate::hand::GraspFile::read(path)?.physical(hand.as_ref(), a.normalised)?;
         let n = grasps.len();
-        let x = grasps
+        grasps
             .into_iter()
             .nth(a.index)
-            .with_context(|| format!("{}: has {n} grasps, no index {}", path.display(), a.index))?;
-        physical(hand.as_ref(), x, file_norm.unwrap_or(a.normalised))?
+            .with_context(|| format!("{}: has {n} grasps, no index {}", path.display(), a.index))?
     } else {
         match a.pose {
             PoseArg::Rest => hand.rest_vector(),

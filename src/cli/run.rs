@@ -492,16 +492,7 @@ fn write_grasps(dir: &Path, out: &GraspOutput) -> anyhow::Result<Vec<PathBuf>> {
         files.push(path);
     }
     let path = dir.join("grasps.json");
-    let json = serde_json::json!({
-        "hand": hand.name(),
-        "normalised": false,
-        "frame": "object, metres and radians",
-        "grasps": out.flow.grasps,
-    });
-    crate::cloud::io::atomic_write(&path, |w| {
-        serde_json::to_writer_pretty(&mut *w, &json).map_err(std::io::Error::other)?;
-        w.write_all(b"\n")
-    })?;
+    out.write_json(&path)?;
     files.push(path);
     Ok(files)
 }

@@ -17,6 +17,7 @@
 pub mod assets;
 pub mod contacts;
 pub mod export;
+pub mod grasp_file;
 pub mod layout;
 pub mod mano;
 pub mod rotation;
@@ -31,6 +32,7 @@ use parry3d::shape::SharedShape;
 use crate::cloud::TriMesh;
 use crate::cloud::io::IoError;
 
+pub use grasp_file::GraspFile;
 pub use layout::{Block, BlockKind, VectorLayout};
 
 /// What went wrong loading or posing a hand.

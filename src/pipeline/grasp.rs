@@ -544,6 +544,25 @@ impl GraspOutput {
             .map(|g| g.metrics.clone())
             .collect()
     }
+
+    /// Writes `FlowGrasp`'s grasps as JSON (`{"hand", "normalised": false, "frame",
+    /// "grasps": [[…]]}`, physical units, object frame), atomically: what
+    /// [`crate::hand::GraspFile`] and `tosc grasp-metrics --grasps` read back.
+    ///
+    /// # Errors
+    /// An [`IoError`](crate::cloud::io::IoError) naming `path`.
+    pub fn write_json(&self, path: &Path) -> Result<(), crate::cloud::io::IoError> {
+        let json = serde_json::json!({
+            "hand": self.hand.name(),
+            "normalised": false,
+            "frame": "object, metres and radians",
+            "grasps": self.flow.grasps,
+        });
+        crate::cloud::io::atomic_write(path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &json).map_err(std::io::Error::other)?;
+            w.write_all(b"\n")
+        })
+    }
 }
 
 /// Evaluates grasp vectors (physical units) against an object: metrics, and the contact and

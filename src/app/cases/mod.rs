@@ -432,6 +432,8 @@ mod tests {
                 up: None,
                 object: None,
                 truth: None,
+                reference_grasps: None,
+                reference_key: None,
                 origin: String::new(),
             },
             status,
