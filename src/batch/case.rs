@@ -410,7 +410,9 @@ impl Worker {
     /// and the batch goes on without thumbnails.
     fn thumbnails(&mut self, p: &Pipeline, figures: &Figures, dir: &Path) -> Vec<String> {
         if matches!(self.offscreen, Renderer::Untried) {
-            self.offscreen = match Offscreen::new() {
+            // A batch renders without end: not on lavapipe, which keeps memory per frame.
+            let gpu = crate::render::Gpu::headless_long_running();
+            self.offscreen = match gpu.and_then(Offscreen::with_gpu) {
                 Ok(o) => Renderer::Ready(Box::new(o)),
                 Err(e) => {
                     tracing::warn!("no thumbnails: {e}");

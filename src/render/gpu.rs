@@ -37,6 +37,15 @@ fn rank(info: &wgpu::AdapterInfo) -> u8 {
     }
 }
 
+/// What a device is opened for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Purpose {
+    /// A few frames (a screenshot, a test).
+    OneOff,
+    /// Frames without end in one process (a batch's thumbnails).
+    LongRunning,
+}
+
 impl Gpu {
     /// Opens a device with no window and no display.
     ///
@@ -49,6 +58,24 @@ impl Gpu {
     /// [`RenderError::NoAdapter`] (saying which packages provide a software adapter) when
     /// no adapter exists; [`RenderError::Device`] when the adapter refuses a device.
     pub fn headless() -> Result<Self, RenderError> {
+        Self::open(Purpose::OneOff)
+    }
+
+    /// Opens a device for a process that renders many frames, as a batch does for its
+    /// thumbnails: as [`Self::headless`], except that where Vulkan offers only a software
+    /// adapter (lavapipe) and GL has an adapter, GL serves. Mesa's lavapipe (22.3, Debian
+    /// 12's) keeps about 280 KB after every frame that draws point splats and never frees
+    /// it (a thousand-case batch grew by half a gigabyte); llvmpipe through GL keeps
+    /// nothing and draws small frames at least as fast (`docs/batch.md`, Memory). Meshes
+    /// alone do not leak on lavapipe. `WGPU_BACKEND` still decides when it is set.
+    ///
+    /// # Errors
+    /// As [`Self::headless`].
+    pub fn headless_long_running() -> Result<Self, RenderError> {
+        Self::open(Purpose::LongRunning)
+    }
+
+    fn open(purpose: Purpose) -> Result<Self, RenderError> {
         let from_env = wgpu::Backends::from_env();
         let order: Vec<wgpu::Backends> = match from_env {
             Some(b) => vec![b],
@@ -64,17 +91,36 @@ impl Gpu {
         desc.flags = wgpu::InstanceFlags::empty().with_env();
         let instance = wgpu::Instance::new(desc);
 
-        let mut chosen = None;
-        for &backends in &order {
+        let best = |backends: wgpu::Backends| {
             let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
             adapters.sort_by_cached_key(|a| {
                 let info = a.get_info();
                 (rank(&info), info.name)
             });
-            if let Some(a) = adapters.into_iter().next() {
+            adapters.into_iter().next()
+        };
+        let mut chosen = None;
+        for &backends in &order {
+            if let Some(a) = best(backends) {
                 chosen = Some(a);
                 break;
             }
+        }
+        let software_vulkan = chosen.as_ref().is_some_and(|a| {
+            let info = a.get_info();
+            info.backend == wgpu::Backend::Vulkan && info.device_type == wgpu::DeviceType::Cpu
+        });
+        if purpose == Purpose::LongRunning
+            && from_env.is_none()
+            && software_vulkan
+            && let Some(gl) = best(wgpu::Backends::GL)
+        {
+            tracing::debug!(
+                "long-running renders: {} on GL rather than lavapipe, which keeps memory \
+                 after every frame of point splats",
+                gl.get_info().name
+            );
+            chosen = Some(gl);
         }
         if chosen.is_none() {
             for force_fallback_adapter in [false, true] {
