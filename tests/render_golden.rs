@@ -509,3 +509,59 @@ fn cli_render_writes_a_png_and_repeats_it_from_the_saved_camera() {
     let err = format!("{:#}", tosc::cli::run(cli).unwrap_err());
     assert!(err.contains("curvature"), "{err}");
 }
+
+/// A batch's renderer draws frames without end in one process, so it leaves lavapipe
+/// (which keeps memory after every frame of point splats) for GL where both exist, and
+/// draws the same picture there. Elsewhere it is the one-off device.
+#[test]
+fn long_running_renders_leave_lavapipe_for_gl_and_draw_the_same() {
+    use tosc::render::Gpu;
+    let one = Gpu::headless().expect("a GPU adapter");
+    let long = Gpu::headless_long_running().expect("a GPU adapter");
+    let info = one.adapter.get_info();
+    let lavapipe =
+        info.backend == wgpu::Backend::Vulkan && info.device_type == wgpu::DeviceType::Cpu;
+    if lavapipe && std::env::var_os("WGPU_BACKEND").is_none() {
+        // scripts/test.sh installs llvmpipe's EGL beside lavapipe.
+        assert_eq!(
+            long.adapter.get_info().backend,
+            wgpu::Backend::Gl,
+            "{}",
+            long.describe()
+        );
+    } else {
+        assert_eq!(long.describe(), one.describe());
+    }
+    let obj = generate(Category::Mug, 2);
+    let cloud = sample_mesh(&obj.mesh, 2048, 0).unwrap();
+    let scene = compose(&[Geometry::Cloud(cloud)], &SceneOptions::default()).unwrap();
+    let cam = CameraSpec::Preset(Preset::Iso).resolve(&scene.bounds.unwrap(), W, H);
+    let mut view = View::new(cam);
+    view.edl = Some(Edl::default());
+    let draw = |gpu: Gpu| {
+        let mut off = Offscreen::with_gpu(gpu).expect("pipelines");
+        for item in &scene.items {
+            off.add(item);
+        }
+        off.render(&view).expect("render")
+    };
+    let (a, b) = (draw(one), draw(long));
+    let differing = a
+        .rgba
+        .chunks(4)
+        .zip(b.rgba.chunks(4))
+        .filter(|(p, q)| {
+            p.iter()
+                .zip(*q)
+                .any(|(x, y)| x.abs_diff(*y) > TOLERANCE.channel)
+        })
+        .count();
+    let share = differing as f64 / f64::from(W * H);
+    assert!(
+        share <= TOLERANCE.max_share,
+        "{:.2} % of the pixels differ",
+        100.0 * share
+    );
+    // Something was drawn: not all background.
+    assert!(background_share(&a, view.background) < 0.99);
+}
