@@ -59,6 +59,32 @@ pub enum AppError {
     Window(String),
 }
 
+/// egui's wgpu set-up with the adapter [`crate::render::gpu::for_long_running`] picks
+/// (on a machine without a GPU, llvmpipe through GL rather than lavapipe, which keeps memory
+/// after every frame an orbit draws), and a device with the adapter's own limits (egui's
+/// default asks GL for WebGL 2's, which have no storage buffers for the point splats).
+/// `WGPU_BACKEND` still narrows the backends.
+fn wgpu_options() -> eframe::egui_wgpu::WgpuConfiguration {
+    use eframe::egui_wgpu::{WgpuConfiguration, WgpuSetup, WgpuSetupCreateNew};
+    let mut setup = WgpuSetupCreateNew::without_display_handle();
+    setup.native_adapter_selector = Some(std::sync::Arc::new(|adapters, surface| {
+        crate::render::gpu::for_long_running(adapters, surface).ok_or_else(|| {
+            "no adapter draws into this window with storage buffers in the vertex stage \
+             (install Mesa's mesa-vulkan-drivers or libegl-mesa0 for a software one)"
+                .to_owned()
+        })
+    }));
+    setup.device_descriptor = std::sync::Arc::new(|adapter| wgpu::DeviceDescriptor {
+        label: Some("tosc app"),
+        required_limits: adapter.limits(),
+        ..wgpu::DeviceDescriptor::default()
+    });
+    WgpuConfiguration {
+        wgpu_setup: WgpuSetup::CreateNew(setup),
+        ..WgpuConfiguration::default()
+    }
+}
+
 /// Opens the inspector window, applying `start` first (files to open, a batch), and returns
 /// when it closes.
 ///
@@ -75,6 +101,7 @@ pub fn run(start: Vec<Command>) -> Result<(), AppError> {
         // The renderer composites into egui's pass with no depth buffer and one sample.
         depth_buffer: 0,
         multisampling: 1,
+        wgpu_options: wgpu_options(),
         ..eframe::NativeOptions::default()
     };
     eframe::run_native(

@@ -37,6 +37,41 @@ fn rank(info: &wgpu::AdapterInfo) -> u8 {
     }
 }
 
+/// The adapter for a process that draws frames without end (the app's window, a batch's
+/// thumbnails), among `adapters`, compatible with `surface` when one is given. Real GPUs
+/// first; among software adapters llvmpipe through GL before Vulkan's lavapipe, which
+/// keeps about 280 KB after every frame of point splats and never frees it (Mesa 22.3,
+/// Debian 12's: an orbit in the app or a thousand-case batch grows by hundreds of
+/// megabytes; meshes alone do not leak). Adapters whose vertex stage cannot read storage
+/// buffers (the point splats pull their points from two) are left out. `None` when no
+/// adapter qualifies.
+#[must_use]
+pub fn for_long_running(
+    adapters: &[wgpu::Adapter],
+    surface: Option<&wgpu::Surface<'_>>,
+) -> Option<wgpu::Adapter> {
+    adapters
+        .iter()
+        .filter(|a| surface.is_none_or(|s| a.is_surface_supported(s)))
+        .filter(|a| {
+            a.get_downlevel_capabilities()
+                .flags
+                .contains(wgpu::DownlevelFlags::VERTEX_STORAGE)
+                && a.limits().max_storage_buffers_per_shader_stage >= 2
+        })
+        .min_by_key(|a| {
+            let info = a.get_info();
+            let backend = match (info.device_type, info.backend) {
+                // Software: GL first. Hardware: GL last.
+                (wgpu::DeviceType::Cpu, wgpu::Backend::Gl) => 0,
+                (wgpu::DeviceType::Cpu, _) | (_, wgpu::Backend::Gl) => 1,
+                _ => 0,
+            };
+            (rank(&info), backend, info.name)
+        })
+        .cloned()
+}
+
 /// What a device is opened for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Purpose {
@@ -62,12 +97,10 @@ impl Gpu {
     }
 
     /// Opens a device for a process that renders many frames, as a batch does for its
-    /// thumbnails: as [`Self::headless`], except that where Vulkan offers only a software
-    /// adapter (lavapipe) and GL has an adapter, GL serves. Mesa's lavapipe (22.3, Debian
-    /// 12's) keeps about 280 KB after every frame that draws point splats and never frees
-    /// it (a thousand-case batch grew by half a gigabyte); llvmpipe through GL keeps
-    /// nothing and draws small frames at least as fast (`docs/batch.md`, Memory). Meshes
-    /// alone do not leak on lavapipe. `WGPU_BACKEND` still decides when it is set.
+    /// thumbnails: the adapter [`for_long_running`] picks, so llvmpipe through GL rather
+    /// than lavapipe where both exist (llvmpipe keeps nothing per frame and draws small
+    /// frames at least as fast; `docs/batch.md`, Memory). `WGPU_BACKEND` still decides
+    /// when it is set, and without a qualifying adapter this is [`Self::headless`].
     ///
     /// # Errors
     /// As [`Self::headless`].
@@ -106,21 +139,11 @@ impl Gpu {
                 break;
             }
         }
-        let software_vulkan = chosen.as_ref().is_some_and(|a| {
-            let info = a.get_info();
-            info.backend == wgpu::Backend::Vulkan && info.device_type == wgpu::DeviceType::Cpu
-        });
-        if purpose == Purpose::LongRunning
-            && from_env.is_none()
-            && software_vulkan
-            && let Some(gl) = best(wgpu::Backends::GL)
-        {
-            tracing::debug!(
-                "long-running renders: {} on GL rather than lavapipe, which keeps memory \
-                 after every frame of point splats",
-                gl.get_info().name
-            );
-            chosen = Some(gl);
+        if purpose == Purpose::LongRunning && from_env.is_none() {
+            let adapters = pollster::block_on(instance.enumerate_adapters(all));
+            if let Some(a) = for_long_running(&adapters, None) {
+                chosen = Some(a);
+            }
         }
         if chosen.is_none() {
             for force_fallback_adapter in [false, true] {
