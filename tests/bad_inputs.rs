@@ -713,9 +713,21 @@ fn sessions_truncated_edited_or_whose_input_changed_or_vanished() {
     std::fs::write(d.path().join("assets/samples/changed.ply"), input).unwrap();
     replay(&changed, Expect::Fails(&["changed", "changed.ply"]));
 
-    // And the untouched copy still replays.
+    // And the untouched copy still replays: bit for bit on the CPU class it was recorded
+    // on; on another, tract rounds the model's stages in the last bits, and the replay
+    // says only those differ (as `tests/pipeline.rs` `the_example_session_replays`).
     let out = tosc(&["replay", s(&whole), "-q"]);
-    check("replay whole.json", &out, &whole, Expect::GoesOn(""));
+    let recorded_on: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    if recorded_on["machine"].as_str() == Some(tosc::session::machine_class().as_str()) {
+        check("replay whole.json", &out, &whole, Expect::GoesOn(""));
+    } else if !out.status.success() {
+        check(
+            "replay whole.json",
+            &out,
+            &whole,
+            Expect::Fails(&["(recorded on a", "stage(s) score, restore"]),
+        );
+    }
 }
 
 #[test]
