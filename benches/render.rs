@@ -2,6 +2,8 @@
 //! eye-dome lighting on), on whatever adapter `Gpu::headless` picks (a software one on
 //! machines without a GPU: `WGPU_BACKEND=vulkan` for lavapipe, `gl` for llvmpipe).
 //!
+//! `render_lod_800x600`: the app's level of detail at 1M and 10M points, moving and resting.
+//!
 //! A frame is everything a screenshot costs once the cloud is on the GPU: uniforms,
 //! the scene pass, the composite, the copy back and the map. Upload is timed apart.
 #![allow(missing_docs, clippy::expect_used)]
@@ -64,5 +66,42 @@ fn frames(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, frames);
+/// The app's level of detail (`Renderer::set_point_budget`) on the adapter the app takes
+/// (`render::gpu::for_long_running`: llvmpipe through GL on a machine without a GPU): frames
+/// of 1M and 10M points while the camera moves (`MOVING_POINT_BUDGET`, 500k points drawn)
+/// and at rest (every point).
+fn level_of_detail(c: &mut Criterion) {
+    let mesh = generate(Category::TriggerSprayer, 0).mesh;
+    let mut group = c.benchmark_group("render_lod_800x600");
+    group.sample_size(10);
+    group.sampling_mode(SamplingMode::Flat);
+    group.warm_up_time(Duration::from_secs(1));
+    group.measurement_time(Duration::from_secs(8));
+    let gpu = tosc::render::Gpu::headless_long_running().expect("a GPU adapter");
+    let mut off = Offscreen::with_gpu(gpu).expect("the pipelines");
+    eprintln!("adapter: {}", off.gpu.describe());
+    for n in [1_000_000usize, 10_000_000] {
+        let cloud = sample_mesh(&mesh, n, 0).expect("sampling a procedural mesh");
+        let style = Style {
+            point_size: PointSize::Pixels(2.0),
+            ..Style::default()
+        };
+        let item = points_item(&cloud, &style).expect("solid colour").item;
+        let bounds = cloud.bounds().expect("non-empty cloud");
+        let mut view = View::new(CameraSpec::Preset(Preset::Iso).resolve(&bounds, 800, 600));
+        view.edl = Some(Edl::default());
+        off.renderer.clear();
+        off.add(&item);
+        for (label, budget) in [("moving", Some(500_000)), ("resting", None)] {
+            off.renderer.set_point_budget(budget);
+            off.render(&view).expect("first frame");
+            group.bench_with_input(BenchmarkId::new(label, n), &n, |b, _| {
+                b.iter(|| off.render(&view).expect("frame"));
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, frames, level_of_detail);
 criterion_main!(benches);

@@ -19,7 +19,7 @@ struct Frame {
 struct Item {
     // view · model, computed once per frame on the CPU
     model_view: mat4x4<f32>,
-    // points: diameter, size in metres (1) or pixels (0), sphere shading (1), 0
+    // points: diameter, size in metres (1) or pixels (0), sphere shading (1), stride (LOD)
     // meshes: flat shading (1) or smooth (0), opacity, 0, 0
     // lines:  width (px), 0, 0, 0
     params: vec4<f32>,

@@ -20,7 +20,8 @@ struct PointOut {
 
 @vertex
 fn vs_point(@builtin(vertex_index) vi: u32) -> PointOut {
-    let i = vi / 3u;
+    // Every `params.w`-th point (the level of detail's stride; 1 draws all).
+    let i = (vi / 3u) * max(u32(item.params.w), 1u);
     let k = vi % 3u;
     // The equilateral triangle whose inscribed circle is the unit disc: corners at
     // distance 2 from the centre, (-√3, -1), (√3, -1), (0, 2).

@@ -565,3 +565,70 @@ fn long_running_renders_leave_lavapipe_for_gl_and_draw_the_same() {
     // Something was drawn: not all background.
     assert!(background_share(&a, view.background) < 0.99);
 }
+
+/// The level of detail (`Renderer::set_point_budget`) draws a stable subsample spread over
+/// the whole cloud: a budget at or above the cloud's size draws every point (the same
+/// bytes as none), a tenth of it every tenth point, the same ones each frame, covering the
+/// same extent.
+#[test]
+fn a_point_budget_draws_a_stable_subsample_of_the_whole_cloud() {
+    let obj = generate(Category::Bowl, 1);
+    let cloud = sample_mesh(&obj.mesh, 20_000, 0).unwrap();
+    let options = SceneOptions {
+        style: Style {
+            point_size: PointSize::Pixels(1.0),
+            ..Style::default()
+        },
+        ..SceneOptions::default()
+    };
+    let scene = compose(&[Geometry::Cloud(cloud)], &options).unwrap();
+    let cam = CameraSpec::Preset(Preset::Side).resolve(&scene.bounds.unwrap(), W, H);
+    let view = View::new(cam);
+    let mut off = offscreen();
+    for item in &scene.items {
+        off.add(item);
+    }
+    let full = off.render(&view).unwrap();
+    off.renderer.set_point_budget(Some(20_000));
+    assert_eq!(
+        off.render(&view).unwrap(),
+        full,
+        "a budget the cloud fits draws it all"
+    );
+    assert_eq!(off.renderer.point_stride(), 1);
+    off.renderer.set_point_budget(Some(2_000));
+    let lod = off.render(&view).unwrap();
+    assert_eq!(off.renderer.point_stride(), 10);
+    assert_eq!(
+        off.render(&view).unwrap(),
+        lod,
+        "the same subsample every frame"
+    );
+    let bg = view.background;
+    let drawn = |img: &Image| {
+        let pixels: Vec<(u32, u32)> = (0..img.height)
+            .flat_map(|y| (0..img.width).map(move |x| (x, y)))
+            .filter(|&(x, y)| img.pixel(x, y) != Some(bg))
+            .collect();
+        let (x0, x1) = pixels
+            .iter()
+            .fold((u32::MAX, 0), |(a, b), p| (a.min(p.0), b.max(p.0)));
+        let (y0, y1) = pixels
+            .iter()
+            .fold((u32::MAX, 0), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        (pixels.len(), [x0, x1, y0, y1])
+    };
+    let ((n_full, box_full), (n_lod, box_lod)) = (drawn(&full), drawn(&lod));
+    assert!(
+        n_lod > 0 && 2 * n_lod < n_full,
+        "{n_lod} of {n_full} pixels"
+    );
+    for (a, b) in box_full.iter().zip(box_lod) {
+        assert!(
+            a.abs_diff(b) <= W / 20,
+            "extent {box_lod:?} against {box_full:?}"
+        );
+    }
+    off.renderer.set_point_budget(None);
+    assert_eq!(off.render(&view).unwrap(), full);
+}

@@ -40,7 +40,17 @@ pub enum Gesture {
 struct ViewportCallback {
     view: View,
     which: ViewId,
+    /// The level of detail while the camera moves ([`Renderer::set_point_budget`]).
+    point_budget: Option<usize>,
 }
+
+/// Points a view draws at most while its camera moves: on llvmpipe (the software
+/// adapter the app takes without a GPU) an 800×600 frame of this many splats keeps an
+/// orbit above 10 frames a second; at rest every point is drawn.
+pub const MOVING_POINT_BUDGET: usize = 500_000;
+
+/// How long after the last camera move the views stay at the moving level of detail.
+const SETTLE: std::time::Duration = std::time::Duration::from_millis(200);
 
 impl eframe::egui_wgpu::CallbackTrait for ViewportCallback {
     fn prepare(
@@ -52,7 +62,9 @@ impl eframe::egui_wgpu::CallbackTrait for ViewportCallback {
         resources: &mut eframe::egui_wgpu::CallbackResources,
     ) -> Vec<wgpu::CommandBuffer> {
         if let Some(r) = resources.get_mut::<ViewportResources>() {
-            r.renderers[self.which.index()].prepare(device, queue, encoder, &self.view);
+            let renderer = &mut r.renderers[self.which.index()];
+            renderer.set_point_budget(self.point_budget);
+            renderer.prepare(device, queue, encoder, &self.view);
         }
         Vec::new()
     }
@@ -153,10 +165,21 @@ fn paint(
     let mut view = View::new(camera);
     view.background = [bg.r(), bg.g(), bg.b(), 255];
     view.edl = app.edl();
+    // While the camera moves (and shortly after), a stable subsample; then one more frame
+    // at full detail.
+    let point_budget = app.camera_moved.and_then(|at| {
+        let left = SETTLE.checked_sub(at.elapsed())?;
+        ui.ctx().request_repaint_after(left);
+        Some(MOVING_POINT_BUDGET)
+    });
     if app.has_gpu() {
         painter.add(eframe::egui_wgpu::Callback::new_paint_callback(
             rect,
-            ViewportCallback { view, which },
+            ViewportCallback {
+                view,
+                which,
+                point_budget,
+            },
         ));
     } else {
         painter.rect_filled(rect, 0.0, bg);
@@ -176,18 +199,25 @@ fn navigate(app: &mut InspectorApp, ui: &egui::Ui, response: &egui::Response, h:
     let orbit_button = response.dragged_by(PointerButton::Middle)
         || (app.state.tool == Tool::Navigate && response.dragged_by(PointerButton::Primary));
     let ppp = ui.ctx().pixels_per_point();
+    let mut moved = false;
     if orbit_button && delta != Vec2::ZERO {
         // 0.4° per point: a drag across a 900-point-wide view turns it once.
         app.camera.orbit(-0.4 * delta.x, 0.4 * delta.y);
+        moved = true;
     }
     if response.dragged_by(PointerButton::Secondary) && delta != Vec2::ZERO {
         app.camera.pan(delta.x * ppp, delta.y * ppp, h);
+        moved = true;
     }
     if response.hovered() {
         let scroll = ui.input(|i| i.smooth_scroll_delta.y);
         if scroll != 0.0 {
             app.camera.zoom((-0.002 * scroll).exp());
+            moved = true;
         }
+    }
+    if moved {
+        app.camera_moved = Some(std::time::Instant::now());
     }
 }
 

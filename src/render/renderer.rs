@@ -196,6 +196,10 @@ pub struct Renderer {
     scene: Option<SceneTargets>,
     items: BTreeMap<ItemId, GpuItem>,
     next_id: u64,
+    /// Points drawn per frame at most ([`Self::set_point_budget`]); `None`: every point.
+    point_budget: Option<usize>,
+    /// Every `stride`-th point of each chunk is drawn this frame (1: all).
+    stride: u32,
 }
 
 impl std::fmt::Debug for Renderer {
@@ -553,6 +557,8 @@ impl Renderer {
             scene: None,
             items: BTreeMap::new(),
             next_id: 0,
+            point_budget: None,
+            stride: 1,
         }
     }
 
@@ -599,6 +605,22 @@ impl Renderer {
     /// Removes an item (unknown ids are ignored).
     pub fn remove(&mut self, id: ItemId) {
         self.items.remove(&id);
+    }
+
+    /// Level of detail: from the next [`Self::prepare`] on, draw at most about `budget`
+    /// points over all point items: every k-th point of each, the same points every frame
+    /// (a stable subsample), k the smallest stride that fits. `None` draws every point.
+    /// Only drawing changes: the items, their colours and everything selected stay whole.
+    /// The app asks for it while the camera moves (a cloud of ten million points orbits at
+    /// a subsample, and rests at full detail).
+    pub fn set_point_budget(&mut self, budget: Option<usize>) {
+        self.point_budget = budget.map(|b| b.max(1));
+    }
+
+    /// The stride of the last prepared frame: every `stride`-th point was drawn.
+    #[must_use]
+    pub fn point_stride(&self) -> u32 {
+        self.stride
     }
 
     /// Removes every item.
@@ -770,6 +792,19 @@ impl Renderer {
         };
         queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame));
         let view_from_world = view_matrix(&view.camera.pose);
+        let points: usize = self
+            .items
+            .values()
+            .filter(|i| i.visible)
+            .map(|i| match &i.kind {
+                GpuKind::Points { chunks, .. } => chunks.iter().map(|c| c.2 as usize).sum(),
+                _ => 0,
+            })
+            .sum();
+        self.stride = self.point_budget.map_or(1, |b| {
+            u32::try_from(points.div_ceil(b).max(1)).unwrap_or(u32::MAX)
+        });
+        let stride = self.stride as f32;
         for item in self.items.values() {
             let params = match &item.kind {
                 GpuKind::Points { size, shading, .. } => {
@@ -778,7 +813,7 @@ impl Renderer {
                         PointSize::Metres(d) => (d, 1.0),
                     };
                     let sphere = f32::from(u8::from(*shading == PointShading::Sphere));
-                    [d, metres, sphere, 0.0]
+                    [d, metres, sphere, stride]
                 }
                 GpuKind::Mesh {
                     shading, opacity, ..
@@ -867,7 +902,7 @@ impl Renderer {
                     pass.set_pipeline(&self.points);
                     for (_, data, n) in chunks {
                         pass.set_bind_group(2, data, &[]);
-                        pass.draw(0..3 * *n, 0..1);
+                        pass.draw(0..3 * n.div_ceil(self.stride), 0..1);
                     }
                 }
                 GpuKind::Mesh {

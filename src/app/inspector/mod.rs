@@ -51,6 +51,8 @@ pub struct InspectorApp {
     pub state: AppState,
     pub(super) scene: Scene,
     pub(super) camera: OrbitCamera,
+    /// When the user last moved the camera (the views draw a subsample shortly after).
+    pub(super) camera_moved: Option<std::time::Instant>,
     pub(super) log: Log,
     pub(super) jobs: Jobs,
     pub(super) picked: Option<Picked>,
@@ -114,6 +116,7 @@ impl InspectorApp {
             state,
             scene: Scene::default(),
             camera: OrbitCamera::default(),
+            camera_moved: None,
             log: Log::default(),
             jobs: Jobs::default(),
             picked: None,
