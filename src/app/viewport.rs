@@ -44,9 +44,11 @@ struct ViewportCallback {
     point_budget: Option<usize>,
 }
 
-/// Points a view draws at most while its camera moves: on llvmpipe (the software
-/// adapter the app takes without a GPU) an 800×600 frame of this many splats keeps an
-/// orbit above 10 frames a second; at rest every point is drawn.
+/// Points a view draws at most while its camera moves; at rest every point is drawn. On
+/// llvmpipe through GL (the adapter the app takes without a GPU), an offscreen 800×600
+/// frame of a 10M-point cloud costs 182 ms moving against 2.5 s at rest, the same as a
+/// 1M-point cloud's moving frame (`benches/render.rs`, `render_lod_800x600`; the read-back
+/// included, which the app does not pay).
 pub const MOVING_POINT_BUDGET: usize = 500_000;
 
 /// How long after the last camera move the views stay at the moving level of detail.
