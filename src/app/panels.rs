@@ -423,7 +423,16 @@ pub fn status_bar(app: &InspectorApp, ui: &mut egui::Ui) {
             }
             if let Some(ms) = app.frame_ms {
                 ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-                    ui.label(format!("{ms:.1} ms/frame"));
+                    // The update's own time, and the frame rate of the last frames drawn
+                    // back to back (an orbit), drawing included.
+                    let rate = app
+                        .frame_period_ms
+                        .filter(|p| *p > 0.0)
+                        .map_or_else(String::new, |p| format!(" · {:.1} fps", 1e3 / p));
+                    ui.label(format!("{ms:.1} ms/update{rate}")).on_hover_text(
+                        "ms/update: this app's work per frame; fps: frames drawn back \
+                             to back (an orbit), the GPU's drawing included",
+                    );
                 });
             }
         });

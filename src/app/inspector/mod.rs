@@ -45,6 +45,9 @@ pub struct Picked {
     pub attributes: Vec<(String, String)>,
 }
 
+/// Frames closer than this count as drawn back to back (an orbit, a drag).
+const BACK_TO_BACK: std::time::Duration = std::time::Duration::from_millis(500);
+
 /// The TOSC Inspector app.
 pub struct InspectorApp {
     /// What persists between runs.
@@ -59,8 +62,14 @@ pub struct InspectorApp {
     pub(super) gesture: Gesture,
     /// Main viewport size in pixels at the last frame (screenshots use it).
     pub(super) viewport_px: (u32, u32),
-    /// Frame time shown in the status bar (smoothed), ms; `None` hides it.
+    /// Frame time shown in the status bar (smoothed), ms; `None` hides it. The time of
+    /// this app's own update, not of the GPU's drawing.
     pub(super) frame_ms: Option<f32>,
+    /// The period between frames drawn back to back (smoothed), ms: the frame rate while
+    /// the view moves, drawing included. `None` until two frames come within
+    /// [`BACK_TO_BACK`].
+    pub(super) frame_period_ms: Option<f32>,
+    last_frame: Option<std::time::Instant>,
     deterministic: bool,
     commands: Vec<Command>,
     render_state: Option<eframe::egui_wgpu::RenderState>,
@@ -123,6 +132,8 @@ impl InspectorApp {
             gesture: Gesture::None,
             viewport_px: (1, 1),
             frame_ms: None,
+            frame_period_ms: None,
+            last_frame: None,
             deterministic: false,
             commands: Vec::new(),
             render_state,
@@ -327,6 +338,17 @@ impl InspectorApp {
     /// calls; a test harness calls it directly).
     pub fn ui(&mut self, ui: &mut egui::Ui) {
         let started = std::time::Instant::now();
+        if !self.deterministic {
+            // Frames further apart waited for input: they say nothing of the frame rate.
+            if let Some(dt) = self.last_frame.map(|t| started.duration_since(t))
+                && dt < BACK_TO_BACK
+            {
+                let ms = 1e3 * dt.as_secs_f32();
+                self.frame_period_ms =
+                    Some(self.frame_period_ms.map_or(ms, |m| 0.9 * m + 0.1 * ms));
+            }
+            self.last_frame = Some(started);
+        }
         self.pixels_per_point = ui.ctx().pixels_per_point();
         for (outcome, captured) in self.jobs.drain() {
             self.finish(outcome, captured);
