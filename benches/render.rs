@@ -18,15 +18,23 @@ use tosc::render::scene::{PointSize, Style, points_item};
 use tosc::render::{CameraSpec, ColorBy, ColorMap, Edl, Offscreen, Preset, View};
 use tosc::shapes::{Category, generate};
 
-fn frames(c: &mut Criterion) {
-    let mesh = generate(Category::TriggerSprayer, 0).mesh;
-    let mut group = c.benchmark_group("render_points_800x600");
-    // Frames of millions of points take seconds on a software rasteriser: ten samples of
-    // one iteration each.
+/// Frames of millions of points take seconds on a software rasteriser: ten samples of
+/// one iteration each.
+fn slow_group<'a>(
+    c: &'a mut Criterion,
+    name: &str,
+) -> criterion::BenchmarkGroup<'a, criterion::measurement::WallTime> {
+    let mut group = c.benchmark_group(name);
     group.sample_size(10);
     group.sampling_mode(SamplingMode::Flat);
     group.warm_up_time(Duration::from_secs(1));
     group.measurement_time(Duration::from_secs(8));
+    group
+}
+
+fn frames(c: &mut Criterion) {
+    let mesh = generate(Category::TriggerSprayer, 0).mesh;
+    let mut group = slow_group(c, "render_points_800x600");
     for n in [100_000usize, 1_000_000, 5_000_000] {
         let cloud = sample_mesh(&mesh, n, 0).expect("sampling a procedural mesh");
         let style = Style {
@@ -72,11 +80,7 @@ fn frames(c: &mut Criterion) {
 /// and at rest (every point).
 fn level_of_detail(c: &mut Criterion) {
     let mesh = generate(Category::TriggerSprayer, 0).mesh;
-    let mut group = c.benchmark_group("render_lod_800x600");
-    group.sample_size(10);
-    group.sampling_mode(SamplingMode::Flat);
-    group.warm_up_time(Duration::from_secs(1));
-    group.measurement_time(Duration::from_secs(8));
+    let mut group = slow_group(c, "render_lod_800x600");
     let gpu = tosc::render::Gpu::headless_long_running().expect("a GPU adapter");
     let mut off = Offscreen::with_gpu(gpu).expect("the pipelines");
     eprintln!("adapter: {}", off.gpu.describe());

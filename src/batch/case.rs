@@ -17,7 +17,7 @@ use crate::generate::{FittedPrior, GeneratorSpec};
 use crate::geom::metrics::{MetricsParams, Normalize, completion_metrics};
 use crate::grasp::{ObjectShape, summarise};
 use crate::hand::{GraspFile, load_hand};
-use crate::pipeline::grasp::{GraspObject, GraspOrigin, evaluate_grasps};
+use crate::pipeline::grasp::{GraspObject, GraspOrigin, ObjectKind, evaluate_grasps};
 use crate::pipeline::{Event, Pipeline, PipelineInput, Stage, view};
 use crate::record::{APP_ID, Recorder, Sink, StageLogger};
 use crate::render::camera::CameraSpec;
@@ -148,8 +148,8 @@ impl Worker {
                     Err(e) => tracing::warn!("{}: {e}", spec.id),
                 }
             }
-            if spec.reference_grasps.is_some() {
-                match reference_figures(p, spec, params) {
+            if let Some(path) = &spec.reference_grasps {
+                match reference_figures(p, spec, path, params) {
                     Ok(r) => figures.reference = Some(r),
                     // Not a failure of the case: ours stand; the comparison says why not.
                     Err(note) => {
@@ -539,8 +539,8 @@ fn pipeline_figures(p: &Pipeline, spec: &CaseSpec) -> Figures {
         GraspFigures {
             count: g.summary.grasps,
             against: match g.against {
-                crate::pipeline::grasp::ObjectKind::Mesh => "mesh".into(),
-                crate::pipeline::grasp::ObjectKind::Cloud => "restored".into(),
+                ObjectKind::Mesh => "mesh".into(),
+                ObjectKind::Cloud => "restored".into(),
             },
             depth_cm: f64::from(g.summary.mean_penetration_depth_cm),
             volume_cm3: f64::from(g.summary.mean_penetration_volume_cm3),
@@ -597,11 +597,9 @@ fn pipeline_figures(p: &Pipeline, spec: &CaseSpec) -> Figures {
 fn reference_figures(
     p: &Pipeline,
     spec: &CaseSpec,
+    path: &Path,
     params: &BatchParams,
 ) -> Result<ReferenceFigures, String> {
-    let Some(path) = &spec.reference_grasps else {
-        return Err("no reference grasps".into());
-    };
     let g = p
         .grasp_output()
         .ok_or("no grasps of ours to compare with (run the batch with --grasps K)")?;
@@ -635,34 +633,38 @@ fn reference_figures(
         };
         format!("{}: {e}{hint}", path.display())
     })?;
-    let ours: Vec<Vec<f32>> = g
-        .grasps
-        .iter()
-        .filter(|gr| gr.origin == GraspOrigin::FlowGrasp)
-        .map(|gr| gr.vector.clone())
-        .collect();
     let metric = &params.pipeline.grasp.metrics;
-    let measure = |hand: &dyn crate::hand::HandModel,
-                   xs: &[Vec<f32>]|
-     -> Result<GraspSetFigures, String> {
-        // The grasp stage's own evaluation, so both sets are measured as ours were.
-        let m: Vec<_> = evaluate_grasps(hand, &object, xs, GraspOrigin::FlowGrasp, metric, None)
-            .map_err(|e| e.to_string())?
-            .into_iter()
-            .map(|e| e.metrics)
-            .collect();
-        let s = summarise(&m);
-        Ok(GraspSetFigures {
+    let figures = |m: &[crate::grasp::GraspMetrics]| {
+        let s = summarise(m);
+        GraspSetFigures {
             count: m.len(),
             depth_cm: f64::from(s.mean_penetration_depth_cm),
             volume_cm3: f64::from(s.mean_penetration_volume_cm3),
             contact_percent: f64::from(s.contact_ratio_percent),
-        })
+        }
+    };
+    // The grasp stage's own evaluation, so both sets are measured as ours were.
+    let measure = |hand: &dyn crate::hand::HandModel, xs: &[Vec<f32>]| {
+        evaluate_grasps(hand, &object, xs, GraspOrigin::FlowGrasp, metric, None)
+            .map(|e| figures(&e.into_iter().map(|e| e.metrics).collect::<Vec<_>>()))
+            .map_err(|e| e.to_string())
+    };
+    // Against the case's mesh the grasp stage has measured ours already, the same way.
+    let ours = if against == "mesh" && g.against == ObjectKind::Mesh {
+        figures(&g.flow_metrics())
+    } else {
+        let vectors: Vec<Vec<f32>> = g
+            .grasps
+            .iter()
+            .filter(|gr| gr.origin == GraspOrigin::FlowGrasp)
+            .map(|gr| gr.vector.clone())
+            .collect();
+        measure(g.hand.as_ref(), &vectors).map_err(|e| format!("our grasps: {e}"))?
     };
     Ok(ReferenceFigures {
         against: against.to_owned(),
         hand: hand.name().to_owned(),
-        ours: measure(g.hand.as_ref(), &ours).map_err(|e| format!("our grasps: {e}"))?,
+        ours,
         reference: measure(hand.as_ref(), &theirs)
             .map_err(|e| format!("{}: {e}", path.display()))?,
     })

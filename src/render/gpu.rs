@@ -132,19 +132,13 @@ impl Gpu {
             });
             adapters.into_iter().next()
         };
-        let mut chosen = None;
-        for &backends in &order {
-            if let Some(a) = best(backends) {
-                chosen = Some(a);
-                break;
-            }
-        }
-        if purpose == Purpose::LongRunning && from_env.is_none() {
-            let adapters = pollster::block_on(instance.enumerate_adapters(all));
-            if let Some(a) = for_long_running(&adapters, None) {
-                chosen = Some(a);
-            }
-        }
+        let long_running = (purpose == Purpose::LongRunning && from_env.is_none())
+            .then(|| {
+                let adapters = pollster::block_on(instance.enumerate_adapters(all));
+                for_long_running(&adapters, None)
+            })
+            .flatten();
+        let mut chosen = long_running.or_else(|| order.iter().find_map(|&b| best(b)));
         if chosen.is_none() {
             for force_fallback_adapter in [false, true] {
                 let options = wgpu::RequestAdapterOptions {
