@@ -69,6 +69,29 @@ pub const DEFAULT_URL: &str = rerun::DEFAULT_CONNECT_URL;
 
 /// How long [`Recorder::flush`] waits for a connected viewer to take the data.
 const FLUSH_TIMEOUT: Duration = Duration::from_secs(10);
+/// The longest [`Recorder::finish`] waits for the stream to close.
+const CLOSE_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Drops `rec` (closing its sinks; the file gets its footer) on a helper thread and waits
+/// for it at most [`CLOSE_TIMEOUT`]; whether it closed. The SDK's drop joins the stream's
+/// thread, and once a file sink has failed that join can wait forever (seen under load
+/// with a full disk: the stream's thread parked on its channel, the command hung at exit);
+/// a command must not hang with it, so a stream that does not close is left to the
+/// process's exit.
+fn close_stream(rec: rerun::RecordingStream) -> bool {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let spawned = std::thread::Builder::new()
+        .name("tosc-record-close".to_owned())
+        .spawn(move || {
+            drop(rec);
+            let _ = tx.send(());
+        });
+    match spawned {
+        Ok(_) => rx.recv_timeout(CLOSE_TIMEOUT).is_ok(),
+        // The closure, and the stream in it, were dropped here: closed, waited for.
+        Err(_) => true,
+    }
+}
 
 /// Where a recording goes. Any mix: a viewer (connected to, or spawned) and a file.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -740,10 +763,16 @@ impl Recorder {
         };
         // Closing the stream drops its sinks: the file gets its footer, and the viewer link
         // waits out its grace period, so the state below is final.
-        drop(rec);
+        let closed = close_stream(rec);
         let file_error = file.as_deref().and_then(|path| {
             let part = part_path(path);
             match &flushed {
+                Ok(()) if !closed => Some(format!(
+                    "cannot write the recording {}: it did not close within {} s (left at {})",
+                    path.display(),
+                    CLOSE_TIMEOUT.as_secs(),
+                    part.display()
+                )),
                 Err(err) => {
                     let _ = std::fs::remove_file(&part);
                     Some(format!(
