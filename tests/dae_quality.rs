@@ -14,7 +14,7 @@
 //!   hands to stage 8 — a generated shape slightly misplaced and noisy, or observed scan
 //!   points fused with such a shape — so restoring means denoising and evening out density.
 
-use tosc::dataset::dae::{DaeSample, dae_sample};
+use tosc::dataset::dae::{DaeObject, DaeSample, dae_sample};
 use tosc::geom::metrics::chamfer_l2;
 use tosc::models::Dae;
 use tosc::shapes::generate;
@@ -73,7 +73,14 @@ fn held_out_quality() -> (f64, f64) {
             continue;
         }
         plausible += 1;
-        let mesh = generate(s.category, s.shape_seed).mesh;
+        let DaeObject::Procedural {
+            category,
+            shape_seed,
+        } = s.object
+        else {
+            unreachable!("a procedural stream")
+        };
+        let mesh = generate(category, shape_seed).mesh;
         let gt = sample_outer_surface(&mesh, 8192, 7)
             .expect("ground truth")
             .positions;

@@ -14,7 +14,7 @@ use serde::Serialize;
 use super::GlobalArgs;
 use super::common::{emit, progress};
 use crate::cloud::io::atomic_write;
-use crate::dataset::dae::{DaeSample, N_POINTS, dae_sample};
+use crate::dataset::dae::{DaeObject, DaeSample, DaeStream, N_POINTS, RealMeshes, dae_sample_from};
 use crate::dataset::grasps::{
     GraspDataParams, GraspObject, N_POINTS as GRASP_POINTS, grasp_object,
 };
@@ -22,8 +22,6 @@ use crate::flowgrasp::text::TEXT_DIM;
 use crate::hand::HandModel;
 use crate::hand::shadow::ShadowHand;
 use crate::shapes::Category;
-use crate::shapes::generate;
-use crate::shapes::surface::sample_outer_surface;
 
 /// Arguments of `tosc dataset`.
 #[derive(Debug, Args)]
@@ -86,6 +84,21 @@ pub struct DaeArgs {
     /// target.npy, for restoration losses that measure coverage as the tests do (0: none).
     #[arg(long, default_value_t = 0)]
     pub dense: usize,
+    /// Share of the (plausible, sabotaged) pairs made from the YCB train split's real
+    /// meshes (0–1; never a test object). The meshes come from `TOSC_YCB_DIR` or
+    /// `scripts/ycb.sh`'s cache; such samples have category code 255 in category.npy and
+    /// their object id in meta.json's `real`.
+    #[arg(long, default_value_t = 0.0, value_parser = share)]
+    pub ycb_train_share: f32,
+}
+
+fn share(s: &str) -> Result<f32, String> {
+    let v: f32 = s.parse().map_err(|e| format!("{s}: {e}"))?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{s}: a share is between 0 and 1"))
+    }
 }
 
 #[derive(Serialize)]
@@ -96,6 +109,10 @@ struct Meta<'a> {
     /// Points per sample in dense.npy (0: not written).
     dense: usize,
     categories: Vec<&'static str>,
+    /// Share of pairs from the YCB train split.
+    ycb_train_share: f32,
+    /// Per sample: the real mesh's id, or null for a procedural object.
+    real: Vec<Option<&'a str>>,
     output: &'a Path,
 }
 
@@ -126,17 +143,63 @@ fn write_npy<T: npyz::AutoSerialize + Copy>(
 fn run_dae(g: &GlobalArgs, a: &DaeArgs) -> anyhow::Result<()> {
     let dir = &a.output;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let real = if a.ycb_train_share > 0.0 {
+        let ycb_dir = crate::eval::ycb::dir()?;
+        let real = RealMeshes::ycb_train(&ycb_dir)?;
+        tracing::info!(meshes = real.ids.len(), "YCB train split loaded");
+        Some(real)
+    } else {
+        None
+    };
+    let stream = DaeStream {
+        seed: a.seed,
+        real: real.as_ref(),
+        real_share: a.ycb_train_share,
+    };
     let bar = progress(g, a.count, "making DAE samples");
     let samples: Vec<DaeSample> = (0..a.count)
         .into_par_iter()
         .map(|i| {
-            let s = dae_sample(a.seed, i);
+            let s = dae_sample_from(&stream, i, a.dense);
             bar.inc(1);
             s
         })
         .collect::<Result<_, _>>()?;
     bar.finish_and_clear();
-    let n = a.count;
+    write_dae_arrays(dir, &samples, a.dense)?;
+    let meta = Meta {
+        count: a.count,
+        seed: a.seed,
+        n_points: N_POINTS,
+        dense: a.dense,
+        categories: Category::ALL.iter().map(|c| c.name()).collect(),
+        ycb_train_share: a.ycb_train_share,
+        real: samples
+            .iter()
+            .map(|s| match &s.object {
+                DaeObject::Real { id } => Some(id.as_str()),
+                DaeObject::Procedural { .. } => None,
+            })
+            .collect(),
+        output: dir,
+    };
+    atomic_write(&dir.join("meta.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &meta).map_err(std::io::Error::other)?;
+        w.write_all(b"\n")
+    })?;
+    emit(g, &meta, || {
+        format!(
+            "{} DAE samples (seed {}) -> {}",
+            a.count,
+            a.seed,
+            dir.display()
+        )
+    })
+}
+
+/// The arrays of `tosc dataset dae` (see [`DaeArgs::output`]).
+fn write_dae_arrays(dir: &Path, samples: &[DaeSample], dense: usize) -> anyhow::Result<()> {
+    let n = samples.len() as u64;
     let p = N_POINTS as u64;
     write_npy(
         &dir.join("input.npy"),
@@ -152,25 +215,13 @@ fn run_dae(g: &GlobalArgs, a: &DaeArgs) -> anyhow::Result<()> {
             .iter()
             .flat_map(|s| s.target.iter().flatten().copied()),
     )?;
-    if a.dense > 0 {
-        let bar = progress(g, a.count, "sampling dense targets");
-        let dense: Vec<Vec<[f32; 3]>> = samples
-            .par_iter()
-            .enumerate()
-            .map(|(i, s)| {
-                let mesh = generate(s.category, s.shape_seed).mesh;
-                // Its own sampling seed: neither the target's nor the tests' (7).
-                let cloud = sample_outer_surface(&mesh, a.dense, 0xDE05E ^ i as u64)
-                    .with_context(|| format!("dense target of sample {i}"));
-                bar.inc(1);
-                cloud.map(|c| c.positions)
-            })
-            .collect::<anyhow::Result<_>>()?;
-        bar.finish_and_clear();
+    if dense > 0 {
         write_npy(
             &dir.join("dense.npy"),
-            &[n, a.dense as u64, 3],
-            dense.iter().flat_map(|d| d.iter().flatten().copied()),
+            &[n, dense as u64, 3],
+            samples
+                .iter()
+                .flat_map(|s| s.dense.iter().flatten().copied()),
         )?;
     }
     write_npy(
@@ -193,28 +244,15 @@ fn run_dae(g: &GlobalArgs, a: &DaeArgs) -> anyhow::Result<()> {
     write_npy(
         &dir.join("category.npy"),
         &[n],
-        samples.iter().map(|s| {
-            Category::ALL
+        samples.iter().map(|s| match &s.object {
+            DaeObject::Procedural { category, .. } => Category::ALL
                 .iter()
-                .position(|&c| c == s.category)
-                .unwrap_or_default() as u8
+                .position(|c| c == category)
+                .unwrap_or_default() as u8,
+            DaeObject::Real { .. } => u8::MAX,
         }),
     )?;
-    let meta = Meta {
-        count: n,
-        seed: a.seed,
-        n_points: N_POINTS,
-        dense: a.dense,
-        categories: Category::ALL.iter().map(|c| c.name()).collect(),
-        output: dir,
-    };
-    atomic_write(&dir.join("meta.json"), |w| {
-        serde_json::to_writer_pretty(&mut *w, &meta).map_err(std::io::Error::other)?;
-        w.write_all(b"\n")
-    })?;
-    emit(g, &meta, || {
-        format!("{n} DAE samples (seed {}) -> {}", a.seed, dir.display())
-    })
+    Ok(())
 }
 
 #[derive(Serialize)]

@@ -18,13 +18,25 @@
 //!
 //! The restore target of every sample is the clean complete surface
 //! ([`sample_outer_surface`], another sampling seed than the candidate's), so restoration
-//! learns to denoise and fill. Everything is a function of `(seed, index)`.
+//! learns to denoise and fill. Everything is a function of `(seed, index)` and the stream's
+//! [`DaeStream`] (which real meshes, what share of the pairs they serve).
+//!
+//! **Real meshes** ([`RealMeshes`], the YCB train split only: issue 18 keeps every other
+//! package's meshes out of training sets) serve a share of the (plausible, sabotaged) pairs
+//! through the same recipe. A real mesh has no canonical heading and no parts: it stands
+//! upright in the project's y-up object frame ([`crate::eval::ycb::load`]), turned by a
+//! random heading about y and tilted by at most [`REAL_TILT_DEG`] (the slack between a
+//! found frame and gravity), and its task segment is the YCB benchmark's height rule
+//! ([`crate::eval::ycb::task_mask`]: `hold` the 30–70 % band, other intents the top
+//! quarter).
 
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::cloud::TriMesh;
+use crate::eval::ycb;
 use crate::geom::kdtree::KdTree;
 use crate::shapes::lexicon::intent_parts;
 use crate::shapes::surface::sample_outer_surface;
@@ -62,13 +74,88 @@ impl SampleKind {
     }
 }
 
+/// The largest tilt (degrees, about a random horizontal axis) of a real mesh's pose.
+pub const REAL_TILT_DEG: f32 = 8.0;
+
+/// What object a sample was made from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DaeObject {
+    /// A procedural object.
+    Procedural {
+        /// Its category.
+        category: Category,
+        /// Seed of its shape parameters.
+        shape_seed: u64,
+    },
+    /// A real mesh of [`RealMeshes`].
+    Real {
+        /// Its id (a YCB object id).
+        id: String,
+    },
+}
+
+/// Real meshes a DAE stream draws from, in the y-up object frame.
+#[derive(Debug, Clone, Default)]
+pub struct RealMeshes {
+    /// Object ids, in the order of `meshes`.
+    pub ids: Vec<String>,
+    /// The meshes.
+    pub meshes: Vec<TriMesh>,
+}
+
+impl RealMeshes {
+    /// The YCB train split found in `dir` (never a test object: [`ycb::Split::Train`]).
+    ///
+    /// # Errors
+    /// [`ycb::YcbError`] when the folder cannot be listed or a mesh read.
+    pub fn ycb_train(dir: &std::path::Path) -> Result<Self, ycb::YcbError> {
+        Self::ycb(dir, ycb::Split::Train)
+    }
+
+    /// The YCB meshes of `split` found in `dir`. Only [`ycb::Split::Train`] may feed a
+    /// training set; the test split makes held-out sets of the same recipe.
+    ///
+    /// # Errors
+    /// [`ycb::YcbError`] when the folder cannot be listed or a mesh read.
+    pub fn ycb(dir: &std::path::Path, split: ycb::Split) -> Result<Self, ycb::YcbError> {
+        let ids = ycb::ids(dir, split)?;
+        let meshes = ids
+            .iter()
+            .map(|id| ycb::load(dir, id))
+            .collect::<Result<_, _>>()?;
+        Ok(Self { ids, meshes })
+    }
+}
+
+/// A stream of DAE samples: its seed and, optionally, the real meshes that serve
+/// `real_share` of its pairs.
+#[derive(Debug, Clone, Copy)]
+pub struct DaeStream<'a> {
+    /// The stream seed.
+    pub seed: u64,
+    /// Real meshes, if any.
+    pub real: Option<&'a RealMeshes>,
+    /// The share of (plausible, sabotaged) pairs made from a real mesh (0–1).
+    pub real_share: f32,
+}
+
+impl DaeStream<'_> {
+    /// A procedural stream (what [`dae_sample`] draws from).
+    #[must_use]
+    pub fn procedural(seed: u64) -> Self {
+        DaeStream {
+            seed,
+            real: None,
+            real_share: 0.0,
+        }
+    }
+}
+
 /// One DAE sample, metres, object frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DaeSample {
-    /// Category of the object.
-    pub category: Category,
-    /// Seed of the object's shape parameters.
-    pub shape_seed: u64,
+    /// The object it was made from.
+    pub object: DaeObject,
     /// How it was made.
     pub kind: SampleKind,
     /// The candidate, [`N_POINTS`] points.
@@ -78,6 +165,9 @@ pub struct DaeSample {
     pub task: Vec<bool>,
     /// The clean complete shape, [`N_POINTS`] points.
     pub target: Vec<[f32; 3]>,
+    /// A denser sample of the same clean surface (as many points as asked for; empty when
+    /// none were).
+    pub dense: Vec<[f32; 3]>,
 }
 
 impl DaeSample {
@@ -168,22 +258,81 @@ fn resize(
     )
 }
 
-/// The DAE sample `index` of the stream `seed`. Categories cycle through
-/// [`Category::ALL`]; half the samples (odd indices) are sabotaged; of the plausible ones
-/// one in four is complete, the rest fused.
+/// The DAE sample `index` of the procedural stream `seed` (no dense target).
+/// Categories cycle through [`Category::ALL`]; half the samples (odd indices) are
+/// sabotaged; of the plausible ones one in four is complete, the rest fused.
 ///
 /// # Errors
 /// [`DaeDataError::Sample`] when sampling or scanning the object fails.
 pub fn dae_sample(seed: u64, index: u64) -> Result<DaeSample, DaeDataError> {
+    dae_sample_from(&DaeStream::procedural(seed), index, 0)
+}
+
+/// A real mesh posed for pair `pair` of `stream`: upright, a random heading, a tilt of at
+/// most [`REAL_TILT_DEG`].
+fn posed_real(real: &RealMeshes, seed: u64, pair: u64) -> Option<(String, TriMesh)> {
+    let n = real.meshes.len() as u64;
+    if n == 0 {
+        return None;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(mix(seed ^ 0x4EA1_0B1E, pair));
+    let j = rng.random_range(0..n) as usize;
+    let heading = rng.random_range(0.0f32..std::f32::consts::TAU);
+    let tilt_axis = rng.random_range(0.0f32..std::f32::consts::TAU);
+    let tilt = rng.random_range(0.0f32..REAL_TILT_DEG).to_radians();
+    let rot =
+        glam::Quat::from_axis_angle(glam::Vec3::new(tilt_axis.cos(), 0.0, tilt_axis.sin()), tilt)
+            * glam::Quat::from_rotation_y(heading);
+    let mut mesh = real.meshes[j].clone();
+    for v in &mut mesh.vertices {
+        *v = (rot * glam::Vec3::from(*v)).to_array();
+    }
+    Some((real.ids[j].clone(), mesh))
+}
+
+/// The DAE sample `index` of `stream`, with a `dense`-point sample of the clean surface
+/// (0: none). Pairs (`index / 2`) drawn for a real mesh ([`DaeStream::real_share`]) use one
+/// of [`DaeStream::real`]; the others are procedural, categories cycling through
+/// [`Category::ALL`] by pair. Odd indices are sabotaged; of the plausible samples one in
+/// four is complete, the rest fused.
+///
+/// # Errors
+/// [`DaeDataError::Sample`] when sampling or scanning the object fails.
+pub fn dae_sample_from(
+    stream: &DaeStream<'_>,
+    index: u64,
+    dense: usize,
+) -> Result<DaeSample, DaeDataError> {
+    let seed = stream.seed;
     let fail = |detail: String| DaeDataError::Sample { index, detail };
+    let pair = index / 2;
+    let real = stream
+        .real
+        .filter(|_| {
+            let u = (mix(seed ^ 0x4EA1_5A4E, pair) >> 40) as f32 / (1u64 << 24) as f32;
+            u < stream.real_share
+        })
+        .and_then(|r| posed_real(r, seed, pair));
     let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, index));
-    let category = Category::ALL[((index / 2) % Category::ALL.len() as u64) as usize];
-    let shape_seed = mix(seed ^ 0x5EED, index / 2);
-    let object = generate(category, shape_seed);
-    let mesh = &object.mesh;
+    let (object, mesh, task_labels) = if let Some((id, mesh)) = real {
+        (DaeObject::Real { id }, mesh, None)
+    } else {
+        let category = Category::ALL[(pair % Category::ALL.len() as u64) as usize];
+        let shape_seed = mix(seed ^ 0x5EED, pair);
+        let mesh = generate(category, shape_seed).mesh;
+        (
+            DaeObject::Procedural {
+                category,
+                shape_seed,
+            },
+            mesh,
+            Some(category),
+        )
+    };
+    let mesh = &mesh;
 
     let intent = Intent::ALL[rng.random_range(0..Intent::ALL.len())];
-    let wanted = intent_parts(category, intent);
+    let wanted = task_labels.map_or(&[][..], |c| intent_parts(c, intent));
     let task_labels: Vec<u32> = mesh
         .part_names
         .iter()
@@ -214,7 +363,18 @@ pub fn dae_sample(seed: u64, index: u64) -> Result<DaeSample, DaeDataError> {
         }
         (pts, labels)
     };
-    let task: Vec<bool> = labels.iter().map(|l| task_labels.contains(l)).collect();
+    let task: Vec<bool> = if matches!(object, DaeObject::Real { .. }) {
+        // No parts: the benchmark's height rule on the mesh's own height.
+        let (lo, hi) = mesh
+            .vertices
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v[1]), hi.max(v[1]))
+            });
+        ycb::task_mask(&points, (lo, hi), intent)
+    } else {
+        labels.iter().map(|l| task_labels.contains(l)).collect()
+    };
 
     let (input, task, kind) = if sabotage {
         let (p, t) = sabotaged(points, task, radius, &mut rng);
@@ -228,13 +388,21 @@ pub fn dae_sample(seed: u64, index: u64) -> Result<DaeSample, DaeDataError> {
         };
         (p, t, kind)
     };
+    let dense = if dense > 0 {
+        // Its own sampling seed: neither the target's nor the tests' (7).
+        sample_outer_surface(mesh, dense, 0xDE05E ^ index)
+            .map_err(|e| fail(format!("dense target: {e}")))?
+            .positions
+    } else {
+        Vec::new()
+    };
     Ok(DaeSample {
-        category,
-        shape_seed,
+        object,
         kind,
         input,
         task,
         target,
+        dense,
     })
 }
 
