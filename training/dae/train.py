@@ -246,14 +246,19 @@ def main():
     ap.add_argument("--chamfer-points", type=int, default=1024,
                     help="query points per direction in the training chamfer (random subset; neighbours among all points)")
     ap.add_argument("--eval-every", type=int, default=250, help="validate every this many steps")
+    ap.add_argument("--eval-only", action="store_true",
+                    help="validate the --init model on --val (printed) and stop: the figures before a fine-tune")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     t0 = time.time()
-    train = load(args.train, args.n_groups, args.group_size)
     val = load(args.val, args.n_groups, args.group_size, args.val_limit)
+    if args.eval_only:
+        train = {"centres": []}
+    else:
+        train = load(args.train, args.n_groups, args.group_size)
     print(f"data: {len(train['centres'])} train, {len(val['centres'])} val, {time.time() - t0:.0f} s", flush=True)
     model = Dae(args.n_groups, args.group_size, latent=args.latent, head=args.head)
     if args.init:
@@ -262,6 +267,9 @@ def main():
         init = {k: v for k, v in torch.load(args.init).items() if k in own and own[k].shape == v.shape}
         model.load_state_dict(init, strict=False)
         print(f"init from {args.init}: {len(init)} of {len(own)} tensors", flush=True)
+    if args.eval_only:
+        print("val", json.dumps(evaluate(model, val)), flush=True)
+        return
     n_params = sum(p.numel() for p in model.parameters())
     print(f"parameters: {n_params}", flush=True)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.wd)
