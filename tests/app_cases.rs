@@ -60,7 +60,15 @@ fn batch_with_two_failures(dir: &Path) -> PathBuf {
         .map(|id| task_rmse(id))
         .fold(f64::INFINITY, f64::min);
     let rules = dir.join("rules.toml");
-    std::fs::write(&rules, format!("[task_rmse_mm]\nthreshold = {least}\n")).unwrap();
+    // Only this rule decides: the shipped DAE finds every candidate of these scans
+    // plausible (0.9996–0.9998), which `plausibility_saturated` would flag on each case.
+    std::fs::write(
+        &rules,
+        format!(
+            "[task_rmse_mm]\nthreshold = {least}\n[plausibility_saturated]\nthreshold = 0.001\nenabled = false\n"
+        ),
+    )
+    .unwrap();
     tosc(&[
         "batch",
         "--report-only",
@@ -237,7 +245,16 @@ fn a_case_flagged_at_the_grasp_stage_opens_on_the_restored_shape_and_is_grasped(
     ]);
     // No grasp touches more than all of its points: every case is flagged at stage 9.
     let rules = dir.path().join("rules.toml");
-    std::fs::write(&rules, "[contact_ratio_percent]\nthreshold = 100.5\n").unwrap();
+    // Only stage 9 is flagged: the earlier stages' rules that the shipped DAE's choice may
+    // raise on this scan (saturated plausibilities, a chosen candidate not the closest)
+    // are off, or the case would open at their stage.
+    std::fs::write(
+        &rules,
+        "[contact_ratio_percent]\nthreshold = 100.5\n\
+         [plausibility_saturated]\nthreshold = 0.001\nenabled = false\n\
+         [chosen_not_closest]\nthreshold = 1.1\nenabled = false\n",
+    )
+    .unwrap();
     tosc(&[
         "batch",
         "--report-only",

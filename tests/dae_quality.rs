@@ -1,20 +1,25 @@
-//! The shipped DAE (`assets/models/dae.onnx`) on a held-out procedural set, through tract.
+//! The shipped DAE (`assets/models/dae.onnx`) on a held-out procedural set and on the YCB
+//! test split's meshes, through tract.
 //!
-//! The set is made by the same recipe as the training data (`dataset::dae`) from a
+//! The sets are made by the same recipe as the training data (`dataset::dae`) from a
 //! stream seed training never used (training: seed 1, validation: seed 2), so every object
-//! is a new draw of the shape parameters.
+//! is a new draw of the shape parameters; the real set's meshes are the 18 test objects,
+//! which no training set holds (training drew its real pairs from the train split).
 //!
 //! - Plausibility: AUROC of plausible (complete or fused candidates) against sabotaged ones
-//!   (task segment removed, noise, perturbed patches) must reach 0.95. The ranking uses
+//!   (task segment removed, noise, perturbed patches) must reach 0.95 (0.78 on the real set). The ranking uses
 //!   `Σ_j(½ − μ_j)`, which the sigmoid maps monotonically to s (the sigmoid itself ties at 1.0
 //!   in f32 for confident candidates).
-//! - Restoration: on ≥ 80 % of the plausible samples the restored cloud must be closer
+//! - Restoration: on ≥ 80 % of the plausible samples (85 % on the real set) the restored cloud must be closer
 //!   (CD-ℓ2, metres) to the ground truth than the candidate itself. The ground truth is a
 //!   dense (8192-point) sample of the clean surface; the candidates are what the pipeline
 //!   hands to stage 8 — a generated shape slightly misplaced and noisy, or observed scan
 //!   points fused with such a shape — so restoring means denoising and evening out density.
 
-use tosc::dataset::dae::{DaeObject, DaeSample, dae_sample};
+use tosc::dataset::dae::{
+    DaeObject, DaeSample, DaeStream, RealMeshes, dae_sample, dae_sample_from,
+};
+use tosc::eval::ycb;
 use tosc::geom::metrics::chamfer_l2;
 use tosc::models::Dae;
 use tosc::shapes::generate;
@@ -45,13 +50,38 @@ fn auroc(scores: &[(f32, bool)]) -> f64 {
 }
 
 /// AUROC of plausible vs sabotaged, and the share of plausible samples restored closer to
-/// the ground truth than their candidate (both printed, with the mean CD ratio).
+/// the ground truth than their candidate (both printed, with the mean CD ratio), on the
+/// held-out procedural stream.
 #[allow(clippy::expect_used)] // a test helper: a failure here is a failed test
 fn held_out_quality() -> (f64, f64) {
-    let dae = Dae::load_default().expect("the shipped model loads on tract");
     let samples: Vec<DaeSample> = (0..SAMPLES)
         .map(|i| dae_sample(TEST_SEED, i).expect("held-out sample"))
         .collect();
+    quality("procedural held out", &samples)
+}
+
+/// The same on the YCB test split's meshes (never in any training set), made by the same
+/// recipe as the training data's real pairs (`dataset::dae::RealMeshes`: upright, random
+/// heading, the height-rule task segment): 4 pairs per object.
+#[allow(clippy::expect_used)] // a test helper: a failure here is a failed test
+fn real_quality() -> (f64, f64) {
+    let dir = ycb::dir().expect("the YCB meshes: run `bash scripts/ycb.sh`");
+    let test = RealMeshes::ycb(&dir, ycb::Split::Test).expect("the test split loads");
+    assert_eq!(test.ids.len(), 18);
+    let stream = DaeStream {
+        seed: TEST_SEED,
+        real: Some(&test),
+        real_share: 1.0,
+    };
+    let samples: Vec<DaeSample> = (0..144)
+        .map(|i| dae_sample_from(&stream, i, 8192).expect("held-out sample"))
+        .collect();
+    quality("YCB test split", &samples)
+}
+
+#[allow(clippy::expect_used)] // a test helper: a failure here is a failed test
+fn quality(name: &str, samples: &[DaeSample]) -> (f64, f64) {
+    let dae = Dae::load_default().expect("the shipped model loads on tract");
     let clouds: Vec<Vec<[f32; 3]>> = samples.iter().map(|s| s.input.clone()).collect();
     let mut outputs = Vec::new();
     for chunk in clouds.chunks(16) {
@@ -60,7 +90,7 @@ fn held_out_quality() -> (f64, f64) {
 
     let scores: Vec<(f32, bool)> = outputs
         .iter()
-        .zip(&samples)
+        .zip(samples)
         .map(|(o, s)| (o.logit(), s.plausible()))
         .collect();
     let auc = auroc(&scores);
@@ -68,22 +98,23 @@ fn held_out_quality() -> (f64, f64) {
     let mut better = 0;
     let mut plausible = 0;
     let mut ratio_sum = 0.0;
-    for (o, s) in outputs.iter().zip(&samples) {
+    for (o, s) in outputs.iter().zip(samples) {
         if !s.plausible() {
             continue;
         }
         plausible += 1;
-        let DaeObject::Procedural {
-            category,
-            shape_seed,
-        } = s.object
-        else {
-            unreachable!("a procedural stream")
+        let gt = match &s.object {
+            DaeObject::Procedural {
+                category,
+                shape_seed,
+            } => {
+                let mesh = generate(*category, *shape_seed).mesh;
+                sample_outer_surface(&mesh, 8192, 7)
+                    .expect("ground truth")
+                    .positions
+            }
+            DaeObject::Real { .. } => s.dense.clone(),
         };
-        let mesh = generate(category, shape_seed).mesh;
-        let gt = sample_outer_surface(&mesh, 8192, 7)
-            .expect("ground truth")
-            .positions;
         let cd_candidate = chamfer_l2(&s.input, &gt).expect("cd");
         let cd_restored = chamfer_l2(&o.restored, &gt).expect("cd");
         if cd_restored < cd_candidate {
@@ -93,8 +124,9 @@ fn held_out_quality() -> (f64, f64) {
     }
     let share = f64::from(better) / f64::from(plausible);
     eprintln!(
-        "held-out DAE: AUROC {auc:.4} on {SAMPLES} samples; restored closer than the candidate \
+        "{name}: AUROC {auc:.4} on {} samples; restored closer than the candidate \
          on {better}/{plausible} plausible samples ({:.1} %), mean CD ratio restored/candidate {:.3}",
+        samples.len(),
         share * 100.0,
         ratio_sum / f64::from(plausible)
     );
@@ -104,10 +136,26 @@ fn held_out_quality() -> (f64, f64) {
 #[test]
 fn shipped_dae_separates_plausible_from_sabotaged() {
     let (auc, _) = held_out_quality();
-    // 0.923 measured on the held-out data without padding duplicates (0.966 with them:
-    // the shipped model learned some of that cue; retraining on the fixed data is issue
-    // 18 §4). The bar was 0.95 on the old data.
-    assert!(auc >= 0.90, "plausibility AUROC {auc:.4} < 0.90");
+    // 0.990 measured with the model retrained on the data without padding duplicates, real
+    // meshes beside the procedural ones (the model before it, trained on padded data:
+    // 0.923 here).
+    assert!(auc >= 0.95, "plausibility AUROC {auc:.4} < 0.95");
+}
+
+/// Measured (assets/models/dae.md): AUROC 0.813, restored closer on 91.7 % (the
+/// procedural-only model before it: 0.606 and 73.6 %).
+#[test]
+fn shipped_dae_on_real_shapes_it_never_saw() {
+    let (auc, share) = real_quality();
+    assert!(
+        auc >= 0.78,
+        "plausibility AUROC {auc:.4} < 0.78 on the YCB test split"
+    );
+    assert!(
+        share >= 0.85,
+        "restored closer on only {:.1} % of the YCB test split's plausible samples (< 85 %)",
+        share * 100.0
+    );
 }
 
 #[test]

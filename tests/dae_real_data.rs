@@ -104,7 +104,7 @@ fn auroc(a: &[f64], b: &[f64]) -> f64 {
 /// trivial feature tells plausible from sabotaged candidates: duplicate points, the median
 /// and the 10th-percentile nearest-neighbour spacing over the radius (what the DAE sees
 /// after its normalisation) each have an AUROC below 0.6. Measured on 160 samples: 0.50,
-/// 0.55 and 0.57 (printed).
+/// 0.54 and 0.57 (printed).
 #[test]
 fn trivia_do_not_separate_the_classes_on_the_training_mix() {
     let dir = ycb::dir().expect("the YCB meshes: run `bash scripts/ycb.sh`");

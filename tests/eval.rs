@@ -226,8 +226,9 @@ fn ycb_test_scans_are_virtual_scans_of_the_real_mesh() {
 }
 
 /// The separations `docs/evaluation.md` reports for the procedural benchmark (22 samples,
-/// the default): the full method beats w/o TCG and w/o TSR on every metric in metres, as
-/// the paper says; w/o TOSC is not told apart at this size (the docs say so).
+/// the default): the full method beats w/o TCG on every metric in metres and w/o TSR on
+/// F-Score and DCD, as the paper says (on CD-ℓ2 it is not told apart from w/o TSR); w/o
+/// TOSC is not told apart at this size (the docs say so).
 #[test]
 fn the_procedural_table_separates_as_documented() {
     use tosc::eval::stats::Verdict;
@@ -239,7 +240,17 @@ fn the_procedural_table_separates_as_documented() {
         [s.cd_l2, s.fscore, s.dcd]
     };
     assert_eq!(sep(Variant::WithoutTcg), [Verdict::FullBetter; 3]);
-    assert_eq!(sep(Variant::WithoutTsr), [Verdict::FullBetter; 3]);
+    // The DAE retrained with real meshes (2026-12-24): better on F-Score and DCD, CD-ℓ2
+    // not separated (0.017 [-0.008, 0.037] ×10⁻⁴; the procedural-only DAE: 0.021 [0.010,
+    // 0.032], full better).
+    assert_eq!(
+        sep(Variant::WithoutTsr),
+        [
+            Verdict::NotSeparated,
+            Verdict::FullBetter,
+            Verdict::FullBetter
+        ]
+    );
     assert_eq!(sep(Variant::WithoutTosc), [Verdict::NotSeparated; 3]);
     // Every method row stands above the floor, and the full method gets within 3x of it.
     let metres = &report.tables[0];
