@@ -13,9 +13,10 @@ use std::time::Duration;
 use criterion::{
     BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
 };
+use tosc::cloud::TriMesh;
 use tosc::geom::sampling::sample_mesh;
 use tosc::render::scene::{PointSize, Style, points_item};
-use tosc::render::{CameraSpec, ColorBy, ColorMap, Edl, Offscreen, Preset, View};
+use tosc::render::{CameraSpec, ColorBy, ColorMap, Edl, Item, Offscreen, Preset, View};
 use tosc::shapes::{Category, generate};
 
 /// Frames of millions of points take seconds on a software rasteriser: ten samples of
@@ -32,21 +33,31 @@ fn slow_group<'a>(
     group
 }
 
+/// `n` points sampled on `mesh` drawn in `style`, and an 800 × 600 iso view of them with
+/// eye-dome lighting.
+fn points_scene(mesh: &TriMesh, n: usize, style: &Style) -> (Item, View) {
+    let cloud = sample_mesh(mesh, n, 0).expect("sampling a procedural mesh");
+    let item = points_item(&cloud, style).expect("a points item").item;
+    let bounds = cloud.bounds().expect("non-empty cloud");
+    let mut view = View::new(CameraSpec::Preset(Preset::Iso).resolve(&bounds, 800, 600));
+    view.edl = Some(Edl::default());
+    (item, view)
+}
+
 fn frames(c: &mut Criterion) {
     let mesh = generate(Category::TriggerSprayer, 0).mesh;
     let mut group = slow_group(c, "render_points_800x600");
     for n in [100_000usize, 1_000_000, 5_000_000] {
-        let cloud = sample_mesh(&mesh, n, 0).expect("sampling a procedural mesh");
-        let style = Style {
-            color_by: ColorBy::Axis(1),
-            map: ColorMap::Viridis,
-            point_size: PointSize::Pixels(2.0),
-            ..Style::default()
-        };
-        let item = points_item(&cloud, &style).expect("colour by height").item;
-        let bounds = cloud.bounds().expect("non-empty cloud");
-        let mut view = View::new(CameraSpec::Preset(Preset::Iso).resolve(&bounds, 800, 600));
-        view.edl = Some(Edl::default());
+        let (item, view) = points_scene(
+            &mesh,
+            n,
+            &Style {
+                color_by: ColorBy::Axis(1),
+                map: ColorMap::Viridis,
+                point_size: PointSize::Pixels(2.0),
+                ..Style::default()
+            },
+        );
         let mut off = Offscreen::new().expect("a GPU adapter (software is fine)");
         eprintln!("adapter: {}", off.gpu.describe());
         group.throughput(Throughput::Elements(n as u64));
@@ -85,15 +96,14 @@ fn level_of_detail(c: &mut Criterion) {
     let mut off = Offscreen::with_gpu(gpu).expect("the pipelines");
     eprintln!("adapter: {}", off.gpu.describe());
     for n in [1_000_000usize, 10_000_000] {
-        let cloud = sample_mesh(&mesh, n, 0).expect("sampling a procedural mesh");
-        let style = Style {
-            point_size: PointSize::Pixels(2.0),
-            ..Style::default()
-        };
-        let item = points_item(&cloud, &style).expect("solid colour").item;
-        let bounds = cloud.bounds().expect("non-empty cloud");
-        let mut view = View::new(CameraSpec::Preset(Preset::Iso).resolve(&bounds, 800, 600));
-        view.edl = Some(Edl::default());
+        let (item, view) = points_scene(
+            &mesh,
+            n,
+            &Style {
+                point_size: PointSize::Pixels(2.0),
+                ..Style::default()
+            },
+        );
         off.renderer.clear();
         off.add(&item);
         for (label, budget) in [("moving", Some(500_000)), ("resting", None)] {

@@ -1,8 +1,11 @@
 //! DAE training data with real meshes (`tosc dataset dae --ycb-train-share`): only the YCB
 //! train split serves, pairs share their object, the recipe is the procedural one's (a
-//! sabotaged real candidate misses part of the surface, a plausible one covers it).
+//! sabotaged real candidate misses part of the surface, a plausible one covers it), and no
+//! trivial feature separates the classes, on the procedural data or on the training mix.
 
-use tosc::dataset::dae::{DaeObject, DaeStream, N_POINTS, RealMeshes, dae_sample, dae_sample_from};
+use tosc::dataset::dae::{
+    DaeObject, DaeSample, DaeStream, N_POINTS, RealMeshes, dae_sample, dae_sample_from,
+};
 use tosc::eval::ycb;
 use tosc::geom::kdtree::KdTree;
 
@@ -84,7 +87,8 @@ fn real_samples_come_from_the_train_split_and_follow_the_recipe() {
     }
 }
 
-/// AUROC of `score` between two classes, either direction (max(auc, 1 − auc)).
+/// AUROC of `score` between two classes, either direction (max(auc, 1 − auc): 0.5 is no
+/// better than chance).
 fn auroc(a: &[f64], b: &[f64]) -> f64 {
     let mut wins = 0.0;
     for &p in a {
@@ -100,23 +104,13 @@ fn auroc(a: &[f64], b: &[f64]) -> f64 {
     auc.max(1.0 - auc)
 }
 
-/// Issue 18 §4: on the training mix (40 % real pairs, as training/dae/run.sh makes it), no
-/// trivial feature tells plausible from sabotaged candidates: duplicate points, the median
-/// and the 10th-percentile nearest-neighbour spacing over the radius (what the DAE sees
-/// after its normalisation) each have an AUROC below 0.6. Measured on 160 samples: 0.50,
-/// 0.54 and 0.57 (printed).
-#[test]
-fn trivia_do_not_separate_the_classes_on_the_training_mix() {
-    let dir = ycb::dir().expect("the YCB meshes: run `bash scripts/ycb.sh`");
-    let real = RealMeshes::ycb_train(&dir).expect("the train split loads");
-    let stream = DaeStream {
-        seed: 6,
-        real: Some(&real),
-        real_share: 0.4,
-    };
+/// The trivial features' AUROCs (printed) of plausible against sabotaged samples:
+/// duplicate points, and the median and 10th-percentile nearest-neighbour spacing over the
+/// radius (what the DAE sees after its normalisation).
+#[allow(clippy::expect_used)] // a test helper: a failure here is a failed test
+fn trivia_aurocs(samples: impl Iterator<Item = DaeSample>) -> [f64; 3] {
     let (mut plausible, mut sabotaged) = (Vec::new(), Vec::new());
-    for i in 0..160 {
-        let s = dae_sample_from(&stream, i, 0).expect("sample");
+    for s in samples {
         let tree = KdTree::new(&s.input);
         let mut d: Vec<f64> = tosc::geom::spacing::nearest_other_dist2(&s.input, &tree)
             .into_iter()
@@ -133,14 +127,52 @@ fn trivia_do_not_separate_the_classes_on_the_training_mix() {
             sabotaged.push(f);
         }
     }
-    for (k, name) in ["duplicates", "median spacing", "p10 spacing"]
-        .iter()
-        .enumerate()
-    {
+    std::array::from_fn(|k| {
         let a: Vec<f64> = plausible.iter().map(|f| f[k]).collect();
         let b: Vec<f64> = sabotaged.iter().map(|f| f[k]).collect();
         let auc = auroc(&a, &b);
-        eprintln!("{name}: AUROC {auc:.3}");
-        assert!(auc < 0.6, "{name} separates the classes: AUROC {auc:.3}");
+        eprintln!("{}: AUROC {auc:.3}", TRIVIA[k]);
+        auc
+    })
+}
+
+const TRIVIA: [&str; 3] = ["duplicates", "median spacing", "p10 spacing"];
+
+/// On the procedural data, over 176 samples (88 a class): no duplicate points in either
+/// class (AUROC 0.50, was 0.75 when sabotaged candidates were padded with duplicates); the
+/// spacing statistics stay near 0.6 (0.60 and 0.61 measured: a candidate missing a part has
+/// its points on less surface, so it is denser), held below 0.65 here.
+#[test]
+fn trivia_do_not_separate_the_classes() {
+    let aucs = trivia_aurocs((0..176).map(|i| dae_sample(5, i).expect("sample")));
+    for (k, limit) in [0.55, 0.65, 0.65].into_iter().enumerate() {
+        assert!(
+            aucs[k] < limit,
+            "{} separates the classes: AUROC {:.3}",
+            TRIVIA[k],
+            aucs[k]
+        );
+    }
+}
+
+/// Issue 18 §4: on the training mix (40 % real pairs, as training/dae/run.sh makes it), no
+/// trivial feature tells plausible from sabotaged candidates: each AUROC is below 0.6.
+/// Measured on 160 samples: 0.50, 0.54 and 0.57 (printed).
+#[test]
+fn trivia_do_not_separate_the_classes_on_the_training_mix() {
+    let dir = ycb::dir().expect("the YCB meshes: run `bash scripts/ycb.sh`");
+    let real = RealMeshes::ycb_train(&dir).expect("the train split loads");
+    let stream = DaeStream {
+        seed: 6,
+        real: Some(&real),
+        real_share: 0.4,
+    };
+    let aucs = trivia_aurocs((0..160).map(|i| dae_sample_from(&stream, i, 0).expect("sample")));
+    for (k, auc) in aucs.into_iter().enumerate() {
+        assert!(
+            auc < 0.6,
+            "{} separates the classes: AUROC {auc:.3}",
+            TRIVIA[k]
+        );
     }
 }

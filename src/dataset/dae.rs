@@ -365,12 +365,8 @@ pub fn dae_sample_from(
     };
     let task: Vec<bool> = if matches!(object, DaeObject::Real { .. }) {
         // No parts: the benchmark's height rule on the mesh's own height.
-        let (lo, hi) = mesh
-            .vertices
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v[1]), hi.max(v[1]))
-            });
+        let (lo, hi) =
+            crate::cloud::Bounds::of(&mesh.vertices).map_or((0.0, 0.0), |b| (b.min[1], b.max[1]));
         ycb::task_mask(&points, (lo, hi), intent)
     } else {
         labels.iter().map(|l| task_labels.contains(l)).collect()
@@ -594,74 +590,5 @@ mod tests {
             far > N_POINTS / 50,
             "only {far} target points are far from the input"
         );
-    }
-}
-
-#[cfg(test)]
-mod trivia {
-    use super::*;
-
-    /// Area under the ROC curve of `score` for telling `positive` from `negative` (0.5:
-    /// no better than chance; either direction counts: max(auc, 1 − auc)).
-    fn auroc(positive: &[f64], negative: &[f64]) -> f64 {
-        let mut wins = 0.0;
-        for &p in positive {
-            for &n in negative {
-                wins += if p > n {
-                    1.0
-                } else if p == n {
-                    0.5
-                } else {
-                    0.0
-                };
-            }
-        }
-        let auc = wins / (positive.len() * negative.len()) as f64;
-        auc.max(1.0 - auc)
-    }
-
-    /// The trivial features: duplicate points, and the median and 10th-percentile
-    /// nearest-neighbour spacing relative to the cloud's radius (what the DAE sees after
-    /// its normalisation).
-    fn features(points: &[[f32; 3]]) -> [f64; 3] {
-        let tree = KdTree::new(points);
-        let mut d: Vec<f64> = crate::geom::spacing::nearest_other_dist2(points, &tree)
-            .into_iter()
-            .map(|d2| f64::from(d2.sqrt()))
-            .collect();
-        let dups = d.iter().filter(|&&v| v == 0.0).count() as f64;
-        d.sort_by(f64::total_cmp);
-        let (_, r) = frame(points);
-        let r = f64::from(r);
-        [dups, d[d.len() / 2] / r, d[d.len() / 10] / r]
-    }
-
-    /// Over 176 samples (88 a class): no duplicate points in either class (AUROC 0.50,
-    /// was 0.75 when sabotaged candidates were padded with duplicates); the spacing
-    /// statistics stay near 0.6 (0.60 and 0.61 measured: a candidate missing a part has
-    /// its points on less surface, so it is denser), held below 0.65 here.
-    #[test]
-    fn trivia_do_not_separate_the_classes() {
-        let (mut plausible, mut sabotaged) = (Vec::new(), Vec::new());
-        for index in 0..176 {
-            let s = dae_sample(5, index).unwrap();
-            let f = features(&s.input);
-            if s.plausible() {
-                plausible.push(f);
-            } else {
-                sabotaged.push(f);
-            }
-        }
-        for (k, name) in ["duplicates", "median spacing", "p10 spacing"]
-            .iter()
-            .enumerate()
-        {
-            let a: Vec<f64> = plausible.iter().map(|f| f[k]).collect();
-            let b: Vec<f64> = sabotaged.iter().map(|f| f[k]).collect();
-            let auc = auroc(&a, &b);
-            eprintln!("{name}: AUROC {auc:.3}");
-            let limit = if k == 0 { 0.55 } else { 0.65 };
-            assert!(auc < limit, "{name} separates the classes: AUROC {auc:.3}");
-        }
     }
 }
