@@ -1,7 +1,8 @@
 //! `tosc dataset dae --count N --seed S -o DIR`: training or test data for the DAE
 //! (`dataset::dae`), written as `NumPy` arrays for `training/dae/train.py`.
 //! `tosc dataset grasps --objects N --grasps G --seed S -o DIR`: `FlowGrasp` training data
-//! (`dataset::grasps`: procedural objects, task masks and texts, synthesised grasps).
+//! (`dataset::grasps`: procedural objects and, with `--ycb-train-share`, YCB train meshes;
+//! task masks and texts, synthesised grasps).
 
 use std::path::{Path, PathBuf};
 
@@ -16,9 +17,11 @@ use super::common::{emit, progress};
 use crate::cloud::io::atomic_write;
 use crate::dataset::dae::{DaeObject, DaeSample, DaeStream, N_POINTS, RealMeshes, dae_sample_from};
 use crate::dataset::grasps::{
-    GraspDataParams, GraspObject, N_POINTS as GRASP_POINTS, grasp_object,
+    GraspDataParams, GraspObject, GraspSource, GraspStream, N_POINTS as GRASP_POINTS,
+    grasp_object_from,
 };
 use crate::flowgrasp::text::TEXT_DIM;
+use crate::grasp::metrics::{Summary, summarise};
 use crate::hand::HandModel;
 use crate::hand::shadow::ShadowHand;
 use crate::shapes::Category;
@@ -58,6 +61,11 @@ pub struct GraspArgs {
     /// Synthesiser iterations per start (default: the data set's, 200).
     #[arg(long)]
     pub iterations: Option<usize>,
+    /// Share of the objects made from the YCB train split's real meshes (0–1; never a test
+    /// object), from `TOSC_YCB_DIR` or `scripts/ycb.sh`'s cache; meta.json's `real` names
+    /// each one's mesh.
+    #[arg(long, default_value_t = 0.0, value_parser = share)]
+    pub ycb_train_share: f32,
     /// Output folder: points.npy (N,2048,3 f32, centred), normals.npy (N,2048,3 f32),
     /// mask.npy (N,2048 u8), text.npy
     /// (N,64 f32), grasps.npy (M,31 f32, normalised), `grasp_object.npy` (M u32),
@@ -262,10 +270,16 @@ struct GraspMeta<'a> {
     seed: u64,
     n_points: usize,
     hand: &'static str,
-    categories: Vec<&'static str>,
+    /// Per object: its category, or `ycb` for a real mesh.
+    categories: Vec<&'a str>,
     intents: Vec<&'static str>,
     sentences: Vec<&'a str>,
-    seeds: Vec<u64>,
+    /// Per object: its procedural object seed, or null for a real mesh.
+    seeds: Vec<Option<u64>>,
+    /// Share of the objects from the YCB train split.
+    ycb_train_share: f32,
+    /// Per object: the real mesh's id, or null for a procedural object.
+    real: Vec<Option<&'a str>>,
     /// Bounding-box centre subtracted per object (object frame, metres).
     centres: Vec<[f32; 3]>,
     /// Grasps kept per object.
@@ -273,11 +287,39 @@ struct GraspMeta<'a> {
     /// Grasps synthesised per object before the filter.
     synthesised_per_object: Vec<usize>,
     params: &'a GraspDataParams,
+    /// The kept grasps measured against their objects' meshes, procedural and real apart.
+    quality: Quality,
     names: &'a [String],
     lower: &'a [f32],
     upper: &'a [f32],
     seconds: f32,
     output: &'a Path,
+}
+
+/// The data's grasps measured against their meshes ([`GraspObject::metrics`]).
+#[derive(Serialize)]
+struct Quality {
+    /// Over the procedural objects' kept grasps.
+    procedural: Summary,
+    /// Over the real (YCB train) objects' kept grasps.
+    real: Summary,
+}
+
+impl Quality {
+    fn of(objects: &[GraspObject]) -> Self {
+        let part = |real: bool| {
+            let m: Vec<_> = objects
+                .iter()
+                .filter(|o| matches!(o.source, GraspSource::Real { .. }) == real)
+                .flat_map(|o| o.metrics.iter().cloned())
+                .collect();
+            summarise(&m)
+        };
+        Self {
+            procedural: part(false),
+            real: part(true),
+        }
+    }
 }
 
 #[allow(clippy::too_many_lines)] // one array per file, each a line or two
@@ -295,12 +337,25 @@ fn run_grasps(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     if let Some(i) = a.iterations {
         params.synth.iterations = i;
     }
+    let real = if a.ycb_train_share > 0.0 {
+        let ycb_dir = crate::eval::ycb::dir()?;
+        let real = RealMeshes::ycb_train(&ycb_dir)?;
+        tracing::info!(meshes = real.ids.len(), "YCB train split loaded");
+        Some(real)
+    } else {
+        None
+    };
+    let stream = GraspStream {
+        seed: a.seed,
+        real: real.as_ref(),
+        real_share: a.ycb_train_share,
+    };
     let started = std::time::Instant::now();
     let bar = progress(g, a.objects, "synthesising grasps");
     let objects: Vec<GraspObject> = (0..a.objects)
         .into_par_iter()
         .map(|i| {
-            let o = grasp_object(&hand, a.seed, i, &params);
+            let o = grasp_object_from(&hand, &stream, i, &params);
             bar.inc(1);
             o
         })
@@ -366,14 +421,35 @@ fn run_grasps(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
         seed: a.seed,
         n_points: GRASP_POINTS,
         hand: hand.name(),
-        categories: objects.iter().map(|o| o.category.name()).collect(),
+        categories: objects
+            .iter()
+            .map(|o| match &o.source {
+                GraspSource::Procedural { category, .. } => category.name(),
+                GraspSource::Real { .. } => "ycb",
+            })
+            .collect(),
         intents: objects.iter().map(|o| o.intent.name()).collect(),
         sentences: objects.iter().map(|o| o.sentence.as_str()).collect(),
-        seeds: objects.iter().map(|o| o.seed).collect(),
+        seeds: objects
+            .iter()
+            .map(|o| match &o.source {
+                GraspSource::Procedural { seed, .. } => Some(*seed),
+                GraspSource::Real { .. } => None,
+            })
+            .collect(),
+        ycb_train_share: a.ycb_train_share,
+        real: objects
+            .iter()
+            .map(|o| match &o.source {
+                GraspSource::Real { id } => Some(id.as_str()),
+                GraspSource::Procedural { .. } => None,
+            })
+            .collect(),
         centres: objects.iter().map(|o| o.centre).collect(),
         grasps_per_object: objects.iter().map(|o| o.grasps.len()).collect(),
         synthesised_per_object: objects.iter().map(|o| o.synthesised).collect(),
         params: &params,
+        quality: Quality::of(&objects),
         names: &layout.names,
         lower: &layout.lower,
         upper: &layout.upper,
@@ -386,11 +462,22 @@ fn run_grasps(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     })?;
     let short = objects.iter().filter(|o| o.grasps.len() < a.grasps).count();
     emit(g, &meta, || {
+        let q = |what: &str, s: &Summary| {
+            format!(
+                "{what}: {} grasps, contact {:.1} %, depth {:.3} cm, volume {:.2} cm3",
+                s.grasps,
+                s.contact_ratio_percent,
+                s.mean_penetration_depth_cm,
+                s.mean_penetration_volume_cm3
+            )
+        };
         format!(
-            "{n} objects, {m} grasps (seed {}, {short} objects with fewer than {}) in {seconds:.1} s -> {}",
+            "{n} objects, {m} grasps (seed {}, {short} objects with fewer than {}) in {seconds:.1} s -> {}\n{}\n{}",
             a.seed,
             a.grasps,
-            dir.display()
+            dir.display(),
+            q("procedural", &meta.quality.procedural),
+            q("real (YCB train)", &meta.quality.real),
         )
     })
 }

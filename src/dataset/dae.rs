@@ -193,7 +193,7 @@ pub enum DaeDataError {
 
 /// Mixes a seed and an index into one stream seed (`SplitMix64` finaliser), so nearby
 /// indices get unrelated streams.
-fn mix(seed: u64, index: u64) -> u64 {
+pub(crate) fn mix(seed: u64, index: u64) -> u64 {
     let mut z = seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -270,7 +270,9 @@ pub fn dae_sample(seed: u64, index: u64) -> Result<DaeSample, DaeDataError> {
 
 /// A real mesh posed for pair `pair` of `stream`: upright, a random heading, a tilt of at
 /// most [`REAL_TILT_DEG`].
-fn posed_real(real: &RealMeshes, seed: u64, pair: u64) -> Option<(String, TriMesh)> {
+/// One of `real`'s meshes, drawn and posed by `(seed, pair)`: upright in the y-up frame, a
+/// random heading about y and a tilt of at most [`REAL_TILT_DEG`].
+pub(crate) fn posed_real(real: &RealMeshes, seed: u64, pair: u64) -> Option<(String, TriMesh)> {
     let n = real.meshes.len() as u64;
     if n == 0 {
         return None;

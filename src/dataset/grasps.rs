@@ -13,19 +13,31 @@
 //! when too few survive, up to `max_rounds`), and the `grasps_per_object` lowest-energy
 //! survivors are kept, moved into the centred frame (translation minus the
 //! centre; the rotation is unchanged).
+//!
+//! A [`GraspStream`] with real meshes ([`RealMeshes`], the YCB train split only) makes
+//! `real_share` of its objects from them, drawn per index: the mesh upright with a random
+//! heading and a tilt of at most [`crate::dataset::dae::REAL_TILT_DEG`] (as the DAE's data
+//! poses them), its task region the YCB benchmark's height rule for the intent
+//! ([`ycb::task_mask`]) and its sentence the intent's on the object's name
+//! ([`ycb::object_name`], [`intent_sentence`]). The other indices are the procedural
+//! objects of the same index, so a share of 0 is the procedural set exactly.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::cloud::{PointCloud, TriMesh};
+use crate::dataset::dae::{RealMeshes, mix, posed_real};
+use crate::eval::ycb;
 use crate::flowgrasp::text::{TEXT_DIM, embed};
 use crate::grasp::GraspError;
+use crate::grasp::metrics::{GraspMetrics, MetricParams, evaluate};
 use crate::grasp::object::ObjectShape;
 use crate::grasp::synth::{SynthGrasp, SynthParams, synthesise};
 use crate::hand::shadow::ShadowHand;
 use crate::shapes::OBJECT_SEED_BASE;
-use crate::shapes::lexicon::task_sentence;
 use crate::shapes::lexicon::{Intent, intent_parts};
+use crate::shapes::lexicon::{intent_sentence, task_sentence};
 use crate::shapes::surface::sample_outer_surface;
 use crate::shapes::{Category, generate};
 
@@ -73,13 +85,53 @@ pub fn dataset_synth_params() -> SynthParams {
     }
 }
 
+/// Where an object of the data set comes from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GraspSource {
+    /// A procedural object.
+    Procedural {
+        /// Its category.
+        category: Category,
+        /// Its object seed ([`generate`]).
+        seed: u64,
+    },
+    /// A real mesh of [`RealMeshes`] (a YCB train object).
+    Real {
+        /// Its id.
+        id: String,
+    },
+}
+
+/// The objects a data set draws: procedural ones, and optionally real meshes serving
+/// `real_share` of the indices (module docs).
+#[derive(Debug, Clone, Copy)]
+pub struct GraspStream<'a> {
+    /// The set seed.
+    pub seed: u64,
+    /// Real meshes, if any (the YCB train split only).
+    pub real: Option<&'a RealMeshes>,
+    /// Share of the objects made from a real mesh (0–1).
+    pub real_share: f32,
+}
+
+impl GraspStream<'_> {
+    /// The procedural set `seed` (what [`grasp_object`] draws from).
+    #[must_use]
+    pub fn procedural(seed: u64) -> Self {
+        GraspStream {
+            seed,
+            real: None,
+            real_share: 0.0,
+        }
+    }
+}
+
 /// One object of the data set.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GraspObject {
-    /// Category.
-    pub category: Category,
-    /// Object seed ([`generate`]).
-    pub seed: u64,
+    /// What it is.
+    pub source: GraspSource,
     /// The task intent.
     pub intent: Intent,
     /// The task sentence.
@@ -99,6 +151,10 @@ pub struct GraspObject {
     pub grasps: Vec<SynthGrasp>,
     /// Grasps synthesised before the filter.
     pub synthesised: usize,
+    /// Each kept grasp measured against the object's mesh by the benchmark's metrics
+    /// ([`evaluate`], default [`MetricParams`]), independently of the synthesiser's own
+    /// energies: the data's quality.
+    pub metrics: Vec<GraspMetrics>,
 }
 
 /// The seed of object `index` of set `seed`: a `SplitMix64` mix of the set seed, stepped by
@@ -116,7 +172,7 @@ pub fn object_seed(seed: u64, index: u64) -> u64 {
     ((u128::from(z) + u128::from(index) * STRIDE) % base) as u64
 }
 
-/// Object `index` of the set `seed`, with its grasps.
+/// Object `index` of the procedural set `seed`, with its grasps.
 ///
 /// # Errors
 /// The object cannot be sampled or built as a solid, or the synthesiser fails.
@@ -126,13 +182,74 @@ pub fn grasp_object(
     index: u64,
     params: &GraspDataParams,
 ) -> Result<GraspObject, GraspError> {
+    grasp_object_from(hand, &GraspStream::procedural(seed), index, params)
+}
+
+/// Object `index` of `stream` (its object seed `oseed`): a posed real mesh where the
+/// stream's share draws one, else the procedural object of the index.
+fn draw(stream: &GraspStream<'_>, index: u64, oseed: u64) -> (GraspSource, TriMesh) {
+    let seed = stream.seed;
+    let real = stream
+        .real
+        .filter(|_| {
+            #[allow(clippy::cast_precision_loss)]
+            let u = (mix(seed ^ 0x6A5B_5A4E, index) >> 40) as f32 / (1u64 << 24) as f32;
+            u < stream.real_share
+        })
+        .and_then(|r| posed_real(r, seed ^ 0x6A5B_0B1E, index));
+    if let Some((id, mesh)) = real {
+        return (GraspSource::Real { id }, mesh);
+    }
     let categories = Category::ALL;
     let category = categories[(index % categories.len() as u64) as usize];
-    let oseed = object_seed(seed, index);
+    (
+        GraspSource::Procedural {
+            category,
+            seed: oseed,
+        },
+        generate(category, oseed).mesh,
+    )
+}
+
+/// The task mask of `cloud` and the sentence for `intent` on `source`: the lexicon's parts
+/// of a procedural object, the benchmark's height rule on a real one (it has no parts).
+fn task_of(
+    source: &GraspSource,
+    mesh: &TriMesh,
+    cloud: &PointCloud,
+    intent: Intent,
+) -> (Vec<bool>, String) {
+    match source {
+        GraspSource::Procedural { category, .. } => (
+            crate::shapes::lexicon::part_mask(cloud, intent_parts(*category, intent)),
+            task_sentence(*category, intent),
+        ),
+        GraspSource::Real { id } => {
+            let (lo, hi) = crate::cloud::Bounds::of(&mesh.vertices)
+                .map_or((0.0, 0.0), |b| (b.min[1], b.max[1]));
+            (
+                ycb::task_mask(&cloud.positions, (lo, hi), intent),
+                intent_sentence(&ycb::object_name(id), intent),
+            )
+        }
+    }
+}
+
+/// Object `index` of `stream`, with its grasps (module docs).
+///
+/// # Errors
+/// The object cannot be sampled or built as a solid, or the synthesiser fails.
+pub fn grasp_object_from(
+    hand: &ShadowHand,
+    stream: &GraspStream<'_>,
+    index: u64,
+    params: &GraspDataParams,
+) -> Result<GraspObject, GraspError> {
+    let oseed = object_seed(stream.seed, index);
     let mut rng = ChaCha8Rng::seed_from_u64(oseed);
     let intent = Intent::ALL[rng.random_range(0..Intent::ALL.len())];
-    let object = generate(category, oseed);
-    let mesh = &object.mesh;
+    let (source, mesh) = draw(stream, index, oseed);
+    let mesh = &mesh;
     let cloud = sample_outer_surface(mesh, N_POINTS, rng.random())
         .map_err(|e| GraspError::Mesh(e.to_string()))?;
     let normals = cloud
@@ -140,8 +257,7 @@ pub fn grasp_object(
         .clone()
         .filter(|n| n.len() == cloud.len())
         .ok_or_else(|| GraspError::Mesh("the surface samples have no normals".into()))?;
-    let parts = intent_parts(category, intent);
-    let mask: Vec<bool> = crate::shapes::lexicon::part_mask(&cloud, parts);
+    let (mask, sentence) = task_of(&source, mesh, &cloud, intent);
     let task: Vec<[f32; 3]> = cloud
         .positions
         .iter()
@@ -170,9 +286,13 @@ pub fn grasp_object(
         }
     }
     kept.sort_by(|a, b| a.energy.total_cmp(&b.energy));
+    kept.truncate(params.grasps_per_object);
+    let metrics = kept
+        .iter()
+        .map(|g| evaluate(&shape, hand, &g.vector, &MetricParams::default()).map(|(m, _)| m))
+        .collect::<Result<Vec<_>, _>>()?;
     let grasps = kept
         .into_iter()
-        .take(params.grasps_per_object)
         .map(|mut g| {
             for (v, c) in g.vector.iter_mut().zip(centre) {
                 *v -= c;
@@ -180,11 +300,9 @@ pub fn grasp_object(
             g
         })
         .collect();
-    let sentence = task_sentence(category, intent);
     let text: [f32; TEXT_DIM] = embed(&sentence);
     Ok(GraspObject {
-        category,
-        seed: oseed,
+        source,
         intent,
         text: text.to_vec(),
         sentence,
@@ -198,6 +316,7 @@ pub fn grasp_object(
         mask,
         grasps,
         synthesised,
+        metrics,
     })
 }
 
@@ -205,7 +324,6 @@ pub fn grasp_object(
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
-    use crate::grasp::metrics::{MetricParams, evaluate};
     use crate::hand::HandModel;
 
     #[test]
@@ -231,7 +349,10 @@ mod tests {
             ..GraspDataParams::default()
         };
         let o = grasp_object(&hand, 0, 1, &params).unwrap(); // index 1: a cup
-        assert_eq!(o.category, Category::Cup);
+        let GraspSource::Procedural { category, seed } = o.source else {
+            panic!("a procedural stream made {:?}", o.source);
+        };
+        assert_eq!(category, Category::Cup);
         assert_eq!(o.points.len(), N_POINTS);
         assert!(o.mask.iter().any(|&m| m));
         assert_eq!(o.text.len(), TEXT_DIM);
@@ -249,7 +370,7 @@ mod tests {
         }
         assert!(!o.grasps.is_empty(), "no grasp passed the filter");
         // In the centred frame the grasps touch the centred object.
-        let mesh = generate(o.category, o.seed).mesh;
+        let mesh = generate(category, seed).mesh;
         let centred = crate::cloud::TriMesh {
             vertices: mesh
                 .vertices
@@ -280,7 +401,10 @@ mod tests {
             let t0 = std::time::Instant::now();
             let o = grasp_object(&hand, 0, i, &params).unwrap();
             let dt = t0.elapsed().as_secs_f32();
-            let mesh = generate(o.category, o.seed).mesh;
+            let GraspSource::Procedural { category, seed } = o.source else {
+                panic!("a procedural stream made {:?}", o.source);
+            };
+            let mesh = generate(category, seed).mesh;
             let centred = crate::cloud::TriMesh {
                 vertices: mesh
                     .vertices
@@ -307,7 +431,7 @@ mod tests {
                 .count();
             eprintln!(
                 "{:16} {:9} {dt:5.1}s kept {:2}/{:2} contact {:5.1}% depth {:.2} cm vol {:.2} cm3 contacts<=5mm {within5}",
-                o.category.name(),
+                category.name(),
                 o.intent.name(),
                 o.grasps.len(),
                 o.synthesised,

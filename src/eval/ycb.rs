@@ -297,6 +297,15 @@ pub fn task_mask(points: &[[f32; 3]], bounds_y: (f32, f32), intent: Intent) -> V
         .collect()
 }
 
+/// An object's name as a sentence says it, from its id: the words after the number
+/// (`002_master_chef_can` → "master chef can", `065-a_cups` → "cups").
+#[must_use]
+pub fn object_name(id: &str) -> String {
+    id.split_once('_')
+        .map_or(id, |(_, rest)| rest)
+        .replace('_', " ")
+}
+
 /// The test object `id`'s table row.
 #[must_use]
 pub fn test_object(id: &str) -> Option<&'static TestObject> {
@@ -306,6 +315,13 @@ pub fn test_object(id: &str) -> Option<&'static TestObject> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn names_drop_the_number() {
+        assert_eq!(object_name("002_master_chef_can"), "master chef can");
+        assert_eq!(object_name("065-a_cups"), "cups");
+        assert_eq!(object_name("plain"), "plain");
+    }
 
     #[test]
     fn the_split_is_fixed_and_every_test_object_has_a_row() {

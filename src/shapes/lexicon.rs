@@ -718,7 +718,13 @@ pub fn part_mask(cloud: &crate::cloud::PointCloud, parts: &[&str]) -> Vec<bool> 
 /// The sentence for `intent` on `category` (one the lexicon reads as that intent).
 #[must_use]
 pub fn task_sentence(category: Category, intent: Intent) -> String {
-    let object = category.name().replace('_', " ");
+    intent_sentence(&category.name().replace('_', " "), intent)
+}
+
+/// The sentence of `intent` on an object named `object` ("hold the cracker box"): the
+/// form of [`task_sentence`] for objects outside the families.
+#[must_use]
+pub fn intent_sentence(object: &str, intent: Intent) -> String {
     match intent {
         Intent::Use => format!("use the {object}"),
         Intent::Hold => format!("hold the {object}"),
