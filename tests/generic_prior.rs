@@ -176,3 +176,68 @@ fn the_support_plane_fills_what_the_camera_cannot_see() {
         .fold(f32::INFINITY, f32::min);
     assert!((floor + 0.02).abs() < 0.004, "floor at {floor}");
 }
+
+#[test]
+fn no_symmetry_puts_surface_under_the_support() {
+    // A lid-like object: a thin disc-shaped plate with a handle bar on top, seen from above.
+    // A mirror about a horizontal plane would copy the handle under the plate, where an
+    // object resting on a support has none; under gravity such images count against it.
+    let plate = rounded_box(Vec3::new(0.09, 0.004, 0.09), Edges::Sharp).unwrap();
+    let post = |x: f32| {
+        tosc::shapes::build::translated(
+            &rounded_box(Vec3::new(0.006, 0.015, 0.006), Edges::Sharp).unwrap(),
+            Vec3::new(x, 0.019, 0.0),
+        )
+    };
+    let bar = tosc::shapes::build::translated(
+        &rounded_box(Vec3::new(0.05, 0.005, 0.008), Edges::Sharp).unwrap(),
+        Vec3::new(0.0, 0.036, 0.0),
+    );
+    let mesh = tosc::shapes::build::merge(&[plate, post(-0.045), post(0.045), bar]);
+    for (k, elevation) in [35.0f32, 50.0, 65.0].into_iter().enumerate() {
+        let (partial, eye, _) = view(&mesh, elevated(20.0 + 40.0 * k as f32, elevation), 11);
+        let fit = fit_generic(&partial.positions, eye, &GenericParams::default(), 0).unwrap();
+        let lowest = fit
+            .cloud
+            .positions
+            .iter()
+            .map(|p| p[1])
+            .fold(f32::INFINITY, f32::min);
+        // The plate's bottom is at y = -0.004; the support radius allows a few millimetres.
+        assert!(
+            lowest > -0.012,
+            "elevation {elevation}: the prior reaches y = {lowest} under the support ({:?})",
+            fit.symmetries
+        );
+    }
+}
+
+#[test]
+fn the_hidden_back_of_a_thin_object_is_filled() {
+    // A tool-like plate lying flat, 8 mm thick, seen from above in a sparse scan: its
+    // underside lies within three scan spacings of the visible top face, yet is exactly
+    // what the scan misses (without the hidden-side clearance the hull kept no point and
+    // 48 % of the underside was covered; with it 90 %).
+    let mesh = rounded_box(Vec3::new(0.06, 0.004, 0.09), Edges::Sharp).unwrap();
+    let (partial, eye, truth) = view(&mesh, elevated(30.0, 60.0), 13);
+    // As sparse as the YCB wrench's scans (about 470 points): spacing ≈ 4 mm.
+    let step = (partial.len() / 450).max(1);
+    let sparse: Vec<[f32; 3]> = partial.positions.iter().step_by(step).copied().collect();
+    let fit = fit_generic(&sparse, eye, &GenericParams::default(), 0).unwrap();
+    let tree = tosc::geom::kdtree::KdTree::new(&fit.cloud.positions);
+    let bottom: Vec<&[f32; 3]> = truth.iter().filter(|p| p[1] < -0.0035).collect();
+    let covered = bottom
+        .iter()
+        .filter(|p| {
+            tree.nearest(p)
+                .is_some_and(|nb| nb.dist2 < 0.008f32.powi(2))
+        })
+        .count();
+    #[allow(clippy::cast_precision_loss)]
+    let share = covered as f32 / bottom.len() as f32;
+    assert!(
+        share > 0.8,
+        "{:.0} % of the underside has a prior point within 8 mm (two spacings)",
+        100.0 * share
+    );
+}

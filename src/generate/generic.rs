@@ -16,7 +16,8 @@
 //!      apart and the three principal axes, each at 32 offsets across the cloud's extent,
 //!      then refined. A plane scores by its *overlap* (the share of mirrored points, among
 //!      those not within the support radius of the plane, that land on observed surface)
-//!      and its *violation* (the share that land in free space); it is accepted when the
+//!      and its *violation* (the share that land in free space, or, under gravity, below
+//!      the support: a lid's handle mirrored under the lid); it is accepted when the
 //!      violation is at most [`GenericParams::max_violation`] (0.2) and the overlap at least
 //!      [`GenericParams::min_overlap`]. Up to three planes at least 30° apart, best first;
 //!    - a rotation axis (the up axis or a principal axis) through the median centre of
@@ -26,8 +27,9 @@
 //!      in free space: then turns 30° apart complete the observation.
 //!
 //!    The accepted symmetries are applied in turn to the growing evidence (so two mirror
-//!    planes give the four quarters of a box); an image is kept only outside free space and
-//!    where it adds a point (farther than the spacing from the evidence).
+//!    planes give the four quarters of a box); an image is kept only outside free space (and
+//!    above the support) and where it adds a point (farther than the spacing from the
+//!    evidence).
 //! 3. **Hull.** What no symmetry reaches is filled by the convex hull of the evidence,
 //!    sampled at the evidence's density and carved by the free space (a mug's opening seen
 //!    from above, the gap between scissor blades): those points are the prior's *holes*,
@@ -161,6 +163,22 @@ impl FreeSpace {
         self.seen_through(p, true)
     }
 
+    /// Whether `p` lies more than the margin behind the observed surface along its ray:
+    /// hidden by it, where the unseen back of a thin object is.
+    pub(crate) fn behind(&self, p: [f32; 3]) -> bool {
+        let Some((u, v, z)) = self.camera.project(Vec3::from(p)) else {
+            return false;
+        };
+        let (w, h) = (self.depth.width, self.depth.height);
+        #[allow(clippy::cast_precision_loss)]
+        if !(u >= 0.0 && v >= 0.0 && u < w as f32 && v < h as f32) {
+            return false;
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let d = self.depth.at(u as u32, v as u32);
+        d.is_finite() && d > 0.0 && z > d + self.margin
+    }
+
     /// Whether `p` lies more than the margin in front of the observed surface, or, when
     /// `background` is set, on a background ray (outside the image counts as background).
     pub(crate) fn seen_through(&self, p: [f32; 3], background: bool) -> bool {
@@ -241,6 +259,9 @@ struct Observation<'a> {
     tree: KdTree,
     free: FreeSpace,
     r: f32,
+    /// Under gravity ([`GenericParams::support`]): images lower than this (the lowest
+    /// observed point less the support radius) would lie under the support.
+    floor: Option<f32>,
 }
 
 impl Observation<'_> {
@@ -257,7 +278,7 @@ impl Observation<'_> {
             if self.tree.nearest(&q).is_some_and(|nb| nb.dist2 <= r2) {
                 overlap += 1;
             }
-            if self.free.is_free(q) {
+            if self.free.is_free(q) || self.floor.is_some_and(|f| q[1] < f) {
                 violation += 1;
             }
         }
@@ -525,6 +546,9 @@ pub fn fit_generic(
         tree: KdTree::new(input),
         free: FreeSpace::new(input, eye, spacing),
         r: 3.0 * spacing,
+        floor: params
+            .support
+            .then(|| input.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min) - 3.0 * spacing),
     };
     let frame = PrincipalFrame::of(input).ok();
 
@@ -546,7 +570,7 @@ pub fn fit_generic(
                     .iter()
                     .map(|&p| s.apply(p))
                     .filter(|q| tree.nearest(q).is_none_or(|nb| nb.dist2 > s2))
-                    .filter(|&q| !obs.free.is_free(q)),
+                    .filter(|&q| !obs.free.is_free(q) && obs.floor.is_none_or(|f| q[1] >= f)),
             );
         }
         // Images of different group members may coincide: thin them to the spacing.
@@ -612,7 +636,11 @@ fn thin(points: &[[f32; 3]], spacing: f32) -> Vec<[f32; 3]> {
 }
 
 /// The convex hull of `outline` sampled at the evidence's density, without the points in
-/// free space or within `r` of the evidence.
+/// free space or within `r` of the evidence — within `spacing` only where the point is
+/// hidden behind the observed surface: the back of a thin object (a wrench lying flat,
+/// 1.5 cm thick, seen as 470 points 3.5 mm apart) lies within `r` of its visible face, yet
+/// is the part the scan is missing. Points on the observed surface itself are not behind
+/// it, so the wider clearance still keeps the hull from doubling what was seen.
 fn carved_hull(
     outline: &[[f32; 3]],
     evidence: &[[f32; 3]],
@@ -650,11 +678,15 @@ fn carved_hull(
         Err(e) => return Err(geom("sampling the generic prior's hull")(e)),
     };
     let tree = KdTree::new(evidence);
-    let r2 = r * r;
+    let (r2, s2) = (r * r, spacing * spacing);
     let out = sample
         .positions
         .into_iter()
-        .filter(|p| tree.nearest(p).is_some_and(|nb| nb.dist2 > r2) && !free.is_free(*p))
+        .filter(|p| {
+            tree.nearest(p)
+                .is_some_and(|nb| nb.dist2 > r2 || (nb.dist2 > s2 && free.behind(*p)))
+                && !free.is_free(*p)
+        })
         .collect();
     Ok(out)
 }
