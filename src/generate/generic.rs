@@ -260,7 +260,8 @@ struct Observation<'a> {
     free: FreeSpace,
     r: f32,
     /// Under gravity ([`GenericParams::support`]): images lower than this (the lowest
-    /// observed point less the support radius) would lie under the support.
+    /// observed point less the support radius, or a quarter of the observed height if
+    /// more) would lie under the support.
     floor: Option<f32>,
 }
 
@@ -546,9 +547,17 @@ pub fn fit_generic(
         tree: KdTree::new(input),
         free: FreeSpace::new(input, eye, spacing),
         r: 3.0 * spacing,
-        floor: params
-            .support
-            .then(|| input.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min) - 3.0 * spacing),
+        floor: params.support.then(|| {
+            let (lo, hi) = input
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p[1]), hi.max(p[1]))
+                });
+            // A round object's true bottom curves away below its lowest visible point (a
+            // lemon seen from 35° shows down to 18 % of its radius above the table), so
+            // only images more than a quarter of the seen height below it are refused.
+            lo - (3.0 * spacing).max(0.25 * (hi - lo))
+        }),
     };
     let frame = PrincipalFrame::of(input).ok();
 
@@ -637,10 +646,12 @@ fn thin(points: &[[f32; 3]], spacing: f32) -> Vec<[f32; 3]> {
 
 /// The convex hull of `outline` sampled at the evidence's density, without the points in
 /// free space or within `r` of the evidence — within `spacing` only where the point is
-/// hidden behind the observed surface: the back of a thin object (a wrench lying flat,
-/// 1.5 cm thick, seen as 470 points 3.5 mm apart) lies within `r` of its visible face, yet
-/// is the part the scan is missing. Points on the observed surface itself are not behind
-/// it, so the wider clearance still keeps the hull from doubling what was seen.
+/// hidden behind the observed surface and its nearest evidence is not (lies on the visible
+/// surface): the back of a thin object (a wrench lying flat, 1.5 cm thick, seen as 470
+/// points 3.5 mm apart) lies within `r` of its visible face, yet is the part the scan is
+/// missing. Points on the observed surface are not behind it, and points beside a
+/// symmetry's images on the hidden side (a lemon's back) have hidden neighbours, so the
+/// wider clearance still keeps the hull from doubling the evidence there.
 fn carved_hull(
     outline: &[[f32; 3]],
     evidence: &[[f32; 3]],
@@ -683,9 +694,10 @@ fn carved_hull(
         .positions
         .into_iter()
         .filter(|p| {
-            tree.nearest(p)
-                .is_some_and(|nb| nb.dist2 > r2 || (nb.dist2 > s2 && free.behind(*p)))
-                && !free.is_free(*p)
+            tree.nearest(p).is_some_and(|nb| {
+                nb.dist2 > r2
+                    || (nb.dist2 > s2 && free.behind(*p) && !free.behind(evidence[nb.index]))
+            }) && !free.is_free(*p)
         })
         .collect();
     Ok(out)
