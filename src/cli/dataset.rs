@@ -463,6 +463,9 @@ fn run_grasps(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     let short = objects.iter().filter(|o| o.grasps.len() < a.grasps).count();
     emit(g, &meta, || {
         let q = |what: &str, s: &Summary| {
+            if s.grasps == 0 {
+                return format!("{what}: none");
+            }
             format!(
                 "{what}: {} grasps, contact {:.1} %, depth {:.3} cm, volume {:.2} cm3",
                 s.grasps,

@@ -5,11 +5,16 @@
 # assets/models/flowgrasp_noguide/ (the ablation), each with its .train.json.
 #   bash training/flowgrasp/run.sh    # the shipped models' recipe (assets/models/flowgrasp.md):
 #   OBJECTS=1200 GRASPS=16 bash training/flowgrasp/run.sh   (defaults: 300 objects × 12, faster)
+# A share of the training objects (YCB_SHARE, default 0.3) are real meshes of the YCB train
+# split (`--ycb-train-share`; never a test object; bash scripts/ycb.sh installs them); the
+# validation objects stay procedural, comparable with earlier runs. YCB_SHARE=0 gives the
+# procedural-only recipe of the models before issue 18.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 DATA="${DATA:-/tmp/flowgrasp-data}"
 OBJECTS="${OBJECTS:-300}"
 GRASPS="${GRASPS:-12}"
+YCB_SHARE="${YCB_SHARE:-0.3}"
 TOSC="${TOSC:-}"
 
 if [ ! -x training/.venv/bin/python ]; then
@@ -23,7 +28,9 @@ fi
 mkdir -p "$DATA" assets/models
 [ -f "$DATA/kinematics.json" ] || "$TOSC" hand --kinematics "$DATA/kinematics.json"
 # Training and validation objects; tests/flowgrasp_quality.rs holds out seeds >= 7,000,000.
-[ -f "$DATA/train/grasps.npy" ] || "$TOSC" dataset grasps --objects "$OBJECTS" --grasps "$GRASPS" --seed 1 -o "$DATA/train"
+if [ "$YCB_SHARE" != 0 ] && [ -z "${TOSC_YCB_DIR:-}" ]; then bash scripts/ycb.sh; fi
+[ -f "$DATA/train/grasps.npy" ] || "$TOSC" dataset grasps --objects "$OBJECTS" --grasps "$GRASPS" --seed 1 \
+  --ycb-train-share "$YCB_SHARE" -o "$DATA/train"
 [ -f "$DATA/val/grasps.npy" ] || "$TOSC" dataset grasps --objects 24 --grasps 4 --seed 2 -o "$DATA/val"
 PY=training/.venv/bin/python
 # Two stages for each model, step for step the same (same seed: the same batches; the
@@ -49,3 +56,7 @@ plain() {
 both &
 plain &
 wait
+# Every stage's log in the repository (args, curve, time; paths kept portable).
+cp "$WORK/guided1/flowgrasp.train.json" assets/models/flowgrasp.stage1.train.json
+cp "$WORK/plain1/flowgrasp_noguide/flowgrasp_noguide.train.json" \
+  assets/models/flowgrasp_noguide/flowgrasp_noguide.stage1.train.json

@@ -1,0 +1,233 @@
+//! The shipped FlowGrasp models on the YCB test meshes (issue 18 §4, issue 16 §4): never in
+//! any training set. Each of the 18 objects with its two tasks of docs/evaluation.md
+//! (`hold`, `use`; regions by the height rule), conditioned on its complete surface (2048
+//! outer-surface samples of the mesh, y-up), K = 20 grasps, 10 Euler steps, for
+//! [`SEEDS`] sampling seeds, guided and without guidance; metrics against the mesh.
+//!
+//! Spread: per case (object × task) the mean over the seeds, then a 95 % bootstrap interval
+//! over the 36 cases; the guided-minus-unguided difference paired over the cases; and the
+//! overall mean of each seed alone (the sampling spread).
+//!
+//! `cargo test --release --test flowgrasp_ycb -- --nocapture` prints the tables of
+//! `assets/models/flowgrasp.md`.
+
+#![allow(clippy::unwrap_used, clippy::cast_precision_loss)]
+
+use std::path::Path;
+
+use tosc::eval::stats::{Verdict, bootstrap_mean, paired};
+use tosc::eval::ycb;
+use tosc::flowgrasp::{FlowGrasp, SampleParams};
+use tosc::geom::kdtree::KdTree;
+use tosc::grasp::{MetricParams, ObjectShape};
+use tosc::hand::shadow::ShadowHand;
+use tosc::models::runtime::Backend;
+use tosc::pipeline::grasp::{GraspOrigin, evaluate_grasps};
+use tosc::shapes::lexicon::Intent;
+use tosc::shapes::surface::sample_outer_surface;
+
+/// Sampling seeds per case.
+const SEEDS: u64 = 3;
+/// Grasps per sample.
+const K: usize = 20;
+
+struct Case {
+    id: &'static str,
+    intent: Intent,
+    object: std::rc::Rc<ObjectShape>,
+    points: Vec<[f32; 3]>,
+    mask: Vec<bool>,
+    tree: KdTree,
+    sentence: &'static str,
+}
+
+fn cases() -> Vec<Case> {
+    let dir = ycb::dir().unwrap();
+    let mut out = Vec::new();
+    for (i, o) in ycb::TEST_OBJECTS.iter().enumerate() {
+        let mesh = ycb::load(&dir, o.id).unwrap();
+        let cloud = sample_outer_surface(&mesh, 2048, 500 + i as u64).unwrap();
+        let object = std::rc::Rc::new(ObjectShape::from_mesh(&mesh).unwrap());
+        let (lo, hi) = (object.aabb().mins.y, object.aabb().maxs.y);
+        for (intent, sentence) in [(Intent::Hold, o.hold), (Intent::Use, o.use_task)] {
+            out.push(Case {
+                id: o.id,
+                intent,
+                object: std::rc::Rc::clone(&object),
+                mask: ycb::task_mask(&cloud.positions, (lo, hi), intent),
+                tree: KdTree::new(&cloud.positions),
+                points: cloud.positions.clone(),
+                sentence,
+            });
+        }
+    }
+    out
+}
+
+/// Per case and seed: (contact %, depth cm, volume cm³, share of contact points on the
+/// task region %).
+type Row = [f64; 4];
+
+fn run(model: &FlowGrasp, hand: &ShadowHand, cases: &[Case]) -> Vec<Vec<Row>> {
+    let metrics = MetricParams::default();
+    cases
+        .iter()
+        .map(|c| {
+            let t = model.embed_text(c.sentence, None).unwrap();
+            let cond = model.encode(&c.points, &c.mask, &t).unwrap();
+            (0..SEEDS)
+                .map(|seed| {
+                    let flow = model
+                        .sample(
+                            &cond,
+                            &SampleParams {
+                                seed,
+                                k: K,
+                                ..SampleParams::default()
+                            },
+                        )
+                        .unwrap();
+                    let g = evaluate_grasps(
+                        hand,
+                        &c.object,
+                        &flow.grasps,
+                        GraspOrigin::FlowGrasp,
+                        &metrics,
+                        None,
+                    )
+                    .unwrap();
+                    let n = g.len().max(1) as f64;
+                    let task: Vec<f64> = g
+                        .iter()
+                        .filter_map(|e| task_share(c, &e.contact_points))
+                        .collect();
+                    [
+                        100.0 * g.iter().filter(|e| e.metrics.contact).count() as f64 / n,
+                        g.iter()
+                            .map(|e| f64::from(e.metrics.penetration_depth_cm))
+                            .sum::<f64>()
+                            / n,
+                        g.iter()
+                            .map(|e| f64::from(e.metrics.penetration_volume_cm3))
+                            .sum::<f64>()
+                            / n,
+                        if task.is_empty() {
+                            0.0
+                        } else {
+                            task.iter().sum::<f64>() / task.len() as f64
+                        },
+                    ]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Share (%) of a grasp's contact points whose nearest surface sample is on the task
+/// region; `None` without contact.
+fn task_share(c: &Case, contacts: &[[f32; 3]]) -> Option<f64> {
+    if contacts.is_empty() {
+        return None;
+    }
+    let on = contacts
+        .iter()
+        .filter(|p| c.tree.nearest(p).is_some_and(|nb| c.mask[nb.index]))
+        .count();
+    Some(100.0 * on as f64 / contacts.len() as f64)
+}
+
+fn case_means(rows: &[Vec<Row>], k: usize) -> Vec<f64> {
+    rows.iter()
+        .map(|r| r.iter().map(|x| x[k]).sum::<f64>() / r.len() as f64)
+        .collect()
+}
+
+fn seed_means(rows: &[Vec<Row>], k: usize) -> Vec<f64> {
+    (0..SEEDS as usize)
+        .map(|s| rows.iter().map(|r| r[s][k]).sum::<f64>() / rows.len() as f64)
+        .collect()
+}
+
+#[test]
+fn flowgrasp_on_the_ycb_test_meshes() {
+    let hand = ShadowHand::load_default().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models");
+    let guided = FlowGrasp::load(&root, &Backend::Tract, &hand).unwrap();
+    let plain = FlowGrasp::load(&root.join("flowgrasp_noguide"), &Backend::Tract, &hand).unwrap();
+    let cases = cases();
+    assert_eq!(cases.len(), 36);
+    let g = run(&guided, &hand, &cases);
+    let u = run(&plain, &hand, &cases);
+
+    println!(
+        "| object | task | guided contact % | depth cm | volume cm³ | task contacts % | unguided contact % | depth cm | volume cm³ |"
+    );
+    println!("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
+    for (i, c) in cases.iter().enumerate() {
+        let m = |rows: &[Vec<Row>], k: usize| {
+            rows[i].iter().map(|x| x[k]).sum::<f64>() / rows[i].len() as f64
+        };
+        println!(
+            "| {} | {} | {:.1} | {:.3} | {:.2} | {:.1} | {:.1} | {:.3} | {:.2} |",
+            c.id,
+            c.intent.name(),
+            m(&g, 0),
+            m(&g, 1),
+            m(&g, 2),
+            m(&g, 3),
+            m(&u, 0),
+            m(&u, 1),
+            m(&u, 2)
+        );
+    }
+    let names = [
+        "contact %",
+        "penetration depth cm",
+        "penetration volume cm³",
+        "task contacts %",
+    ];
+    for (k, name) in names.iter().enumerate() {
+        let gi = bootstrap_mean(&case_means(&g, k), 1 + k as u64);
+        let ui = bootstrap_mean(&case_means(&u, k), 11 + k as u64);
+        let diff: Vec<f64> = case_means(&u, k)
+            .iter()
+            .zip(case_means(&g, k))
+            .map(|(a, b)| a - b)
+            .collect();
+        let (d, verdict) = paired(&diff, 21 + k as u64);
+        // Lower is better for depth and volume, higher for contact and task share.
+        let lower_better = k == 1 || k == 2;
+        let verdict = match (verdict, lower_better) {
+            (Verdict::NotSeparated, _) => "not separated",
+            (Verdict::FullBetter, true) | (Verdict::FullWorse, false) => "guided better",
+            _ => "guided worse",
+        };
+        println!(
+            "{name}: guided {:.3} [{:.3}, {:.3}] (seeds {:?}), unguided {:.3} [{:.3}, {:.3}] (seeds {:?}); unguided - guided {:.3} [{:.3}, {:.3}]: {verdict}",
+            gi.mean,
+            gi.lo,
+            gi.hi,
+            seed_means(&g, k)
+                .iter()
+                .map(|v| (v * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>(),
+            ui.mean,
+            ui.lo,
+            ui.hi,
+            seed_means(&u, k)
+                .iter()
+                .map(|v| (v * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>(),
+            d.mean,
+            d.lo,
+            d.hi,
+        );
+    }
+    let contact = bootstrap_mean(&case_means(&g, 0), 1);
+    let depth = bootstrap_mean(&case_means(&g, 1), 2);
+    // Bars below the measured figures (assets/models/flowgrasp.md: 92.3 %, 0.776 cm; the
+    // procedural-only model it replaced had 1.053 cm and fails the depth bar); issue 16's
+    // targets (0.15 cm, 97 %) are not reached yet and are reported, not asserted.
+    assert!(contact.mean >= 90.0, "contact {:.1} %", contact.mean);
+    assert!(depth.mean < 1.0, "depth {:.3} cm", depth.mean);
+}
