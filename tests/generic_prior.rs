@@ -220,7 +220,7 @@ fn the_hidden_back_of_a_thin_object_is_filled() {
     // 48 % of the underside was covered; with it 90 %).
     let mesh = rounded_box(Vec3::new(0.06, 0.004, 0.09), Edges::Sharp).unwrap();
     let (partial, eye, truth) = view(&mesh, elevated(30.0, 60.0), 13);
-    // As sparse as the YCB wrench's scans (about 470 points): spacing ≈ 4 mm.
+    // About as sparse as the YCB wrench's sparsest scan (469 distinct points).
     let step = (partial.len() / 450).max(1);
     let sparse: Vec<[f32; 3]> = partial.positions.iter().step_by(step).copied().collect();
     let fit = fit_generic(&sparse, eye, &GenericParams::default(), 0).unwrap();

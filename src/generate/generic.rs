@@ -647,9 +647,9 @@ fn thin(points: &[[f32; 3]], spacing: f32) -> Vec<[f32; 3]> {
 /// The convex hull of `outline` sampled at the evidence's density, without the points in
 /// free space or within `r` of the evidence — within `spacing` only where the point is
 /// hidden behind the observed surface and its nearest evidence is not (lies on the visible
-/// surface): the back of a thin object (a wrench lying flat, 1.5 cm thick, seen as 470
-/// points 3.5 mm apart) lies within `r` of its visible face, yet is the part the scan is
-/// missing. Points on the observed surface are not behind it, and points beside a
+/// surface): the back of a thin object (a wrench lying flat, 1.5 cm thick, whose sparsest
+/// scan has 469 distinct points) lies within `r` of its visible face, yet is the part the
+/// scan is missing. Points on the observed surface are not behind it, and points beside a
 /// symmetry's images on the hidden side (a lemon's back) have hidden neighbours, so the
 /// wider clearance still keeps the hull from doubling the evidence there.
 fn carved_hull(
