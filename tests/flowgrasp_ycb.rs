@@ -148,6 +148,10 @@ fn seed_means(rows: &[Vec<Row>], k: usize) -> Vec<f64> {
         .collect()
 }
 
+fn rounded(v: &[f64]) -> Vec<f64> {
+    v.iter().map(|x| (x * 1000.0).round() / 1000.0).collect()
+}
+
 #[test]
 fn flowgrasp_on_the_ycb_test_meshes() {
     let hand = ShadowHand::load_default().unwrap();
@@ -207,17 +211,11 @@ fn flowgrasp_on_the_ycb_test_meshes() {
             gi.mean,
             gi.lo,
             gi.hi,
-            seed_means(&g, k)
-                .iter()
-                .map(|v| (v * 1000.0).round() / 1000.0)
-                .collect::<Vec<_>>(),
+            rounded(&seed_means(&g, k)),
             ui.mean,
             ui.lo,
             ui.hi,
-            seed_means(&u, k)
-                .iter()
-                .map(|v| (v * 1000.0).round() / 1000.0)
-                .collect::<Vec<_>>(),
+            rounded(&seed_means(&u, k)),
             d.mean,
             d.lo,
             d.hi,

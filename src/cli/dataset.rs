@@ -148,17 +148,20 @@ fn write_npy<T: npyz::AutoSerialize + Copy>(
     Ok(())
 }
 
+/// The YCB train split's meshes when a share of a data set is to come from them.
+fn ycb_train(share: f32) -> anyhow::Result<Option<RealMeshes>> {
+    if share <= 0.0 {
+        return Ok(None);
+    }
+    let real = RealMeshes::ycb_train(&crate::eval::ycb::dir()?)?;
+    tracing::info!(meshes = real.ids.len(), "YCB train split loaded");
+    Ok(Some(real))
+}
+
 fn run_dae(g: &GlobalArgs, a: &DaeArgs) -> anyhow::Result<()> {
     let dir = &a.output;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let real = if a.ycb_train_share > 0.0 {
-        let ycb_dir = crate::eval::ycb::dir()?;
-        let real = RealMeshes::ycb_train(&ycb_dir)?;
-        tracing::info!(meshes = real.ids.len(), "YCB train split loaded");
-        Some(real)
-    } else {
-        None
-    };
+    let real = ycb_train(a.ycb_train_share)?;
     let stream = DaeStream {
         seed: a.seed,
         real: real.as_ref(),
@@ -337,14 +340,7 @@ fn run_grasps(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     if let Some(i) = a.iterations {
         params.synth.iterations = i;
     }
-    let real = if a.ycb_train_share > 0.0 {
-        let ycb_dir = crate::eval::ycb::dir()?;
-        let real = RealMeshes::ycb_train(&ycb_dir)?;
-        tracing::info!(meshes = real.ids.len(), "YCB train split loaded");
-        Some(real)
-    } else {
-        None
-    };
+    let real = ycb_train(a.ycb_train_share)?;
     let stream = GraspStream {
         seed: a.seed,
         real: real.as_ref(),

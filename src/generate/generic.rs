@@ -163,40 +163,38 @@ impl FreeSpace {
         self.seen_through(p, true)
     }
 
-    /// Whether `p` lies more than the margin behind the observed surface along its ray:
-    /// hidden by it, where the unseen back of a thin object is.
-    pub(crate) fn behind(&self, p: [f32; 3]) -> bool {
-        let Some((u, v, z)) = self.camera.project(Vec3::from(p)) else {
-            return false;
-        };
+    /// The pixel `p` projects to and its depth along the view, or `None` outside the image.
+    fn pixel(&self, p: [f32; 3]) -> Option<(u32, u32, f32)> {
+        let (u, v, z) = self.camera.project(Vec3::from(p))?;
         let (w, h) = (self.depth.width, self.depth.height);
         #[allow(clippy::cast_precision_loss)]
         if !(u >= 0.0 && v >= 0.0 && u < w as f32 && v < h as f32) {
-            return false;
+            return None;
         }
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let d = self.depth.at(u as u32, v as u32);
-        d.is_finite() && d > 0.0 && z > d + self.margin
+        Some((u as u32, v as u32, z))
+    }
+
+    /// Whether `p` lies more than the margin behind the observed surface along its ray:
+    /// hidden by it, where the unseen back of a thin object is.
+    pub(crate) fn behind(&self, p: [f32; 3]) -> bool {
+        self.pixel(p).is_some_and(|(x, y, z)| {
+            let d = self.depth.at(x, y);
+            d.is_finite() && d > 0.0 && z > d + self.margin
+        })
     }
 
     /// Whether `p` lies more than the margin in front of the observed surface, or, when
     /// `background` is set, on a background ray (outside the image counts as background).
     pub(crate) fn seen_through(&self, p: [f32; 3], background: bool) -> bool {
-        let Some((u, v, z)) = self.camera.project(Vec3::from(p)) else {
+        let Some((x, y, z)) = self.pixel(p) else {
             return background;
         };
-        let (w, h) = (self.depth.width, self.depth.height);
-        #[allow(clippy::cast_precision_loss)]
-        if !(u >= 0.0 && v >= 0.0 && u < w as f32 && v < h as f32) {
-            return background;
-        }
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let (x, y) = (u as u32, v as u32);
         let d = self.depth.at(x, y);
         if d.is_finite() && d > 0.0 {
             z < d - self.margin
         } else {
-            let i = (y * w + x) as usize;
+            let i = (y * self.depth.width + x) as usize;
             background && self.background[i]
         }
     }
