@@ -1,11 +1,14 @@
 //! Criterion benches of `FlowGrasp` (stage 9): encoding a shape (resample, patchify, the
 //! encoder net) and sampling 20 grasps × 10 Euler steps (10 velocity calls on a batch of
-//! 20), plus midpoint and RK4, on the bundled partial mug.
+//! 20), plus midpoint and RK4, on the bundled partial mug; then the refinement of the 20
+//! grasps against the complete mug as oriented points (40 iterations, its signed-distance
+//! grids built anew each time as a run builds them), and sampling and refining together.
 //!
 //! The model: `TOSC_FLOWGRASP_MODEL` (a folder or encoder file), else the shipped one in
 //! `assets/models/`, else the test fixture (`tests/data/flowgrasp/`, a tiny net: it times
-//! the plumbing only). `cargo bench --profile dev --bench flowgrasp`. Goal: 20 × 10 Euler
-//! under 50 ms with the default model.
+//! the plumbing only). `cargo bench --profile dev --bench flowgrasp`. Goals: 20 × 10 Euler
+//! under 50 ms with the default model; sampling and refinement of 20 grasps under 1 s
+//! (issue 16).
 // Fixture failures should abort the bench run.
 #![allow(missing_docs, clippy::expect_used)]
 
@@ -16,6 +19,8 @@ use std::time::Duration;
 use criterion::{Criterion, criterion_group, criterion_main};
 use tosc::cloud::io::read_cloud;
 use tosc::flowgrasp::{FlowGrasp, SampleParams, Solver, text};
+use tosc::grasp::ObjectShape;
+use tosc::grasp::refine::{RefineParams, refine};
 use tosc::hand::shadow::ShadowHand;
 use tosc::models::Backend;
 
@@ -64,6 +69,23 @@ fn bench(c: &mut Criterion) {
             b.iter(|| model.sample(black_box(&cond), &params).expect("sample"));
         });
     }
+    let complete = read_cloud(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/samples/pybullet_mug_complete.npy"),
+    )
+    .expect("the bundled complete mug reads");
+    let object = ObjectShape::from_cloud(&complete).expect("the mug as an object");
+    let params = SampleParams::default();
+    let grasps = model.sample(&cond, &params).expect("sample").grasps;
+    let refine_params = RefineParams::default();
+    g.bench_function("refine_20x40", |b| {
+        b.iter(|| refine(&hand, &object, black_box(&grasps), &refine_params).expect("refine"));
+    });
+    g.bench_function("sample_and_refine_20", |b| {
+        b.iter(|| {
+            let flow = model.sample(black_box(&cond), &params).expect("sample");
+            refine(&hand, &object, &flow.grasps, &refine_params).expect("refine")
+        });
+    });
     g.finish();
 }
 

@@ -1,6 +1,6 @@
 //! The Grasp panel of the inspector, driven by commands without a window: FlowGrasp's
 //! grasps on a cloud with a painted task region, their metrics, the hand and contact
-//! layers, the ODE-step scrubber and the list's order. The model is the small
+//! layers, the step scrubber (the flow, then the refinement) and the list's order. The model is the small
 //! contract-valid fixture of `tests/data/flowgrasp/` (the panel's behaviour, not the
 //! shipped model's quality, which `tests/flowgrasp_quality.rs` checks).
 
@@ -95,6 +95,26 @@ fn grasps_on_a_cloud_with_metrics_layers_and_a_scrubbable_flow() {
     assert!(!layer(&app, names::CONTACTS).visible);
     grasp(&mut app, GraspCommand::SetStep(None));
     assert_eq!(hand_vertices(&app), last);
+    // After the ODE's 4 steps come the refinement's iterations (on by default): the grasp
+    // as sampled (step 4) is not the refined one, which the last frame is.
+    let r = app.grasp_run().result().unwrap();
+    let iterations = app.state.pipeline.params.grasp.refine.iterations;
+    assert!(iterations > 0);
+    assert_eq!(r.flow.refined.len(), iterations);
+    assert_eq!(r.flow.frames(), 4 + iterations);
+    assert_eq!(r.flow.refine_iteration(4), None);
+    assert_eq!(r.flow.refine_iteration(5), Some(1));
+    grasp(&mut app, GraspCommand::SetStep(Some(4)));
+    assert!(
+        hand_vertices(&app) != last,
+        "the sampled grasp is the refined one"
+    );
+    grasp(&mut app, GraspCommand::SetStep(Some(4 + iterations)));
+    assert_eq!(app.grasp_run().selection(), (2, None));
+    assert!(
+        hand_vertices(&app) == last,
+        "the last frame is not the refined grasp"
+    );
     // Sorting by depth orders the list shallowest first.
     grasp(&mut app, GraspCommand::Sort(GraspSort::Depth));
     let r = app.grasp_run().result().unwrap();

@@ -20,6 +20,7 @@ use glam::{Quat, Vec3};
 use parry3d::math::Pose;
 use rand::{RngExt, SeedableRng};
 use tosc::flowgrasp::{FlowGrasp, SampleParams, text};
+use tosc::grasp::refine::RefineParams;
 use tosc::grasp::{MetricParams, ObjectShape, PhysicsObject, PhysicsParams};
 use tosc::hand::random_vector;
 use tosc::hand::shadow::ShadowHand;
@@ -297,8 +298,11 @@ fn an_object_on_its_side_gets_the_upright_grasps_turned() {
                 prior_up: None,
                 object: Some(object),
             };
+            // The sampler's frame alone: the refinement's grid is axis-aligned, so refined
+            // grasps of a turned object differ by its interpolation.
             let params = GraspParams {
                 up: Some(up),
+                refine: RefineParams::off(),
                 ..GraspParams::default()
             };
             grasp(Some(&model), &target, &params).unwrap()

@@ -2,7 +2,8 @@
 //! any training set. Each of the 18 objects with its two tasks of docs/evaluation.md
 //! (`hold`, `use`; regions by the height rule), conditioned on its complete surface (2048
 //! outer-surface samples of the mesh, y-up), K = 20 grasps, 10 Euler steps, for
-//! [`SEEDS`] sampling seeds, guided and without guidance; metrics against the mesh.
+//! [`SEEDS`] sampling seeds: guided, guided and refined against the mesh (the defaults,
+//! `grasp::refine`), and without guidance; metrics against the mesh.
 //!
 //! Spread: per case (object × task) the mean over the seeds, then a 95 % bootstrap interval
 //! over the 36 cases; the guided-minus-unguided difference paired over the cases; and the
@@ -19,6 +20,7 @@ use tosc::eval::stats::{Verdict, bootstrap_mean, paired};
 use tosc::eval::ycb;
 use tosc::flowgrasp::{FlowGrasp, SampleParams};
 use tosc::geom::kdtree::KdTree;
+use tosc::grasp::refine::{RefineParams, refine};
 use tosc::grasp::{MetricParams, ObjectShape};
 use tosc::hand::shadow::ShadowHand;
 use tosc::models::runtime::Backend;
@@ -68,7 +70,12 @@ fn cases() -> Vec<Case> {
 /// task region %).
 type Row = [f64; 4];
 
-fn run(model: &FlowGrasp, hand: &ShadowHand, cases: &[Case]) -> Vec<Vec<Row>> {
+fn run(
+    model: &FlowGrasp,
+    hand: &ShadowHand,
+    cases: &[Case],
+    refinement: Option<&RefineParams>,
+) -> Vec<Vec<Row>> {
     let metrics = MetricParams::default();
     cases
         .iter()
@@ -87,10 +94,18 @@ fn run(model: &FlowGrasp, hand: &ShadowHand, cases: &[Case]) -> Vec<Vec<Row>> {
                             },
                         )
                         .unwrap();
+                    let grasps = match refinement {
+                        Some(p) => refine(hand, &c.object, &flow.grasps, p)
+                            .unwrap()
+                            .grasps()
+                            .cloned()
+                            .unwrap(),
+                        None => flow.grasps,
+                    };
                     let g = evaluate_grasps(
                         hand,
                         &c.object,
-                        &flow.grasps,
+                        &grasps,
                         GraspOrigin::FlowGrasp,
                         &metrics,
                         None,
@@ -152,6 +167,37 @@ fn rounded(v: &[f64]) -> Vec<f64> {
     v.iter().map(|x| (x * 1000.0).round() / 1000.0).collect()
 }
 
+/// The per-case table of assets/models/flowgrasp.md.
+fn print_table(cases: &[Case], r: &[Vec<Row>], g: &[Vec<Row>], u: &[Vec<Row>]) {
+    println!(
+        "| object | task | guided + refinement contact % | depth cm | volume cm³ | task contacts % | guided contact % | depth cm | volume cm³ | task contacts % | unguided contact % | depth cm | volume cm³ |"
+    );
+    println!(
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+    );
+    for (i, c) in cases.iter().enumerate() {
+        let m = |rows: &[Vec<Row>], k: usize| {
+            rows[i].iter().map(|x| x[k]).sum::<f64>() / rows[i].len() as f64
+        };
+        println!(
+            "| {} | {} | {:.1} | {:.3} | {:.2} | {:.1} | {:.1} | {:.3} | {:.2} | {:.1} | {:.1} | {:.3} | {:.2} |",
+            c.id,
+            c.intent.name(),
+            m(r, 0),
+            m(r, 1),
+            m(r, 2),
+            m(r, 3),
+            m(g, 0),
+            m(g, 1),
+            m(g, 2),
+            m(g, 3),
+            m(u, 0),
+            m(u, 1),
+            m(u, 2)
+        );
+    }
+}
+
 #[test]
 fn flowgrasp_on_the_ycb_test_meshes() {
     let hand = ShadowHand::load_default().unwrap();
@@ -160,30 +206,12 @@ fn flowgrasp_on_the_ycb_test_meshes() {
     let plain = FlowGrasp::load(&root.join("flowgrasp_noguide"), &Backend::Tract, &hand).unwrap();
     let cases = cases();
     assert_eq!(cases.len(), 36);
-    let g = run(&guided, &hand, &cases);
-    let u = run(&plain, &hand, &cases);
+    let g = run(&guided, &hand, &cases, None);
+    let u = run(&plain, &hand, &cases, None);
+    // The shipped defaults: guided, then refined against the mesh.
+    let r = run(&guided, &hand, &cases, Some(&RefineParams::default()));
 
-    println!(
-        "| object | task | guided contact % | depth cm | volume cm³ | task contacts % | unguided contact % | depth cm | volume cm³ |"
-    );
-    println!("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
-    for (i, c) in cases.iter().enumerate() {
-        let m = |rows: &[Vec<Row>], k: usize| {
-            rows[i].iter().map(|x| x[k]).sum::<f64>() / rows[i].len() as f64
-        };
-        println!(
-            "| {} | {} | {:.1} | {:.3} | {:.2} | {:.1} | {:.1} | {:.3} | {:.2} |",
-            c.id,
-            c.intent.name(),
-            m(&g, 0),
-            m(&g, 1),
-            m(&g, 2),
-            m(&g, 3),
-            m(&u, 0),
-            m(&u, 1),
-            m(&u, 2)
-        );
-    }
+    print_table(&cases, &r, &g, &u);
     let names = [
         "contact %",
         "penetration depth cm",
@@ -221,11 +249,43 @@ fn flowgrasp_on_the_ycb_test_meshes() {
             d.hi,
         );
     }
+    for (k, name) in names.iter().enumerate() {
+        let ri = bootstrap_mean(&case_means(&r, k), 31 + k as u64);
+        let diff: Vec<f64> = case_means(&r, k)
+            .iter()
+            .zip(case_means(&g, k))
+            .map(|(a, b)| a - b)
+            .collect();
+        let (d, _) = paired(&diff, 41 + k as u64);
+        println!(
+            "{name}: guided + refinement {:.3} [{:.3}, {:.3}] (seeds {:?}); minus guided {:.3} [{:.3}, {:.3}]",
+            ri.mean,
+            ri.lo,
+            ri.hi,
+            rounded(&seed_means(&r, k)),
+            d.mean,
+            d.lo,
+            d.hi,
+        );
+    }
     let contact = bootstrap_mean(&case_means(&g, 0), 1);
     let depth = bootstrap_mean(&case_means(&g, 1), 2);
     // Bars below the measured figures (assets/models/flowgrasp.md: 92.3 %, 0.776 cm; the
-    // procedural-only model it replaced had 1.053 cm and fails the depth bar); issue 16's
-    // targets (0.15 cm, 97 %) are not reached yet and are reported, not asserted.
+    // procedural-only model it replaced had 1.053 cm and fails the depth bar).
     assert!(contact.mean >= 90.0, "contact {:.1} %", contact.mean);
     assert!(depth.mean < 1.0, "depth {:.3} cm", depth.mean);
+    // With the refinement (the default): issue 16's targets, 0.15 cm and 97 % (measured
+    // 0.080 cm, 100 %), and the task-contact share kept (measured 49.2 % against 48.2).
+    let mean = |rows: &[Vec<Row>], k: usize| {
+        let v = case_means(rows, k);
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    assert!(mean(&r, 0) >= 97.0, "refined contact {:.1} %", mean(&r, 0));
+    assert!(mean(&r, 1) <= 0.15, "refined depth {:.3} cm", mean(&r, 1));
+    assert!(
+        mean(&r, 3) >= mean(&g, 3) - 1.0,
+        "task contacts {:.1} % refined against {:.1} %",
+        mean(&r, 3),
+        mean(&g, 3)
+    );
 }

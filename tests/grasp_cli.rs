@@ -89,6 +89,46 @@ fn entity<'a>(rrd: &'a BTreeMap<String, Entity>, path: &str) -> &'a Entity {
         .unwrap_or_else(|| panic!("no {path} in {:?}", rrd.keys().collect::<Vec<_>>()))
 }
 
+/// The recording of `grasp_writes_outputs_json_and_a_recording`: shape, task region, hands,
+/// the flow and the refinement on `ode_step`, metrics.
+fn check_recording(rrd: &Path) {
+    let r = read_rrd(rrd);
+    assert!(entity(&r, paths::INPUT).archetypes.contains("Points3D"));
+    assert!(
+        entity(&r, paths::INPUT_TASK)
+            .archetypes
+            .contains("Points3D")
+    );
+    // 4 ODE states, then 2 refinement iterations, on one timeline.
+    let palms = entity(&r, paths::GRASP_PALMS);
+    assert_eq!(
+        palms.rows, 6,
+        "one row per ODE state and refinement iteration"
+    );
+    assert!(palms.timelines.contains("ode_step"));
+    let hand0 = entity(&r, &paths::grasp_hand(0));
+    assert!(hand0.archetypes.contains("Mesh3D"));
+    // Its mesh at every ODE state, then at every fifth refinement iteration and the last.
+    assert_eq!(
+        hand0.rows, 5,
+        "the first hand at every ODE step and the last"
+    );
+    assert_eq!(
+        entity(&r, &paths::grasp_hand(3)).rows,
+        1,
+        "the others at the end"
+    );
+    assert_eq!(entity(&r, &paths::grasp_hand_points(2)).rows, 6);
+    let depth = entity(&r, &paths::grasp_metric(1, "penetration_depth_cm"));
+    assert!(depth.archetypes.contains("Scalars"));
+    assert_eq!(depth.rows, 1);
+    assert_eq!(
+        entity(&r, &paths::metric("grasp/contact_ratio_percent")).rows,
+        1
+    );
+    assert!(entity(&r, paths::STAGE).rows >= 1);
+}
+
 #[test]
 fn grasp_writes_outputs_json_and_a_recording() {
     let dir = tempfile::tempdir().unwrap();
@@ -106,6 +146,8 @@ fn grasp_writes_outputs_json_and_a_recording() {
         "4",
         "--steps",
         "3",
+        "--refine",
+        "2",
         "-o",
         out_dir.to_str().unwrap(),
         "--rrd",
@@ -121,6 +163,9 @@ fn grasp_writes_outputs_json_and_a_recording() {
     assert_eq!(j["params"]["solver"], "euler");
     assert_eq!(j["model"]["cond_dim"], 32);
     assert_eq!(j["summary"]["grasps"], 4);
+    assert_eq!(j["refine_params"]["iterations"], 2);
+    assert_eq!(j["refinement"]["iterations"], 2);
+    assert_eq!(j["refinement"]["against"], "cloud");
     let grasps = j["grasps"].as_array().unwrap();
     assert_eq!(grasps.len(), 4);
     for g in grasps {
@@ -167,34 +212,7 @@ fn grasp_writes_outputs_json_and_a_recording() {
         epsilon = 1e-4
     );
 
-    // The recording: shape, task region, hands, flow on ode_step, metrics.
-    let r = read_rrd(&rrd);
-    assert!(entity(&r, paths::INPUT).archetypes.contains("Points3D"));
-    assert!(
-        entity(&r, paths::INPUT_TASK)
-            .archetypes
-            .contains("Points3D")
-    );
-    let palms = entity(&r, paths::GRASP_PALMS);
-    assert_eq!(palms.rows, 4, "one row per ODE state");
-    assert!(palms.timelines.contains("ode_step"));
-    let hand0 = entity(&r, &paths::grasp_hand(0));
-    assert!(hand0.archetypes.contains("Mesh3D"));
-    assert_eq!(hand0.rows, 4, "the first hand at every step");
-    assert_eq!(
-        entity(&r, &paths::grasp_hand(3)).rows,
-        1,
-        "the others at the end"
-    );
-    assert_eq!(entity(&r, &paths::grasp_hand_points(2)).rows, 4);
-    let depth = entity(&r, &paths::grasp_metric(1, "penetration_depth_cm"));
-    assert!(depth.archetypes.contains("Scalars"));
-    assert_eq!(depth.rows, 1);
-    assert_eq!(
-        entity(&r, &paths::metric("grasp/contact_ratio_percent")).rows,
-        1
-    );
-    assert!(entity(&r, paths::STAGE).rows >= 1);
+    check_recording(&rrd);
 }
 
 #[test]
@@ -251,6 +269,10 @@ fn up_axis_turns_the_grasps_with_the_shape() {
             "3",
             "--up",
             up,
+            // The sampler's frame alone: the refinement's grid is axis-aligned, so refined
+            // grasps of a turned shape differ by its interpolation.
+            "--refine",
+            "0",
             "--json",
             "-q",
         ]))

@@ -47,6 +47,9 @@ pub struct BatchArgs {
     /// Simulate the grasps (displacement and the six-direction test).
     #[arg(long, requires = "grasps")]
     pub physics: bool,
+    /// Refinement iterations of the grasps against the object (default 40; 0: as sampled).
+    #[arg(long, value_name = "N", requires = "grasps")]
+    pub refine: Option<usize>,
     /// A folder of reference grasps (another method's, measured beside ours on the same
     /// object and flagged by `worse_than_reference`): `{cat}-{intent}-{oid}.npz` for
     /// OakInk-PartialPC samples (`scripts/convert_reference_grasps.py res_diffuser.pkl DIR`),
@@ -125,6 +128,9 @@ pub(super) fn run(g: &GlobalArgs, a: &BatchArgs) -> anyhow::Result<()> {
     if let Some(k) = a.grasps {
         anyhow::ensure!(k > 0, "--grasps must be at least 1");
         pipeline.grasp.physics = a.physics;
+        if let Some(n) = a.refine {
+            pipeline.grasp.refine.iterations = n;
+        }
     }
     if let Some(t) = a.time_limit {
         anyhow::ensure!(

@@ -16,10 +16,12 @@ use crate::cloud::{PointCloud, TriMesh};
 use crate::flowgrasp::{Flow, FlowGraspInfo, SampleParams, Solver, UpFrame};
 use crate::geom::kdtree::KdTree;
 use crate::geom::sampling::sample_mesh;
+use crate::grasp::refine::RefineParams;
 use crate::grasp::{Diversity, GraspMetrics, MetricParams, PhysicsParams, Summary};
 use crate::models::Backend;
 use crate::pipeline::grasp::{
-    FlowGraspModel, GraspModelSpec, GraspObject, GraspOutput, GraspParams, GraspTarget, grasp,
+    FlowGraspModel, GraspModelSpec, GraspObject, GraspOutput, GraspParams, GraspTarget,
+    RefineReport, grasp,
 };
 use crate::record::GraspLogger;
 use crate::shapes::lexicon::task_parts;
@@ -108,6 +110,10 @@ pub struct GraspArgs {
     /// Also run the simulated tests (displacement under gravity, six directions).
     #[arg(long)]
     pub physics: bool,
+    /// Refinement iterations against the object after sampling (default 40; 0: the grasps
+    /// as sampled). Shadow hand only.
+    #[arg(long, value_name = "N")]
+    pub refine: Option<usize>,
     /// Contact threshold, metres (default 0.005).
     #[arg(long)]
     pub contact_threshold: Option<f32>,
@@ -164,6 +170,10 @@ struct Report {
     physics: Option<PhysicsParams>,
     encode_ms: f64,
     sample_ms: f64,
+    refine_ms: f64,
+    /// The refinement's parameters and what it did (`null`: off).
+    refine_params: RefineParams,
+    refinement: Option<RefineReport>,
     summary: Summary,
     diversity: Diversity,
     grasps: Vec<GraspReport>,
@@ -381,6 +391,7 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     params.steps = a.steps.unwrap_or(params.steps);
     params.solver = a.solver.map_or(params.solver, Solver::from);
     params.seed = a.seed.unwrap_or(params.seed);
+    params.refine.iterations = a.refine.unwrap_or(params.refine.iterations);
     let m = &mut params.metrics;
     m.contact_threshold = a.contact_threshold.unwrap_or(m.contact_threshold);
     m.voxel_pitch = a.voxel.unwrap_or(m.voxel_pitch);
@@ -412,6 +423,9 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
         physics: out.physics,
         encode_ms: out.encode_ms,
         sample_ms: out.sample_ms,
+        refine_ms: out.refine_ms,
+        refine_params: params.refine.clone(),
+        refinement: out.refinement,
         diversity: out.diversity,
         summary: out.summary.clone(),
         grasps: out
@@ -439,6 +453,23 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     emit(g, &report, || text(&report))
 }
 
+/// The refinement's one line in the text reports of `tosc grasp` and `tosc run --grasps`.
+pub(super) fn refine_line(r: Option<&RefineReport>, ms: f64) -> String {
+    match r {
+        Some(r) => format!(
+            "refined against the {}: {} iterations, energy {:.3} -> {:.3} (mean), {ms:.0} ms",
+            match r.against {
+                crate::pipeline::grasp::ObjectKind::Mesh => "mesh",
+                crate::pipeline::grasp::ObjectKind::Cloud => "shape's points",
+            },
+            r.iterations,
+            r.energy_before,
+            r.energy_after
+        ),
+        None => "not refined (--refine 0, or not the Shadow hand): the grasps as sampled".into(),
+    }
+}
+
 fn text(r: &Report) -> String {
     use std::fmt::Write;
     let mut s = String::new();
@@ -464,6 +495,7 @@ fn text(r: &Report) -> String {
         "up axis ({:.2}, {:.2}, {:.2}); metrics against the {} ({:.2} cm³); encode {:.1} ms, sample {:.1} ms",
         r.up[0], r.up[1], r.up[2], r.object_kind, r.object_volume_cm3, r.encode_ms, r.sample_ms
     );
+    let _ = writeln!(s, "{}", refine_line(r.refinement.as_ref(), r.refine_ms));
     let _ = writeln!(
         s,
         "  #  palm x,y,z cm           depth cm  volume cm³  contact  displacement cm  six-dir"

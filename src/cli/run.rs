@@ -17,7 +17,7 @@ use crate::generate::{FittedPrior, GeneratorSpec, PriorParams};
 use crate::geom::depth::write_depth;
 use crate::grasp::{Diversity, Summary};
 use crate::pipeline::grasp::{
-    EvaluatedGrasp, FlowGraspModel, GraspModel, GraspModelSpec, GraspOutput, UpSource,
+    EvaluatedGrasp, FlowGraspModel, GraspModel, GraspModelSpec, GraspOutput, RefineReport, UpSource,
 };
 use crate::pipeline::{
     Pipeline, PipelineError, PipelineInput, PipelineParams, ShapeModel, Stage, StageError, view,
@@ -68,6 +68,9 @@ pub struct RunArgs {
     /// objects standing along +y; the restored shape is turned upright to encode it.
     #[arg(long, requires = "grasps")]
     pub up: Option<UpFrame>,
+    /// Refinement iterations of the grasps against the object (default 40; 0: as sampled).
+    #[arg(long, value_name = "N", requires = "grasps")]
+    pub refine: Option<usize>,
     /// Write every stage's clouds (PLY with masks), the depth image and report.json here.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
@@ -244,6 +247,9 @@ struct GraspsReport {
     /// What the metrics measured against: `mesh` (`--object`) or `restored` (points).
     against: &'static str,
     sample_ms: f64,
+    /// What the refinement did (`null`: off).
+    refinement: Option<RefineReport>,
+    refine_ms: f64,
     summary: Summary,
     diversity: Diversity,
     grasps: Vec<EvaluatedGrasp>,
@@ -359,6 +365,9 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
         anyhow::ensure!(k > 0, "--grasps must be at least 1");
         params.grasp.k = k;
         params.grasp.up = a.up.map(|f| f.up());
+        if let Some(n) = a.refine {
+            params.grasp.refine.iterations = n;
+        }
     }
     let mut pipeline = Pipeline::new(params, shape_model());
     pipeline.set_input(PipelineInput {
@@ -476,6 +485,8 @@ fn grasps_report(out: &GraspOutput, model: &FlowGraspModel, seconds: f64) -> Gra
             crate::pipeline::grasp::ObjectKind::Cloud => "restored",
         },
         sample_ms: seconds * 1e3,
+        refinement: out.refinement,
+        refine_ms: out.refine_ms,
         summary: out.summary.clone(),
         diversity: out.diversity,
         grasps: out.grasps.clone(),
@@ -799,6 +810,10 @@ fn report(
                 m.mean_penetration_depth_cm,
                 m.mean_penetration_volume_cm3,
                 m.contact_ratio_percent
+            );
+            s += &format!(
+                "\n{}",
+                super::grasp::refine_line(gr.refinement.as_ref(), gr.refine_ms)
             );
         }
         if let Some(dir) = rep.outputs.first().and_then(|p| p.parent()) {

@@ -49,6 +49,7 @@ use crate::geom::kdtree::KdTree;
 use crate::geom::metrics::{
     CompletionMetrics, MetricsParams, Normalization, Normalize, chamfer_l2, completion_metrics,
 };
+use crate::grasp::refine::RefineAgainst;
 use crate::pipeline::{
     FuseParams, GraspModel, GraspObject, Pipeline, PipelineError, PipelineInput, PipelineParams,
     ShapeModel, Stage,
@@ -744,6 +745,8 @@ fn evaluate_sample(
             pipeline.set_grasp_model(Some(Arc::clone(gm)));
             pipeline.set_object(Some(Arc::new(object)));
             pipeline.params.grasp.k = params.grasps;
+            // The refinement knows what a run knows: the restored shape, not the truth.
+            pipeline.params.grasp.refine.against = RefineAgainst::Shape;
             pipeline.run_quiet(Stage::Grasp).map_err(pipeline_error)?;
             let g = pipeline.grasp_output().ok_or_else(|| missing("grasps"))?;
             Some(GraspFigures {

@@ -223,8 +223,12 @@ pub fn to_normalised(layout: &VectorLayout, centre: [f32; 3], x: &[f32]) -> Vec<
 pub struct Flow {
     /// `[step 0..=steps][k][dims]`, normalised (the model's `x`; step 0 is the noise).
     pub states: Vec<Vec<Vec<f32>>>,
-    /// The final states in physical units, object frame (metres, radians), `[k][dims]`.
+    /// The final grasps in physical units, object frame (metres, radians), `[k][dims]`:
+    /// the last ODE state's, or the last refinement iterate's when refined.
     pub grasps: Vec<Vec<f32>>,
+    /// The refinement's iterates after the ODE ([`Flow::with_refinement`]), physical units,
+    /// object frame, `[iteration 1..][k][dims]`; empty when not refined.
+    pub refined: Vec<Vec<Vec<f32>>>,
     /// The flow time of each state (`i / steps`).
     pub times: Vec<f32>,
     /// The shape's bounding-box centre the translations are relative to (metres, in the
@@ -260,6 +264,7 @@ impl Flow {
         Self {
             states,
             grasps,
+            refined: Vec::new(),
             times,
             centre,
             params,
@@ -292,10 +297,43 @@ impl Flow {
         self.frame
     }
 
-    /// Number of steps (states − 1).
+    /// Number of ODE steps (states − 1).
     #[must_use]
     pub fn steps(&self) -> usize {
         self.states.len().saturating_sub(1)
+    }
+
+    /// The flow followed by a refinement of its grasps (`iterates`: physical units, object
+    /// frame, `[iteration 1..][k][dims]`); the grasps become the last iterate. No iterates:
+    /// the flow unchanged.
+    #[must_use]
+    pub fn with_refinement(mut self, iterates: Vec<Vec<Vec<f32>>>) -> Self {
+        if let Some(last) = iterates.last() {
+            self.grasps.clone_from(last);
+        }
+        self.refined = iterates;
+        self
+    }
+
+    /// The last index of [`Flow::physical_at`]: the ODE steps, then the refinement's
+    /// iterations.
+    #[must_use]
+    pub fn frames(&self) -> usize {
+        self.steps() + self.refined.len()
+    }
+
+    /// Whether `frame` (an index of [`Flow::physical_at`]) is a refinement iterate, and
+    /// which (1-based), else `None` (an ODE state).
+    #[must_use]
+    pub fn refine_iteration(&self, frame: usize) -> Option<usize> {
+        (frame > self.steps() && frame <= self.frames()).then(|| frame - self.steps())
+    }
+
+    /// The grasps the model sampled, before any refinement (the last ODE state), physical
+    /// units, object frame.
+    #[must_use]
+    pub fn sampled(&self) -> Vec<Vec<f32>> {
+        self.physical_at(self.steps()).unwrap_or_default()
     }
 
     /// The layout the states are normalised by.
@@ -304,11 +342,15 @@ impl Flow {
         &self.layout
     }
 
-    /// The K grasps of state `step` in physical units, object frame (`None` past the end).
-    /// Intermediate states are not grasps the model vouches for; this is for looking at
-    /// the flow.
+    /// The K grasps of frame `step` in physical units, object frame (`None` past
+    /// [`Flow::frames`]): ODE state `step` up to [`Flow::steps`], refinement iterate
+    /// `step − steps` after it. Intermediate states are not grasps the model vouches for;
+    /// this is for looking at the flow.
     #[must_use]
     pub fn physical_at(&self, step: usize) -> Option<Vec<Vec<f32>>> {
+        if let Some(it) = self.refine_iteration(step) {
+            return self.refined.get(it - 1).cloned();
+        }
         self.states.get(step).map(|s| {
             s.iter()
                 .map(|x| self.frame.state_to_object(&self.layout, self.centre, x))

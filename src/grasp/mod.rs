@@ -9,6 +9,8 @@ pub mod cloud_solid;
 pub mod metrics;
 pub mod object;
 pub mod physics;
+pub mod refine;
+mod sdf;
 pub mod synth;
 
 pub use metrics::{

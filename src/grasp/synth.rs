@@ -46,6 +46,7 @@ use serde::{Deserialize, Serialize};
 use super::GraspError;
 use super::metrics::point_contacts;
 use super::object::ObjectShape;
+use super::sdf::SdfGrid;
 use crate::geom::kdtree::KdTree;
 use crate::geom::sampling::{fps, sample_mesh};
 use crate::hand::contacts::{
@@ -173,104 +174,18 @@ pub struct SynthGrasp {
     pub start: usize,
 }
 
-/// The object's signed distance on a regular grid (trilinear).
-struct SdfGrid {
-    origin: Vec3,
-    cell: f32,
-    dims: [usize; 3],
-    values: Vec<f32>,
-}
-
-impl SdfGrid {
-    fn build(object: &ObjectShape, cell: f32, pad: f32) -> Self {
-        let aabb = object.aabb();
-        let lo = aabb.mins - Vec3::splat(pad);
-        let ext = aabb.maxs - aabb.mins + Vec3::splat(2.0 * pad);
-        let cell = cell.max(ext.max_element() / 96.0);
-        let dims = [0, 1, 2].map(|a| (ext[a] / cell).ceil() as usize + 1);
-        let n = dims[0] * dims[1] * dims[2];
-        let values = (0..n)
-            .into_par_iter()
-            .map(|i| {
-                let (x, y, z) = (
-                    i % dims[0],
-                    (i / dims[0]) % dims[1],
-                    i / (dims[0] * dims[1]),
-                );
-                let p = lo + Vec3::new(x as f32, y as f32, z as f32) * cell;
-                object.query(p.to_array()).signed()
-            })
-            .collect();
-        Self {
-            origin: lo,
-            cell,
-            dims,
-            values,
-        }
-    }
-
-    /// Signed distance and its gradient; `None` outside the grid (outside the object).
-    fn sample(&self, p: Vec3) -> Option<(f32, Vec3)> {
-        let g = (p - self.origin) / self.cell;
-        let [nx, ny, nz] = self.dims;
-        if g.min_element() < 0.0
-            || g.x >= (nx - 1) as f32
-            || g.y >= (ny - 1) as f32
-            || g.z >= (nz - 1) as f32
-        {
-            return None;
-        }
-        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
-        let f = g - Vec3::new(i as f32, j as f32, k as f32);
-        let at =
-            |a: usize, b: usize, c: usize| self.values[(i + a) + nx * ((j + b) + ny * (k + c))];
-        let c000 = at(0, 0, 0);
-        let c100 = at(1, 0, 0);
-        let c010 = at(0, 1, 0);
-        let c110 = at(1, 1, 0);
-        let c001 = at(0, 0, 1);
-        let c101 = at(1, 0, 1);
-        let c011 = at(0, 1, 1);
-        let c111 = at(1, 1, 1);
-        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-        let c00 = lerp(c000, c100, f.x);
-        let c10 = lerp(c010, c110, f.x);
-        let c01 = lerp(c001, c101, f.x);
-        let c11 = lerp(c011, c111, f.x);
-        let c0 = lerp(c00, c10, f.y);
-        let c1 = lerp(c01, c11, f.y);
-        let v = lerp(c0, c1, f.z);
-        let dx = lerp(
-            lerp(c100 - c000, c110 - c010, f.y),
-            lerp(c101 - c001, c111 - c011, f.y),
-            f.z,
-        );
-        let dy = lerp(
-            lerp(c010 - c000, c110 - c100, f.x),
-            lerp(c011 - c001, c111 - c101, f.x),
-            f.z,
-        );
-        let dz = lerp(
-            lerp(c001 - c000, c101 - c100, f.x),
-            lerp(c011 - c010, c111 - c110, f.x),
-            f.y,
-        );
-        Some((v, Vec3::new(dx, dy, dz) / self.cell))
-    }
-}
-
 /// Pad points per finger group in the contact term.
 const GROUP_POINTS: usize = 16;
 
 /// The hand's fixed data for the energy.
-struct Prepared<'a> {
-    hand: &'a ShadowHand,
-    local: HandSurface,
+pub(super) struct Prepared<'a> {
+    pub(super) hand: &'a ShadowHand,
+    pub(super) local: HandSurface,
     /// Penetration points: indices into `local`.
-    pen: Vec<usize>,
+    pub(super) pen: Vec<usize>,
     /// Contact candidates per finger (the thumb first, then the other fingers and the palm
     /// by name), at most [`GROUP_POINTS`] each, indices into `local`.
-    groups: Vec<Vec<usize>>,
+    pub(super) groups: Vec<Vec<usize>>,
     spheres: Vec<LinkSphere>,
     /// Sphere pairs on non-adjacent links.
     pairs: Vec<(usize, usize)>,
@@ -279,7 +194,9 @@ struct Prepared<'a> {
 }
 
 impl<'a> Prepared<'a> {
-    fn new(hand: &'a ShadowHand, penetration_points: usize) -> Result<Self, GraspError> {
+    /// The hand's data with `penetration_points` penetration samples (farthest points; all
+    /// of them when it is at least their number).
+    pub(super) fn new(hand: &'a ShadowHand, penetration_points: usize) -> Result<Self, GraspError> {
         let urdf = &hand.urdf;
         let local = local_samples(urdf);
         let rest = hand.rest_vector();
@@ -288,6 +205,8 @@ impl<'a> Prepared<'a> {
         let n_pen = penetration_points.clamp(1, posed.points.len().max(1));
         let pen = if posed.points.is_empty() {
             Vec::new()
+        } else if n_pen == posed.points.len() {
+            (0..n_pen).collect()
         } else {
             fps(&posed.points, n_pen, 0).map_err(|e| GraspError::Mesh(e.to_string()))?
         };
@@ -342,11 +261,40 @@ impl<'a> Prepared<'a> {
             palm_centre,
         })
     }
+
+    /// `E_spen` at `poses` (Σ sphere overlaps of non-adjacent links, metres), its gradient
+    /// × `w_spen` pushed per link as `push(link, point, ∂E/∂point)`.
+    pub(super) fn self_penetration(
+        &self,
+        poses: &[Pose],
+        w_spen: f32,
+        push: &mut impl FnMut(usize, Vec3, Vec3),
+    ) -> f32 {
+        let centres: Vec<Vec3> = self
+            .spheres
+            .iter()
+            .map(|s| poses[s.link].transform_point(Vec3::from(s.centre)))
+            .collect();
+        let mut e = 0.0;
+        for &(a, b) in &self.pairs {
+            let (sa, sb) = (&self.spheres[a], &self.spheres[b]);
+            let delta = centres[a] - centres[b];
+            let d = delta.length();
+            let overlap = sa.radius + sb.radius - d;
+            if overlap > 0.0 && d > 1e-9 {
+                e += overlap;
+                let g = w_spen * delta / d;
+                push(sa.link, centres[a], -g);
+                push(sb.link, centres[b], g);
+            }
+        }
+        e
+    }
 }
 
 /// The object side of the energy.
-struct Target {
-    sdf: SdfGrid,
+struct Target<'a> {
+    sdf: SdfGrid<'a>,
     task: KdTree,
     task_points: Vec<[f32; 3]>,
     centre: Vec3,
@@ -359,7 +307,6 @@ struct Eval {
     grad: Vec<f32>,
 }
 
-#[allow(clippy::too_many_lines)] // the four terms, then the chain rule on their accumulators
 fn energy(
     prep: &Prepared,
     target: &Target,
@@ -368,7 +315,6 @@ fn energy(
     x: &[f32],
 ) -> Result<Eval, GraspError> {
     let hand = prep.hand;
-    let urdf = &hand.urdf;
     let poses = hand.link_poses(x)?;
     let n_links = poses.len();
     let mut force = vec![Vec3::ZERO; n_links];
@@ -412,23 +358,32 @@ fn energy(
             }
         }
     }
-    let centres: Vec<Vec3> = prep
-        .spheres
-        .iter()
-        .map(|s| poses[s.link].transform_point(Vec3::from(s.centre)))
-        .collect();
-    for &(a, b) in &prep.pairs {
-        let (sa, sb) = (&prep.spheres[a], &prep.spheres[b]);
-        let delta = centres[a] - centres[b];
-        let d = delta.length();
-        let overlap = sa.radius + sb.radius - d;
-        if overlap > 0.0 && d > 1e-9 {
-            terms.self_penetration += overlap;
-            let g = params.w_spen * delta / d;
-            push(sa.link, centres[a], -g);
-            push(sb.link, centres[b], g);
-        }
-    }
+    terms.self_penetration = prep.self_penetration(&poses, params.w_spen, &mut push);
+    let mut grad = chain_gradient(hand, &poses, x, force, torque);
+    terms.joint_limits = joint_limits(hand, x, params.w_joint, &mut grad);
+    let energy = terms.contact
+        + params.w_pen * terms.penetration
+        + params.w_spen * terms.self_penetration
+        + params.w_joint * terms.joint_limits;
+    Ok(Eval {
+        energy,
+        terms,
+        grad,
+    })
+}
+
+/// The gradient of an energy whose point terms were accumulated per link as `force` (Σ
+/// ∂E/∂p) and `torque` (Σ p × ∂E/∂p) through the kinematic chain (see the module docs),
+/// joint-limit term excluded ([`joint_limits`] adds it).
+pub(super) fn chain_gradient(
+    hand: &ShadowHand,
+    poses: &[Pose],
+    x: &[f32],
+    mut force: Vec<Vec3>,
+    mut torque: Vec<Vec3>,
+) -> Vec<f32> {
+    let urdf = &hand.urdf;
+    let n_links = poses.len();
     // Subtree sums, children after parents in `links`, so a reverse pass accumulates.
     for l in (1..n_links).rev() {
         if let Some(j) = urdf.links[l].parent_joint {
@@ -459,36 +414,35 @@ fn energy(
         );
         grad[3 + k] = w.dot(tau);
     }
-    let layout = hand.layout();
     for (qi, &j) in urdf.actuated.iter().enumerate() {
         let joint = &urdf.joints[j];
         let c = joint.child;
         let axis = poses[c].rotation * joint.axis;
         let o = poses[c].translation;
-        let d = 9 + qi;
-        grad[d] = axis.dot(torque[c] - o.cross(force[c]));
+        grad[9 + qi] = axis.dot(torque[c] - o.cross(force[c]));
+    }
+    grad
+}
+
+/// `E_joint` of `x` (Σ hinge violations, radians), its gradient × `w_joint` added to `grad`.
+pub(super) fn joint_limits(hand: &ShadowHand, x: &[f32], w_joint: f32, grad: &mut [f32]) -> f32 {
+    let layout = hand.layout();
+    let mut e = 0.0;
+    for d in 9..x.len() {
         let (lo, hi, q) = (layout.lower[d], layout.upper[d], x[d]);
         if q < lo {
-            terms.joint_limits += lo - q;
-            grad[d] -= params.w_joint;
+            e += lo - q;
+            grad[d] -= w_joint;
         } else if q > hi {
-            terms.joint_limits += q - hi;
-            grad[d] += params.w_joint;
+            e += q - hi;
+            grad[d] += w_joint;
         }
     }
-    let energy = terms.contact
-        + params.w_pen * terms.penetration
-        + params.w_spen * terms.self_penetration
-        + params.w_joint * terms.joint_limits;
-    Ok(Eval {
-        energy,
-        terms,
-        grad,
-    })
+    e
 }
 
 /// Re-orthonormalises the 6D block and clamps the joints and translation into the bounds.
-fn project(hand: &ShadowHand, x: &mut [f32]) {
+pub(super) fn project(hand: &ShadowHand, x: &mut [f32]) {
     let m = gs(&x[3..9]);
     x[3..6].copy_from_slice(&m.x_axis.to_array());
     x[6..9].copy_from_slice(&m.y_axis.to_array());
@@ -599,6 +553,81 @@ fn initial(
     hand.compose(&Pose::from_parts(t, rot), &q)
 }
 
+/// Adam on the normalised vector with an exponentially decaying step, then the projection
+/// ([`project`]): the optimiser of the synthesiser and the refinement.
+pub(super) struct Adam<'a> {
+    hand: &'a ShadowHand,
+    /// Half the range per dimension: the gradient's scale into normalised units.
+    scale: Vec<f32>,
+    m: Vec<f32>,
+    v: Vec<f32>,
+    it: usize,
+    iterations: usize,
+    step_size: f32,
+    final_step_size: f32,
+    beta1: f32,
+    beta2: f32,
+}
+
+impl<'a> Adam<'a> {
+    /// An optimiser for `iterations` steps from `step_size` down to `final_step_size`.
+    pub(super) fn new(
+        hand: &'a ShadowHand,
+        step_size: f32,
+        final_step_size: f32,
+        iterations: usize,
+    ) -> Self {
+        let layout = hand.layout();
+        let scale: Vec<f32> = layout
+            .lower
+            .iter()
+            .zip(&layout.upper)
+            .map(|(lo, hi)| 0.5 * (hi - lo))
+            .collect();
+        let dims = scale.len();
+        Self {
+            hand,
+            scale,
+            m: vec![0.0; dims],
+            v: vec![0.0; dims],
+            it: 0,
+            iterations,
+            step_size,
+            final_step_size,
+            beta1: 0.9,
+            beta2: 0.999,
+        }
+    }
+
+    /// The same with the moments' decays (defaults 0.9 and 0.999).
+    pub(super) fn with_betas(mut self, beta1: f32, beta2: f32) -> Self {
+        self.beta1 = beta1;
+        self.beta2 = beta2;
+        self
+    }
+
+    /// One step of `x` (physical units) down `grad` (physical units).
+    pub(super) fn step(&mut self, x: &mut Vec<f32>, grad: &[f32]) {
+        let (b1, b2, eps) = (self.beta1, self.beta2, 1e-8f32);
+        let layout = self.hand.layout();
+        let frac = self.it as f32 / self.iterations.max(2).saturating_sub(1) as f32;
+        let lr = self.step_size * (self.final_step_size / self.step_size).powf(frac);
+        let mut xn = layout.normalise(x);
+        self.it += 1;
+        let t = i32::try_from(self.it).unwrap_or(i32::MAX);
+        for d in 0..xn.len().min(grad.len()) {
+            let g = grad[d] * self.scale[d];
+            self.m[d] = b1 * self.m[d] + (1.0 - b1) * g;
+            self.v[d] = b2 * self.v[d] + (1.0 - b2) * g * g;
+            let mh = self.m[d] / (1.0 - b1.powi(t));
+            let vh = self.v[d] / (1.0 - b2.powi(t));
+            xn[d] -= lr * mh / (vh.sqrt() + eps);
+        }
+        *x = layout.denormalise(&xn);
+        project(self.hand, x);
+    }
+}
+
 /// One start: initialise, run Adam, re-score exactly.
 fn run_start(
     prep: &Prepared,
@@ -608,41 +637,19 @@ fn run_start(
     start: usize,
 ) -> Result<(SynthGrasp, f32), GraspError> {
     let hand = prep.hand;
-    let layout = hand.layout();
     let mut rng = ChaCha8Rng::seed_from_u64(start_seed(params.seed, start));
     let contacts = pick_contacts(prep, params.contact_points, &mut rng);
     let mut x = initial(prep, target, params, &mut rng);
     let initial_energy = energy(prep, target, params, &contacts, &x)?.energy;
-    let scale: Vec<f32> = layout
-        .lower
-        .iter()
-        .zip(&layout.upper)
-        .map(|(lo, hi)| 0.5 * (hi - lo))
-        .collect();
-    let dims = x.len();
-    let (mut m, mut v) = (vec![0.0f32; dims], vec![0.0f32; dims]);
-    let (b1, b2, eps) = (0.9f32, 0.999f32, 1e-8f32);
     let iters = params.iterations;
+    let mut adam = Adam::new(hand, params.step_size, params.final_step_size, iters);
     let mut best = (f32::INFINITY, x.clone());
-    for it in 0..iters {
+    for _ in 0..iters {
         let e = energy(prep, target, params, &contacts, &x)?;
         if e.energy < best.0 {
             best = (e.energy, x.clone());
         }
-        let frac = it as f32 / iters.max(2).saturating_sub(1) as f32;
-        let lr = params.step_size * (params.final_step_size / params.step_size).powf(frac);
-        let mut xn = layout.normalise(&x);
-        let t = (it + 1) as i32;
-        for d in 0..dims {
-            let g = e.grad[d] * scale[d];
-            m[d] = b1 * m[d] + (1.0 - b1) * g;
-            v[d] = b2 * v[d] + (1.0 - b2) * g * g;
-            let mh = m[d] / (1.0 - b1.powi(t));
-            let vh = v[d] / (1.0 - b2.powi(t));
-            xn[d] -= lr * mh / (vh.sqrt() + eps);
-        }
-        x = layout.denormalise(&xn);
-        project(hand, &mut x);
+        adam.step(&mut x, &e.grad);
     }
     let e = energy(prep, target, params, &contacts, &x)?;
     if e.energy < best.0 {
@@ -717,11 +724,11 @@ fn score(
     })
 }
 
-fn target(
-    object: &ObjectShape,
+fn target<'a>(
+    object: &'a ObjectShape,
     task_points: &[[f32; 3]],
     params: &SynthParams,
-) -> Result<Target, GraspError> {
+) -> Result<Target<'a>, GraspError> {
     let task_points = if task_points.is_empty() {
         match object.mesh() {
             Some(mesh) => {
@@ -739,7 +746,7 @@ fn target(
     }
     let aabb = object.aabb();
     Ok(Target {
-        sdf: SdfGrid::build(object, params.sdf_cell, 0.02),
+        sdf: SdfGrid::new(object, params.sdf_cell, 0.02, 96),
         task: KdTree::new(&task_points),
         task_points,
         centre: (aabb.mins + aabb.maxs) * 0.5,

@@ -33,6 +33,7 @@ use crate::flowgrasp::{
 };
 use crate::generate::GenerateOutput;
 use crate::generate::prior::FittedPrior;
+use crate::grasp::refine::{RefineAgainst, RefineParams, refine};
 use crate::grasp::synth::{SynthParams, synthesise};
 use crate::grasp::{
     Diversity, GraspError, GraspMetrics, MetricParams, ObjectShape, PhysicsObject, PhysicsParams,
@@ -65,6 +66,10 @@ pub struct GraspParams {
     pub physics: bool,
     /// Contact threshold and penetration lattice of the metrics.
     pub metrics: MetricParams,
+    /// The refinement of the sampled grasps against the object (on by default, 30
+    /// iterations; `iterations: 0` turns it off). The Shadow hand only: another hand's grasps
+    /// are left as sampled, with a warning.
+    pub refine: RefineParams,
 }
 
 impl Default for GraspParams {
@@ -79,6 +84,7 @@ impl Default for GraspParams {
             synthesiser: false,
             physics: false,
             metrics: MetricParams::default(),
+            refine: RefineParams::default(),
         }
     }
 }
@@ -473,6 +479,19 @@ pub struct EvaluatedGrasp {
     pub penetrating_points: Vec<[f32; 3]>,
 }
 
+/// What the refinement did to a run's grasps.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RefineReport {
+    /// Iterations per grasp.
+    pub iterations: usize,
+    /// What it refined against: `mesh` (the given object) or `cloud` (the shape's points).
+    pub against: ObjectKind,
+    /// The refinement energy (`grasp::refine`), mean over the grasps, as sampled.
+    pub energy_before: f32,
+    /// The same after the last iteration.
+    pub energy_after: f32,
+}
+
 /// Stage 9's result. Its JSON (what a session fingerprints) holds the grasps and their
 /// metrics; the flow, the hand, the shape and the timings ride along for the views.
 #[derive(Clone, Serialize)]
@@ -503,8 +522,10 @@ pub struct GraspOutput {
     pub diversity: Diversity,
     /// The physics parameters, when the simulated tests ran.
     pub physics: Option<PhysicsParams>,
-    /// The sampled flow: every ODE state of every grasp (model frame, normalised) and the
-    /// final grasps (object frame).
+    /// What the refinement did (`None`: it did not run).
+    pub refinement: Option<RefineReport>,
+    /// The sampled flow: every ODE state of every grasp (model frame, normalised), the
+    /// refinement's iterates and the final grasps (object frame).
     #[serde(skip)]
     pub flow: Flow,
     /// The hand.
@@ -522,6 +543,9 @@ pub struct GraspOutput {
     /// Sampling time, ms.
     #[serde(skip)]
     pub sample_ms: f64,
+    /// Refinement time, ms (0 when it did not run).
+    #[serde(skip)]
+    pub refine_ms: f64,
 }
 
 impl std::fmt::Debug for GraspOutput {
@@ -673,6 +697,16 @@ pub fn grasp(
     let t1 = Instant::now();
     let flow = model.sample(&cond, &params.sample())?.in_frame(frame);
     let sample_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let t2 = Instant::now();
+    let shape_object;
+    let refine_object = if params.refine.against == RefineAgainst::Shape && object.is_mesh() {
+        shape_object = ObjectShape::from_cloud(target.shape).map_err(metrics_err)?;
+        &shape_object
+    } else {
+        object
+    };
+    let (flow, refinement) = refine_flow(model, refine_object, flow, &params.refine)?;
+    let refine_ms = t2.elapsed().as_secs_f64() * 1e3;
     let physics_params = PhysicsParams::default();
     let physics = if params.physics {
         Some(PhysicsObject::from_object(object).map_err(metrics_err)?)
@@ -749,13 +783,48 @@ pub fn grasp(
         summary,
         diversity,
         physics: physics.map(|_| physics_params),
+        refinement,
         flow,
         hand,
         shape: Arc::new(shape),
         object: target.object.map(|o| Arc::clone(&o.mesh)),
         encode_ms,
         sample_ms,
+        refine_ms,
     })
+}
+
+/// The flow with its grasps refined against `object` (`grasp::refine`), and the report;
+/// unchanged when the refinement is off or the hand is not the Shadow hand (warned).
+fn refine_flow(
+    model: &dyn GraspModel,
+    object: &ObjectShape,
+    flow: Flow,
+    params: &RefineParams,
+) -> Result<(Flow, Option<RefineReport>), StageError> {
+    if params.iterations == 0 {
+        return Ok((flow, None));
+    }
+    let Some(shadow) = model.shadow() else {
+        tracing::warn!("grasp refinement poses the Shadow hand only; the grasps stay as sampled");
+        return Ok((flow, None));
+    };
+    let r = refine(shadow, object, &flow.grasps, params)
+        .map_err(|e| StageError::Grasp(GraspStageError::Metrics(e)))?;
+    #[allow(clippy::cast_precision_loss)] // K is small
+    let mean =
+        |e: Option<&Vec<f32>>| e.map_or(0.0, |e| e.iter().sum::<f32>() / e.len().max(1) as f32);
+    let report = RefineReport {
+        iterations: r.iterates.len(),
+        against: if object.is_mesh() {
+            ObjectKind::Mesh
+        } else {
+            ObjectKind::Cloud
+        },
+        energy_before: mean(r.energies.first()),
+        energy_after: mean(r.energies.last()),
+    };
+    Ok((flow.with_refinement(r.iterates), Some(report)))
 }
 
 /// The object file a front end names, read (with `scale` applied) and prepared.

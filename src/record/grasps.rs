@@ -1,5 +1,6 @@
 //! Sampled grasps on the entity tree (stage 9, `grasp`): the shape and its task region, each
-//! grasp's hand, the flow on the `ode_step` timeline, the metrics as scalars.
+//! grasp's hand, the flow and then its refinement on the `ode_step` timeline, the metrics
+//! as scalars.
 //!
 //! The flow is kept small: every step logs the palms of all K grasps as points
 //! ([`paths::GRASP_PALMS`]), every hand as a quarter of its surface samples (512 points,
@@ -19,6 +20,11 @@ use crate::render::color::{ColorBy, MASK_SELECTED};
 
 /// Every how many of the hand's surface samples go into its per-step point cloud.
 const HAND_POINT_STRIDE: usize = 4;
+
+/// Every how many refinement iterations the first `flow_hands` hands are logged as meshes
+/// (their points are logged at every one): 40 iterations of a mesh took a 20-grasp
+/// recording from 13 to 33 MB.
+const REFINE_MESH_EVERY: usize = 5;
 
 /// What [`GraspLogger::log`] records.
 #[derive(Clone, Copy)]
@@ -119,8 +125,8 @@ impl GraspLogger {
     }
 
     /// Logs the scene at stage 9 (`grasp`): `world/input` (the shape coloured by its task
-    /// mask), `world/input/task`, `world/truth` (the object mesh), then for ODE step
-    /// 0..=steps the palms of every grasp at `grasps/palms`, each hand's surface points at
+    /// mask), `world/input/task`, `world/truth` (the object mesh), then for `ode_step`
+    /// 0..=steps (the flow) and steps+1..=steps+R (the refinement's R iterations) the palms of every grasp at `grasps/palms`, each hand's surface points at
     /// `grasps/{k}/hand_points` and the hand meshes of the first `flow_hands` grasps at
     /// `grasps/{k}/hand`; at the last step every hand mesh; the metrics at
     /// `grasps/{k}/{name}` and the summary at `metrics/grasp/{name}`. Leaves `ode_step` at
@@ -166,7 +172,8 @@ impl GraspLogger {
             )?;
         }
         let flow = scene.flow;
-        let last = flow.steps();
+        // The ODE's states, then the refinement's iterates (when the grasps were refined).
+        let last = flow.frames();
         let translation = scene.hand.layout().block(BlockKind::Translation).cloned();
         for step in 0..=last {
             rec.set_time(Timeline::OdeStep, i64::try_from(step).unwrap_or(i64::MAX));
@@ -181,6 +188,10 @@ impl GraspLogger {
                     .collect();
                 rec.log_positions(paths::GRASP_PALMS, &palms, MASK_SELECTED, Some(0.004))?;
             }
+            // Of the refinement's iterations only every REFINE_MESH_EVERY-th carries meshes.
+            let mesh_step = flow
+                .refine_iteration(step)
+                .is_none_or(|i| i % REFINE_MESH_EVERY == 0);
             for (k, x) in xs.iter().enumerate() {
                 let entity = paths::grasp_hand(k);
                 let color = candidate_color(k);
@@ -194,7 +205,7 @@ impl GraspLogger {
                     .copied()
                     .collect();
                 rec.log_positions(&paths::grasp_hand_points(k), &sparse, color, Some(0.002))?;
-                if k < self.flow_hands || step == last {
+                if (k < self.flow_hands && mesh_step) || step == last {
                     let mesh = scene
                         .hand
                         .posed_mesh(&x)

@@ -34,7 +34,7 @@ use crate::pipeline::grasp::{EvaluatedGrasp, FlowGraspModel, GraspModel as _, Gr
 
 /// Layer names of the panel's results (fixed, so Rerun entities stay put).
 pub mod names {
-    /// The selected grasp's hand (at the selected ODE step).
+    /// The selected grasp's hand (at the selected step: of the flow, then of the refinement).
     pub const HAND: &str = "grasp: hand";
     /// Hand points within the contact threshold of the surface.
     pub const CONTACTS: &str = "grasp: contact points";
@@ -166,7 +166,8 @@ pub enum GraspCommand {
     Run,
     /// Show grasp `i` of the list (in run order: FlowGrasp's, then the synthesiser's).
     Select(usize),
-    /// Show the selected grasp at ODE step `s` (`None`: the final pose).
+    /// Show the selected grasp at step `s` of [`crate::flowgrasp::Flow::physical_at`] (the
+    /// ODE's, then the refinement's; `None`: the final pose).
     SetStep(Option<usize>),
     /// Order the list.
     Sort(GraspSort),
@@ -247,7 +248,7 @@ impl GraspPanel {
         self.error.as_deref()
     }
 
-    /// The selected grasp (index into [`GraspPanelResult::grasps`]) and ODE step.
+    /// The selected grasp (index into [`GraspPanelResult::grasps`]) and step.
     #[must_use]
     pub fn selection(&self) -> (usize, Option<usize>) {
         (self.selected, self.step)

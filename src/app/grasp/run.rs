@@ -140,8 +140,8 @@ impl GraspPanel {
                 }
             }
             GraspCommand::SetStep(s) => {
-                let steps = self.result.as_ref().map_or(0, |r| r.flow.steps());
-                self.step = s.filter(|&s| s < steps);
+                let frames = self.result.as_ref().map_or(0, |r| r.flow.frames());
+                self.step = s.filter(|&s| s < frames);
                 self.refresh_layers(host);
             }
             GraspCommand::Sort(by) => self.sort = by,

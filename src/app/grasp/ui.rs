@@ -1,4 +1,5 @@
-//! The panel's drawing: stage 9's parameters, the sortable list, the ODE-step scrubber.
+//! The panel's drawing: stage 9's parameters, the sortable list, the step scrubber (the
+//! flow's ODE steps, then the refinement's iterations).
 
 use super::{GraspCommand, GraspPanel, GraspSort, PanelContext, UpAxis, push};
 use crate::app::command::Command;
@@ -43,6 +44,17 @@ impl GraspPanel {
                 ui.end_row();
                 ui.label("seed");
                 ui.add(egui::DragValue::new(&mut p.seed));
+                ui.end_row();
+                ui.label("refinement").on_hover_text(
+                    "Iterations of the refinement against the object after sampling \
+                     (penetration, contact, self-collision, joint limits); 0: the grasps as \
+                     sampled",
+                );
+                ui.add(
+                    egui::DragValue::new(&mut p.refine.iterations)
+                        .range(0..=500)
+                        .suffix(" iterations"),
+                );
                 ui.end_row();
                 ui.label("up axis").on_hover_text(
                     "The shape's up direction. The shipped model was trained on objects \
@@ -176,17 +188,22 @@ impl GraspPanel {
             return;
         }
         ui.separator();
-        let steps = r.flow.steps();
-        let mut s = self.step.unwrap_or(steps);
+        let frames = r.flow.frames();
+        let mut s = self.step.unwrap_or(frames);
         let changed = ui
-            .add(egui::Slider::new(&mut s, 0..=steps).text("ODE step"))
+            .add(egui::Slider::new(&mut s, 0..=frames).text("step"))
             .on_hover_text(
-                "Scrub the selected grasp along its flow: 0 is the noise x₀, the last step \
-                 the final grasp",
+                "Scrub the selected grasp along its flow and then its refinement: 0 is the \
+                 noise x₀, the ODE's last step the grasp as sampled, the last step the \
+                 refined grasp",
             )
             .changed();
+        ui.label(match r.flow.refine_iteration(s) {
+            Some(i) => format!("refinement iteration {i} of {}", r.flow.refined.len()),
+            None => format!("ODE step {s} of {}", r.flow.steps()),
+        });
         if changed {
-            push(out, GraspCommand::SetStep((s < steps).then_some(s)));
+            push(out, GraspCommand::SetStep((s < frames).then_some(s)));
         }
     }
 }
