@@ -429,6 +429,10 @@ fn reference_grasps_are_measured_beside_ours_and_flag_ours_when_worse() {
             s(run),
             "--grasps",
             "4",
+            // As sampled: refined, all four can be as good as the best (0 cm, 100 %), and
+            // the comparison needs a reference that is better.
+            "--refine",
+            "0",
             "--no-thumbnails",
             "--json",
         ];

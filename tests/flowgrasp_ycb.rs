@@ -289,3 +289,69 @@ fn flowgrasp_on_the_ycb_test_meshes() {
         mean(&g, 3)
     );
 }
+
+/// The six-direction test (issue 16 §2) on the YCB test meshes: 10 grasps per object for its
+/// `hold` task, sampled and refined, each simulated against the mesh's convex decomposition.
+/// A measurement, not a bar (issue 16's 80 % is not reached):
+/// `cargo test --test flowgrasp_ycb -- --ignored --nocapture six_direction` (≈ 6 min).
+#[test]
+#[ignore = "a measurement of several minutes; run it by name"]
+fn six_direction_success_on_the_ycb_test_meshes() {
+    use tosc::grasp::{PhysicsObject, PhysicsParams, simulate_displacement, six_direction_test};
+    use tosc::hand::HandModel;
+    let hand = ShadowHand::load_default().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models");
+    let model = FlowGrasp::load(&root, &Backend::Tract, &hand).unwrap();
+    let physics = PhysicsParams::default();
+    let (mut sampled, mut refined) = (Vec::new(), Vec::new());
+    println!(
+        "| object | sampled success % | displacement cm | refined success % | displacement cm |"
+    );
+    println!("| --- | ---: | ---: | ---: | ---: |");
+    for c in cases().iter().filter(|c| c.intent == Intent::Hold) {
+        let object = PhysicsObject::from_object(&c.object).unwrap();
+        let t = model.embed_text(c.sentence, None).unwrap();
+        let cond = model.encode(&c.points, &c.mask, &t).unwrap();
+        let params = SampleParams {
+            k: 10,
+            ..SampleParams::default()
+        };
+        let flow = model.sample(&cond, &params).unwrap();
+        let r = refine(&hand, &c.object, &flow.grasps, &RefineParams::default()).unwrap();
+        let test = |xs: &[Vec<f32>]| {
+            let (mut ok, mut disp) = (0usize, 0.0f64);
+            for x in xs {
+                let pieces = hand.solid_pieces(x).unwrap();
+                ok += usize::from(six_direction_test(&object, &pieces, &physics).success);
+                disp += f64::from(simulate_displacement(&object, &pieces, &physics)) * 100.0;
+            }
+            let n = xs.len() as f64;
+            (100.0 * ok as f64 / n, disp / n)
+        };
+        let (a, b) = (test(&flow.grasps), test(r.grasps().unwrap()));
+        println!(
+            "| {} | {:.0} | {:.2} | {:.0} | {:.2} |",
+            c.id, a.0, a.1, b.0, b.1
+        );
+        sampled.push(a);
+        refined.push(b);
+    }
+    let ci = |v: &[(f64, f64)], k: usize, seed: u64| {
+        let x: Vec<f64> = v.iter().map(|p| if k == 0 { p.0 } else { p.1 }).collect();
+        bootstrap_mean(&x, seed)
+    };
+    for (name, v) in [("sampled", &sampled), ("refined", &refined)] {
+        let (s, d) = (ci(v, 0, 51), ci(v, 1, 52));
+        println!(
+            "{name}: six-direction success {:.1} % [{:.1}, {:.1}], displacement {:.2} cm [{:.2}, {:.2}] over {} objects",
+            s.mean,
+            s.lo,
+            s.hi,
+            d.mean,
+            d.lo,
+            d.hi,
+            v.len()
+        );
+    }
+    assert_eq!(sampled.len(), 18);
+}
