@@ -127,8 +127,8 @@ fn grasps_on_a_cloud_with_metrics_layers_and_a_scrubbable_flow() {
     assert!(depths.windows(2).all(|w| w[0] <= w[1]), "{depths:?}");
 }
 
-/// The up axis: on a cloud without a pipeline run, auto is +y; a chosen axis turns the
-/// grasps (the palm positions) with it.
+/// The up axis: on a cloud without a pipeline run, auto finds it from the shape; a chosen
+/// axis turns the grasps (the palm positions) with it.
 #[test]
 fn the_up_axis_turns_the_grasps() {
     let mut app = InspectorApp::new(AppState::default(), None);
@@ -143,16 +143,18 @@ fn the_up_axis_turns_the_grasps() {
     edit(&mut app, |p| p.set_sample(&params));
     grasp(&mut app, GraspCommand::Run);
     let r = app.grasp_run().result().expect("a result");
-    assert_eq!(r.up.1, "default");
-    assert_eq!(r.up.0, [0.0, 1.0, 0.0]);
+    // Without a pipeline run nor a chosen axis, the shape's resting faces give it: this
+    // mug (PyBullet's, z up) stands on its base.
+    assert_eq!(r.up.1, "resting face");
+    assert!(r.up.0[2] > 0.999, "{:?}", r.up.0);
     let auto: Vec<Vec<f32>> = r.grasps.iter().map(|g| g.vector.clone()).collect();
-    edit(&mut app, |p| p.up = UpAxis::PosZ.direction());
-    assert_eq!(UpAxis::of(app.state.pipeline.params.grasp.up), UpAxis::PosZ);
+    edit(&mut app, |p| p.up = UpAxis::PosY.direction());
+    assert_eq!(UpAxis::of(app.state.pipeline.params.grasp.up), UpAxis::PosY);
     grasp(&mut app, GraspCommand::Run);
     assert!(errors(&app).is_empty(), "{:?}", errors(&app));
     let r = app.grasp_run().result().expect("a result");
     assert_eq!(r.up.1, "chosen");
-    assert!((r.up.0[2] - 1.0).abs() < 1e-6, "{:?}", r.up.0);
+    assert!((r.up.0[1] - 1.0).abs() < 1e-6, "{:?}", r.up.0);
     let turned: Vec<Vec<f32>> = r.grasps.iter().map(|g| g.vector.clone()).collect();
     assert_ne!(auto, turned);
     for g in &r.grasps {
@@ -217,4 +219,31 @@ fn a_painted_selection_is_the_task_region_and_a_bad_model_is_an_error() {
     // Only the bad model's error was logged.
     assert_eq!(errors(&app).len(), 1, "{:?}", errors(&app));
     assert_eq!(task(&app), n);
+}
+
+/// *Simulate* runs the six-direction test and the displacement on every grasp, and the
+/// summary carries the success rate the panel shows.
+#[test]
+fn simulated_grasps_carry_their_success() {
+    let mut app = InspectorApp::new(AppState::default(), None);
+    app.push(Command::Open(vec![MUG.into()]));
+    app.apply_commands(true);
+    grasp(&mut app, GraspCommand::SetModel(Some(MODEL.into())));
+    edit(&mut app, |p| {
+        p.k = 2;
+        p.steps = 2;
+        p.physics = true;
+    });
+    grasp(&mut app, GraspCommand::Run);
+    assert!(errors(&app).is_empty(), "{:?}", errors(&app));
+    let r = app.grasp_run().result().expect("a result");
+    let success = r
+        .summary
+        .six_direction_success_percent
+        .expect("a success rate");
+    assert!((0.0..=100.0).contains(&success));
+    assert!(r.summary.mean_displacement_cm.is_some());
+    for g in &r.grasps {
+        assert!(g.metrics.six_direction.is_some() && g.metrics.displacement_cm.is_some());
+    }
 }

@@ -296,6 +296,8 @@ fn an_object_on_its_side_gets_the_upright_grasps_turned() {
                 mask: &h.mask,
                 task: &h.sentence,
                 prior_up: None,
+                gravity_up: None,
+                up_model: None,
                 object: Some(object),
             };
             // The sampler's frame alone: the refinement's grid is axis-aligned, so refined

@@ -297,17 +297,35 @@ fn flowgrasp_on_the_ycb_test_meshes() {
 #[test]
 #[ignore = "a measurement of several minutes; run it by name"]
 fn six_direction_success_on_the_ycb_test_meshes() {
+    use std::fmt::Write as _;
     use tosc::grasp::{PhysicsObject, PhysicsParams, simulate_displacement, six_direction_test};
     use tosc::hand::HandModel;
     let hand = ShadowHand::load_default().unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models");
     let model = FlowGrasp::load(&root, &Backend::Tract, &hand).unwrap();
     let physics = PhysicsParams::default();
-    let (mut sampled, mut refined) = (Vec::new(), Vec::new());
+    // The hand closing on its contacts before the forces act (`PhysicsParams::squeeze`).
+    let squeezed = |m: f32| PhysicsParams {
+        squeeze: m,
+        ..PhysicsParams::default()
+    };
+    let variants = [
+        ("sampled", false, physics),
+        ("refined", true, physics),
+        ("sampled, squeeze 3 mm", false, squeezed(0.003)),
+        ("refined, squeeze 3 mm", true, squeezed(0.003)),
+        ("refined, squeeze 5 mm", true, squeezed(0.005)),
+    ];
+    let mut results: Vec<Vec<(f64, f64)>> = vec![Vec::new(); variants.len()];
     println!(
-        "| object | sampled success % | displacement cm | refined success % | displacement cm |"
+        "| object | {} |",
+        variants
+            .iter()
+            .map(|v| format!("{} success % | displacement cm", v.0))
+            .collect::<Vec<_>>()
+            .join(" | ")
     );
-    println!("| --- | ---: | ---: | ---: | ---: |");
+    println!("| --- |{}", " ---: | ---: |".repeat(variants.len()));
     for c in cases().iter().filter(|c| c.intent == Intent::Hold) {
         let object = PhysicsObject::from_object(&c.object).unwrap();
         let t = model.embed_text(c.sentence, None).unwrap();
@@ -318,29 +336,34 @@ fn six_direction_success_on_the_ycb_test_meshes() {
         };
         let flow = model.sample(&cond, &params).unwrap();
         let r = refine(&hand, &c.object, &flow.grasps, &RefineParams::default()).unwrap();
-        let test = |xs: &[Vec<f32>]| {
+        let test = |xs: &[Vec<f32>], physics: &PhysicsParams| {
             let (mut ok, mut disp) = (0usize, 0.0f64);
             for x in xs {
                 let pieces = hand.solid_pieces(x).unwrap();
-                ok += usize::from(six_direction_test(&object, &pieces, &physics).success);
-                disp += f64::from(simulate_displacement(&object, &pieces, &physics)) * 100.0;
+                ok += usize::from(six_direction_test(&object, &pieces, physics).success);
+                disp += f64::from(simulate_displacement(&object, &pieces, physics)) * 100.0;
             }
             let n = xs.len() as f64;
             (100.0 * ok as f64 / n, disp / n)
         };
-        let (a, b) = (test(&flow.grasps), test(r.grasps().unwrap()));
-        println!(
-            "| {} | {:.0} | {:.2} | {:.0} | {:.2} |",
-            c.id, a.0, a.1, b.0, b.1
-        );
-        sampled.push(a);
-        refined.push(b);
+        let mut row = format!("| {} |", c.id);
+        for (v, out) in variants.iter().zip(&mut results) {
+            let xs = if v.1 {
+                r.grasps().unwrap()
+            } else {
+                &flow.grasps
+            };
+            let (s, d) = test(xs, &v.2);
+            let _ = write!(row, " {s:.0} | {d:.2} |");
+            out.push((s, d));
+        }
+        println!("{row}");
     }
     let ci = |v: &[(f64, f64)], k: usize, seed: u64| {
         let x: Vec<f64> = v.iter().map(|p| if k == 0 { p.0 } else { p.1 }).collect();
         bootstrap_mean(&x, seed)
     };
-    for (name, v) in [("sampled", &sampled), ("refined", &refined)] {
+    for ((name, ..), v) in variants.iter().zip(&results) {
         let (s, d) = (ci(v, 0, 51), ci(v, 1, 52));
         println!(
             "{name}: six-direction success {:.1} % [{:.1}, {:.1}], displacement {:.2} cm [{:.2}, {:.2}] over {} objects",
@@ -353,5 +376,5 @@ fn six_direction_success_on_the_ycb_test_meshes() {
             v.len()
         );
     }
-    assert_eq!(sampled.len(), 18);
+    assert_eq!(results[0].len(), 18);
 }

@@ -257,8 +257,8 @@ fn up_axis_turns_the_grasps_with_the_shape() {
     turned.attributes.remove("normal");
     let path = dir.path().join("turned.ply");
     tosc::cloud::io::write_cloud(&path, &turned).unwrap();
-    let run = |shape: &Path, up: &str| {
-        json_of(&tosc(&[
+    let run_with = |shape: &Path, up: &[&str]| {
+        let mut args = vec![
             "grasp",
             shape.to_str().unwrap(),
             "--task",
@@ -267,18 +267,42 @@ fn up_axis_turns_the_grasps_with_the_shape() {
             model.to_str().unwrap(),
             "-k",
             "3",
-            "--up",
-            up,
             // The sampler's frame alone: the refinement's grid is axis-aligned, so refined
             // grasps of a turned shape differ by its interpolation.
             "--refine",
             "0",
             "--json",
             "-q",
-        ]))
+        ];
+        args.extend_from_slice(up);
+        json_of(&tosc(&args))
     };
+    let run = |shape: &Path, up: &str| run_with(shape, &["--up", up]);
     let a = run(&mug_partial(), "y");
     let b = run(&path, "z");
+    assert_eq!(b["up_source"], "given");
+    // Gravity from a scan's camera file stands in for --up, and gives the same grasps.
+    let camera = dir.path().join("scan.json");
+    std::fs::write(&camera, r#"{"camera": {}, "up": [0, 0, 2]}"#).unwrap();
+    let c = run_with(&path, &["--sensor", camera.to_str().unwrap()]);
+    assert_eq!(c["up_source"], "gravity");
+    assert_eq!(c["grasps"], b["grasps"]);
+    // Without either the shape's resting faces give it, and the report says so.
+    let d = run_with(&path, &[]);
+    assert_eq!(d["up_source"], "shape");
+    let bad_camera = dir.path().join("bad.json");
+    std::fs::write(&bad_camera, r#"{"up": [0, 0, 0]}"#).unwrap();
+    let bad = tosc(&[
+        "grasp",
+        path.to_str().unwrap(),
+        "--task",
+        "t",
+        "--sensor",
+        bad_camera.to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("bad.json") && err.contains("zero"), "{err}");
     let up: Vec<f64> = b["up"]
         .as_array()
         .unwrap()

@@ -58,6 +58,8 @@ fn penetration_on_a_cloud_is_within_2_mm_of_the_mesh_on_ycb() {
             mask: &mask,
             task: &task,
             prior_up: None,
+            gravity_up: None,
+            up_model: None,
             object: None,
         };
         let out = grasp(Some(model.as_ref()), &target, &params).unwrap();

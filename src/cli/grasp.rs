@@ -19,9 +19,10 @@ use crate::geom::sampling::sample_mesh;
 use crate::grasp::refine::RefineParams;
 use crate::grasp::{Diversity, GraspMetrics, MetricParams, PhysicsParams, Summary};
 use crate::models::Backend;
+use crate::pipeline::ShapeModel;
 use crate::pipeline::grasp::{
     FlowGraspModel, GraspModelSpec, GraspObject, GraspOutput, GraspParams, GraspTarget,
-    RefineReport, grasp,
+    RefineReport, UpSource, grasp,
 };
 use crate::record::GraspLogger;
 use crate::shapes::lexicon::task_parts;
@@ -88,9 +89,14 @@ pub struct GraspArgs {
     pub seed: Option<u64>,
     /// SHAPE's up axis: `x`, `y`, `z`, `-x`, `-y`, `-z` or `X,Y,Z`. The shipped model was
     /// trained on objects standing along +y; a shape standing along another axis (a z-up
-    /// scan) is turned upright to encode it and the grasps are turned back.
-    #[arg(long, default_value = "y")]
-    pub up: UpFrame,
+    /// scan) is turned upright to encode it and the grasps are turned back. Default: found
+    /// (gravity from `--sensor`, a table under the object, else the resting face of the
+    /// shape in which the DAE finds it most plausible); the report says which.
+    #[arg(long)]
+    pub up: Option<UpFrame>,
+    /// The scan's camera file: its `"up"` is gravity's up in SHAPE's frame.
+    #[arg(long, value_name = "FILE")]
+    pub sensor: Option<PathBuf>,
     /// `shadow` (bundled) or `mano:FILE.npz`; the model must be trained for it.
     #[arg(long, default_value = "shadow")]
     pub hand: String,
@@ -161,6 +167,8 @@ struct Report {
     task_region: TaskRegion,
     /// SHAPE's up axis (the model's +y in the object frame).
     up: [f32; 3],
+    /// Where it came from.
+    up_source: UpSource,
     /// The shape's bounding-box centre in the model's frame (translations of `flow.npy`
     /// are relative to it).
     centre: [f32; 3],
@@ -383,7 +391,7 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     let object = object(g, a, shape_mesh)?;
     // Every flag given overrides the stage's defaults; the rest stay as they are.
     let mut params = GraspParams {
-        up: Some(a.up.up()),
+        up: a.up.map(|u| u.up()),
         physics: a.physics,
         ..GraspParams::default()
     };
@@ -395,11 +403,25 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
     let m = &mut params.metrics;
     m.contact_threshold = a.contact_threshold.unwrap_or(m.contact_threshold);
     m.voxel_pitch = a.voxel.unwrap_or(m.voxel_pitch);
+    let gravity_up = a.sensor.as_deref().map(sensor_up).transpose()?;
+    // The DAE chooses among the shape's resting faces when nothing else gives the up axis;
+    // a DAE that cannot load leaves +y, with a warning.
+    let dae = (params.up.is_none() && gravity_up.is_none())
+        .then(|| match crate::models::dae::Dae::load_default() {
+            Ok(d) => Some(d),
+            Err(e) => {
+                tracing::warn!("no DAE to find the up axis with ({e}); +y is assumed");
+                None
+            }
+        })
+        .flatten();
     let target = GraspTarget {
         shape: &shape,
         mask: &mask,
         task: &a.task,
         prior_up: None,
+        gravity_up,
+        up_model: dae.as_ref().map(|d| d as &dyn ShapeModel),
         object: object.as_ref(),
     };
     let out = grasp(Some(&model), &target, &params)
@@ -413,6 +435,7 @@ pub(super) fn run(g: &GlobalArgs, a: &GraspArgs) -> anyhow::Result<()> {
         params: params.sample(),
         task_region: region,
         up: out.up,
+        up_source: out.up_source,
         centre: out.centre,
         object_kind: match out.against {
             crate::pipeline::grasp::ObjectKind::Mesh => "mesh",
@@ -492,8 +515,15 @@ fn text(r: &Report) -> String {
     );
     let _ = writeln!(
         s,
-        "up axis ({:.2}, {:.2}, {:.2}); metrics against the {} ({:.2} cm³); encode {:.1} ms, sample {:.1} ms",
-        r.up[0], r.up[1], r.up[2], r.object_kind, r.object_volume_cm3, r.encode_ms, r.sample_ms
+        "up axis ({:.2}, {:.2}, {:.2}), {}; metrics against the {} ({:.2} cm³); encode {:.1} ms, sample {:.1} ms",
+        r.up[0],
+        r.up[1],
+        r.up[2],
+        r.up_source.describe(),
+        r.object_kind,
+        r.object_volume_cm3,
+        r.encode_ms,
+        r.sample_ms
     );
     let _ = writeln!(s, "{}", refine_line(r.refinement.as_ref(), r.refine_ms));
     let _ = writeln!(
@@ -521,4 +551,14 @@ fn text(r: &Report) -> String {
     }
     super::grasp_metrics::summary_text(&mut s, &r.summary, &r.diversity);
     s
+}
+
+/// Gravity's up from a scan's camera file (its `"up"`).
+fn sensor_up(path: &Path) -> anyhow::Result<[f32; 3]> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("--sensor: cannot read {}", path.display()))?;
+    let json: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("--sensor: {} is not JSON", path.display()))?;
+    crate::geom::camera::sensor_up(&json)
+        .map_err(|why| anyhow::anyhow!("--sensor: {}: {why}", path.display()))
 }

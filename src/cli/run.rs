@@ -71,6 +71,9 @@ pub struct RunArgs {
     /// Refinement iterations of the grasps against the object (default 40; 0: as sampled).
     #[arg(long, value_name = "N", requires = "grasps")]
     pub refine: Option<usize>,
+    /// Simulate the grasps: displacement under gravity and the six-direction test.
+    #[arg(long, requires = "grasps")]
+    pub physics: bool,
     /// Write every stage's clouds (PLY with masks), the depth image and report.json here.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
@@ -287,6 +290,21 @@ fn parse_sensor(spec: &str) -> anyhow::Result<[f32; 3]> {
         .map_err(|why| anyhow::anyhow!("--sensor: {}: {why}", path.display()))
 }
 
+/// Gravity's up in a `--sensor` camera file, when it is a file that has one.
+fn sensor_file_up(spec: &str) -> anyhow::Result<Option<[f32; 3]>> {
+    let Ok(text) = std::fs::read_to_string(spec) else {
+        return Ok(None);
+    };
+    let json: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("--sensor: {spec} is not JSON"))?;
+    if json.pointer("/up").is_none() && json.pointer("/camera/up").is_none() {
+        return Ok(None);
+    }
+    crate::geom::camera::sensor_up(&json)
+        .map(Some)
+        .map_err(|why| anyhow::anyhow!("--sensor: {spec}: {why}"))
+}
+
 /// `command:PROG ARGS…` after its prefix: the program, its arguments and the time limit
 /// (`--timeout`, else `CommandParams`'s default).
 fn parse_command(prog: &str, timeout: Option<f64>) -> anyhow::Result<CommandParams> {
@@ -360,6 +378,10 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
         };
         // In the cloud file's units, as the cloud is: `--scale` applies to both.
         prior.sensor = Some(parse_sensor(spec)?.map(|v| v * g.scale));
+        // A camera file's gravity (its `"up"`) replaces the object frame's +y.
+        if let Some(up) = sensor_file_up(spec)? {
+            prior.gravity_up = Some(up);
+        }
     }
     if let Some(k) = a.grasps {
         anyhow::ensure!(k > 0, "--grasps must be at least 1");
@@ -368,6 +390,7 @@ pub(super) fn run(g: &GlobalArgs, a: &RunArgs) -> anyhow::Result<()> {
         if let Some(n) = a.refine {
             params.grasp.refine.iterations = n;
         }
+        params.grasp.physics = a.physics;
     }
     let mut pipeline = Pipeline::new(params, shape_model());
     pipeline.set_input(PipelineInput {
@@ -478,6 +501,9 @@ fn grasps_report(out: &GraspOutput, model: &FlowGraspModel, seconds: f64) -> Gra
         up_source: match out.up_source {
             UpSource::Given => "--up",
             UpSource::Prior => "prior",
+            UpSource::Gravity => "gravity",
+            UpSource::Table => "table",
+            UpSource::Shape => "resting face",
             UpSource::Default => "default",
         },
         against: match out.against {
@@ -811,6 +837,13 @@ fn report(
                 m.mean_penetration_volume_cm3,
                 m.contact_ratio_percent
             );
+            if let (Some(success), Some(d)) =
+                (m.six_direction_success_percent, m.mean_displacement_cm)
+            {
+                s += &format!(
+                    "; simulated: six-direction success {success:.0} %, displacement {d:.2} cm"
+                );
+            }
             s += &format!(
                 "\n{}",
                 super::grasp::refine_line(gr.refinement.as_ref(), gr.refine_ms)

@@ -129,6 +129,25 @@ pub fn sensor_position(json: &serde_json::Value) -> Result<[f32; 3], &'static st
     }
 }
 
+/// Gravity's up in a scan's camera file (`up`, or `camera.up`): the virtual scanner writes
+/// the object frame's +y there, a real rig its IMU's up in the cloud's frame.
+///
+/// # Errors
+/// A short reason when the file has no `up` or it is not a non-zero finite triple.
+pub fn sensor_up(json: &serde_json::Value) -> Result<[f32; 3], &'static str> {
+    let up = ["/up", "/camera/up"]
+        .iter()
+        .find_map(|p| json.pointer(p))
+        .ok_or("has no up (gravity's up in the cloud's frame)")?;
+    let v: [f32; 3] =
+        serde_json::from_value(up.clone()).map_err(|_| "its up is not three numbers")?;
+    if v.iter().all(|x| x.is_finite()) && v.iter().any(|&x| x != 0.0) {
+        Ok(v)
+    } else {
+        Err("its up is zero or not finite")
+    }
+}
+
 impl Camera {
     /// A camera with the default intrinsics at `eye` looking at `target`, world up +y.
     #[must_use]

@@ -8,7 +8,9 @@
 //! - **Six-direction test**: from the same start, a force of 500 N/m³ × the object's volume
 //!   along each of ±x, ±y, ±z for 50 steps (one run per direction, gravity on as in the
 //!   reference's simulation loop); success when the object moves less than 2 cm in every
-//!   direction.
+//!   direction. With [`PhysicsParams::squeeze`] the hand first closes on the object (its
+//!   pieces near the object move towards it on kinematic bodies, gravity off), and the
+//!   displacement counts from where the squeeze left the object.
 //!
 //! Contact coefficients combine by product, as in Bullet (the reference's engine): the hand
 //! has friction 3 and restitution 0, so a contact has friction 9 and restitution 0 there as
@@ -52,6 +54,17 @@ pub struct PhysicsParams {
     pub force_per_volume: f32,
     /// Largest displacement that still passes the six-direction test, m.
     pub six_threshold: f32,
+    /// How far the hand closes on the object before the six-direction forces act, m: every
+    /// hand piece within [`PhysicsParams::squeeze_reach`] of the object moves this far
+    /// towards it (along the contact normal) over [`PhysicsParams::squeeze_steps`] steps
+    /// without gravity, as a position-controlled hand squeezes its contacts (`DexGraspNet`'s
+    /// evaluation closes the hand so). 0: the reference's static hand, which holds only
+    /// what it penetrates.
+    pub squeeze: f32,
+    /// Pieces nearer the object than this close on it, m.
+    pub squeeze_reach: f32,
+    /// Steps over which the hand closes.
+    pub squeeze_steps: usize,
 }
 
 impl Default for PhysicsParams {
@@ -68,6 +81,9 @@ impl Default for PhysicsParams {
             six_steps: 50,
             force_per_volume: 500.0,
             six_threshold: 0.02,
+            squeeze: 0.0,
+            squeeze_reach: 0.01,
+            squeeze_steps: 20,
         }
     }
 }
@@ -143,25 +159,40 @@ impl PhysicsObject {
     }
 }
 
-/// A world with the hand fixed and the object dynamic at the identity pose.
+/// A world with the object dynamic at the identity pose and the hand fixed, but for the
+/// pieces that squeeze (`closing[i]` given): those ride kinematic bodies, returned with
+/// their direction.
 fn world(
     object: &PhysicsObject,
     hand: &[SolidPiece],
+    closing: &[Option<Vector>],
     p: &PhysicsParams,
-) -> (PhysicsWorld, RigidBodyHandle) {
+) -> (
+    PhysicsWorld,
+    RigidBodyHandle,
+    Vec<(RigidBodyHandle, Vector)>,
+) {
     let mut w = PhysicsWorld::new();
     w.gravity = Vector::new(0.0, -p.gravity, 0.0);
     w.integration_parameters.dt = p.dt;
     w.integration_parameters.num_solver_iterations = p.solver_iterations.max(1);
-    for piece in hand {
-        w.colliders.insert(
-            ColliderBuilder::new(piece.shape.clone())
-                .position(piece.pose)
-                .friction(p.hand_friction)
-                .restitution(0.0)
-                .friction_combine_rule(CoefficientCombineRule::Multiply)
-                .restitution_combine_rule(CoefficientCombineRule::Multiply),
-        );
+    let mut movers = Vec::new();
+    for (i, piece) in hand.iter().enumerate() {
+        let collider = ColliderBuilder::new(piece.shape.clone())
+            .position(piece.pose)
+            .friction(p.hand_friction)
+            .restitution(0.0)
+            .friction_combine_rule(CoefficientCombineRule::Multiply)
+            .restitution_combine_rule(CoefficientCombineRule::Multiply);
+        if let Some(dir) = closing.get(i).copied().flatten() {
+            let b = w
+                .bodies
+                .insert(RigidBodyBuilder::kinematic_position_based());
+            w.colliders.insert_with_parent(collider, b, &mut w.bodies);
+            movers.push((b, dir));
+        } else {
+            w.colliders.insert(collider);
+        }
     }
     let body = w.bodies.insert(
         RigidBodyBuilder::dynamic()
@@ -176,7 +207,34 @@ fn world(
         .restitution_combine_rule(CoefficientCombineRule::Multiply);
     w.colliders
         .insert_with_parent(collider, body, &mut w.bodies);
-    (w, body)
+    (w, body, movers)
+}
+
+/// Which way each hand piece closes on the object: towards it along the contact normal,
+/// for the pieces within `p.squeeze_reach`; `None` for the rest (and for all when
+/// `p.squeeze` is 0).
+fn closing_directions(
+    object: &PhysicsObject,
+    hand: &[SolidPiece],
+    p: &PhysicsParams,
+) -> Vec<Option<Vector>> {
+    hand.iter()
+        .map(|piece| {
+            if p.squeeze <= 0.0 {
+                return None;
+            }
+            let c = parry3d::query::contact(
+                &piece.pose,
+                piece.shape.as_ref(),
+                &Pose::IDENTITY,
+                object.shape.as_ref(),
+                p.squeeze_reach,
+            )
+            .ok()
+            .flatten()?;
+            c.normal1.is_finite().then_some(c.normal1)
+        })
+        .collect()
 }
 
 fn com(w: &PhysicsWorld, body: RigidBodyHandle) -> Vector {
@@ -185,21 +243,43 @@ fn com(w: &PhysicsWorld, body: RigidBodyHandle) -> Vector {
         .map_or(Vector::ZERO, rapier3d::dynamics::RigidBody::center_of_mass)
 }
 
-/// Runs `steps` steps with a constant extra force; returns the centre-of-mass displacement, m.
+/// Runs `steps` steps with a constant extra force, after the hand's squeeze when
+/// `closing` has any direction; returns the centre-of-mass displacement, m, from where
+/// the object is when the force starts.
 fn run(
     object: &PhysicsObject,
     hand: &[SolidPiece],
+    closing: &[Option<Vector>],
     p: &PhysicsParams,
     steps: usize,
     force: Vector,
 ) -> f32 {
-    let (mut w, body) = world(object, hand, p);
+    let (mut w, body, movers) = world(object, hand, closing, p);
     // The start is the centre of mass of the colliders as attached (the body at identity);
     // rapier's world-space centre of mass is only refreshed by a step.
     let mut start = Vector::ZERO;
     if let Some(b) = w.bodies.get_mut(body) {
         b.recompute_mass_properties_from_colliders(&w.colliders);
         start = b.position().transform_point(b.local_center_of_mass());
+    }
+    if !movers.is_empty() {
+        let gravity = w.gravity;
+        w.gravity = Vector::ZERO;
+        let n = p.squeeze_steps.max(1);
+        for k in 1..=n {
+            #[allow(clippy::cast_precision_loss)] // a step count
+            let s = p.squeeze * k as f32 / n as f32;
+            for &(h, dir) in &movers {
+                if let Some(b) = w.bodies.get_mut(h) {
+                    b.set_next_kinematic_translation(dir * s);
+                }
+            }
+            w.step();
+        }
+        w.gravity = gravity;
+        start = com(&w, body);
+    }
+    if let Some(b) = w.bodies.get_mut(body) {
         b.add_force(force, true);
     }
     for _ in 0..steps {
@@ -215,7 +295,7 @@ pub fn simulate_displacement(
     hand: &[SolidPiece],
     p: &PhysicsParams,
 ) -> f32 {
-    run(object, hand, p, p.steps, Vector::ZERO)
+    run(object, hand, &[], p, p.steps, Vector::ZERO)
 }
 
 /// The six-direction test.
@@ -234,9 +314,10 @@ pub fn six_direction_test(
         Vector::Z,
         -Vector::Z,
     ];
+    let closing = closing_directions(object, hand, p);
     let mut displacements_cm = [0.0; 6];
     for (d, dir) in displacements_cm.iter_mut().zip(dirs) {
-        *d = run(object, hand, p, p.six_steps, dir * f) * 100.0;
+        *d = run(object, hand, &closing, p, p.six_steps, dir * f) * 100.0;
     }
     SixDirection {
         success: displacements_cm

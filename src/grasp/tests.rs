@@ -276,3 +276,27 @@ fn physics_on_a_real_mesh_decomposition() {
     let t = p.steps as f32 * p.dt;
     assert!((d / (0.5 * p.gravity * t * t) - 1.0).abs() < 0.05);
 }
+
+/// Two side plates 1 mm clear of a cube hold nothing standing still (the reference's static
+/// hand); squeezed 3 mm onto it they hold it in every direction.
+#[test]
+fn physics_a_squeeze_holds_what_touching_plates_do_not() {
+    let plate = |x: f32| SolidPiece {
+        pose: Pose::from_translation(Vector::new(x, 0.0, 0.0)),
+        shape: SharedShape::cuboid(0.005, 0.04, 0.04),
+        part: 0,
+    };
+    let hand = [plate(-0.036), plate(0.036)];
+    let cube = cube_object(0.03);
+    let still = six_direction_test(&cube, &hand, &PhysicsParams::default());
+    assert!(!still.success, "{:?}", still.displacements_cm);
+    let squeezed = PhysicsParams {
+        squeeze: 0.003,
+        ..PhysicsParams::default()
+    };
+    let held = six_direction_test(&cube, &hand, &squeezed);
+    assert!(held.success, "{:?}", held.displacements_cm);
+    // Out of reach, a squeeze closes nothing.
+    let far = [plate(-0.06), plate(0.06)];
+    assert!(!six_direction_test(&cube, &far, &squeezed).success);
+}

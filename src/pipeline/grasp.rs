@@ -15,7 +15,9 @@
 //! **Up axis.** The shipped model knows objects standing along +y (`flowgrasp::frame`): the
 //! shape is turned into that frame to encode it and the grasps are turned back. The up axis
 //! is [`GraspParams::up`] when given, else the fitted prior's up (its template's +y in the
-//! observation's frame), else +y; [`GraspOutput::up_source`] says which.
+//! observation's frame), else gravity from the scan's camera file, a table under the
+//! object, or the shape's own resting face ([`super::up`]); [`GraspOutput::up_source`]
+//! says which.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -55,8 +57,8 @@ pub struct GraspParams {
     pub solver: Solver,
     /// Seed of the noise (default 0).
     pub seed: u64,
-    /// The shape's up axis (object frame, any length); `None` (default): the fitted prior's
-    /// up axis, else +y.
+    /// The shape's up axis (object frame, any length); `None` (default): found
+    /// ([`super::up::find_up`]: the fitted prior's up, gravity, a table, the shape).
     pub up: Option<[f32; 3]>,
     /// Also run the optimisation baseline (the `DexGraspNet`-style synthesiser, K grasps; seconds
     /// per grasp; needs the Shadow hand). Default off.
@@ -383,7 +385,7 @@ impl GraspObject {
 
 /// What a grasp run is for: the shape `FlowGrasp` sees, its task region and text, and what
 /// the metrics measure against.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct GraspTarget<'a> {
     /// The shape (object frame, metres).
     pub shape: &'a PointCloud,
@@ -393,12 +395,31 @@ pub struct GraspTarget<'a> {
     pub task: &'a str,
     /// The fitted prior's up axis, when the shape comes from the pipeline.
     pub prior_up: Option<[f32; 3]>,
+    /// Gravity's up from the scan's camera file, when known.
+    pub gravity_up: Option<[f32; 3]>,
+    /// The shape model that finds the up axis from the shape's resting faces when nothing
+    /// else gives it ([`super::up::shape_up`]); `None`: +y then.
+    pub up_model: Option<&'a dyn super::ShapeModel>,
     /// The ground-truth object; `None`: the shape as oriented points.
     pub object: Option<&'a GraspObject>,
 }
 
+impl std::fmt::Debug for GraspTarget<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GraspTarget")
+            .field("points", &self.shape.len())
+            .field("task", &self.task)
+            .field("prior_up", &self.prior_up)
+            .field("gravity_up", &self.gravity_up)
+            .field("up_model", &self.up_model.map(super::ShapeModel::name))
+            .field("object", &self.object.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
 impl<'a> GraspTarget<'a> {
-    /// Stage 8's restored shape with `mask` (its [`task_mask`]) and stage 3's prior up axis.
+    /// Stage 8's restored shape with `mask` (its [`task_mask`]), stage 3's prior up axis
+    /// and the pipeline's shape model for a shape without a prior.
     #[must_use]
     pub fn restored(
         restored: &'a RestoreOutput,
@@ -406,6 +427,7 @@ impl<'a> GraspTarget<'a> {
         mask: &'a [bool],
         task: &'a str,
         object: Option<&'a GraspObject>,
+        up_model: Option<&'a dyn super::ShapeModel>,
     ) -> Self {
         Self {
             shape: &restored.restored,
@@ -414,6 +436,8 @@ impl<'a> GraspTarget<'a> {
             prior_up: generated
                 .and_then(|g| g.prior.as_ref())
                 .map(FittedPrior::up),
+            gravity_up: None,
+            up_model,
             object,
         }
     }
@@ -428,17 +452,7 @@ pub fn task_mask(cloud: &PointCloud) -> Vec<bool> {
     }
 }
 
-/// Where the up axis of a run came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum UpSource {
-    /// [`GraspParams::up`].
-    Given,
-    /// The fitted prior.
-    Prior,
-    /// +y, for want of either.
-    Default,
-}
+pub use super::up::UpSource;
 
 /// What the metrics measured against.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -635,24 +649,29 @@ pub fn evaluate_grasps(
         .collect()
 }
 
-/// The up frame of a run and where it came from.
+/// The up frame of a run and where it came from ([`super::up::find_up`]).
 ///
 /// # Errors
-/// [`StageError::Invalid`] for a zero or non-finite [`GraspParams::up`].
+/// [`StageError::Invalid`] for a zero or non-finite [`GraspParams::up`], prior or gravity
+/// axis; the shape model's errors.
 pub fn up_frame(
     params: &GraspParams,
-    prior_up: Option<[f32; 3]>,
+    target: &GraspTarget<'_>,
 ) -> Result<(UpFrame, UpSource), StageError> {
-    if let Some(u) = params.up {
-        let f = UpFrame::from_up(u).ok_or_else(|| {
-            StageError::Invalid(format!("grasp.up must be a non-zero direction, got {u:?}"))
-        })?;
-        return Ok((f, UpSource::Given));
-    }
-    Ok(match prior_up.and_then(UpFrame::from_up) {
-        Some(f) => (f, UpSource::Prior),
-        None => (UpFrame::IDENTITY, UpSource::Default),
-    })
+    let found = super::up::find_up(
+        &target.shape.positions,
+        &super::up::UpClues {
+            given: params.up,
+            prior: target.prior_up,
+            gravity: target.gravity_up,
+            model: target.up_model,
+        },
+    )?;
+    let frame = UpFrame::from_up(found.up).ok_or_else(|| {
+        StageError::Invalid(format!("the up axis {:?} is not a direction", found.up))
+    })?;
+    tracing::info!(source = found.source.describe(), up = ?found.up, "grasp up axis");
+    Ok((frame, found.source))
 }
 
 /// Samples and evaluates `params.k` grasps for a target (stage 9, and `tosc grasp`).
@@ -680,7 +699,7 @@ pub fn grasp(
             target.mask.len()
         )));
     }
-    let (frame, up_source) = up_frame(params, target.prior_up)?;
+    let (frame, up_source) = up_frame(params, target)?;
     let metrics_err = |e: GraspError| StageError::Grasp(GraspStageError::Metrics(e));
     let from_cloud;
     let object: &ObjectShape = if let Some(o) = target.object {

@@ -28,6 +28,7 @@ pub mod input;
 pub mod regions;
 pub mod restore;
 pub mod score;
+pub mod up;
 pub mod view;
 pub mod viewpoint;
 
@@ -648,8 +649,14 @@ impl Pipeline {
                 StageResult::Grasp,
                 || {
                     let mask = grasp::task_mask(&s8.restored);
-                    let target =
-                        GraspTarget::restored(&s8, Some(&s3), &mask, &inp.task, object.as_deref());
+                    let target = GraspTarget::restored(
+                        &s8,
+                        Some(&s3),
+                        &mask,
+                        &inp.task,
+                        object.as_deref(),
+                        model.as_deref(),
+                    );
                     grasp::grasp(grasp_model.as_deref(), &target, &params.grasp)
                 },
             )?;

@@ -476,7 +476,7 @@ fn labelled_points(
 }
 
 /// Writes a scan into `dir` with the reference's file names: `partial_point_cloud.ply`,
-/// `complete.npy`, and `scan.json` (view, seed, camera, pixel counts).
+/// `complete.npy`, and `scan.json` (view, seed, camera, gravity's up, pixel counts).
 ///
 /// # Errors
 /// An [`IoError`] naming the first file that could not be written.
@@ -486,6 +486,9 @@ pub fn write_scan(dir: &Path, scan: &Scan) -> Result<(), IoError> {
         view_index: usize,
         seed: u64,
         camera: &'a Camera,
+        /// Gravity's up in the cloud's frame: the object frame's +y, in which the
+        /// scanner sees every mesh (`geom::camera::sensor_up`).
+        up: [f32; 3],
         stats: &'a ScanStats,
     }
     std::fs::create_dir_all(dir).map_err(|e| IoError::new(dir, e))?;
@@ -493,6 +496,7 @@ pub fn write_scan(dir: &Path, scan: &Scan) -> Result<(), IoError> {
         view_index: scan.view_index,
         seed: scan.seed,
         camera: &scan.camera,
+        up: [0.0, 1.0, 0.0],
         stats: &scan.stats,
     };
     let json = dir.join("scan.json");

@@ -99,6 +99,9 @@ fn panel_result(out: &GraspOutput, source: String, seconds: f64) -> GraspPanelRe
     let up_source = match out.up_source {
         UpSource::Given => "chosen",
         UpSource::Prior => "prior",
+        UpSource::Gravity => "gravity",
+        UpSource::Table => "table",
+        UpSource::Shape => "resting face",
         UpSource::Default => "default",
     };
     GraspPanelResult {
@@ -184,11 +187,18 @@ impl GraspPanel {
         host.spawn("sampling grasps", move || {
             let out = tools(cached.as_ref(), model.as_ref()).and_then(|t| {
                 let start = std::time::Instant::now();
+                // Without a chosen or prior axis the DAE finds it from the shape's
+                // resting faces (`pipeline::up`); one that cannot load leaves +y.
+                let dae = (params.up.is_none() && prior_up.is_none())
+                    .then(|| crate::models::dae::Dae::load_default().ok())
+                    .flatten();
                 let target = GraspTarget {
                     shape: &shape,
                     mask: &mask,
                     task: &task,
                     prior_up,
+                    gravity_up: None,
+                    up_model: dae.as_ref().map(|d| d as &dyn crate::pipeline::ShapeModel),
                     object: None,
                 };
                 let out =

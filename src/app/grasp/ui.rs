@@ -97,8 +97,7 @@ impl GraspPanel {
                 });
                 ui.end_row();
             });
-        ui.checkbox(&mut p.synthesiser, "synthesiser grasps beside")
-            .on_hover_text("Also run the optimisation baseline (DexGraspNet-style energy; slower)");
+        toggles(ui, &mut p);
         if p != *cx.params {
             push(out, GraspCommand::EditParams(Box::new(p)));
         }
@@ -141,8 +140,15 @@ impl GraspPanel {
             s.mean_penetration_volume_cm3,
             s.contact_ratio_percent
         ));
+        if let (Some(success), Some(d)) = (s.six_direction_success_percent, s.mean_displacement_cm)
+        {
+            ui.label(format!(
+                "simulated: six-direction success {success:.0} %, displacement {d:.2} cm"
+            ));
+        }
+        let physics = s.six_direction_success_percent.is_some();
         egui::Grid::new("grasp-list")
-            .num_columns(5)
+            .num_columns(if physics { 7 } else { 5 })
             .striped(true)
             .show(ui, |ui| {
                 let mut head = |ui: &mut egui::Ui, text: &str, by: GraspSort| {
@@ -155,6 +161,10 @@ impl GraspPanel {
                 head(ui, "depth cm", GraspSort::Depth);
                 head(ui, "vol cm³", GraspSort::Volume);
                 head(ui, "contacts", GraspSort::Contact);
+                if physics {
+                    ui.label("six-dir");
+                    ui.label("disp. cm");
+                }
                 ui.end_row();
                 for i in self.order() {
                     let g = &r.grasps[i];
@@ -172,6 +182,15 @@ impl GraspPanel {
                     ui.label(format!("{:.2}", g.metrics.penetration_depth_cm));
                     ui.label(format!("{:.2}", g.metrics.penetration_volume_cm3));
                     ui.label(format!("{}", g.metrics.contact_points));
+                    if physics {
+                        let m = &g.metrics;
+                        ui.label(
+                            m.six_direction
+                                .as_ref()
+                                .map_or("–", |t| if t.success { "pass" } else { "fail" }),
+                        );
+                        ui.label(m.displacement_cm.map_or("–".into(), |d| format!("{d:.2}")));
+                    }
                     ui.end_row();
                 }
             });
@@ -206,4 +225,14 @@ impl GraspPanel {
             push(out, GraspCommand::SetStep((s < frames).then_some(s)));
         }
     }
+}
+
+/// The stage's switches: the baseline beside, the simulated tests.
+fn toggles(ui: &mut egui::Ui, p: &mut crate::pipeline::GraspParams) {
+    ui.checkbox(&mut p.synthesiser, "synthesiser grasps beside")
+        .on_hover_text("Also run the optimisation baseline (DexGraspNet-style energy; slower)");
+    ui.checkbox(&mut p.physics, "simulate").on_hover_text(
+        "Also run the simulated tests: displacement under gravity and the six-direction \
+         test (rapier3d; about a second per grasp)",
+    );
 }
