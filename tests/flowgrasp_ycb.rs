@@ -3,7 +3,8 @@
 //! (`hold`, `use`; regions by the height rule), conditioned on its complete surface (2048
 //! outer-surface samples of the mesh, y-up), K = 20 grasps, 10 Euler steps, for
 //! [`SEEDS`] sampling seeds: guided, guided and refined against the mesh (the defaults,
-//! `grasp::refine`), and without guidance; metrics against the mesh.
+//! `grasp::refine`), the same with the up axis found (`pipeline::up`) rather than given,
+//! and without guidance; metrics against the mesh.
 //!
 //! Spread: per case (object × task) the mean over the seeds, then a 95 % bootstrap interval
 //! over the 36 cases; the guided-minus-unguided difference paired over the cases; and the
@@ -18,13 +19,14 @@ use std::path::Path;
 
 use tosc::eval::stats::{Verdict, bootstrap_mean, paired};
 use tosc::eval::ycb;
-use tosc::flowgrasp::{FlowGrasp, SampleParams};
+use tosc::flowgrasp::{FlowGrasp, SampleParams, UpFrame};
 use tosc::geom::kdtree::KdTree;
 use tosc::grasp::refine::{RefineParams, refine};
 use tosc::grasp::{MetricParams, ObjectShape};
 use tosc::hand::shadow::ShadowHand;
 use tosc::models::runtime::Backend;
 use tosc::pipeline::grasp::{GraspOrigin, evaluate_grasps};
+use tosc::pipeline::up::{UpClues, find_up};
 use tosc::shapes::lexicon::Intent;
 use tosc::shapes::surface::sample_outer_surface;
 
@@ -41,14 +43,26 @@ struct Case {
     mask: Vec<bool>,
     tree: KdTree,
     sentence: &'static str,
+    /// The up frame `pipeline::up` finds for the cloud without being told.
+    found: UpFrame,
 }
 
 fn cases() -> Vec<Case> {
     let dir = ycb::dir().unwrap();
+    let dae = tosc::models::dae::Dae::load_default().unwrap();
     let mut out = Vec::new();
     for (i, o) in ycb::TEST_OBJECTS.iter().enumerate() {
         let mesh = ycb::load(&dir, o.id).unwrap();
         let cloud = sample_outer_surface(&mesh, 2048, 500 + i as u64).unwrap();
+        let up = find_up(
+            &cloud.positions,
+            &UpClues {
+                model: Some(&dae),
+                ..UpClues::default()
+            },
+        )
+        .unwrap();
+        let found = UpFrame::from_up(up.up).unwrap();
         let object = std::rc::Rc::new(ObjectShape::from_mesh(&mesh).unwrap());
         let (lo, hi) = (object.aabb().mins.y, object.aabb().maxs.y);
         for (intent, sentence) in [(Intent::Hold, o.hold), (Intent::Use, o.use_task)] {
@@ -60,6 +74,7 @@ fn cases() -> Vec<Case> {
                 tree: KdTree::new(&cloud.positions),
                 points: cloud.positions.clone(),
                 sentence,
+                found,
             });
         }
     }
@@ -75,13 +90,15 @@ fn run(
     hand: &ShadowHand,
     cases: &[Case],
     refinement: Option<&RefineParams>,
+    found_up: bool,
 ) -> Vec<Vec<Row>> {
     let metrics = MetricParams::default();
     cases
         .iter()
         .map(|c| {
             let t = model.embed_text(c.sentence, None).unwrap();
-            let cond = model.encode(&c.points, &c.mask, &t).unwrap();
+            let frame = if found_up { c.found } else { UpFrame::IDENTITY };
+            let cond = model.encode_in(frame, &c.points, &c.mask, &t).unwrap();
             (0..SEEDS)
                 .map(|seed| {
                     let flow = model
@@ -93,7 +110,8 @@ fn run(
                                 ..SampleParams::default()
                             },
                         )
-                        .unwrap();
+                        .unwrap()
+                        .in_frame(frame);
                     let grasps = match refinement {
                         Some(p) => refine(hand, &c.object, &flow.grasps, p)
                             .unwrap()
@@ -198,6 +216,29 @@ fn print_table(cases: &[Case], r: &[Vec<Row>], g: &[Vec<Row>], u: &[Vec<Row>]) {
     }
 }
 
+/// The run with the up axis found: each object's found up against +y, and the means.
+fn print_found(cases: &[Case], a: &[Vec<Row>], names: &[&str]) {
+    let off: Vec<String> = cases
+        .iter()
+        .step_by(2)
+        .map(|c| {
+            let cos = c.found.up()[1].clamp(-1.0, 1.0);
+            format!("{} {:.0}°", c.id, cos.acos().to_degrees())
+        })
+        .collect();
+    println!("the found up off +y: {}", off.join(", "));
+    for (k, name) in names.iter().enumerate() {
+        let ai = bootstrap_mean(&case_means(a, k), 51 + k as u64);
+        println!(
+            "{name}: guided + refinement, up found {:.3} [{:.3}, {:.3}] (seeds {:?})",
+            ai.mean,
+            ai.lo,
+            ai.hi,
+            rounded(&seed_means(a, k)),
+        );
+    }
+}
+
 #[test]
 fn flowgrasp_on_the_ycb_test_meshes() {
     let hand = ShadowHand::load_default().unwrap();
@@ -206,10 +247,18 @@ fn flowgrasp_on_the_ycb_test_meshes() {
     let plain = FlowGrasp::load(&root.join("flowgrasp_noguide"), &Backend::Tract, &hand).unwrap();
     let cases = cases();
     assert_eq!(cases.len(), 36);
-    let g = run(&guided, &hand, &cases, None);
-    let u = run(&plain, &hand, &cases, None);
+    let g = run(&guided, &hand, &cases, None, false);
+    let u = run(&plain, &hand, &cases, None, false);
     // The shipped defaults: guided, then refined against the mesh.
-    let r = run(&guided, &hand, &cases, Some(&RefineParams::default()));
+    let r = run(
+        &guided,
+        &hand,
+        &cases,
+        Some(&RefineParams::default()),
+        false,
+    );
+    // The same with the up axis found, not given (issue 16's done-when).
+    let a = run(&guided, &hand, &cases, Some(&RefineParams::default()), true);
 
     print_table(&cases, &r, &g, &u);
     let names = [
@@ -249,6 +298,7 @@ fn flowgrasp_on_the_ycb_test_meshes() {
             d.hi,
         );
     }
+    print_found(&cases, &a, &names);
     for (k, name) in names.iter().enumerate() {
         let ri = bootstrap_mean(&case_means(&r, k), 31 + k as u64);
         let diff: Vec<f64> = case_means(&r, k)
@@ -281,6 +331,14 @@ fn flowgrasp_on_the_ycb_test_meshes() {
         v.iter().sum::<f64>() / v.len() as f64
     };
     assert!(mean(&r, 0) >= 97.0, "refined contact {:.1} %", mean(&r, 0));
+    // And with the up axis found (measured 100 %, 0.098 cm; the task share falls to 43.2 %
+    // where the up is wrong).
+    assert!(
+        mean(&a, 0) >= 97.0,
+        "up found: contact {:.1} %",
+        mean(&a, 0)
+    );
+    assert!(mean(&a, 1) <= 0.15, "up found: depth {:.3} cm", mean(&a, 1));
     assert!(mean(&r, 1) <= 0.15, "refined depth {:.3} cm", mean(&r, 1));
     assert!(
         mean(&r, 3) >= mean(&g, 3) - 1.0,
