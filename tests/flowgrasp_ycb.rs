@@ -373,6 +373,14 @@ fn six_direction_success_on_the_ycb_test_meshes() {
         ("sampled, squeeze 3 mm", false, squeezed(0.003)),
         ("refined, squeeze 3 mm", true, squeezed(0.003)),
         ("refined, squeeze 5 mm", true, squeezed(0.005)),
+        (
+            "refined, 1 mm hand skin",
+            true,
+            PhysicsParams {
+                hand_skin: 0.001,
+                ..PhysicsParams::default()
+            },
+        ),
     ];
     let mut results: Vec<Vec<(f64, f64)>> = vec![Vec::new(); variants.len()];
     println!(

@@ -65,6 +65,11 @@ pub struct PhysicsParams {
     pub squeeze_reach: f32,
     /// Steps over which the hand closes.
     pub squeeze_steps: usize,
+    /// A contact skin around the hand, m: contacts form this far from its surface, as
+    /// Bullet's collision margin makes them in the reference's `PyBullet` set-up (a cube
+    /// there rests 1 mm above a static mesh; `scripts/pybullet_compare.sh`). 0: contacts
+    /// at touching only.
+    pub hand_skin: f32,
 }
 
 impl Default for PhysicsParams {
@@ -84,6 +89,7 @@ impl Default for PhysicsParams {
             squeeze: 0.0,
             squeeze_reach: 0.01,
             squeeze_steps: 20,
+            hand_skin: 0.0,
         }
     }
 }
@@ -180,6 +186,7 @@ fn world(
     for (i, piece) in hand.iter().enumerate() {
         let collider = ColliderBuilder::new(piece.shape.clone())
             .position(piece.pose)
+            .contact_skin(p.hand_skin)
             .friction(p.hand_friction)
             .restitution(0.0)
             .friction_combine_rule(CoefficientCombineRule::Multiply)
