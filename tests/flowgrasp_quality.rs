@@ -118,6 +118,8 @@ struct Score {
     depth_cm: f32,
     volume_cm3: f32,
     displacement_cm: f32,
+    /// Six-direction success of the simulated grasps, %.
+    success_percent: f32,
 }
 
 fn score(grasps: &[EvaluatedGrasp], physics: &[EvaluatedGrasp]) -> Score {
@@ -131,6 +133,13 @@ fn score(grasps: &[EvaluatedGrasp], physics: &[EvaluatedGrasp]) -> Score {
         depth_cm: mean(grasps.iter().map(|g| g.metrics.penetration_depth_cm)),
         volume_cm3: mean(grasps.iter().map(|g| g.metrics.penetration_volume_cm3)),
         displacement_cm: mean(physics.iter().filter_map(|g| g.metrics.displacement_cm)),
+        success_percent: 100.0
+            * mean(
+                physics
+                    .iter()
+                    .filter_map(|g| g.metrics.six_direction.as_ref())
+                    .map(|t| f32::from(u8::from(t.success))),
+            ),
     }
 }
 
@@ -138,6 +147,7 @@ fn flow_grasps(
     model: &FlowGrasp,
     hand: &ShadowHand,
     held: &[Held],
+    refinement: Option<&RefineParams>,
 ) -> (Vec<EvaluatedGrasp>, Vec<EvaluatedGrasp>) {
     let metrics = MetricParams::default();
     let pp = PhysicsParams::default();
@@ -155,10 +165,18 @@ fn flow_grasps(
                 },
             )
             .unwrap();
+        let grasps = match refinement {
+            Some(p) => tosc::grasp::refine::refine(hand, &h.object, &flow.grasps, p)
+                .unwrap()
+                .grasps()
+                .cloned()
+                .unwrap(),
+            None => flow.grasps,
+        };
         let g = evaluate_grasps(
             hand,
             &h.object,
-            &flow.grasps,
+            &grasps,
             GraspOrigin::FlowGrasp,
             &metrics,
             None,
@@ -167,7 +185,7 @@ fn flow_grasps(
         let p = evaluate_grasps(
             hand,
             &h.object,
-            &flow.grasps[..PHYSICS_PER_OBJECT],
+            &grasps[..PHYSICS_PER_OBJECT],
             GraspOrigin::FlowGrasp,
             &metrics,
             Some((&h.physics, &pp)),
@@ -175,13 +193,14 @@ fn flow_grasps(
         .unwrap();
         let s = score(&g, &p);
         println!(
-            "{:>10} {:<28} contact {:5.1} % depth {:5.2} cm volume {:6.2} cm³ displacement {:5.2} cm",
+            "{:>10} {:<28} contact {:5.1} % depth {:5.2} cm volume {:6.2} cm³ displacement {:5.2} cm six-direction {:3.0} %",
             h.category.name(),
             h.sentence,
             s.contact_percent,
             s.depth_cm,
             s.volume_cm3,
-            s.displacement_cm
+            s.displacement_cm,
+            s.success_percent
         );
         all.extend(g);
         phys.extend(p);
@@ -197,9 +216,12 @@ fn the_shipped_flowgrasp_meets_the_quality_bars() {
     let plain = FlowGrasp::load(&root.join("flowgrasp_noguide"), &Backend::Tract, &hand).unwrap();
     let held = held_out();
     println!("guided:");
-    let (g_all, g_phys) = flow_grasps(&guided, &hand, &held);
+    let (g_all, g_phys) = flow_grasps(&guided, &hand, &held, None);
     println!("without guidance:");
-    let (u_all, _) = flow_grasps(&plain, &hand, &held);
+    let (u_all, _) = flow_grasps(&plain, &hand, &held, None);
+    println!("guided + refinement (the default of the grasp stage):");
+    let (f_all, f_phys) = flow_grasps(&guided, &hand, &held, Some(&RefineParams::default()));
+    let f = score(&f_all, &f_phys);
     let metrics = MetricParams::default();
     let pp = PhysicsParams::default();
     let mut r_phys = Vec::new();
@@ -221,8 +243,12 @@ fn the_shipped_flowgrasp_meets_the_quality_bars() {
     let u = score(&u_all, &[]);
     let r = score(&r_phys, &r_phys);
     println!(
-        "overall guided: contact {:.1} %, depth {:.2} cm, volume {:.2} cm³, displacement {:.2} cm",
-        g.contact_percent, g.depth_cm, g.volume_cm3, g.displacement_cm
+        "overall guided: contact {:.1} %, depth {:.2} cm, volume {:.2} cm³, displacement {:.2} cm, six-direction {:.1} %",
+        g.contact_percent, g.depth_cm, g.volume_cm3, g.displacement_cm, g.success_percent
+    );
+    println!(
+        "overall guided + refinement: contact {:.1} %, depth {:.2} cm, volume {:.2} cm³, displacement {:.2} cm, six-direction {:.1} %",
+        f.contact_percent, f.depth_cm, f.volume_cm3, f.displacement_cm, f.success_percent
     );
     println!(
         "overall without guidance: contact {:.1} %, depth {:.2} cm, volume {:.2} cm³",
@@ -248,6 +274,13 @@ fn the_shipped_flowgrasp_meets_the_quality_bars() {
         g.displacement_cm,
         r.displacement_cm
     );
+    // The refinement (the grasp stage's default): measured 100 %, 0.05 cm.
+    assert!(
+        f.contact_percent >= 97.0,
+        "refined contact {:.1} %",
+        f.contact_percent
+    );
+    assert!(f.depth_cm <= 0.15, "refined depth {:.2} cm", f.depth_cm);
     assert!(
         g.depth_cm < u.depth_cm,
         "guided {:.2} cm vs without {:.2} cm",
