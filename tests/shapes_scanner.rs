@@ -824,6 +824,11 @@ fn write_scan_writes_the_reference_files() {
             .unwrap();
     assert_eq!(meta["view_index"], 0);
     assert_eq!(meta["stats"]["valid"], s.stats.valid);
+    // Gravity's up for `tosc grasp --sensor` (the object frame's +y).
+    assert_eq!(
+        tosc::geom::camera::sensor_up(&meta).unwrap(),
+        [0.0, 1.0, 0.0]
+    );
     let partial = tosc::cloud::io::read_cloud(&dir.path().join("partial_point_cloud.ply")).unwrap();
     assert_eq!(partial.positions, s.partial.positions);
     assert_eq!(

@@ -891,5 +891,18 @@ mod tests {
         let e = parse_sensor("1,2").unwrap_err().to_string();
         assert!(e.contains("neither X,Y,Z nor a readable JSON file"), "{e}");
         assert!(parse_sensor("1,inf,2").is_err());
+        // Gravity's up rides along in the same file when it has one.
+        std::fs::write(&scan, r#"{"position": [1, 2, 3], "up": [0, 0, 1]}"#).unwrap();
+        assert_eq!(
+            sensor_file_up(scan.to_str().unwrap()).unwrap(),
+            Some([0.0, 0.0, 1.0])
+        );
+        assert_eq!(sensor_file_up(bare.to_str().unwrap()).unwrap(), None);
+        assert_eq!(sensor_file_up("1,2,3").unwrap(), None);
+        std::fs::write(&scan, r#"{"position": [1, 2, 3], "up": [0, 0, 0]}"#).unwrap();
+        let e = sensor_file_up(scan.to_str().unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("scan.json") && e.contains("zero"), "{e}");
     }
 }
