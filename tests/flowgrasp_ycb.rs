@@ -351,7 +351,8 @@ fn flowgrasp_on_the_ycb_test_meshes() {
 /// The six-direction test (issue 16 §2) on the YCB test meshes: 10 grasps per object for its
 /// `hold` task, sampled and refined, each simulated against the mesh's convex decomposition.
 /// A measurement, not a bar (issue 16's 80 % is not reached):
-/// `cargo test --test flowgrasp_ycb -- --ignored --nocapture six_direction` (≈ 6 min).
+/// `cargo test --test flowgrasp_ycb -- --ignored --nocapture six_direction` (six variants;
+/// 18 min on a loaded machine).
 #[test]
 #[ignore = "a measurement of several minutes; run it by name"]
 fn six_direction_success_on_the_ycb_test_meshes() {
