@@ -108,6 +108,13 @@ pub fn find_up(cloud: &[[f32; 3]], clues: &UpClues<'_>) -> Result<FoundUp, Stage
             return Ok(FoundUp { up, source });
         }
     }
+    // Only finite points say anything about the shape (hull and RANSAC want them so).
+    let finite: Vec<[f32; 3]> = cloud
+        .iter()
+        .copied()
+        .filter(|p| p.iter().all(|v| v.is_finite()))
+        .collect();
+    let cloud = finite.as_slice();
     if let Some(t) = find_table(cloud) {
         return Ok(FoundUp {
             up: t.normal,
@@ -524,4 +531,138 @@ pub fn shape_up(model: &dyn ShapeModel, cloud: &[[f32; 3]]) -> Result<Option<Sha
         logit: best.1,
         candidates,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::score::Evaluation;
+
+    /// Scores a cloud by how low its centroid sits in its bounding box (a shape standing on
+    /// its heavy end scores higher): a stand-in for the DAE with a known preference.
+    struct LowCentroid;
+
+    impl ShapeModel for LowCentroid {
+        fn name(&self) -> String {
+            "low-centroid".into()
+        }
+        fn evaluate(&self, clouds: &[Vec<[f32; 3]>]) -> Result<Vec<Evaluation>, StageError> {
+            Ok(clouds
+                .iter()
+                .map(|c| {
+                    let (lo, hi) = c.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |a, p| {
+                        (a.0.min(p[1]), a.1.max(p[1]))
+                    });
+                    let mean = c.iter().map(|p| p[1]).sum::<f32>() / c.len().max(1) as f32;
+                    let share = if hi > lo {
+                        (mean - lo) / (hi - lo)
+                    } else {
+                        0.5
+                    };
+                    Evaluation {
+                        mu: vec![share],
+                        sigma: vec![1.0],
+                        plausibility: 1.0 - share,
+                    }
+                })
+                .collect())
+        }
+        fn restore(&self, cloud: &[[f32; 3]]) -> Result<Vec<[f32; 3]>, StageError> {
+            Ok(cloud.to_vec())
+        }
+    }
+
+    fn clues(model: &LowCentroid) -> UpClues<'_> {
+        UpClues {
+            model: Some(model),
+            ..UpClues::default()
+        }
+    }
+
+    #[test]
+    fn degenerate_clouds_give_an_axis_and_no_panic() {
+        let model = LowCentroid;
+        let line: Vec<[f32; 3]> = (0..100).map(|i| [i as f32 * 0.01, 0.0, 0.0]).collect();
+        let square: Vec<[f32; 3]> = (0..400)
+            .map(|i| [(i % 20) as f32 * 0.01, 0.0, (i / 20) as f32 * 0.01])
+            .collect();
+        let mut nan = square.clone();
+        nan.push([f32::NAN, 0.0, 1.0]);
+        nan.push([f32::INFINITY, 0.0, 1.0]);
+        for cloud in [
+            Vec::new(),
+            vec![[0.1, 0.2, 0.3]],
+            vec![[0.1, 0.2, 0.3]; 100],
+            line,
+            square,
+            nan,
+        ] {
+            let f = find_up(&cloud, &clues(&model)).unwrap();
+            let n = Vector3::from(f.up).norm();
+            assert!(
+                (n - 1.0).abs() < 1e-5,
+                "{:?} for {} points",
+                f.up,
+                cloud.len()
+            );
+        }
+    }
+
+    #[test]
+    fn the_given_axis_outranks_the_prior_and_gravity_and_zero_is_an_error() {
+        let cloud = vec![[0.0; 3]; 4];
+        let c = UpClues {
+            given: Some([0.0, 0.0, 2.0]),
+            prior: Some([1.0, 0.0, 0.0]),
+            gravity: Some([0.0, 1.0, 0.0]),
+            model: None,
+        };
+        let f = find_up(&cloud, &c).unwrap();
+        assert_eq!((f.up, f.source), ([0.0, 0.0, 1.0], UpSource::Given));
+        let f = find_up(&cloud, &UpClues { given: None, ..c }).unwrap();
+        assert_eq!(f.source, UpSource::Prior);
+        let e = find_up(
+            &cloud,
+            &UpClues {
+                given: Some([0.0; 3]),
+                ..c
+            },
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("grasp.up"), "{e}");
+    }
+
+    /// A cone (a heavy disc base, a point on top) lying on its side in any of several
+    /// poses stands on its base: the only rest face whose upright pose puts the centroid
+    /// low.
+    #[test]
+    fn a_cone_stands_on_its_base() {
+        let model = LowCentroid;
+        let mut cone = Vec::new();
+        for i in 0..40 {
+            let a = i as f32 / 40.0 * std::f32::consts::TAU;
+            for j in 0..10 {
+                let r = 0.05 * j as f32 / 9.0;
+                cone.push([r * a.cos(), 0.0, r * a.sin()]);
+                // The mantle: from the rim up to the apex at 0.1.
+                let t = j as f32 / 10.0;
+                cone.push([
+                    0.05 * (1.0 - t) * a.cos(),
+                    0.1 * t,
+                    0.05 * (1.0 - t) * a.sin(),
+                ]);
+            }
+        }
+        for axis in [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 1.0, 0.3]] {
+            let turn = Rotation3::from_axis_angle(&Unit::new_normalize(Vector3::from(axis)), 1.9);
+            let pts: Vec<[f32; 3]> = cone
+                .iter()
+                .map(|&p| f32s(turn.cast::<f64>() * v64(p)))
+                .collect();
+            let f = find_up(&pts, &clues(&model)).unwrap();
+            assert_eq!(f.source, UpSource::Shape);
+            let truth = turn.cast::<f64>() * Vector3::y();
+            assert!(v64(f.up).dot(&truth) > 0.99, "{:?} against {truth:?}", f.up);
+        }
+    }
 }
