@@ -167,10 +167,7 @@ pub fn run(
     }
     // Ranked by the logit Σ(½ − μ_j), which orders exactly as the plausibility does but
     // does not saturate: in f32 the sigmoid is 1.0 for every logit above ≈ 17.
-    let logits: Vec<f64> = evaluations
-        .iter()
-        .map(|e| e.mu.iter().map(|&m| 0.5 - f64::from(m)).sum())
-        .collect();
+    let logits: Vec<f64> = evaluations.iter().map(|e| logit(&e.mu)).collect();
     let best = (0..logits.len()).fold(0, |b, i| if logits[i] > logits[b] { i } else { b });
     let kl_terms = evaluations
         .iter()
@@ -250,19 +247,7 @@ pub fn find_frame(model: &dyn ShapeModel, cloud: &[[f32; 3]]) -> Result<FoundFra
         .iter()
         .map(|(_, r)| cloud.iter().map(|&p| turn(r, p, true)).collect())
         .collect();
-    let evaluations = model.evaluate(&clouds)?;
-    let logits: Vec<f64> = evaluations
-        .iter()
-        .map(|e| e.mu.iter().map(|&m| 0.5 - f64::from(m)).sum())
-        .collect();
-    if logits.len() != frames.len() || logits.iter().any(|l| !l.is_finite()) {
-        return Err(StageError::Model(format!(
-            "{} gave {} finite scores for {} orientations",
-            model.name(),
-            logits.iter().filter(|l| l.is_finite()).count(),
-            frames.len()
-        )));
-    }
+    let logits = pose_logits(model, &clouds, "orientations")?;
     let best = (0..logits.len()).fold(0, |b, i| if logits[i] > logits[b] { i } else { b });
     Ok(FoundFrame {
         rotation: frames[best].1,
@@ -272,11 +257,43 @@ pub fn find_frame(model: &dyn ShapeModel, cloud: &[[f32; 3]]) -> Result<FoundFra
     })
 }
 
+/// The logit `Σ_j (½ − μ_j)` of Eq. 7, which orders as the plausibility does without
+/// saturating.
+#[must_use]
+pub fn logit(mu: &[f32]) -> f64 {
+    mu.iter().map(|&m| 0.5 - f64::from(m)).sum()
+}
+
+/// The model's logit for each of `clouds` (one cloud per pose of one shape: `what` names
+/// them in the error).
+///
+/// # Errors
+/// The model's errors; [`StageError::Model`] for a missing or non-finite score.
+pub(crate) fn pose_logits(
+    model: &dyn ShapeModel,
+    clouds: &[Vec<[f32; 3]>],
+    what: &str,
+) -> Result<Vec<f64>, StageError> {
+    let logits: Vec<f64> = model
+        .evaluate(clouds)?
+        .iter()
+        .map(|e| logit(&e.mu))
+        .collect();
+    if logits.len() != clouds.len() || logits.iter().any(|l| !l.is_finite()) {
+        return Err(StageError::Model(format!(
+            "{} gave {} finite scores for {} {what}",
+            model.name(),
+            logits.iter().filter(|l| l.is_finite()).count(),
+            clouds.len()
+        )));
+    }
+    Ok(logits)
+}
+
 /// Eq. 7 for a diagonal Gaussian posterior: `sigmoid(Σ_j (½ − μ_j))` (σ cancels).
 #[must_use]
 pub fn plausibility_from_mu(mu: &[f32]) -> f32 {
-    let logit: f64 = mu.iter().map(|&m| 0.5 - f64::from(m)).sum();
-    (1.0 / (1.0 + (-logit).exp())) as f32
+    (1.0 / (1.0 + (-logit(mu)).exp())) as f32
 }
 
 /// The shipped DAE (or a user's ONNX export) as the pipeline's shape model.

@@ -501,19 +501,7 @@ pub fn shape_up(model: &dyn ShapeModel, cloud: &[[f32; 3]]) -> Result<Option<Sha
             clouds.push(cloud.iter().map(|&p| f32s(m * v64(p))).collect());
         }
     }
-    let evaluations = model.evaluate(&clouds)?;
-    let logits: Vec<f64> = evaluations
-        .iter()
-        .map(|e| e.mu.iter().map(|&m| 0.5 - f64::from(m)).sum())
-        .collect();
-    if logits.len() != clouds.len() || logits.iter().any(|l| !l.is_finite()) {
-        return Err(StageError::Model(format!(
-            "{} gave {} finite scores for {} poses",
-            model.name(),
-            logits.iter().filter(|l| l.is_finite()).count(),
-            clouds.len()
-        )));
-    }
+    let logits = super::score::pose_logits(model, &clouds, "poses")?;
     let candidates: Vec<(RestFace, f64)> = faces
         .iter()
         .zip(logits.chunks(HEADINGS))

@@ -198,6 +198,8 @@ pub struct GraspPanelResult {
 pub struct GraspTools {
     model: Arc<FlowGraspModel>,
     model_path: Option<PathBuf>,
+    /// The DAE that finds a loaded cloud's up axis (`pipeline::up`), loaded on first need.
+    dae: Option<Arc<crate::models::dae::Dae>>,
 }
 
 impl std::fmt::Debug for GraspTools {

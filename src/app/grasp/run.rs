@@ -91,6 +91,7 @@ fn tools(
     Ok(GraspTools {
         model: Arc::new(m),
         model_path: model.cloned(),
+        dae: cached.and_then(|t| t.dae.clone()),
     })
 }
 
@@ -185,20 +186,24 @@ impl GraspPanel {
         let prior_up = prior_up_of(pipeline);
         let task = state.pipeline.task.clone();
         host.spawn("sampling grasps", move || {
-            let out = tools(cached.as_ref(), model.as_ref()).and_then(|t| {
+            let out = tools(cached.as_ref(), model.as_ref()).and_then(|mut t| {
                 let start = std::time::Instant::now();
                 // Without a chosen or prior axis the DAE finds it from the shape's
-                // resting faces (`pipeline::up`); one that cannot load leaves +y.
-                let dae = (params.up.is_none() && prior_up.is_none())
-                    .then(|| crate::models::dae::Dae::load_default().ok())
-                    .flatten();
+                // resting faces (`pipeline::up`), loaded once and kept with the tools;
+                // one that cannot load leaves +y.
+                if params.up.is_none() && prior_up.is_none() && t.dae.is_none() {
+                    t.dae = crate::models::dae::Dae::load_default().ok().map(Arc::new);
+                }
+                let dae = t.dae.clone();
                 let target = GraspTarget {
                     shape: &shape,
                     mask: &mask,
                     task: &task,
                     prior_up,
                     gravity_up: None,
-                    up_model: dae.as_ref().map(|d| d as &dyn crate::pipeline::ShapeModel),
+                    up_model: dae
+                        .as_deref()
+                        .map(|d| d as &dyn crate::pipeline::ShapeModel),
                     object: None,
                 };
                 let out =
