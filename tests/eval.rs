@@ -147,9 +147,9 @@ fn ycb_test_scans_are_virtual_scans_of_the_real_mesh() {
     ];
     // YCB's mug is 8.1 cm tall along its z: along y here.
     assert!((size[1] - 0.081).abs() < 0.003, "{size:?}");
-    let obj = ycb::test_object("025_mug").unwrap();
-    let hold = tosc::eval::ycb_sample(&mesh, obj, 0, 0, 0).unwrap();
-    let take = tosc::eval::ycb_sample(&mesh, obj, 1, 0, 1).unwrap();
+    let obj = ycb::row("025_mug");
+    let hold = tosc::eval::ycb_sample(&mesh, &obj, 0, 0, 0).unwrap();
+    let take = tosc::eval::ycb_sample(&mesh, &obj, 1, 0, 1).unwrap();
     assert_eq!(hold.task, "hold the mug");
     assert_eq!(take.task, "drink from the rim of the mug");
     for s in [&hold, &take] {
@@ -263,9 +263,10 @@ fn the_procedural_table_separates_as_documented() {
 }
 
 /// Carving at fusion (`FuseParams::carve`, `support`; off by default) on the YCB mustard bottle's second
-/// scan, where the bottle template is fitted wrong outright: the points the scan proves
-/// empty go, and the restored shape comes out much closer to the truth (measured at
-/// 44.1 ×10⁻⁴ m² without carving, 14.5 with; docs/evaluation.md).
+/// scan, where the bottle template is fitted wrong outright (kept with `refute: 0` and
+/// `refute_under: 0`): the
+/// points the scan proves empty go, and the restored shape comes out much closer to the
+/// truth (measured at 44.1 ×10⁻⁴ m² without carving, 14.5 with; docs/evaluation.md).
 #[test]
 fn carving_drops_what_the_scan_disproves_on_a_misfit_template() {
     let model: Arc<dyn ShapeModel> = Arc::new(Dae::load_default().expect("the shipped DAE"));
@@ -274,6 +275,11 @@ fn carving_drops_what_the_scan_disproves_on_a_misfit_template() {
         objects: vec!["006_mustard_bottle".into()],
         count: 2,
         ablations: false,
+        prior: Some(tosc::generate::PriorParams {
+            refute: 0.0,
+            refute_under: 0.0,
+            ..Default::default()
+        }),
         ..EvalParams::default()
     };
     let base = EvalParams {
@@ -294,5 +300,123 @@ fn carving_drops_what_the_scan_disproves_on_a_misfit_template() {
     assert!(
         carved < 0.5 * uncarved,
         "carved {carved:.3e} vs uncarved {uncarved:.3e}"
+    );
+}
+
+/// The same misfit scan with the defaults: the bottle template's visible surface disagrees
+/// with the scan by far more than [`tosc::generate::PriorParams::refute`] of its size, so
+/// the category-agnostic prior serves it and says so, and the restored shape comes out
+/// closer to the truth than the scan (with both refutations off, the template: farther).
+#[test]
+fn a_template_the_scan_refutes_gives_way_to_the_generic_prior() {
+    let model: Arc<dyn ShapeModel> = Arc::new(Dae::load_default().expect("the shipped DAE"));
+    let base = EvalParams {
+        benchmark: tosc::eval::Benchmark::Ycb(tosc::eval::ycb::Split::Test),
+        objects: vec!["006_mustard_bottle".into()],
+        count: 2,
+        ablations: false,
+        ..EvalParams::default()
+    };
+    let kept = EvalParams {
+        prior: Some(tosc::generate::PriorParams {
+            refute: 0.0,
+            refute_under: 0.0,
+            ..Default::default()
+        }),
+        ..base.clone()
+    };
+    let second = |p: &EvalParams| {
+        let r = run(p, &model, &AtomicBool::new(false), &mut |_, _| {}).expect("the run");
+        let first = r.samples[0].prior.clone().unwrap_or_default();
+        let s = r.samples[1].clone();
+        assert_eq!(s.group, "006_mustard_bottle");
+        (first, s)
+    };
+    let (first, refuted) = second(&base);
+    assert!(first.starts_with("prior:bottle"), "{first}");
+    let prior = |s: &tosc::eval::SampleResult| s.prior.clone().unwrap_or_default();
+    assert!(
+        prior(&refuted).contains("the bottle template refuted by the scan"),
+        "{}",
+        prior(&refuted)
+    );
+    let (_, template) = second(&kept);
+    assert!(
+        prior(&template).starts_with("prior:bottle"),
+        "{}",
+        prior(&template)
+    );
+    let input = refuted.input.metres.overall.cd_l2;
+    let full = |s: &tosc::eval::SampleResult| s.variants[0].1.metres.overall.cd_l2;
+    assert!(
+        full(&template) > input,
+        "template {:.3e} vs input {input:.3e}",
+        full(&template)
+    );
+    assert!(
+        full(&refuted) < 0.5 * input,
+        "generic {:.3e} vs input {input:.3e}",
+        full(&refuted)
+    );
+}
+
+/// The YCB tuna can (a train object) seen from 50°: the cylinder family's template fits its
+/// lid well (its visible surface disagrees with the scan by 3 % of the scan's size) but is
+/// a tall can, hung under the table where the camera cannot see (more of it under the
+/// support than `refute_under`'s 10 %). Refuted, the category-agnostic prior serves, and
+/// the restored shape is closer to the truth than the scan; kept (`refute_under: 0`), it
+/// is many times farther (measured 45 ×10⁻⁴ m² against the scan's 1.8; docs/evaluation.md).
+#[test]
+fn a_template_that_hangs_under_the_support_gives_way_to_the_generic_prior() {
+    use tosc::eval::ycb;
+    let Ok(dir) = ycb::dir() else {
+        panic!("the YCB meshes are missing: run `bash scripts/ycb.sh`");
+    };
+    let model: Arc<dyn ShapeModel> = Arc::new(Dae::load_default().expect("the shipped DAE"));
+    let id = "007_tuna_fish_can";
+    let place = ycb::ids(&dir, ycb::Split::Train)
+        .unwrap()
+        .iter()
+        .position(|i| i == id)
+        .unwrap();
+    let mesh = ycb::load(&dir, id).unwrap();
+    let scans = 4;
+    let s = tosc::eval::ycb_sample(&mesh, &ycb::row(id), 2, 0, place * scans + 2).unwrap();
+    let base = EvalParams {
+        benchmark: tosc::eval::Benchmark::Ycb(tosc::eval::ycb::Split::Train),
+        ablations: false,
+        ..EvalParams::default()
+    };
+    let kept = EvalParams {
+        prior: Some(tosc::generate::PriorParams {
+            refute_under: 0.0,
+            ..Default::default()
+        }),
+        ..base.clone()
+    };
+    let eval = |p: &EvalParams| tosc::eval::evaluate_sample(p, &model, None, 0, &s).unwrap();
+    let (refuted, template) = (eval(&base), eval(&kept));
+    let prior = |r: &tosc::eval::SampleResult| r.prior.clone().unwrap_or_default();
+    let full = |r: &tosc::eval::SampleResult| r.variants[0].1.metres.overall.cd_l2;
+    assert!(
+        prior(&refuted).contains("the cylinder_bottle template refuted by the scan"),
+        "{}",
+        prior(&refuted)
+    );
+    assert!(
+        prior(&template).starts_with("prior:cylinder_bottle"),
+        "{}",
+        prior(&template)
+    );
+    let input = refuted.input.metres.overall.cd_l2;
+    assert!(
+        full(&refuted) < input,
+        "generic {:.3e} vs input {input:.3e}",
+        full(&refuted)
+    );
+    assert!(
+        full(&template) > 5.0 * input,
+        "template {:.3e} vs input {input:.3e}",
+        full(&template)
     );
 }

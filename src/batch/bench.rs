@@ -86,11 +86,11 @@ pub fn materialise(
             let ydir = ycb::dir().map_err(|e| fail(e.to_string()))?;
             let ids = ycb::ids(&ydir, ycb::Split::Test).map_err(|e| fail(e.to_string()))?;
             for (place, id) in ids.iter().enumerate() {
-                let obj = ycb::test_object(id).ok_or_else(|| fail(format!("{id} has no row")))?;
+                let obj = ycb::row(id);
                 let mesh = ycb::load(&ydir, id).map_err(|e| fail(e.to_string()))?;
                 for j in 0..scans {
                     // The evaluation's stream: each object keeps its place in the split.
-                    let s = ycb_sample(&mesh, obj, j, seed, place * scans + j)
+                    let s = ycb_sample(&mesh, &obj, j, seed, place * scans + j)
                         .map_err(|e| fail(e.to_string()))?;
                     let case_id = format!("{id}_scan{j}");
                     let origin = format!(

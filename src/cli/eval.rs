@@ -23,7 +23,8 @@ pub struct EvalArgs {
     /// of the YCB meshes, `bash scripts/ycb.sh` installs them).
     #[arg(long, value_enum, default_value_t = BenchmarkArg::Procedural)]
     pub benchmark: BenchmarkArg,
-    /// The YCB split (`test`: the 18 objects of docs/evaluation.md).
+    /// The YCB split (`test`: the 18 objects of docs/evaluation.md; `train`: the other 60,
+    /// prompted by their names, for tuning rules away from the test figures).
     #[arg(long, value_enum, default_value_t = SplitArg::Test)]
     pub split: SplitArg,
     /// YCB: scans per object (default 4).

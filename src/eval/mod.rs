@@ -430,7 +430,7 @@ pub fn sample(seed: u64, index: usize) -> Result<Sample, EvalError> {
 /// [`EvalError::Sample`] when the scan sees too little of the object.
 pub fn ycb_sample(
     mesh: &crate::cloud::TriMesh,
-    obj: &ycb::TestObject,
+    obj: &ycb::ObjectRow,
     j: usize,
     seed: u64,
     index: usize,
@@ -478,17 +478,16 @@ pub fn ycb_sample(
         .map_err(|e| fail(e.to_string()))?
         .positions;
     Ok(Sample {
-        group: obj.id.to_owned(),
+        group: obj.id.clone(),
         mesh: mesh.clone(),
-        category: CategoryPrompt::new(obj.prompt).map_err(|e| fail(e.to_string()))?,
+        category: CategoryPrompt::new(&obj.prompt).map_err(|e| fail(e.to_string()))?,
         object_seed: scan_seed,
         intent,
         task: if intent == Intent::Hold {
-            obj.hold
+            obj.hold.clone()
         } else {
-            obj.use_task
-        }
-        .to_owned(),
+            obj.use_task.clone()
+        },
         task_parts: vec![format!(
             "height band {:.2}-{:.2} (rule)",
             rule.from, rule.to
@@ -585,11 +584,6 @@ pub fn run_with_grasps(
         Benchmark::Ycb(split) => {
             let dir = ycb::dir().map_err(|e| EvalError::Invalid(e.to_string()))?;
             let ids = ycb::ids(&dir, split).map_err(|e| EvalError::Invalid(e.to_string()))?;
-            if split == ycb::Split::Train {
-                return Err(EvalError::Invalid(
-                    "the YCB train split has no task table: evaluate on --split test".into(),
-                ));
-            }
             if let Some(bad) = params.objects.iter().find(|o| !ids.contains(o)) {
                 return Err(EvalError::Invalid(format!(
                     "{bad} is not an object of this YCB split (it has {})",
@@ -620,13 +614,13 @@ pub fn run_with_grasps(
             let scan = index % params.scans;
             let stream = place * params.scans + scan;
             let fail = |detail: String| EvalError::Sample { index, detail };
-            let obj = ycb::test_object(id).ok_or_else(|| fail(format!("{id} has no row")))?;
+            let obj = ycb::row(id);
             if mesh.as_ref().is_none_or(|(m, _)| m != id) {
                 let m = ycb::load(dir, id).map_err(|e| fail(e.to_string()))?;
                 mesh = Some((id.clone(), m));
             }
             let (_, m) = mesh.as_ref().ok_or_else(|| fail("no mesh".into()))?;
-            ycb_sample(m, obj, scan, params.seed, stream)?
+            ycb_sample(m, &obj, scan, params.seed, stream)?
         } else {
             sample(params.seed, index)?
         };
@@ -653,8 +647,14 @@ pub fn run_with_grasps(
     })
 }
 
+/// One sample through the pipeline (and stage 9 with `params.grasps`), scored as
+/// [`run`] scores it; `index` names it in errors. For a test that needs one scan of an
+/// object rather than the run's whole stream.
+///
+/// # Errors
+/// The pipeline's and the metrics' errors, named by `index`.
 #[allow(clippy::too_many_lines)] // the pipeline, stage 9, then each ablation on its cache
-fn evaluate_sample(
+pub fn evaluate_sample(
     params: &EvalParams,
     model: &Arc<dyn ShapeModel>,
     grasp_model: Option<&Arc<dyn GraspModel>>,

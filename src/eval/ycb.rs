@@ -312,6 +312,50 @@ pub fn test_object(id: &str) -> Option<&'static TestObject> {
     TEST_OBJECTS.iter().find(|o| o.id == id)
 }
 
+/// What the pipeline is told about one object of either split, and its two tasks.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ObjectRow {
+    /// The YCB id (file stem).
+    pub id: String,
+    /// The category prompt.
+    pub prompt: String,
+    /// The `hold` task's sentence.
+    pub hold: String,
+    /// The `use` task's sentence.
+    pub use_task: String,
+}
+
+impl From<&TestObject> for ObjectRow {
+    fn from(o: &TestObject) -> Self {
+        Self {
+            id: o.id.to_owned(),
+            prompt: o.prompt.to_owned(),
+            hold: o.hold.to_owned(),
+            use_task: o.use_task.to_owned(),
+        }
+    }
+}
+
+/// The row of `id`: the test table's ([`TEST_OBJECTS`]), else, for a train object, one by
+/// rule: its name as the prompt ([`object_name`]: "master chef can", "cups"), "hold the
+/// {name}" and "use the {name}". The train split's rows serve to tune rules on objects no
+/// test figure uses (`docs/evaluation.md`).
+#[must_use]
+pub fn row(id: &str) -> ObjectRow {
+    test_object(id).map_or_else(
+        || {
+            let name = object_name(id);
+            ObjectRow {
+                id: id.to_owned(),
+                hold: format!("hold the {name}"),
+                use_task: format!("use the {name}"),
+                prompt: name,
+            }
+        },
+        ObjectRow::from,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -321,6 +365,16 @@ mod tests {
         assert_eq!(object_name("002_master_chef_can"), "master chef can");
         assert_eq!(object_name("065-a_cups"), "cups");
         assert_eq!(object_name("plain"), "plain");
+        let r = row("002_master_chef_can");
+        assert_eq!(
+            (r.prompt.as_str(), r.hold.as_str(), r.use_task.as_str()),
+            (
+                "master chef can",
+                "hold the master chef can",
+                "use the master chef can"
+            )
+        );
+        assert_eq!(row("025_mug").use_task, "drink from the rim of the mug");
     }
 
     #[test]

@@ -446,6 +446,11 @@ fn rotation_axis(obs: &Observation<'_>, a: Vec3, max_violation: f32) -> Option<(
     }
     #[allow(clippy::cast_precision_loss)]
     if (consistent as f32) < 0.8 * obs.points.len() as f32 {
+        tracing::debug!(
+            "generic prior: no rotation about {:?}: {consistent} of {} points radially consistent",
+            a.to_array(),
+            obs.points.len()
+        );
         return None;
     }
     let point = b1 * cx + b2 * cy;
@@ -459,6 +464,11 @@ fn rotation_axis(obs: &Observation<'_>, a: Vec3, max_violation: f32) -> Option<(
         };
         worst = worst.max(obs.test(&s).violation);
         if worst > max_violation {
+            tracing::debug!(
+                "generic prior: no rotation about {:?}: a turn by {}° puts {worst:.2} of the images in free space",
+                a.to_array(),
+                60 * k
+            );
             return None;
         }
     }
@@ -518,6 +528,25 @@ fn detect_symmetries(
         }
     }
     symmetries
+}
+
+/// The eye that stands in for an unknown sensor: the depth view's `camera` position, turned
+/// over the horizontal plane through the centroid of `points` when it lies under their
+/// lowest point.
+///
+/// Under gravity (+y, [`GenericParams::support`]) the object rests on a support at its
+/// lowest point, so no sensor below that plane saw it. HPR's viewpoint (stage 1) sees a
+/// flat scan about equally from both sides and can land under the table (one of the YCB
+/// wrench's four scans): judged from there, the hidden underside reads as free space and
+/// is carved away.
+#[must_use]
+pub fn stand_in_eye(camera: [f32; 3], points: &[[f32; 3]]) -> [f32; 3] {
+    let lowest = points.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min);
+    if points.is_empty() || camera[1] >= lowest {
+        return camera;
+    }
+    let c = centroid(points);
+    [camera[0], 2.0 * c.y - camera[1], camera[2]]
 }
 
 /// Fits the category-agnostic prior to `input` seen from `eye` (module docs).
@@ -699,4 +728,28 @@ fn carved_hull(
         })
         .collect();
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stand_in_eye;
+
+    #[test]
+    fn an_eye_under_the_support_is_turned_over_and_one_above_it_is_kept() {
+        // A flat tool lying on y = 0, 5 mm thick, centroid at y = 2.5 mm.
+        let points: Vec<[f32; 3]> = (0..100)
+            .map(|i| {
+                let t = i as f32 / 99.0;
+                [0.1 * t, if i % 2 == 0 { 0.0 } else { 0.005 }, 0.05 * t]
+            })
+            .collect();
+        let below = stand_in_eye([0.0, -0.3, 0.01], &points);
+        assert!((below[1] - (0.005 + 0.3)).abs() < 1e-5, "{below:?}");
+        assert_eq!([below[0], below[2]], [0.0, 0.01]);
+        let above = [0.3, 0.2, 0.1];
+        assert_eq!(stand_in_eye(above, &points), above);
+        // A side view a little under the centroid but above the support stays.
+        let side = [0.4, 0.001, 0.0];
+        assert_eq!(stand_in_eye(side, &points), side);
+    }
 }

@@ -109,6 +109,18 @@ pub struct PriorParams {
     /// Serve every prompt by the category-agnostic prior, even one that names a family
     /// (default false).
     pub generic_only: bool,
+    /// A family's fitted template is refuted by the scan, and the category-agnostic prior
+    /// serves instead, when the root of its score (step 1: the scan's rms distance to the
+    /// template and the visible template's to the scan) exceeds this share of the scan's
+    /// bounding-box diagonal (default 0.2; 0 never refutes). See `docs/evaluation.md`,
+    /// "A family template refuted by the scan".
+    pub refute: f64,
+    /// Under gravity ([`PriorParams::gravity_up`]), a family's fitted template is also
+    /// refuted when more than this share of it lies under the support: lower than the
+    /// lowest observed point by a quarter of the observed height, or three spacings if more
+    /// (default 0.1; 0 never refutes). A tall template whose top fits a short can seen from
+    /// above hangs under the table, hidden from the camera.
+    pub refute_under: f64,
 }
 
 impl Default for PriorParams {
@@ -123,6 +135,8 @@ impl Default for PriorParams {
             gravity_up: Some([0.0, 1.0, 0.0]),
             generic: GenericParams::default(),
             generic_only: false,
+            refute: 0.2,
+            refute_under: 0.1,
         }
     }
 }
@@ -200,6 +214,10 @@ pub struct FittedPrior {
     pub templates: Vec<TemplateFit>,
     /// The template's symmetries, in the observation's frame.
     pub symmetries: Vec<Symmetry>,
+    /// For the category-agnostic prior: the family the prompt named, whose fitted template
+    /// the scan refuted ([`PriorParams::refute`]); `None` otherwise.
+    #[serde(default)]
+    pub refuted: Option<Category>,
 }
 
 impl FittedPrior {
@@ -231,6 +249,9 @@ impl FittedPrior {
         }
         if what.is_empty() {
             what.push("no symmetry".to_owned());
+        }
+        if let Some(c) = self.refuted {
+            what.insert(0, format!("the {c} template refuted by the scan"));
         }
         format!("prior:generic ({})", what.join(", "))
     }
@@ -358,6 +379,7 @@ pub fn fit_prior(
         rmse: chosen.rmse,
         templates,
         symmetries,
+        refuted: None,
     })
 }
 
@@ -571,6 +593,127 @@ impl PriorGenerator {
     }
 }
 
+/// Why the scan refutes a family's fitted template ([`PriorParams::refute`],
+/// [`PriorParams::refute_under`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Refutation {
+    /// Its visible surface disagrees with the scan by this share of the scan's size.
+    Disagrees(f64),
+    /// This share of it lies under the support.
+    UnderSupport(f64),
+}
+
+impl Refutation {
+    fn what(self) -> &'static str {
+        match self {
+            Self::Disagrees(_) => {
+                "its visible surface disagrees with the scan by a share of the scan's size"
+            }
+            Self::UnderSupport(_) => {
+                "a share of it lies under the support, below the lowest observed point"
+            }
+        }
+    }
+}
+
+impl PriorGenerator {
+    /// Why the scan refutes the fitted family prior, if it does: its visible surface
+    /// disagrees with the scan by more than [`PriorParams::refute`] (the root of the chosen
+    /// template's score, step 1 of the module docs, over the diagonal of the scan's bounding
+    /// box), or, under gravity, more than [`PriorParams::refute_under`] of it lies under the
+    /// support (the lowest observed point less a quarter of the observed height, or three
+    /// spacings if more: the generic prior's floor), where a resting object cannot reach
+    /// and where no camera above the table could have seen it.
+    fn refuted(
+        &self,
+        prior: &FittedPrior,
+        distinct: &[[f32; 3]],
+        spacing: f32,
+    ) -> Option<Refutation> {
+        let score = prior
+            .templates
+            .iter()
+            .find(|t| t.seed == prior.template_seed)?
+            .score;
+        let (lo, hi) = distinct.iter().fold(
+            ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
+            |(lo, hi), p| {
+                (
+                    std::array::from_fn(|k| lo[k].min(p[k])),
+                    std::array::from_fn(|k| hi[k].max(p[k])),
+                )
+            },
+        );
+        let diagonal = f64::from((0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>().sqrt());
+        let disagreement = score.max(0.0).sqrt() / diagonal.max(1e-9);
+        let under = self.params.gravity_up.map_or(0.0, |up| {
+            let up = glam::Vec3::from(up).normalize_or(glam::Vec3::Y);
+            let h = |p: &[f32; 3]| glam::Vec3::from(*p).dot(up);
+            let (low, high) = distinct
+                .iter()
+                .map(h)
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
+                    (a.min(v), b.max(v))
+                });
+            let floor = low - (3.0 * spacing).max(0.25 * (high - low));
+            let placed = &prior.cloud.positions;
+            placed.iter().filter(|p| h(p) < floor).count() as f64 / placed.len().max(1) as f64
+        });
+        tracing::debug!(
+            "{}: disagrees with the scan by {:.1} % of its size; {:.1} % of it under the support",
+            prior.describe(),
+            100.0 * disagreement,
+            100.0 * under
+        );
+        if self.params.refute > 0.0 && disagreement > self.params.refute {
+            Some(Refutation::Disagrees(disagreement))
+        } else if self.params.refute_under > 0.0 && under > self.params.refute_under {
+            Some(Refutation::UnderSupport(under))
+        } else {
+            None
+        }
+    }
+
+    /// The category-agnostic prior of `distinct` (the input without stage 0's padding);
+    /// `refuted` names the family whose template the scan refuted, if any.
+    fn generic_prior(
+        &self,
+        req: &GenerateRequest<'_>,
+        distinct: &[[f32; 3]],
+        spacing: f32,
+        refuted: Option<Category>,
+    ) -> Result<(FittedPrior, Vec<[f32; 3]>, f32), GenerateError> {
+        let eye = self.params.sensor.unwrap_or_else(|| {
+            let camera = req.camera.pose.position;
+            if self.params.generic.support {
+                super::generic::stand_in_eye(camera, distinct)
+            } else {
+                camera
+            }
+        });
+        let fit = fit_generic(distinct, eye, &self.params.generic, req.seed)?;
+        tracing::info!(
+            "generic prior for {:?}: {} symmetries, {} evidence points, {} hull points",
+            req.category.text(),
+            fit.symmetries.len(),
+            fit.evidence.len(),
+            fit.hull_points
+        );
+        let r = self.support_radius(spacing, 0.0)?;
+        let prior = FittedPrior {
+            category: None,
+            template_seed: 0,
+            transform: Similarity::default(),
+            cloud: fit.cloud,
+            rmse: 0.0,
+            templates: Vec::new(),
+            symmetries: fit.symmetries,
+            refuted,
+        };
+        Ok((prior, fit.evidence, r))
+    }
+}
+
 impl Generator for PriorGenerator {
     fn name(&self) -> String {
         "prior".into()
@@ -632,29 +775,25 @@ impl Generator for PriorGenerator {
                     .map(|t| t.score)
                     .fold(f64::INFINITY, f64::min)
             );
-            let evidence = symmetric_evidence(input, &prior, r, spacing);
-            (prior, evidence, r)
+            if let Some(why) = self.refuted(&prior, &distinct, spacing) {
+                let (share, limit) = match why {
+                    Refutation::Disagrees(d) => (d, self.params.refute),
+                    Refutation::UnderSupport(u) => (u, self.params.refute_under),
+                };
+                tracing::info!(
+                    "{}: {} ({:.0} %, over {:.0} %): the category-agnostic prior serves instead",
+                    prior.describe(),
+                    why.what(),
+                    100.0 * share,
+                    100.0 * limit
+                );
+                self.generic_prior(req, &distinct, spacing, Some(category))?
+            } else {
+                let evidence = symmetric_evidence(input, &prior, r, spacing);
+                (prior, evidence, r)
+            }
         } else {
-            let eye = self.params.sensor.unwrap_or(req.camera.pose.position);
-            let fit = fit_generic(&distinct, eye, &self.params.generic, req.seed)?;
-            tracing::info!(
-                "generic prior for {:?}: {} symmetries, {} evidence points, {} hull points",
-                req.category.text(),
-                fit.symmetries.len(),
-                fit.evidence.len(),
-                fit.hull_points
-            );
-            let r = self.support_radius(spacing, 0.0)?;
-            let prior = FittedPrior {
-                category: None,
-                template_seed: 0,
-                transform: Similarity::default(),
-                cloud: fit.cloud,
-                rmse: 0.0,
-                templates: Vec::new(),
-                symmetries: fit.symmetries,
-            };
-            (prior, fit.evidence, r)
+            self.generic_prior(req, &distinct, spacing, None)?
         };
         check_cancel(cancel)?;
         let evidence_tree = KdTree::new(&evidence);
