@@ -8,8 +8,10 @@
 //! scanner from a table-top view (noise, a foreground occluder, dropout), with one of two
 //! tasks. YCB has no part annotations, so the task region is a documented rule on the
 //! object's height in that frame ([`TaskRule`]). The pipeline is prompted with the object's
-//! category as a user would type it ([`TestObject::prompt`]); the prompt alone decides the
-//! prior (a procedural family it names, else the category-agnostic one).
+//! category as a user would type it ([`TestObject::prompt`]; a train object by its name,
+//! [`row`]); the prompt picks the prior (a procedural family it names, else the
+//! category-agnostic one), unless the scan refutes the family's fitted template
+//! (`PriorParams::refute`, `refute_under`: then the category-agnostic one).
 
 use std::path::{Path, PathBuf};
 
