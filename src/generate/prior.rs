@@ -113,14 +113,33 @@ pub struct PriorParams {
     /// serves instead, when the root of its score (step 1: the scan's rms distance to the
     /// template and the visible template's to the scan) exceeds this share of the scan's
     /// bounding-box diagonal (default 0.2; 0 never refutes). See `docs/evaluation.md`,
-    /// "A family template refuted by the scan".
+    /// "A family template refuted by the scan". Like `refute_under`, written into a session
+    /// only when it is not the default, so that sessions recorded before the field keep
+    /// their stage keys and replay bit for bit.
+    #[serde(skip_serializing_if = "is_default_refute")]
     pub refute: f64,
     /// Under gravity ([`PriorParams::gravity_up`]), a family's fitted template is also
     /// refuted when more than this share of it lies under the support: lower than the
     /// lowest observed point by a quarter of the observed height, or three spacings if more
     /// (default 0.1; 0 never refutes). A tall template whose top fits a short can seen from
     /// above hangs under the table, hidden from the camera.
+    #[serde(skip_serializing_if = "is_default_refute_under")]
     pub refute_under: f64,
+}
+
+/// [`PriorParams::refute`]'s default.
+const REFUTE: f64 = 0.2;
+/// [`PriorParams::refute_under`]'s default.
+const REFUTE_UNDER: f64 = 0.1;
+
+#[allow(clippy::trivially_copy_pass_by_ref, clippy::float_cmp)] // serde's signature; exact default
+fn is_default_refute(v: &f64) -> bool {
+    *v == REFUTE
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref, clippy::float_cmp)] // serde's signature; exact default
+fn is_default_refute_under(v: &f64) -> bool {
+    *v == REFUTE_UNDER
 }
 
 impl Default for PriorParams {
@@ -135,8 +154,8 @@ impl Default for PriorParams {
             gravity_up: Some([0.0, 1.0, 0.0]),
             generic: GenericParams::default(),
             generic_only: false,
-            refute: 0.2,
-            refute_under: 0.1,
+            refute: REFUTE,
+            refute_under: REFUTE_UNDER,
         }
     }
 }
@@ -215,8 +234,9 @@ pub struct FittedPrior {
     /// The template's symmetries, in the observation's frame.
     pub symmetries: Vec<Symmetry>,
     /// For the category-agnostic prior: the family the prompt named, whose fitted template
-    /// the scan refuted ([`PriorParams::refute`]); `None` otherwise.
-    #[serde(default)]
+    /// the scan refuted ([`PriorParams::refute`]); `None` otherwise. Left out of the JSON
+    /// when `None`, so sessions recorded before the field still replay bit for bit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refuted: Option<Category>,
 }
 
