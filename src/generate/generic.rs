@@ -549,6 +549,16 @@ pub fn stand_in_eye(camera: [f32; 3], points: &[[f32; 3]]) -> [f32; 3] {
     [camera[0], 2.0 * c.y - camera[1], camera[2]]
 }
 
+/// Under gravity, the height below which nothing of an object resting on a support can
+/// lie, for observed heights `lo`..`hi` at point spacing `spacing`: a quarter of the seen
+/// height under its lowest point, or three spacings if more. A round object's true bottom
+/// curves away below its lowest visible point (a lemon seen from 35° shows down to 18 % of
+/// its radius above the table), so the margin is generous.
+#[must_use]
+pub fn support_floor(lo: f32, hi: f32, spacing: f32) -> f32 {
+    lo - (3.0 * spacing).max(0.25 * (hi - lo))
+}
+
 /// Fits the category-agnostic prior to `input` seen from `eye` (module docs).
 ///
 /// # Errors
@@ -580,10 +590,7 @@ pub fn fit_generic(
                 .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
                     (lo.min(p[1]), hi.max(p[1]))
                 });
-            // A round object's true bottom curves away below its lowest visible point (a
-            // lemon seen from 35° shows down to 18 % of its radius above the table), so
-            // only images more than a quarter of the seen height below it are refused.
-            lo - (3.0 * spacing).max(0.25 * (hi - lo))
+            support_floor(lo, hi, spacing)
         }),
     };
     let frame = PrincipalFrame::of(input).ok();

@@ -655,16 +655,7 @@ impl PriorGenerator {
             .iter()
             .find(|t| t.seed == prior.template_seed)?
             .score;
-        let (lo, hi) = distinct.iter().fold(
-            ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
-            |(lo, hi), p| {
-                (
-                    std::array::from_fn(|k| lo[k].min(p[k])),
-                    std::array::from_fn(|k| hi[k].max(p[k])),
-                )
-            },
-        );
-        let diagonal = f64::from((0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>().sqrt());
+        let diagonal = f64::from(crate::cloud::Bounds::of(distinct)?.diagonal());
         let disagreement = score.max(0.0).sqrt() / diagonal.max(1e-9);
         let under = self.params.gravity_up.map_or(0.0, |up| {
             let up = glam::Vec3::from(up).normalize_or(glam::Vec3::Y);
@@ -675,7 +666,7 @@ impl PriorGenerator {
                 .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
                     (a.min(v), b.max(v))
                 });
-            let floor = low - (3.0 * spacing).max(0.25 * (high - low));
+            let floor = super::generic::support_floor(low, high, spacing);
             let placed = &prior.cloud.positions;
             placed.iter().filter(|p| h(p) < floor).count() as f64 / placed.len().max(1) as f64
         });
