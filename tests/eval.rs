@@ -226,9 +226,8 @@ fn ycb_test_scans_are_virtual_scans_of_the_real_mesh() {
 }
 
 /// The separations `docs/evaluation.md` reports for the procedural benchmark (22 samples,
-/// the default): the full method beats w/o TCG on every metric in metres and w/o TSR on
-/// F-Score and DCD, as the paper says (on CD-ℓ2 it is not told apart from w/o TSR); w/o
-/// TOSC is not told apart at this size (the docs say so).
+/// the default): the full method beats w/o TCG and w/o TSR on every metric in metres, as the
+/// paper says; w/o TOSC is not told apart at this size (the docs say so).
 #[test]
 fn the_procedural_table_separates_as_documented() {
     use tosc::eval::stats::Verdict;
@@ -240,17 +239,10 @@ fn the_procedural_table_separates_as_documented() {
         [s.cd_l2, s.fscore, s.dcd]
     };
     assert_eq!(sep(Variant::WithoutTcg), [Verdict::FullBetter; 3]);
-    // The DAE retrained with real meshes (2026-12-24): better on F-Score and DCD, CD-ℓ2
-    // not separated (0.017 [-0.008, 0.037] ×10⁻⁴; the procedural-only DAE: 0.021 [0.010,
-    // 0.032], full better).
-    assert_eq!(
-        sep(Variant::WithoutTsr),
-        [
-            Verdict::NotSeparated,
-            Verdict::FullBetter,
-            Verdict::FullBetter
-        ]
-    );
+    // With the template's parts re-fitted one by one (`PriorParams::parts`, 2026-12-25):
+    // better on all three, CD-ℓ2 0.028 [0.011, 0.045] ×10⁻⁴ (fitted whole, with the DAE
+    // retrained with real meshes: 0.017 [-0.008, 0.037], not separated).
+    assert_eq!(sep(Variant::WithoutTsr), [Verdict::FullBetter; 3]);
     assert_eq!(sep(Variant::WithoutTosc), [Verdict::NotSeparated; 3]);
     // Every method row stands above the floor, and the full method gets within 3x of it.
     let metres = &report.tables[0];
@@ -418,5 +410,92 @@ fn a_template_that_hangs_under_the_support_gives_way_to_the_generic_prior() {
         full(&template) > 5.0 * input,
         "template {:.3e} vs input {input:.3e}",
         full(&template)
+    );
+}
+
+/// Scan `k` of YCB test object `id`, as `tosc eval --benchmark ycb` makes it.
+#[allow(clippy::unwrap_used)] // a test helper: a failure is the test's
+fn ycb_test_scan(id: &str, k: usize) -> tosc::eval::Sample {
+    use tosc::eval::ycb;
+    let Ok(dir) = ycb::dir() else {
+        panic!("the YCB meshes are missing: run `bash scripts/ycb.sh`");
+    };
+    let place = ycb::ids(&dir, ycb::Split::Test)
+        .unwrap()
+        .iter()
+        .position(|i| i == id)
+        .unwrap();
+    let mesh = ycb::load(&dir, id).unwrap();
+    tosc::eval::ycb_sample(&mesh, &ycb::row(id), k, 0, place * 4 + k).unwrap()
+}
+
+/// The YCB skillet lid is its steel rim and a handle bridging it (the glass is not in the
+/// mesh), and the first scan's occluder hid a quarter of the rim. The whole does not turn
+/// about its axis, but the rim's rings do: the generic prior turns them alone
+/// (`generic::revolved_bands`), says so, and the restored shape is at least twice as close
+/// to the truth as the scan (before the rings, 1.25× farther; docs/evaluation.md).
+#[test]
+fn the_rim_of_the_skillet_lid_turns_and_restores_its_hidden_arc() {
+    let model: Arc<dyn ShapeModel> = Arc::new(Dae::load_default().expect("the shipped DAE"));
+    let s = ycb_test_scan("028_skillet_lid", 0);
+    let p = EvalParams {
+        benchmark: tosc::eval::Benchmark::Ycb(tosc::eval::ycb::Split::Test),
+        ablations: false,
+        ..EvalParams::default()
+    };
+    let r = tosc::eval::evaluate_sample(&p, &model, None, 0, &s).unwrap();
+    let prior = r.prior.clone().unwrap_or_default();
+    assert!(prior.contains("rotation of"), "{prior}");
+    let input = r.input.metres.overall.cd_l2;
+    let full = r.variants[0].1.metres.overall.cd_l2;
+    assert!(
+        full < 0.5 * input,
+        "restored {full:.3e} vs scan {input:.3e}"
+    );
+}
+
+/// The YCB spatula's blade bends up from its handle, which no procedural spatula does: the
+/// template fitted whole matches the blade and floats its handle above the scanned one. Its
+/// parts re-fitted one by one (`PriorParams::parts`), the second scan's restoration is
+/// closer to the truth than the scan by more than 1.5× (measured 2.1×); fitted whole
+/// (`parts: false`), it is farther than the scan (measured 0.61×).
+#[test]
+fn the_parts_of_a_bent_spatula_are_refitted_one_by_one() {
+    let model: Arc<dyn ShapeModel> = Arc::new(Dae::load_default().expect("the shipped DAE"));
+    let s = ycb_test_scan("033_spatula", 1);
+    let base = EvalParams {
+        benchmark: tosc::eval::Benchmark::Ycb(tosc::eval::ycb::Split::Test),
+        ablations: false,
+        ..EvalParams::default()
+    };
+    let whole = EvalParams {
+        prior: Some(tosc::generate::PriorParams {
+            parts: false,
+            ..Default::default()
+        }),
+        ..base.clone()
+    };
+    let eval = |p: &EvalParams| tosc::eval::evaluate_sample(p, &model, None, 0, &s).unwrap();
+    let (parts, whole) = (eval(&base), eval(&whole));
+    let full = |r: &tosc::eval::SampleResult| r.variants[0].1.metres.overall.cd_l2;
+    let input = parts.input.metres.overall.cd_l2;
+    assert!(
+        parts
+            .prior
+            .as_deref()
+            .unwrap_or_default()
+            .starts_with("prior:spatula"),
+        "{:?}",
+        parts.prior
+    );
+    assert!(
+        full(&parts) < input / 1.5,
+        "parts {:.3e} vs scan {input:.3e}",
+        full(&parts)
+    );
+    assert!(
+        full(&whole) > input,
+        "whole {:.3e} vs scan {input:.3e}",
+        full(&whole)
     );
 }

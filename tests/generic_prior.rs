@@ -241,3 +241,81 @@ fn the_hidden_back_of_a_thin_object_is_filled() {
         100.0 * share
     );
 }
+
+/// A skillet lid as YCB scanned it: a steel rim 25 cm across (the glass is not in the mesh)
+/// and a handle bridging it. The whole does not turn about its axis (the handle's images
+/// land in free space, and so do the rim's in the arc the occluder hid), but the rim does:
+/// its rings turn, the handle does not, and the arc comes back.
+#[test]
+fn the_rings_of_a_partly_revolved_object_turn_and_its_handle_does_not() {
+    let rim = revolve(
+        &[[0.112, 0.0], [0.125, 0.0], [0.125, 0.014], [0.112, 0.014]],
+        96,
+    )
+    .unwrap();
+    let bar = tosc::shapes::build::translated(
+        &rounded_box(Vec3::new(0.07, 0.006, 0.012), Edges::Sharp).unwrap(),
+        Vec3::new(0.0, 0.05, 0.0),
+    );
+    let posts: Vec<TriMesh> = [-0.065f32, 0.065]
+        .iter()
+        .map(|&x| {
+            tosc::shapes::build::translated(
+                &rounded_box(Vec3::new(0.006, 0.025, 0.012), Edges::Sharp).unwrap(),
+                Vec3::new(x, 0.025, 0.0),
+            )
+        })
+        .collect();
+    let mesh = tosc::shapes::build::merge(&[rim, bar, posts[0].clone(), posts[1].clone()]);
+    let params = ScanParams {
+        views: 1,
+        seed: 11,
+        viewpoints: Viewpoints::Directions(vec![elevated(30.0, 35.0)]),
+        occlusion: 0.25,
+        ..ScanParams::default()
+    };
+    let s = scan(&mesh, &params).unwrap().into_iter().next().unwrap();
+    let truth = sample_outer_surface(&mesh, 8192, 12).unwrap().positions;
+    let fit = fit_generic(
+        &s.partial.positions,
+        s.camera.pose.position,
+        &GenericParams::default(),
+        0,
+    )
+    .unwrap();
+    let share = fit.revolved.expect("the rim's rings turn");
+    assert!((0.4..0.95).contains(&share), "share {share}");
+    assert!(
+        fit.symmetries.iter().any(|s| matches!(
+            s,
+            Symmetry::Rotation { axis, .. } if Vec3::from(*axis).dot(Vec3::Y).abs() > 0.99
+        )),
+        "{:?}",
+        fit.symmetries
+    );
+    // The rim's missing arc is restored: the truth's rim is close to the prior.
+    let rim_truth: Vec<[f32; 3]> = truth.iter().copied().filter(|p| p[1] < 0.015).collect();
+    let near = |cloud: &[[f32; 3]]| {
+        let tree = tosc::geom::kdtree::KdTree::new(cloud);
+        let hit = rim_truth
+            .iter()
+            .filter(|q| tree.nearest(q).is_some_and(|nb| nb.dist2 < 0.006 * 0.006))
+            .count();
+        hit as f32 / rim_truth.len() as f32
+    };
+    let (seen, prior) = (near(&s.partial.positions), near(&fit.cloud.positions));
+    assert!(
+        seen < 0.85 && prior > 0.97,
+        "rim covered: scan {seen:.2}, prior {prior:.2}"
+    );
+    // The handle is not copied around the axis: nothing of the prior floats above the rim
+    // away from the bar and its posts (|z| > 3 cm, higher than 2 cm).
+    let strays = fit
+        .cloud
+        .positions
+        .iter()
+        .filter(|p| p[1] > 0.02 && p[2].abs() > 0.03)
+        .count();
+    assert!(strays < 20, "{strays} prior points turned off the handle");
+    assert_four_times_closer("lid", &fit.cloud, &s.partial, &truth);
+}

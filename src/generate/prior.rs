@@ -64,7 +64,7 @@ use super::{
     GenerateError, GenerateOutput, GenerateRequest, Generated, Generator, ShapeFrame, check_cancel,
     geom,
 };
-use crate::cloud::{Attribute, PointCloud};
+use crate::cloud::{Attribute, PART, PointCloud};
 use crate::geom::camera::Camera;
 use crate::geom::hpr::{HprRadius, hpr};
 use crate::geom::icp::{IcpParams, IcpResult, Pairing, icp, icp_from};
@@ -125,6 +125,17 @@ pub struct PriorParams {
     /// above hangs under the table, hidden from the camera.
     #[serde(skip_serializing_if = "is_default_refute_under")]
     pub refute_under: f64,
+    /// Re-fit the parts of a family's template one by one to the scan after the whole fit,
+    /// with a single-view target (default true): a real spatula's blade bends up from its
+    /// handle, which no procedural spatula does (docs/evaluation.md). Written into a
+    /// session only when false.
+    #[serde(skip_serializing_if = "is_true")]
+    pub parts: bool,
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's signature
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 /// [`PriorParams::refute`]'s default.
@@ -156,6 +167,7 @@ impl Default for PriorParams {
             generic_only: false,
             refute: REFUTE,
             refute_under: REFUTE_UNDER,
+            parts: true,
         }
     }
 }
@@ -238,6 +250,10 @@ pub struct FittedPrior {
     /// when `None`, so sessions recorded before the field still replay bit for bit.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refuted: Option<Category>,
+    /// The generic prior's rotation turned only rings of the scan (a lid's rim, not its
+    /// handle): their share of it. Left out of the JSON when `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revolved: Option<f32>,
 }
 
 impl FittedPrior {
@@ -264,8 +280,12 @@ impl FittedPrior {
                 if mirrors == 1 { "" } else { "s" }
             ));
         }
-        if rotation {
-            what.push("rotation".to_owned());
+        match (rotation, self.revolved) {
+            (true, Some(share)) => {
+                what.push(format!("rotation of {:.0} % of the scan", 100.0 * share));
+            }
+            (true, None) => what.push("rotation".to_owned()),
+            _ => {}
         }
         if what.is_empty() {
             what.push("no symmetry".to_owned());
@@ -384,12 +404,12 @@ pub fn fit_prior(
     };
     let mut cloud = template;
     cloud.positions = transform.apply_all(&cloud.positions);
-    if let Some(normals) = &mut cloud.normals {
-        let r = transform.rotation_matrix();
-        for n in normals.iter_mut() {
-            let v = r * nalgebra::Vector3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2]));
-            *n = [v.x as f32, v.y as f32, v.z as f32];
-        }
+    let r = transform.rotation_matrix();
+    for n in cloud.normals.iter_mut().flatten() {
+        *n = rotate(&r, *n);
+    }
+    if let Some(eye) = view.eye.filter(|_| camera.is_some() && params.parts) {
+        refit_parts(&mut cloud, target, eye);
     }
     Ok(FittedPrior {
         category: Some(category),
@@ -400,8 +420,248 @@ pub fn fit_prior(
         templates,
         symmetries,
         refuted: None,
+        revolved: None,
     })
 }
+
+/// Parts of a fitted template re-fitted one by one to the scan seen from `eye`, each by a
+/// rigid turn and shift of at most [`PART_TURN_DEG`] and [`PART_SHIFT`] of the template's
+/// size per round, in two rounds.
+///
+/// A family's templates are straight where real objects bend: the YCB spatula's blade rises
+/// from its handle at an angle no procedural spatula has, so the template fitted as a whole
+/// matches the blade and floats its handle a centimetre or two above the scanned one. In
+/// each round every scan point is given to the part of its nearest template point (within a
+/// tenth of the template's size); a part that received at least 30 of them is aligned by
+/// point-to-point ICP to the whole fit's two terms restricted to it: those scan points to
+/// the part, and the part's points the eye sees (HPR, as the round began) to their nearest
+/// scan points. The second term is what moves a floating handle: the scan's handle lies on
+/// the template handle's hidden underside, so the first term alone is content. The move is
+/// kept only when it lowers the root of that objective by a quarter or more and stays
+/// within the bounds. A part the scan did not see (a mug's handle on the far side) receives
+/// no points and stays where the whole fit put it.
+fn refit_parts(cloud: &mut PointCloud, target: &[[f32; 3]], eye: [f32; 3]) {
+    let Some(Attribute::Label { values, .. }) = cloud.attributes.get(PART) else {
+        return;
+    };
+    let labels = values.clone();
+    let parts: std::collections::BTreeSet<u32> = labels.iter().copied().collect();
+    if parts.len() < 2 || target.is_empty() {
+        return;
+    }
+    let Some(size) = crate::cloud::Bounds::of(&cloud.positions).map(|b| b.diagonal()) else {
+        return;
+    };
+    let reach2 = (0.1 * size).powi(2);
+    // Two rounds: the scan points change hands as the parts move.
+    for _ in 0..2 {
+        refit_parts_once(cloud, target, &labels, &parts, eye, (size, reach2));
+    }
+}
+
+/// One round of [`refit_parts`]: the scan points given to their nearest parts, each part
+/// re-fitted to its own.
+fn refit_parts_once(
+    cloud: &mut PointCloud,
+    target: &[[f32; 3]],
+    labels: &[u32],
+    parts: &std::collections::BTreeSet<u32>,
+    eye: [f32; 3],
+    (size, reach2): (f32, f32),
+) {
+    let whole = KdTree::new(&cloud.positions);
+    let mut visible = vec![false; cloud.positions.len()];
+    if let Ok(v) = hpr(&cloud.positions, eye, HprRadius::default()) {
+        for i in v {
+            visible[i] = true;
+        }
+    }
+    let owner: Vec<Option<u32>> = target
+        .iter()
+        .map(|q| {
+            whole
+                .nearest(q)
+                .filter(|nb| nb.dist2 <= reach2)
+                .map(|nb| labels[nb.index])
+        })
+        .collect();
+    // Each part fitted twice, rigidly and with a scale: the scaled fits serve only when
+    // every part agrees on the scale (the whole template was the wrong size: the YCB
+    // spatula's blade and handle both want 0.77 on its first scan). One part's own scale
+    // follows what of it the scan saw (a hammer's head seen end-on wants 0.81, its handle
+    // 0.95) and shrinks it.
+    let fits: Vec<PartFit> = parts
+        .iter()
+        .filter_map(|&part| {
+            let idx: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == part).collect();
+            let scan: Vec<[f32; 3]> = target
+                .iter()
+                .zip(&owner)
+                .filter(|(_, o)| **o == Some(part))
+                .map(|(q, _)| *q)
+                .collect();
+            (idx.len() >= 50 && scan.len() >= 30)
+                .then(|| fit_part(cloud, part, idx, &scan, &visible, reach2))
+        })
+        .collect();
+    #[allow(clippy::cast_precision_loss)]
+    let mean = fits.iter().map(|f| f.scaled.1.scale).sum::<f64>() / fits.len().max(1) as f64;
+    let agree = fits.len() >= 2
+        && fits
+            .iter()
+            .all(|f| (f.scaled.1.scale - mean).abs() <= PART_SCALE_AGREE * mean);
+    for f in fits {
+        let (moved, total, after) = if agree { f.scaled } else { f.rigid };
+        let Some(c0) = crate::cloud::Bounds::of(&f.original).map(|b| b.center()) else {
+            continue;
+        };
+        let c1 = total.apply(c0);
+        let shift = (0..3).map(|k| (c1[k] - c0[k]).powi(2)).sum::<f32>().sqrt();
+        let turn = total.rotation_angle().to_degrees();
+        let keep = after <= 0.75 * f.before
+            && turn <= PART_TURN_DEG
+            && shift <= PART_SHIFT * size
+            && (1.0 / PART_SCALE..=PART_SCALE).contains(&total.scale);
+        tracing::debug!(
+            "prior: part {} of the template: {} scan points, rms {:.4} -> {:.4} m, turn {turn:.1}°, shift {shift:.4} m, scale {:.3}: {}",
+            f.part,
+            f.scan_points,
+            f.before,
+            after,
+            total.scale,
+            if keep { "re-fitted" } else { "kept" }
+        );
+        if keep {
+            let r = total.rotation_matrix();
+            for (&i, p) in f.idx.iter().zip(&moved) {
+                cloud.positions[i] = *p;
+                if let Some(n) = cloud.normals.as_mut().and_then(|ns| ns.get_mut(i)) {
+                    *n = rotate(&r, *n);
+                }
+            }
+        }
+    }
+}
+
+/// One part's two re-fits ([`refit_parts_once`]).
+struct PartFit {
+    part: u32,
+    /// The part's point indices in the cloud, and their positions before.
+    idx: Vec<usize>,
+    original: Vec<[f32; 3]>,
+    scan_points: usize,
+    /// The root of the objective before.
+    before: f64,
+    /// The moved points, the move and the root of the objective after: rigid, and scaled.
+    rigid: (Vec<[f32; 3]>, Similarity, f64),
+    scaled: (Vec<[f32; 3]>, Similarity, f64),
+}
+
+/// Fits `part` (points `idx` of `cloud`) to its `scan` points, rigidly and with a scale.
+fn fit_part(
+    cloud: &PointCloud,
+    part: u32,
+    idx: Vec<usize>,
+    scan: &[[f32; 3]],
+    visible: &[bool],
+    reach2: f32,
+) -> PartFit {
+    let original: Vec<[f32; 3]> = idx.iter().map(|&i| cloud.positions[i]).collect();
+    // The part's points the eye sees (as the whole cloud stood at the round's start).
+    let seen: Vec<usize> = (0..idx.len()).filter(|&j| visible[idx[j]]).collect();
+    let scan_tree = KdTree::new(scan);
+    let pairs = |pts: &[[f32; 3]]| part_pairs(pts, scan, &scan_tree, &seen, reach2);
+    let run = |with_scale: bool| {
+        let mut moved = original.clone();
+        let mut total = Similarity::default();
+        for _ in 0..PART_ITERATIONS {
+            let (src, dst, w, _) = pairs(&moved);
+            let Ok(step) = crate::geom::umeyama::umeyama(&src, &dst, Some(&w), with_scale) else {
+                break;
+            };
+            moved = step.apply_all(&moved);
+            total = step.compose(&total);
+        }
+        let after = pairs(&moved).3.sqrt();
+        (moved, total, after)
+    };
+    PartFit {
+        part,
+        before: pairs(&original).3.sqrt(),
+        rigid: run(false),
+        scaled: run(true),
+        scan_points: scan.len(),
+        idx,
+        original,
+    }
+}
+
+/// The pairs of a part's re-fit ([`refit_parts`]) at its points `pts`: each `scan` point to
+/// its nearest part point, and each `seen` part point to its nearest scan point within
+/// reach; (sources, destinations, weights making each set a mean, the objective: the sum
+/// of the two sets' mean squared distances).
+fn part_pairs(
+    pts: &[[f32; 3]],
+    scan: &[[f32; 3]],
+    scan_tree: &KdTree,
+    seen: &[usize],
+    reach2: f32,
+) -> PartPairs {
+    let tree = KdTree::new(pts);
+    let (mut src, mut dst, mut set) = (Vec::new(), Vec::new(), Vec::new());
+    let mut sums = [0.0f64; 2];
+    let mut counts = [0usize; 2];
+    for q in scan {
+        if let Some(nb) = tree.nearest(q) {
+            src.push(pts[nb.index]);
+            dst.push(*q);
+            set.push(0);
+            sums[0] += f64::from(nb.dist2);
+            counts[0] += 1;
+        }
+    }
+    for &j in seen {
+        if let Some(nb) = scan_tree.nearest(&pts[j]).filter(|nb| nb.dist2 <= reach2) {
+            src.push(pts[j]);
+            dst.push(scan[nb.index]);
+            set.push(1);
+            sums[1] += f64::from(nb.dist2);
+            counts[1] += 1;
+        }
+    }
+    #[allow(clippy::cast_precision_loss)]
+    let w = set
+        .into_iter()
+        .map(|k: usize| 1.0 / counts[k].max(1) as f32)
+        .collect();
+    #[allow(clippy::cast_precision_loss)]
+    let f = (0..2)
+        .map(|k| sums[k] / counts[k].max(1) as f64)
+        .sum::<f64>();
+    (src, dst, w, f)
+}
+
+/// What [`part_pairs`] returns.
+type PartPairs = (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<f32>, f64);
+
+/// `r` applied to the unit normal `n`.
+fn rotate(r: &nalgebra::Matrix3<f64>, n: [f32; 3]) -> [f32; 3] {
+    let v = r * nalgebra::Vector3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2]));
+    #[allow(clippy::cast_possible_truncation)]
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+/// ICP iterations of a part's re-fit ([`refit_parts`]).
+const PART_ITERATIONS: usize = 15;
+/// The largest scale change of the parts' re-fit (and its inverse, the smallest).
+const PART_SCALE: f64 = 1.5;
+/// How far each part's scale may lie from the parts' mean, as a share of it, for the scaled
+/// fits to serve.
+const PART_SCALE_AGREE: f64 = 0.05;
+/// The largest turn of a part's re-fit, degrees.
+const PART_TURN_DEG: f64 = 30.0;
+/// The largest shift of a part's re-fit, as a share of the template's bounding-box diagonal.
+const PART_SHIFT: f32 = 0.15;
 
 /// What a template is fitted to and scored against (module docs, step 1).
 struct TemplateView<'a> {
@@ -720,6 +980,7 @@ impl PriorGenerator {
             templates: Vec::new(),
             symmetries: fit.symmetries,
             refuted,
+            revolved: fit.revolved,
         };
         Ok((prior, fit.evidence, r))
     }
