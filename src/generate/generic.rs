@@ -458,25 +458,38 @@ fn rotation_axis(obs: &Observation<'_>, a: Vec3, max_violation: f32) -> Option<(
         return None;
     }
     let point = b1 * cx + b2 * cy;
+    let worst = worst_turn(point, a, max_violation, |s| obs.test(s).violation)
+        .map_err(|(deg, worst)| {
+            tracing::debug!(
+                "generic prior: no rotation about {:?}: a turn by {deg}° puts {worst:.2} of the images in free space",
+                a.to_array()
+            );
+        })
+        .ok()?;
+    Some((worst, point))
+}
+
+/// The worst `violation` of the turns about `a` through `point` by 60°, 120° … 300°:
+/// `Err((degrees, worst))` at the first turn that pushes it past `max_violation`.
+fn worst_turn(
+    point: Vec3,
+    a: Vec3,
+    max_violation: f32,
+    violation: impl Fn(&Symmetry) -> f32,
+) -> Result<f32, (u32, f32)> {
     let mut worst = 0.0f32;
-    for k in 1..6 {
-        #[allow(clippy::cast_precision_loss)]
+    for k in 1..6u8 {
         let s = Symmetry::Rotation {
             point: point.to_array(),
             axis: a.to_array(),
-            angle_deg: 60.0 * k as f32,
+            angle_deg: 60.0 * f32::from(k),
         };
-        worst = worst.max(obs.test(&s).violation);
+        worst = worst.max(violation(&s));
         if worst > max_violation {
-            tracing::debug!(
-                "generic prior: no rotation about {:?}: a turn by {}° puts {worst:.2} of the images in free space",
-                a.to_array(),
-                60 * k
-            );
-            return None;
+            return Err((60 * u32::from(k), worst));
         }
     }
-    Some((worst, point))
+    Ok(worst)
 }
 
 /// Smallest share of a turn (in 10° sectors about the axis) a slice's points must cover for
@@ -503,14 +516,7 @@ fn revolved_bands(
 ) -> Option<(f32, Vec3, Vec<usize>)> {
     let (point, members) = rings(obs, a)?;
     let r2 = obs.r * obs.r;
-    let mut worst = 0.0f32;
-    for k in 1..6 {
-        #[allow(clippy::cast_precision_loss)]
-        let s = Symmetry::Rotation {
-            point: point.to_array(),
-            axis: a.to_array(),
-            angle_deg: 60.0 * k as f32,
-        };
+    let ring_violation = |s: &Symmetry| {
         let (mut moved, mut bad) = (0usize, 0usize);
         for &i in &members {
             let p = obs.points[i];
@@ -525,16 +531,16 @@ fn revolved_bands(
         }
         #[allow(clippy::cast_precision_loss)]
         let v = bad as f32 / moved.max(1) as f32;
-        worst = worst.max(v);
-        if worst > max_violation {
+        v
+    };
+    let worst = worst_turn(point, a, max_violation, ring_violation)
+        .map_err(|(deg, worst)| {
             tracing::debug!(
-                "generic prior: no rings about {:?}: a turn by {}° puts {worst:.2} of their images in front of the surface",
-                a.to_array(),
-                60 * k
+                "generic prior: no rings about {:?}: a turn by {deg}° puts {worst:.2} of their images in front of the surface",
+                a.to_array()
             );
-            return None;
-        }
-    }
+        })
+        .ok()?;
     Some((worst, point, members))
 }
 
