@@ -499,3 +499,55 @@ fn the_parts_of_a_bent_spatula_are_refitted_one_by_one() {
         full(&whole)
     );
 }
+
+/// The fourth scan of YCB's cup 065-h sees most of the cup: the cup template fits what it
+/// saw (rms 2.4 mm) but a fifth of it lies where the camera saw through, and the DAE
+/// prefers its candidates; served by the template (the default, `refute_free` 0), the
+/// restoration is farther from the truth than the scan (measured 7×). With the free-space
+/// refutation at the train split's 10 % (`PriorParams::refute_free`, docs/evaluation.md)
+/// the scan refutes the template and the category-agnostic prior serves: closer than the
+/// scan.
+#[test]
+fn a_cup_template_in_the_free_space_of_its_scan_is_refuted() {
+    let model: Arc<dyn ShapeModel> = Arc::new(Dae::load_default().expect("the shipped DAE"));
+    let s = ycb_test_scan("065-h_cups", 3);
+    let kept = EvalParams {
+        benchmark: tosc::eval::Benchmark::Ycb(tosc::eval::ycb::Split::Test),
+        ablations: false,
+        ..EvalParams::default()
+    };
+    let refuting = EvalParams {
+        prior: Some(tosc::generate::PriorParams {
+            refute_free: 0.1,
+            ..Default::default()
+        }),
+        ..kept.clone()
+    };
+    let eval = |p: &EvalParams| tosc::eval::evaluate_sample(p, &model, None, 0, &s).unwrap();
+    let (refuted, kept) = (eval(&refuting), eval(&kept));
+    let full = |r: &tosc::eval::SampleResult| r.variants[0].1.metres.overall.cd_l2;
+    let input = refuted.input.metres.overall.cd_l2;
+    let said = refuted.prior.as_deref().unwrap_or_default();
+    assert!(
+        said.starts_with("prior:generic (the cup template refuted"),
+        "{said}"
+    );
+    assert!(
+        kept.prior
+            .as_deref()
+            .unwrap_or_default()
+            .starts_with("prior:cup"),
+        "{:?}",
+        kept.prior
+    );
+    assert!(
+        full(&refuted) < input,
+        "refuted {:.3e} vs scan {input:.3e}",
+        full(&refuted)
+    );
+    assert!(
+        full(&kept) > 2.0 * input,
+        "kept {:.3e} vs scan {input:.3e}",
+        full(&kept)
+    );
+}

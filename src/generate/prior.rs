@@ -125,6 +125,14 @@ pub struct PriorParams {
     /// above hangs under the table, hidden from the camera.
     #[serde(skip_serializing_if = "is_default_refute_under")]
     pub refute_under: f64,
+    /// A family's fitted template is also refuted when more than this share of it lies in
+    /// the free space the camera saw through (in front of the observed surface, or on the
+    /// background around it: [`super::generic`], step 1) — a cup template wider or taller
+    /// than the cup the camera saw (default 0: never; opt in with 0.1, the value the YCB
+    /// train split's family objects gave, docs/evaluation.md, "A template in free space").
+    /// Written into a session only when it is not the default.
+    #[serde(skip_serializing_if = "is_default_refute_free")]
+    pub refute_free: f64,
     /// Re-fit the parts of a family's template one by one to the scan after the whole fit,
     /// with a single-view target (default true): a real spatula's blade bends up from its
     /// handle, which no procedural spatula does (docs/evaluation.md). Written into a
@@ -142,6 +150,13 @@ fn is_true(b: &bool) -> bool {
 const REFUTE: f64 = 0.2;
 /// [`PriorParams::refute_under`]'s default.
 const REFUTE_UNDER: f64 = 0.1;
+/// [`PriorParams::refute_free`]'s default (off).
+const REFUTE_FREE: f64 = 0.0;
+
+#[allow(clippy::trivially_copy_pass_by_ref, clippy::float_cmp)] // serde's signature; exact default
+fn is_default_refute_free(v: &f64) -> bool {
+    *v == REFUTE_FREE
+}
 
 #[allow(clippy::trivially_copy_pass_by_ref, clippy::float_cmp)] // serde's signature; exact default
 fn is_default_refute(v: &f64) -> bool {
@@ -167,6 +182,7 @@ impl Default for PriorParams {
             generic_only: false,
             refute: REFUTE,
             refute_under: REFUTE_UNDER,
+            refute_free: REFUTE_FREE,
             parts: true,
         }
     }
@@ -881,6 +897,8 @@ enum Refutation {
     Disagrees(f64),
     /// This share of it lies under the support.
     UnderSupport(f64),
+    /// This share of it lies in free space.
+    InFreeSpace(f64),
 }
 
 impl Refutation {
@@ -892,6 +910,7 @@ impl Refutation {
             Self::UnderSupport(_) => {
                 "a share of it lies under the support, below the lowest observed point"
             }
+            Self::InFreeSpace(_) => "a share of it lies where the camera saw through",
         }
     }
 }
@@ -909,6 +928,7 @@ impl PriorGenerator {
         prior: &FittedPrior,
         distinct: &[[f32; 3]],
         spacing: f32,
+        in_free_space: f64,
     ) -> Option<Refutation> {
         let score = prior
             .templates
@@ -940,6 +960,8 @@ impl PriorGenerator {
             Some(Refutation::Disagrees(disagreement))
         } else if self.params.refute_under > 0.0 && under > self.params.refute_under {
             Some(Refutation::UnderSupport(under))
+        } else if self.params.refute_free > 0.0 && in_free_space > self.params.refute_free {
+            Some(Refutation::InFreeSpace(in_free_space))
         } else {
             None
         }
@@ -1047,10 +1069,11 @@ impl Generator for PriorGenerator {
                     .map(|t| t.score)
                     .fold(f64::INFINITY, f64::min)
             );
-            if let Some(why) = self.refuted(&prior, &distinct, spacing) {
+            if let Some(why) = self.refuted(&prior, &distinct, spacing, violation) {
                 let (share, limit) = match why {
                     Refutation::Disagrees(d) => (d, self.params.refute),
                     Refutation::UnderSupport(u) => (u, self.params.refute_under),
+                    Refutation::InFreeSpace(v) => (v, self.params.refute_free),
                 };
                 tracing::info!(
                     "{}: {} ({:.0} %, over {:.0} %): the category-agnostic prior serves instead",
