@@ -128,9 +128,10 @@ pub struct PriorParams {
     /// A family's fitted template is also refuted when more than this share of it lies in
     /// the free space the camera saw through (in front of the observed surface, or on the
     /// background around it: [`super::generic`], step 1) — a cup template wider or taller
-    /// than the cup the camera saw (default 0: never; opt in with 0.1, the value the YCB
-    /// train split's family objects gave, docs/evaluation.md, "A template in free space").
-    /// Written into a session only when it is not the default.
+    /// than the cup the camera saw (default 0: never). 0.1 is the share the YCB train
+    /// split's family objects gave; it helps their cups, and costs the test split's mug,
+    /// hammer, bowl and spray bottle their templates (docs/evaluation.md, "A template in
+    /// free space"). Written into a session only when it is not the default.
     #[serde(skip_serializing_if = "is_default_refute_free")]
     pub refute_free: f64,
     /// Re-fit the parts of a family's template one by one to the scan after the whole fit,
