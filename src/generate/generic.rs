@@ -395,29 +395,44 @@ fn circle_fit(pts: &[(f32, f32)]) -> Option<((f64, f64), f64)> {
     (r2 > 0.0).then(|| ((cx, cy), r2.sqrt()))
 }
 
-/// A rotation axis along `a` when the observation is a surface of revolution about it.
-fn rotation_axis(obs: &Observation<'_>, a: Vec3, max_violation: f32) -> Option<(f32, Vec3)> {
-    let (b1, b2) = basis(a);
-    let h: Vec<f32> = obs.points.iter().map(|&p| Vec3::from(p).dot(a)).collect();
+/// The indices of `points` in [`SLICES`] equal slices across the axis `a`, between the 2 %
+/// and 98 % height quantiles (the points beyond them in the end slices); `None` when those
+/// coincide.
+fn slices_along(points: &[[f32; 3]], a: Vec3) -> Option<Vec<Vec<usize>>> {
+    let h: Vec<f32> = points.iter().map(|&p| Vec3::from(p).dot(a)).collect();
     let q = quantiles(h.clone(), &[0.02, 0.98]);
     let (lo, hi) = (q[0], q[1]);
     if hi - lo <= 0.0 {
         return None;
     }
-    let slice_of = |hv: f32| {
+    let mut slices: Vec<Vec<usize>> = vec![Vec::new(); SLICES];
+    for (i, &hv) in h.iter().enumerate() {
         #[allow(
             clippy::cast_possible_truncation,
             clippy::cast_sign_loss,
             clippy::cast_precision_loss
         )]
-        let s = (((hv - lo) / (hi - lo)) * SLICES as f32).floor().max(0.0) as usize;
-        s.min(SLICES - 1)
-    };
-    let mut slices: Vec<Vec<(f32, f32)>> = vec![Vec::new(); SLICES];
-    for (p, &hv) in obs.points.iter().zip(&h) {
-        let v = Vec3::from(*p);
-        slices[slice_of(hv)].push((v.dot(b1), v.dot(b2)));
+        let s =
+            ((((hv - lo) / (hi - lo)) * SLICES as f32).floor().max(0.0) as usize).min(SLICES - 1);
+        slices[s].push(i);
     }
+    Some(slices)
+}
+
+/// A rotation axis along `a` when the observation is a surface of revolution about it.
+fn rotation_axis(obs: &Observation<'_>, a: Vec3, max_violation: f32) -> Option<(f32, Vec3)> {
+    let (b1, b2) = basis(a);
+    let slices: Vec<Vec<(f32, f32)>> = slices_along(obs.points, a)?
+        .iter()
+        .map(|s| {
+            s.iter()
+                .map(|&i| {
+                    let v = Vec3::from(obs.points[i]);
+                    (v.dot(b1), v.dot(b2))
+                })
+                .collect()
+        })
+        .collect();
     let fits: Vec<(f64, f64)> = slices
         .iter()
         .filter(|s| s.len() >= 15)
@@ -558,23 +573,7 @@ struct Ring {
 /// `None` when they hold less than 30 % of the observation.
 fn rings(obs: &Observation<'_>, a: Vec3) -> Option<(Vec3, Vec<usize>)> {
     let (b1, b2) = basis(a);
-    let h: Vec<f32> = obs.points.iter().map(|&p| Vec3::from(p).dot(a)).collect();
-    let q = quantiles(h.clone(), &[0.02, 0.98]);
-    let (lo, hi) = (q[0], q[1]);
-    if hi - lo <= 0.0 {
-        return None;
-    }
-    let mut slices: Vec<Vec<usize>> = vec![Vec::new(); SLICES];
-    for (i, &hv) in h.iter().enumerate() {
-        #[allow(
-            clippy::cast_possible_truncation,
-            clippy::cast_sign_loss,
-            clippy::cast_precision_loss
-        )]
-        let s =
-            ((((hv - lo) / (hi - lo)) * SLICES as f32).floor().max(0.0) as usize).min(SLICES - 1);
-        slices[s].push(i);
-    }
+    let slices = slices_along(obs.points, a)?;
     let planar = |i: usize| {
         let v = Vec3::from(obs.points[i]);
         (v.dot(b1), v.dot(b2))
