@@ -102,12 +102,13 @@
 
 use nalgebra::{Matrix3, Vector3};
 use std::collections::VecDeque;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use tracing::debug;
 
+mod nearest;
 mod surface;
 mod views;
 
@@ -469,13 +470,26 @@ impl<T> Memo<T> {
 struct Indexed {
     points: Vec<[f32; 3]>,
     tree: KdTree,
+    /// For warm queries (built on the first).
+    grid: OnceLock<Option<nearest::Grid>>,
     jets: Option<Vec<Jet>>,
 }
 
 impl Indexed {
     fn new(points: Vec<[f32; 3]>, jets: Option<Vec<Jet>>) -> Self {
         let tree = KdTree::new(&points);
-        Self { points, tree, jets }
+        Self {
+            points,
+            tree,
+            grid: OnceLock::new(),
+            jets,
+        }
+    }
+
+    fn grid(&self) -> Option<&nearest::Grid> {
+        self.grid
+            .get_or_init(|| nearest::Grid::new(&self.points, &self.tree))
+            .as_ref()
     }
 }
 
@@ -495,6 +509,9 @@ struct Evaluation {
     main_pairs: usize,
     task_sq: f64,
     task_pairs: usize,
+    /// Per pair set and direction (in [`Problem::evaluate`]'s order), the nearest point of
+    /// every query before trimming: the next evaluation's bounds.
+    nearest: Vec<Vec<u32>>,
 }
 
 /// Everything the starts share: centroids, principal frames, the full-resolution problem
@@ -948,6 +965,13 @@ impl Problem {
 
     /// The objective at `t` (centred frames) and the moments of its correspondences.
     fn evaluate(&self, t: &Similarity) -> Evaluation {
+        self.evaluate_near(t, None)
+    }
+
+    /// [`Self::evaluate`], the correspondences searched from those of `previous` (an
+    /// evaluation of this problem at a nearby transform), which bound them: the same
+    /// result, found faster.
+    fn evaluate_near(&self, t: &Similarity, previous: Option<&Evaluation>) -> Evaluation {
         let mut ev = Evaluation {
             objective: 0.0,
             moments: PairMoments::default(),
@@ -955,11 +979,21 @@ impl Problem {
             main_pairs: 0,
             task_sq: 0.0,
             task_pairs: 0,
+            nearest: Vec::new(),
         };
         let inv = t.inverse();
         for (set, is_task) in self.sets() {
             for &from_source in self.directions() {
-                let pairs = correspondences(set, t, &inv, from_source, self.queries);
+                let hint = previous
+                    .and_then(|p| p.nearest.get(ev.nearest.len()))
+                    .map(Vec::as_slice);
+                let pairs = correspondences(set, t, &inv, from_source, self.queries, hint);
+                ev.nearest.push(
+                    pairs
+                        .iter()
+                        .map(|p| if from_source { p.target } else { p.source })
+                        .collect(),
+                );
                 let kept = trim(pairs, self.trim, |p| p.dist2);
                 let w = set.weight / kept.len().max(1) as f64;
                 let (m, sq) = accumulate(set, &kept, w);
@@ -1114,7 +1148,7 @@ impl Run {
                     ),
                 });
             }
-            let eval = problem.evaluate(&t);
+            let eval = problem.evaluate_near(&t, Some(&self.eval));
             self.iterations += 1;
             self.converged = ((prev - eval.objective) / prev).abs() < tol;
             self.residuals.push(eval.objective);
@@ -1141,27 +1175,53 @@ struct Pair {
 /// Nearest-neighbour pairs under `t`: from the transformed source into the target tree, or
 /// from the target, mapped back by `t⁻¹`, into the source tree (a similarity preserves
 /// nearest neighbours, so the source tree is built once and never re-built).
+///
+/// `hint` (one per query, from the previous iteration): each query's previous nearest
+/// point, whose distance now bounds the search ([`nearest::Grid`]); the answers are those of
+/// the kd-tree.
 fn correspondences(
     set: &PairSet,
     t: &Similarity,
     inv: &Similarity,
     from_source: bool,
     limit: usize,
+    hint: Option<&[u32]>,
 ) -> Vec<Pair> {
-    let (queries, map, tree) = if from_source {
-        (&set.source.points, t, &set.target.tree)
+    let (queries, map, searched) = if from_source {
+        (&set.source.points, t, &set.target)
     } else {
-        (&set.target.points, inv, &set.source.tree)
+        (&set.target.points, inv, &set.source)
     };
-    let pair = |q: usize| {
-        let n = tree.nearest(&map.apply(queries[q]))?;
+    let (len, count) = (queries.len(), queries.len().min(limit));
+    let hint = hint.filter(|h| h.len() == count);
+    let grid = hint.and_then(|_| searched.grid());
+    let pair = |i: usize, q: usize| {
+        let p = queries[q];
+        // From the source, the query is the residual's own transformed point.
+        let moved = from_source.then(|| t.apply_f64([p[0], p[1], p[2]].map(f64::from)));
+        let m = match moved {
+            Some(y) => [y[0] as f32, y[1] as f32, y[2] as f32],
+            None => map.apply(p),
+        };
+        let bounded = grid.zip(hint).and_then(|(g, h)| {
+            let c = searched.points.get(h[i] as usize)?;
+            let bound2 = (0..3).map(|k| (c[k] - m[k]).powi(2)).sum::<f32>();
+            g.nearest_within(&m, bound2)
+        });
+        let n = match bounded {
+            Some((index, dist2)) => super::kdtree::Neighbour {
+                index: index as usize,
+                dist2,
+            },
+            None => searched.tree.nearest(&m)?,
+        };
         let (s, g) = if from_source {
             (q, n.index)
         } else {
             (n.index, q)
         };
         // Exact f64 residual in target units.
-        let y = t.apply_f64(set.source.points[s].map(f64::from));
+        let y = moved.unwrap_or_else(|| t.apply_f64(set.source.points[s].map(f64::from)));
         let d = set.target.points[g];
         let dist2 = (0..3).map(|k| (f64::from(d[k]) - y[k]).powi(2)).sum();
         Some(Pair {
@@ -1170,16 +1230,23 @@ fn correspondences(
             dist2,
         })
     };
-    let (len, count) = (queries.len(), queries.len().min(limit));
     // Evenly strided queries when limited (all of them otherwise).
     let index = |i: usize| if count == len { i } else { i * len / count };
+    if searched.tree.is_empty() {
+        return Vec::new();
+    }
+    // Every query has a nearest point (the tree is not empty): an indexed collect.
+    let pair = |i: usize| {
+        pair(i, index(i)).unwrap_or(Pair {
+            source: 0,
+            target: 0,
+            dist2: f64::INFINITY,
+        })
+    };
     if count < PARALLEL_MIN {
-        (0..count).filter_map(|i| pair(index(i))).collect()
+        (0..count).map(pair).collect()
     } else {
-        (0..count)
-            .into_par_iter()
-            .filter_map(|i| pair(index(i)))
-            .collect()
+        (0..count).into_par_iter().map(pair).collect()
     }
 }
 

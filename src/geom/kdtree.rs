@@ -7,8 +7,11 @@ use kiddo::SquaredEuclidean;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use rayon::prelude::*;
 
-/// Bucket size: 32 balanced build speed against query speed on 2k–5M point clouds.
-type Tree = ImmutableKdTree<f32, u32, 3, 32>;
+/// Bucket size (points per leaf). Nearest-neighbour queries scan whole leaves, and they
+/// are most of what ICP and the metrics cost (kiddo's leaf scan was 70 % of a 30-iteration
+/// ICP at 2048 points with 32): 16 makes them 2× faster at 2048 points and about 10 % at
+/// 100k, for builds about 25 % slower and KNN-16 queries about 8 % slower.
+type Tree = ImmutableKdTree<f32, u32, 3, 16>;
 
 /// A static kd-tree over a set of points; indices returned refer to that set.
 pub struct KdTree {

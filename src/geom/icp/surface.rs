@@ -128,7 +128,7 @@ impl Problem {
                 |i: usize| Vector3::from(t.apply_f64(set.source.points[i].map(f64::from)));
             for &from_source in self.directions() {
                 let pairs: Vec<PlanePair> = if from_source {
-                    correspondences(set, t, &inv, true, self.queries)
+                    correspondences(set, t, &inv, true, self.queries, None)
                         .iter()
                         .map(|p| {
                             let y = source_point(p.source as usize);
