@@ -60,3 +60,8 @@ wait
 cp "$WORK/guided1/flowgrasp.train.json" assets/models/flowgrasp.stage1.train.json
 cp "$WORK/plain1/flowgrasp_noguide/flowgrasp_noguide.train.json" \
   assets/models/flowgrasp_noguide/flowgrasp_noguide.stage1.train.json
+# tract 0.23 reduces with a slow generic loop: the encoders' three max-pools become trees of
+# elementwise Max (the same numbers bit for bit; the script checks that with ONNX Runtime).
+for enc in assets/models/flowgrasp_encoder.onnx assets/models/flowgrasp_noguide/flowgrasp_encoder.onnx; do
+  "$PY" training/max_tree.py "$enc" "$enc"
+done
