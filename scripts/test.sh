@@ -14,6 +14,12 @@ fi
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp/tosc-xdg-$(id -u)}"
 mkdir -p "$XDG_RUNTIME_DIR" && chmod 0700 "$XDG_RUNTIME_DIR"
 
+echo "== Xvfb for the app's window test (tests/app_window.rs)"
+if ! [ -x /usr/bin/xvfb-run ]; then
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends xvfb xauth >/dev/null
+fi
+
 echo "== Chromium (Debian's) for the batch report's browser test (tests/batch.rs)"
 if [ -z "${CHROMIUM_BIN:-}" ] && ! [ -x /usr/bin/chromium ]; then
   apt-get update -qq

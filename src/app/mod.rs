@@ -86,12 +86,14 @@ fn wgpu_options() -> eframe::egui_wgpu::WgpuConfiguration {
 }
 
 /// Opens the inspector window, applying `start` first (files to open, a batch), and returns
-/// when it closes.
+/// when it closes (by itself after `quit_after_frames` frames, when given).
 ///
 /// # Errors
 /// [`AppError::Window`] when no window or GPU surface can be had (no display, no GPU
 /// adapter: `tosc render` works without either).
-pub fn run(start: Vec<Command>) -> Result<(), AppError> {
+pub fn run(start: Vec<Command>, quit_after_frames: Option<u32>) -> Result<(), AppError> {
+    // Start-up is timed from here: argument parsing and the binary's loading come before.
+    let since = std::time::Instant::now();
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("TOSC Inspector")
@@ -109,6 +111,9 @@ pub fn run(start: Vec<Command>) -> Result<(), AppError> {
         options,
         Box::new(move |cc| {
             let mut app = InspectorApp::from_creation(cc);
+            if let Some(n) = quit_after_frames {
+                app.quit_after_frames(n, since);
+            }
             for c in start {
                 app.push(c);
             }

@@ -20,6 +20,10 @@ pub struct ViewArgs {
     /// The batch's case to open (its session, at its first flagged stage).
     #[arg(long, value_name = "ID", requires = "batch")]
     pub case: Option<String>,
+    /// Close the window after this many frames, logging when the first was drawn (start-up
+    /// timing and smoke tests: `tosc view --quit-after-frames 1`).
+    #[arg(long, value_name = "N")]
+    pub quit_after_frames: Option<u32>,
 }
 
 /// Opens the window and returns when it closes.
@@ -39,6 +43,6 @@ pub fn run(_g: &GlobalArgs, args: &ViewArgs) -> anyhow::Result<()> {
     if let Some(id) = &args.case {
         start.push(crate::app::Command::Cases(CasesCommand::Open(id.clone())));
     }
-    crate::app::run(start)
+    crate::app::run(start, args.quit_after_frames)
         .context("`tosc view` needs a display; `tosc render` draws pictures without one")
 }

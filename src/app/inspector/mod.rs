@@ -85,6 +85,16 @@ pub struct InspectorApp {
     pub(super) cases: CasesPanel,
     /// The tiles (persisted apart from [`AppState`], under [`super::tiles::STORAGE_KEY`]).
     pub(super) layout: Layout,
+    /// Close the window after this many frames ([`Self::quit_after_frames`]).
+    quit_after: Option<QuitAfter>,
+}
+
+/// A window that closes itself after a number of frames (start-up timing, smoke tests).
+#[derive(Debug, Clone, Copy)]
+struct QuitAfter {
+    frames: u32,
+    drawn: u32,
+    since: std::time::Instant,
 }
 
 impl std::fmt::Debug for InspectorApp {
@@ -144,6 +154,7 @@ impl InspectorApp {
             grasp: GraspPanel::default(),
             cases: CasesPanel::default(),
             layout: Layout::default(),
+            quit_after: None,
         }
     }
 
@@ -155,6 +166,10 @@ impl InspectorApp {
             .storage
             .and_then(|s| eframe::get_value(s, super::state::STORAGE_KEY))
             .unwrap_or_default();
+        if let Some(rs) = &cc.wgpu_render_state {
+            let info = rs.adapter.get_info();
+            tracing::info!("adapter: {} ({:?})", info.name, info.backend);
+        }
         let mut app = Self::new(state, cc.wgpu_render_state.clone());
         if let Some(layout) = cc
             .storage
@@ -166,6 +181,16 @@ impl InspectorApp {
         let ctx = cc.egui_ctx.clone();
         app.jobs.set_waker(move || ctx.request_repaint());
         app
+    }
+
+    /// Closes the window once `frames` frames are drawn (at least 1), logging how long the
+    /// first took from `since` (the start-up time `tosc view --quit-after-frames` reports).
+    pub fn quit_after_frames(&mut self, frames: u32, since: std::time::Instant) {
+        self.quit_after = Some(QuitAfter {
+            frames: frames.max(1),
+            drawn: 0,
+            since,
+        });
     }
 
     /// Hides everything time-dependent (the frame time) so pictures of the UI repeat
@@ -375,6 +400,19 @@ impl InspectorApp {
         if !self.deterministic {
             let ms = 1e3 * started.elapsed().as_secs_f32();
             self.frame_ms = Some(self.frame_ms.map_or(ms, |m| 0.9 * m + 0.1 * ms));
+        }
+        if let Some(q) = &mut self.quit_after {
+            q.drawn += 1;
+            let ms = 1e3 * q.since.elapsed().as_secs_f64();
+            if q.drawn == 1 {
+                tracing::info!(ms = %format!("{ms:.1}"), "first frame drawn");
+            }
+            if q.drawn >= q.frames {
+                tracing::info!(frames = q.drawn, ms = %format!("{ms:.1}"), "closing");
+                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+            } else {
+                ui.ctx().request_repaint();
+            }
         }
     }
 
