@@ -21,6 +21,10 @@ const CELL_SPACINGS: f64 = 2.0;
 /// Cells a bounded query may scan before it falls back to the kd-tree.
 const MAX_CELLS: usize = 64;
 
+/// Points a bounded query may scan before it falls back to the kd-tree: a dense cluster
+/// (many points in a few cells) is the kd-tree's case, not the grid's.
+const MAX_POINTS: usize = 512;
+
 /// Points probed for the spacing estimate.
 const SPACING_PROBE: usize = 256;
 
@@ -119,7 +123,7 @@ impl Grid {
 
     /// The nearest point to `q` (index, squared distance; the smaller index on ties) given
     /// that one lies within `bound2` (squared); `None` when the ball spans more than
-    /// [`MAX_CELLS`] cells (ask the kd-tree).
+    /// [`MAX_CELLS`] cells or [`MAX_POINTS`] points (ask the kd-tree).
     pub(super) fn nearest_within(&self, q: &[f32; 3], bound2: f32) -> Option<(u32, f32)> {
         // A little slack: the bounding point itself, and rounding at the box's faces.
         let r = bound2.sqrt() * (1.0 + 1e-5) + f32::EPSILON;
@@ -134,6 +138,19 @@ impl Grid {
             self.coord(q[2] + r, 2),
         ];
         if (hi[0] - lo[0] + 1) * (hi[1] - lo[1] + 1) * (hi[2] - lo[2] + 1) > MAX_CELLS {
+            return None;
+        }
+        let row_range = |y: usize, z: usize| {
+            let row = (z * self.dims[1] + y) * self.dims[0];
+            self.start[row + lo[0]] as usize..self.start[row + hi[0] + 1] as usize
+        };
+        let mut points = 0;
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                points += row_range(y, z).len();
+            }
+        }
+        if points > MAX_POINTS {
             return None;
         }
         let mut best = (u32::MAX, f32::INFINITY);
@@ -155,12 +172,8 @@ impl Grid {
                 if gz + gap(y, 1) > bound.min(best.1) {
                     continue;
                 }
-                let row = (z * self.dims[1] + y) * self.dims[0];
-                let (a, b) = (
-                    self.start[row + lo[0]] as usize,
-                    self.start[row + hi[0] + 1] as usize,
-                );
-                for (p, &i) in self.points[a..b].iter().zip(&self.index[a..b]) {
+                let rows = row_range(y, z);
+                for (p, &i) in self.points[rows.clone()].iter().zip(&self.index[rows]) {
                     let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
                     if d2 < best.1 || (d2 == best.1 && i < best.0) {
                         best = (i, d2);
@@ -229,6 +242,13 @@ mod tests {
         let grid = Grid::new(&points, &tree).unwrap();
         assert!(grid.nearest_within(&[0.0, 0.0, 0.0], 1.0).is_none());
         assert!(Grid::new(&[], &KdTree::new(&[])).is_none());
+        // A dense cluster (every point within a micrometre) is the kd-tree's.
+        let cluster: Vec<[f32; 3]> = (0..2000)
+            .map(|i| [1e-9 * i as f32, 0.0, 0.0])
+            .chain([[0.1, 0.1, 0.1]])
+            .collect();
+        let g = Grid::new(&cluster, &KdTree::new(&cluster)).unwrap();
+        assert!(g.nearest_within(&[0.0, 0.0, 0.0], 1e-6).is_none());
         // One point: every query in range finds it.
         let one = [[0.1, 0.2, 0.3]];
         let g = Grid::new(&one, &KdTree::new(&one)).unwrap();
