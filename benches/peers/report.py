@@ -261,7 +261,7 @@ def main():
         ours = crit.get(ours_id)
         peer = peers["seconds"].get(peer_id)
         ratio = peer / ours if ours and peer else None
-        met = None if ratio is None else ratio >= target if target else None
+        met = ratio >= target if target and ratio else None
         if target is not None:
             targets.append((what, "–" if ratio is None else f"{ratio:.2f}× the peer", f"≥ {target:g}×", met))
         lines.append(

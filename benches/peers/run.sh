@@ -16,13 +16,11 @@ cd "$(dirname "$0")/../.."
 root=$(pwd)
 venv=benches/peers/.venv
 # System packages: Open3D's wheel links libusb; the app's start-up runs under Xvfb.
-for pkg in libusb-1.0-0 xvfb xauth; do
-  if ! dpkg -s "$pkg" >/dev/null 2>&1; then
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-      libusb-1.0-0 xvfb xauth >/dev/null
-    break
-  fi
-done
+if ! dpkg -s libusb-1.0-0 xvfb xauth >/dev/null 2>&1; then
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+    libusb-1.0-0 xvfb xauth >/dev/null
+fi
 if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import open3d, point_cloud_utils, scipy' 2>/dev/null; then
   python3 -m venv "$venv"
   "$venv/bin/pip" install -q -r benches/peers/requirements.txt

@@ -11,6 +11,7 @@
 use super::super::kdtree::KdTree;
 use super::super::spacing::mean_spacing;
 use super::subsample;
+use crate::cloud::Bounds;
 
 /// Cells at most per point of the cloud: a dense grid over a surface is mostly empty.
 const CELLS_PER_POINT: f64 = 8.0;
@@ -45,14 +46,7 @@ impl Grid {
     /// The grid over `points` (indexed by `tree`, used for the spacing estimate); `None`
     /// for an empty cloud or one whose extent is not finite.
     pub(super) fn new(points: &[[f32; 3]], tree: &KdTree) -> Option<Self> {
-        let first = *points.first()?;
-        let (mut lo, mut hi) = (first, first);
-        for p in points {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
+        let Bounds { min: lo, max: hi } = Bounds::of(points)?;
         let extent: [f64; 3] = std::array::from_fn(|k| f64::from(hi[k] - lo[k]));
         if extent.iter().any(|e| !e.is_finite()) {
             return None;
